@@ -1,0 +1,16 @@
+"""Shared fixtures: a non-interactive matplotlib backend and seeded RNGs."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    """A seeded generator so every test is reproducible."""
+    return np.random.default_rng(20261212)
