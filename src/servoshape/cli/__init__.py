@@ -9,10 +9,10 @@ from __future__ import annotations
 
 import os
 
-import click
 import typer
 
 from ..errors import ServoshapeError
+from ._common import CLICK_ERRORS, echo_err
 from . import _compare, _loopshape, _plants, _profile, _reproduce, _seek, _simulate, _sweep
 
 __all__ = ["app", "main"]
@@ -31,25 +31,31 @@ for _mod in (_plants, _simulate, _profile, _seek, _loopshape, _reproduce, _compa
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the CLI; servoshape errors print one line and exit with status 2."""
+    """Run the CLI and return its exit status.
+
+    Servoshape errors print one line (``error: ...``) and return 2; usage
+    errors print typer's message and return its code; any other failure
+    prints one line and returns 1 (``SERVOSHAPE_DEBUG=1`` re-raises it).
+    """
     try:
         result = app(args=argv, standalone_mode=False)
     except ServoshapeError as exc:
-        click.echo(f"error: {exc}", err=True)
+        echo_err(f"error: {exc}")
         return 2
-    except click.exceptions.Exit as exc:
-        return int(exc.exit_code or 0)
-    except click.exceptions.Abort:
-        click.echo("aborted", err=True)
+    except typer.Exit as exc:
+        return int(getattr(exc, "exit_code", 0) or 0)
+    except typer.Abort:
+        echo_err("aborted")
         return 130
-    except click.ClickException as exc:
+    except CLICK_ERRORS as exc:
         exc.show()
-        return int(exc.exit_code or 0)
-    except (OSError, ValueError, RuntimeError) as exc:
+        return int(getattr(exc, "exit_code", 2))
+    except KeyboardInterrupt:
+        echo_err("interrupted")
+        return 130
+    except Exception as exc:
         if os.environ.get("SERVOSHAPE_DEBUG"):
             raise
-        click.echo(
-            f"error: {type(exc).__name__}: {exc} (set SERVOSHAPE_DEBUG=1 for a traceback)", err=True
-        )
+        echo_err(f"error: {type(exc).__name__}: {exc} (set SERVOSHAPE_DEBUG=1 for a traceback)")
         return 1
     return result if isinstance(result, int) else 0

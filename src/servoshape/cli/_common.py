@@ -10,14 +10,40 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Annotated, Any
 
-import click
 import pydantic
 import typer
 
 from .._io import to_jsonable
 from ..errors import ConfigError
 
-__all__ = ["ConfigOpt", "JsonOpt", "emit", "resolve_config"]
+__all__ = ["CLICK_ERRORS", "ConfigOpt", "JsonOpt", "echo_err", "emit", "resolve_config"]
+
+
+def _click_errors() -> tuple[type[Exception], ...]:
+    # typer >= 0.2x vendors click as typer._click; older versions use click itself.
+    errs: list[type[Exception]] = []
+    try:
+        from typer._click.exceptions import ClickException as VendoredClickException
+
+        errs.append(VendoredClickException)
+    except ImportError:  # pragma: no cover - depends on the typer version
+        pass
+    try:
+        import click
+
+        errs.append(click.ClickException)
+    except ImportError:  # pragma: no cover
+        pass
+    return tuple(errs)
+
+
+CLICK_ERRORS = _click_errors()
+
+
+def echo_err(message: str) -> None:
+    """Print one line on stderr."""
+    sys.stderr.write(message.rstrip("\n") + "\n")
+    sys.stderr.flush()
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
 ConfigOpt = Annotated[
@@ -90,7 +116,7 @@ def resolve_config(
         if base is typer.Context:
             continue
         fields[pname] = (base | None, None)
-    model = pydantic.create_model(  # type: ignore[call-overload]
+    model = pydantic.create_model(
         f"{name or 'command'}_config", __config__=pydantic.ConfigDict(extra="forbid"), **fields
     )
     data = {k.replace("-", "_"): v for k, v in raw.items()}
@@ -106,6 +132,7 @@ def resolve_config(
         raise ConfigError(msg) from exc
     for key in data:
         source = ctx.get_parameter_source(key)
-        if source in (click.core.ParameterSource.DEFAULT, None):
+        # ParameterSource comes from click or typer's vendored copy: compare by name
+        if source is None or getattr(source, "name", "") in ("DEFAULT", "DEFAULT_MAP"):
             params[key] = getattr(validated, key)
     return params
