@@ -12,8 +12,8 @@ import os
 import typer
 
 from ..errors import ServoshapeError
-from ._common import CLICK_ERRORS, echo_err
 from . import _compare, _loopshape, _plants, _profile, _reproduce, _seek, _simulate, _sweep
+from ._common import CLICK_ERRORS, echo_err
 
 __all__ = ["app", "main"]
 
@@ -48,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         echo_err("aborted")
         return 130
     except CLICK_ERRORS as exc:
-        exc.show()
+        exc.show()  # type: ignore[attr-defined]
         return int(getattr(exc, "exit_code", 2))
     except KeyboardInterrupt:
         echo_err("interrupted")
