@@ -12,7 +12,17 @@ import os
 import typer
 
 from ..errors import ServoshapeError
-from . import _compare, _loopshape, _plants, _profile, _reproduce, _seek, _simulate, _sweep
+from . import (
+    _compare,
+    _identify,
+    _loopshape,
+    _plants,
+    _profile,
+    _reproduce,
+    _seek,
+    _simulate,
+    _sweep,
+)
 from ._common import CLICK_ERRORS, echo_err
 
 __all__ = ["app", "main"]
@@ -26,7 +36,17 @@ app = typer.Typer(
     add_completion=False,
 )
 
-for _mod in (_plants, _simulate, _profile, _seek, _loopshape, _reproduce, _compare, _sweep):
+for _mod in (
+    _plants,
+    _simulate,
+    _profile,
+    _seek,
+    _identify,
+    _loopshape,
+    _reproduce,
+    _compare,
+    _sweep,
+):
     _mod.register(app)
 
 
