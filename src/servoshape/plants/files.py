@@ -1,0 +1,432 @@
+"""Plant files: describe your own plant in TOML or JSON and load it as a :class:`Plant`.
+
+The format is chosen by the extension (``.toml`` or ``.json``) and validated
+with pydantic; every error is a :class:`~servoshape.errors.ConfigError`
+naming the file and the field, e.g.
+``plant.toml: modes[2].zeta: must be >= 0, got -0.1``.
+
+Two kinds of file are accepted.
+
+**Modal table** (has ``modes``)::
+
+    name = "my-drive"            # optional, default: the file name
+    description = "..."          # optional
+    source = "..."               # optional citation
+    dt = 5e-5                    # controller / measurement period, s (> 0)
+    input_dt = 2.5e-5            # optional plant-input period, s (dt / integer)
+    delay = 1e-5                 # optional input delay, s (0 <= delay < 100 dt)
+    gain = 3.7e9                 # optional overall gain (default 1)
+    loop_gains = [1.0, 1.1, 0.9] # optional loop-gain perturbations (> 0)
+    units = {input = "A", output = "track"}
+    limits = {u_max = 1.0}       # optional, finite numbers
+    [[modes]]                    # one table per mode, at least one
+    freq = 0.0                   # Hz (>= 0); freq 0 needs zeta 0 (rigid body)
+    zeta = 0.0                   # damping ratio (>= 0)
+    residue = 1.0                # modal residue (numerator constant)
+    residue_s = 0.0              # optional numerator coefficient of s
+    [[variants]]                 # optional extra models; variant 0 is the table
+    label = "modes +5 %"
+    freq_scale = 1.05            # a number, or a list with one factor per mode (> 0)
+    zeta_scale = 1.0             # same (>= 0)
+    residue_scale = 1.0          # same (finite)
+    gain_scale = 1.0             # finite, != 0
+    delay = 1e-5                 # optional, replaces the file's delay
+    modes = [...]                # optional, replaces the mode table before scaling
+
+The plant is ``gain * sum_i (residue_s_i s + residue_i) /
+(s^2 + 2 zeta_i w_i s + w_i^2) * exp(-s delay)`` with ``w_i = 2 pi freq_i``.
+
+**State space** (has ``A``)::
+
+    domain = "discrete"          # or "continuous"; default "discrete"
+    A = [[...], ...]             # n x n
+    B = [[...], ...]             # n x 1 (single input)
+    C = [[...]]                  # 1 x n (single output: position)
+    D = [[0.0]]                  # 1 x 1
+    dt = 5e-5
+    delay = 0.0                  # optional input delay, s (same rule)
+
+A discrete model is sampled at ``input_dt`` (default ``dt``) and is stored in
+``extras["discrete_model"]``; the plant's variant is its exact zero-order-hold
+continuous equivalent (a matrix logarithm), so ``Plant.discrete()`` at the
+file's period gives back the file's model.  That equivalent exists only if
+no pole of ``A`` lies at ``z = 0`` or on the negative real axis: give pure
+delays with ``delay`` instead of delay states.  The output of
+``servoshape plant export --json`` (``{"A", "B", "C", "D", "dt"}``) is a valid
+state-space plant file when the exported plant has no input delay.
+
+The delay rule: finite, ``>= 0`` and ``< 100 dt`` (a longer delay is almost
+always a unit mistake, ms for s, and would add 100+ states).
+"""
+
+from __future__ import annotations
+
+__all__ = ["EXAMPLE_PLANT", "MAX_DELAY_SAMPLES", "load_plant_file"]
+
+import json
+import os
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import pydantic
+import scipy.linalg as sla
+from pydantic import BaseModel, ConfigDict, Field, field_validator
+
+from ..errors import ConfigError
+from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum
+from ._base import Plant
+
+EXAMPLE_PLANT = Path(__file__).with_name("examples") / "example_plant.toml"
+MAX_DELAY_SAMPLES = 100
+
+_Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]
+_NonNeg = Annotated[float, Field(ge=0.0, allow_inf_nan=False, strict=True)]
+_Pos = Annotated[float, Field(gt=0.0, allow_inf_nan=False, strict=True)]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class _ModeSpec(_Spec):
+    freq: _NonNeg
+    zeta: _NonNeg
+    residue: _Finite
+    residue_s: _Finite = 0.0
+
+
+def _as_list(value: Any) -> Any:
+    return [value] if isinstance(value, int | float) and not isinstance(value, bool) else value
+
+
+class _VariantSpec(_Spec):
+    label: str | None = None
+    freq_scale: list[_Pos] = [1.0]
+    zeta_scale: list[_NonNeg] = [1.0]
+    residue_scale: list[_Finite] = [1.0]
+    gain_scale: _Finite = 1.0
+    delay: _NonNeg | None = None
+    modes: Annotated[list[_ModeSpec], Field(min_length=1)] | None = None
+
+    @field_validator("freq_scale", "zeta_scale", "residue_scale", mode="before")
+    @classmethod
+    def _wrap(cls, value: Any) -> Any:
+        return _as_list(value)
+
+
+class _CommonSpec(_Spec):
+    name: str | None = None
+    description: str = ""
+    source: str = ""
+    dt: _Pos
+    input_dt: _Pos | None = None
+    delay: _NonNeg = 0.0
+    loop_gains: Annotated[list[_Pos], Field(min_length=1)] = [1.0]
+    units: dict[str, str] = {}
+    limits: dict[str, _Finite] = {}
+
+
+class _ModalSpec(_CommonSpec):
+    gain: _Finite = 1.0
+    modes: Annotated[list[_ModeSpec], Field(min_length=1)]
+    variants: list[_VariantSpec] = []
+
+
+_Row = list[_Finite]
+
+
+class _StateSpaceSpec(_CommonSpec):
+    domain: Literal["discrete", "continuous"] = "discrete"
+    A: list[_Row]
+    B: list[_Row]
+    C: list[_Row]
+    D: list[_Row]
+
+
+def _loc(loc: tuple[Any, ...]) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def _rule(err: Any, allowed: list[str]) -> str:
+    kind = err["type"]
+    ctx = err.get("ctx") or {}
+    got = err.get("input")
+    if kind == "greater_than_equal":
+        return f"must be >= {ctx['ge']:g}, got {got!r}"
+    if kind == "greater_than":
+        return f"must be > {ctx['gt']:g}, got {got!r}"
+    if kind == "finite_number":
+        return f"must be finite (no NaN or inf), got {got!r}"
+    if kind in ("float_type", "float_parsing", "int_type"):
+        return f"must be a number, got {got!r}"
+    if kind == "missing":
+        return "required key is missing; add it"
+    if kind == "extra_forbidden":
+        return f"unknown key (allowed keys: {', '.join(allowed)}); check the spelling"
+    if kind == "literal_error":
+        return f"must be one of {ctx.get('expected')}, got {got!r}"
+    if kind == "too_short":
+        return f"must have at least {ctx.get('min_length', 1)} entry, got {got!r}"
+    if kind in ("list_type", "dict_type", "string_type", "model_type"):
+        want = {"list_type": "a list", "dict_type": "a table", "string_type": "a string"}
+        return f"must be {want.get(kind, 'a table')}, got {got!r}"
+    return f"{err['msg']}, got {got!r}"
+
+
+def _validate(label: str, spec: type[_Spec], data: dict[str, Any]) -> Any:
+    try:
+        return spec.model_validate(data)
+    except pydantic.ValidationError as exc:
+        errs = exc.errors()
+        first = errs[0]
+        loc = tuple(first["loc"])
+        if first["type"] == "extra_forbidden" and len(loc) == 1:
+            allowed = sorted(spec.model_fields)
+        elif first["type"] == "extra_forbidden" and loc[0] == "modes":
+            allowed = sorted(_ModeSpec.model_fields)
+        elif first["type"] == "extra_forbidden" and loc[0] == "variants":
+            allowed = sorted(_VariantSpec.model_fields)
+        else:
+            allowed = []
+        more = f" (and {len(errs) - 1} more problem(s))" if len(errs) > 1 else ""
+        msg = f"{label}: {_loc(loc)}: {_rule(first, allowed)}{more}"
+        raise ConfigError(msg) from exc
+
+
+def _read(path: Path, label: str) -> dict[str, Any]:
+    ext = path.suffix.lower()
+    if ext not in (".toml", ".json"):
+        msg = f"{label}: a plant file must end in .toml or .json, got {ext or 'no extension'!r}"
+        raise ConfigError(msg)
+    if not path.is_file():
+        msg = f"{label}: file does not exist; pass the path of a .toml or .json plant file"
+        raise ConfigError(msg)
+    text = path.read_text(encoding="utf-8")
+    try:
+        data = tomllib.loads(text) if ext == ".toml" else json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        msg = f"{label}: not valid {ext[1:].upper()} ({exc})"
+        raise ConfigError(msg) from exc
+    if not isinstance(data, dict):
+        msg = f"{label}: the file must hold a table of keys, got a {type(data).__name__}"
+        raise ConfigError(msg)
+    return data
+
+
+def _periods(label: str, spec: _CommonSpec) -> tuple[float, float]:
+    dt = spec.dt
+    input_dt = dt if spec.input_dt is None else spec.input_dt
+    ratio = dt / input_dt
+    if input_dt > dt * (1 + 1e-12) or abs(ratio - round(ratio)) > 1e-9 * ratio:
+        msg = (
+            f"{label}: input_dt: must be dt divided by an integer (dt/input_dt = {ratio:.6g}), "
+            f"got {input_dt!r} with dt = {dt!r}; use e.g. input_dt = dt/2"
+        )
+        raise ConfigError(msg)
+    return dt, input_dt
+
+
+def _check_delay(label: str, field: str, delay: float, dt: float) -> None:
+    limit = MAX_DELAY_SAMPLES * dt
+    if delay >= limit:
+        msg = (
+            f"{label}: {field}: must be < {MAX_DELAY_SAMPLES}*dt = {limit:g} s, got {delay!r}; "
+            "give the delay in seconds (a delay this long is usually a unit mistake)"
+        )
+        raise ConfigError(msg)
+
+
+def _modes(label: str, prefix: str, specs: list[_ModeSpec]) -> list[Mode]:
+    out = []
+    for i, m in enumerate(specs):
+        if m.freq == 0.0 and m.zeta != 0.0:
+            msg = (
+                f"{label}: {prefix}[{i}].zeta: a mode at freq 0 (rigid body) must have "
+                f"zeta 0, got {m.zeta!r}"
+            )
+            raise ConfigError(msg)
+        out.append(Mode(m.freq, m.zeta, m.residue, m.residue_s))
+    return out
+
+
+def _factors(label: str, field: str, values: list[float], n: int) -> list[float]:
+    if len(values) == 1:
+        return values * n
+    if len(values) != n:
+        msg = (
+            f"{label}: {field}: must be one number or one factor per mode ({n}), "
+            f"got {len(values)} factors"
+        )
+        raise ConfigError(msg)
+    return list(values)
+
+
+def _modal_plant(label: str, name: str, spec: _ModalSpec, path: Path) -> Plant:
+    dt, input_dt = _periods(label, spec)
+    _check_delay(label, "delay", spec.delay, dt)
+    base = _modes(label, "modes", spec.modes)
+    models = [modal_sum(spec.gain, base, delay=spec.delay)]
+    labels = ["nominal"]
+    for j, v in enumerate(spec.variants):
+        where = f"variants[{j}]"
+        modes = base if v.modes is None else _modes(label, f"{where}.modes", v.modes)
+        n = len(modes)
+        fs = _factors(label, f"{where}.freq_scale", v.freq_scale, n)
+        zs = _factors(label, f"{where}.zeta_scale", v.zeta_scale, n)
+        rs = _factors(label, f"{where}.residue_scale", v.residue_scale, n)
+        scaled = [m.scaled(freq=f, zeta=z, residue=r) for m, f, z, r in zip(modes, fs, zs, rs)]
+        if v.gain_scale == 0.0:
+            msg = f"{label}: {where}.gain_scale: must be != 0, got 0.0; a zero gain has no output"
+            raise ConfigError(msg)
+        delay = spec.delay if v.delay is None else v.delay
+        _check_delay(label, f"{where}.delay", delay, dt)
+        models.append(modal_sum(spec.gain * v.gain_scale, scaled, delay=delay))
+        labels.append(v.label or f"variant {j + 1}")
+    return Plant(
+        name=name,
+        description=spec.description,
+        source=spec.source or f"plant file {path}",
+        dt=dt,
+        input_dt=input_dt,
+        variants=tuple(models),
+        variant_labels=tuple(labels),
+        loop_gains=tuple(spec.loop_gains),
+        units=dict(spec.units),
+        limits=dict(spec.limits),
+        extras={"file": str(path)},
+    )
+
+
+def _matrix(label: str, key: str, rows: list[list[float]]) -> np.ndarray:
+    if not rows:
+        return np.zeros((0, 0))
+    widths = {len(r) for r in rows}
+    if len(widths) != 1:
+        msg = f"{label}: {key}: every row must have the same length, got lengths {sorted(widths)}"
+        raise ConfigError(msg)
+    return np.array(rows, dtype=float).reshape(len(rows), widths.pop())
+
+
+def _d2c(label: str, A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous ``(Ac, Bc)`` whose exact ZOH sampling at ``h`` is ``(A, B)``."""
+    lam = np.linalg.eigvals(A)
+    scale = max(1.0, float(np.max(np.abs(lam)))) if lam.size else 1.0
+    bad = lam[(np.abs(lam.imag) <= 1e-9 * scale) & (lam.real <= 1e-9 * scale)]
+    if bad.size:
+        msg = (
+            f"{label}: A: has a pole at z = {bad[0].real:.6g} (zero or negative real), so no "
+            "continuous zero-order-hold equivalent exists; give pure delays with 'delay' (s) "
+            "instead of delay states, or use domain = 'continuous'"
+        )
+        raise ConfigError(msg)
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    M[n:, n:] = np.eye(m)
+    Lg = sla.logm(M)
+    if np.iscomplexobj(Lg):
+        if np.max(np.abs(Lg.imag)) > 1e-8 * max(1.0, float(np.max(np.abs(Lg.real)))):
+            msg = f"{label}: A: the matrix logarithm is not real; no real ZOH equivalent exists"
+            raise ConfigError(msg)
+        Lg = Lg.real
+    Ac, Bc = Lg[:n, :n] / h, Lg[:n, n:] / h
+    back = sla.expm(np.block([[Ac * h, Bc * h], [np.zeros((m, n + m))]]))
+    err = np.max(np.abs(back[:n] - M[:n])) / max(1.0, float(np.max(np.abs(M[:n]))))
+    if not err < 1e-6:
+        msg = (
+            f"{label}: A: the continuous ZOH equivalent is ill conditioned (round-trip error "
+            f"{err:.2g}); use domain = 'continuous' or a better-conditioned realisation"
+        )
+        raise ConfigError(msg)
+    return Ac, Bc
+
+
+def _state_space_plant(label: str, name: str, spec: _StateSpaceSpec, path: Path) -> Plant:
+    dt, input_dt = _periods(label, spec)
+    _check_delay(label, "delay", spec.delay, dt)
+    A = _matrix(label, "A", spec.A)
+    n = A.shape[0]
+    if A.shape != (n, n) or n == 0:
+        msg = f"{label}: A: must be a non-empty square matrix, got shape {A.shape}"
+        raise ConfigError(msg)
+    B, C, D = (_matrix(label, k, getattr(spec, k)) for k in ("B", "C", "D"))
+    for key, mat, want in (("B", B, (n, 1)), ("C", C, (1, n)), ("D", D, (1, 1))):
+        if mat.shape != want:
+            msg = (
+                f"{label}: {key}: must have shape {want[0]}x{want[1]} (a plant has one input "
+                f"and one position output, and A is {n}x{n}), got {mat.shape[0]}x"
+                f"{mat.shape[1] if mat.ndim == 2 else 0}"
+            )
+            raise ConfigError(msg)
+    extras: dict[str, Any] = {"file": str(path), "domain": spec.domain}
+    if spec.domain == "discrete":
+        extras["discrete_model"] = DiscreteModel(A, B, C, D, input_dt)
+        A, B = _d2c(label, A, B, input_dt)
+    model = ContinuousModel(A, B, C, D, spec.delay)
+    return Plant(
+        name=name,
+        description=spec.description,
+        source=spec.source or f"plant file {path}",
+        dt=dt,
+        input_dt=input_dt,
+        variants=(model,),
+        variant_labels=("nominal",),
+        loop_gains=tuple(spec.loop_gains),
+        units=dict(spec.units),
+        limits=dict(spec.limits),
+        extras=extras,
+    )
+
+
+def load_plant_file(path: str | os.PathLike[str]) -> Plant:
+    """Load a plant from a TOML or JSON plant file (format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.toml`` or ``.json`` file holding a modal table (``modes``) or a
+        state-space model (``A``, ``B``, ``C``, ``D``).
+
+    Returns
+    -------
+    Plant
+        Variant 0 is the file's model, then its ``variants`` in order.
+
+    Raises
+    ------
+    ConfigError
+        Naming the file and the field: a missing key, a wrong type, NaN or
+        inf, a negative damping, a non-positive ``dt``, an ``input_dt`` that
+        does not divide ``dt``, a delay outside ``0 <= delay < 100 dt``,
+        inconsistent matrix shapes, ...
+
+    Examples
+    --------
+    >>> p = load_plant_file(EXAMPLE_PLANT)
+    >>> p.name, p.n_variants, p.dt
+    ('example-vcm', 3, 5e-05)
+    """
+    p = Path(path)
+    label = str(p)
+    data = _read(p, label)
+    name = data.get("name") if isinstance(data.get("name"), str) else None
+    if "modes" in data:
+        spec = _validate(label, _ModalSpec, data)
+        return _modal_plant(label, name or p.stem, spec, p)
+    if "A" in data:
+        ss = _validate(label, _StateSpaceSpec, data)
+        return _state_space_plant(label, name or p.stem, ss, p)
+    msg = (
+        f"{label}: (top level): needs either a 'modes' list (modal plant) or the matrices "
+        "'A', 'B', 'C', 'D' (state-space plant); see servoshape.plants.files for the format"
+    )
+    raise ConfigError(msg)
