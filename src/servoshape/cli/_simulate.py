@@ -1,9 +1,75 @@
-"""CLI commands (being written)."""
+"""``servoshape simulate``: NSS track-following evaluation of a benchmark plant."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated, Any
+
 import typer
+
+from ..errors import ParameterError
+from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+
+
+def simulate_cmd(
+    ctx: typer.Context,
+    plant: Annotated[str, typer.Argument(help="Plant name with a baseline controller (nss-v1).")],
+    revolutions: Annotated[
+        int, typer.Option("--revolutions", help="Disk revolutions simulated (220 samples each).")
+    ] = 50,
+    seed: Annotated[int | None, typer.Option("--seed", help="Disturbance seed.")] = None,
+    json_out: JsonOpt = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Closed-loop PES simulation with all NSS disturbances: NRPE 3σ, RPE p-p, PES 3σ per case."""
+    from ..plants import get_plant
+    from ..sim import evaluate_track_following
+
+    params = resolve_config(ctx, config, simulate_cmd)
+    p = get_plant(str(params["plant"]))
+    if p.controller is None:
+        msg = (
+            f"plant {p.name!r} has no baseline controller to close the loop; "
+            "choose a track-following plant such as nss-v1"
+        )
+        raise ParameterError(msg)
+    revs = int(params["revolutions"])
+    if revs < 3:
+        msg = f"--revolutions must be >= 3; got {revs}; pass e.g. --revolutions 50"
+        raise ParameterError(msg)
+    res = evaluate_track_following(p, revolutions=revs, seed=params["seed"])
+    data: dict[str, Any] = {"plant": p.name, **res.summary()}
+
+    def human() -> None:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(title=f"{p.name}: {revs} revolutions, seed {params['seed']} (%TP)")
+        for col in ("variant", "loop gain", "NRPE 3σ", "RPE p-p", "PES 3σ", "stable"):
+            t.add_column(col, justify="right")
+        for row in data["cases"]:
+            t.add_row(
+                str(row["variant"]),
+                f"{row['loop_gain']:g}",
+                f"{row['nrpe_3sigma_pct']:.2f}",
+                f"{row['rpe_pp_pct']:.2f}",
+                f"{row['pes_3sigma_pct']:.2f}",
+                "yes" if row["stable"] else "NO",
+            )
+        c = Console()
+        c.print(t)
+        c.print(
+            f"nominal NRPE 3σ {data['nrpe_3sigma_pct']:.2f}, RPE p-p {data['rpe_pp_pct']:.2f}; "
+            f"mean {data['mean']['nrpe_3sigma_pct']:.2f} / {data['mean']['rpe_pp_pct']:.2f}; "
+            f"worst {data['worst']['nrpe_3sigma_pct']:.2f} / {data['worst']['rpe_pp_pct']:.2f}"
+        )
+
+    emit(data, bool(params["json_out"]) if "json_out" in params else json_out, human)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add the ``simulate`` command to ``app``."""
+    app.command("simulate")(simulate_cmd)
+
+
+_ = Path  # ConfigOpt's annotation refers to pathlib.Path

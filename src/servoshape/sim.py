@@ -1,0 +1,928 @@
+"""Fast exact simulation of discrete LTI models, open loop and NSS-type closed loops.
+
+Engine.  A discrete model ``x[k+1] = A x[k] + B u[k]``, ``y = C x + D u`` is
+block-diagonalised once (real Schur form, eigenvalue clusters decoupled by
+Sylvester equations, then a real modal basis): simple real poles become 1x1
+blocks, complex pole pairs 2x2 blocks, and repeated real poles (the rigid-body
+double integrator, delay lines at ``z = 0``) blocks ``lam*I + N`` with ``N``
+nilpotent.  Every block is then run as a low-order recursion in C by
+:func:`scipy.signal.lfilter` over the whole record:
+
+* a 2x2 block obeys ``x = (I + q^-1 (A - tr A I)) w / (1 - tr A q^-1 + det A q^-2)``
+  with ``w[0] = x0`` and ``w[k] = B u[k-1]`` (Cayley-Hamilton; exact);
+* a ``lam*I + N`` block obeys ``x = sum_j (N q^-1)^j (1 - lam q^-1)^-(j+1) w``.
+
+The decomposition is checked against the original Markov parameters; when it
+is ill conditioned (or a repeated complex pair appears) the simulation falls
+back to a plain state recursion (correct, slower).
+
+Closed loop.  :func:`nss_closed_loop` builds the NSS benchmark loop exactly at
+the controller period ``dt``: controller output held (ZOH) into the input
+filter at ``dt/r``, plant discretised exactly at ``dt/r`` with its fractional
+input delay, loop gain on the plant input (``gain*(u + force)``), force
+disturbance free per fast step, ``PES = y + d`` sampled at ``dt`` and
+``e = -PES``; the fast part is lifted with :func:`servoshape.lti.lift`.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "ClosedLoopResult",
+    "TrackFollowingResult",
+    "closed_loop_cases",
+    "evaluate_track_following",
+    "nss_closed_loop",
+    "simulate",
+    "simulate_closed_loop",
+    "simulate_many",
+]
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.signal import lfilter
+
+from .errors import DimensionError, ParameterError, UnstableError, check_finite
+from .lti import ContinuousModel, DiscreteModel, c2d, lift
+
+Array = np.ndarray
+
+_CLUSTER_TOL = 1e-6  # relative distance below which poles are one cluster
+_MAX_COND = 1e12  # largest accepted condition number of the block transformation
+_CHECK_TOL = 1e-10  # relative Markov-parameter mismatch that triggers the fallback
+
+
+# --------------------------------------------------------------------------- engine
+
+
+@dataclass(frozen=True)
+class _Block:
+    kind: str  # "pair" (1x1 or 2x2 via Cayley-Hamilton), "jordan" (lam I + N), "loop"
+    A: Array
+    B: Array  # (k, m)
+    C: Array  # (p, k)
+    Tinv: Array  # (k, n): block state = Tinv @ x
+    lam: float = 0.0
+
+
+@dataclass(frozen=True)
+class _Prepared:
+    blocks: tuple[_Block, ...]
+    D: Array
+    n: int
+    fallback: bool
+    model: DiscreteModel
+    sections: tuple[Any, ...] = ()
+
+
+def _clusters(lam: Array) -> list[list[int]]:
+    """Group eigenvalue indices whose mutual distance is below the cluster tolerance."""
+    n = lam.size
+    parent = list(range(n))
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    scale = np.maximum(1.0, np.abs(lam))
+    for i in range(n):
+        for j in range(i + 1, n):
+            if abs(lam[i] - lam[j]) < _CLUSTER_TOL * max(scale[i], scale[j]):
+                parent[find(i)] = find(j)
+    groups: dict[int, list[int]] = {}
+    for i in range(n):
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())
+
+
+def _split_clusters(A: Array) -> list[tuple[Array, Array, Array]]:
+    """Block-diagonalise ``A`` by eigenvalue clusters: list of (T_i, Tinv_i, A_i)."""
+    n = A.shape[0]
+    lam = np.linalg.eigvals(A)
+    groups = _clusters(lam)
+    # merge each cluster with its conjugate cluster
+    reps: list[tuple[list[int], complex, float]] = []
+    used: set[int] = set()
+    for gi, g in enumerate(groups):
+        if gi in used:
+            continue
+        used.add(gi)
+        centre = lam[g].mean()
+        members = list(g)
+        if abs(centre.imag) > _CLUSTER_TOL * max(1.0, abs(centre)):
+            for gj, h in enumerate(groups):
+                if gj not in used and abs(lam[h].mean() - np.conj(centre)) < 1e-6 * max(
+                    1.0, abs(centre)
+                ):
+                    used.add(gj)
+                    members += h
+                    break
+        spread = float(np.max(np.abs(lam[g] - centre)))
+        radius = max(2.0 * spread, _CLUSTER_TOL * max(1.0, abs(centre)))
+        reps.append((members, complex(centre), radius))
+    out: list[tuple[Array, Array, Array]] = []
+    T_acc = np.eye(n)
+    Arem = A.copy()
+    remaining = list(range(len(reps)))
+    while remaining:
+        idx = remaining.pop(0)
+        if not remaining:
+            out.append((T_acc, np.empty((0, 0)), Arem))
+            break
+        _members, centre, radius = reps[idx]
+
+        def sel(re: float, im: float, c: complex = centre, r: float = radius) -> bool:
+            z = complex(re, im)
+            return abs(z - c) <= r or abs(z - np.conj(c)) <= r
+
+        T, Z, k = sla.schur(Arem, output="real", sort=sel)
+        m = Arem.shape[0]
+        if k == 0 or k == m:
+            out.append((T_acc, np.empty((0, 0)), Arem))
+            break
+        X = sla.solve_sylvester(T[:k, :k], -T[k:, k:], -T[:k, k:])
+        S = np.eye(m)
+        S[:k, k:] = X
+        T_acc_W = T_acc @ (Z @ S)  # Arem = (Z S) blockdiag(T11, T22) (Z S)^-1
+        out.append((T_acc_W[:, :k], np.empty((0, 0)), T[:k, :k]))
+        T_acc = T_acc_W[:, k:]
+        Arem = T[k:, k:]
+    # inverse rows: compute from the full transformation at once
+    Tfull = np.hstack([t for t, _, _ in out])
+    Tinv_full = np.linalg.inv(Tfull)
+    res = []
+    pos = 0
+    for t, _, a in out:
+        k = t.shape[1]
+        res.append((t, Tinv_full[pos : pos + k], a))
+        pos += k
+    return res
+
+
+def _modal_blocks(Ac: Array) -> list[tuple[Array, Array, Array]] | None:
+    """Real modal blocks of one cluster with distinct poles (1 or 2 poles), else None."""
+    k = Ac.shape[0]
+    if k == 1:
+        return [(np.eye(1), np.eye(1), Ac)]
+    if k == 2:
+        lam = np.linalg.eigvals(Ac)
+        if abs(lam[0].imag) > 0:
+            return [(np.eye(2), np.eye(2), Ac)]
+    return None
+
+
+def _prepare(model: DiscreteModel) -> _Prepared:
+    """Decompose ``model`` into blocks for :func:`_run`, with a Markov-parameter check."""
+    A, B, C, D = model.A, model.B, model.C, model.D
+    n = model.n_states
+    if n == 0:
+        return _Prepared((), D, 0, False, model)
+    blocks: list[_Block] = []
+    try:
+        parts = _split_clusters(A)
+        Tfull = np.hstack([t for t, _, _ in parts])
+        cond = float(np.linalg.cond(Tfull))
+        if not np.isfinite(cond) or cond > _MAX_COND:
+            raise np.linalg.LinAlgError(f"modal transformation condition {cond:.3g}")
+        for T, Tinv, Ac in parts:
+            Bc, Cc = Tinv @ B, C @ T
+            k = Ac.shape[0]
+            sub = _modal_blocks(Ac)
+            if sub is not None:
+                blocks.append(_Block("pair", Ac, Bc, Cc, Tinv))
+                continue
+            lam_c = np.linalg.eigvals(Ac)
+            if np.max(np.abs(lam_c.imag)) > _CLUSTER_TOL * max(1.0, float(np.max(np.abs(lam_c)))):
+                blocks.append(_Block("loop", Ac, Bc, Cc, Tinv))
+                continue
+            lam = float(np.trace(Ac)) / k
+            Nil = Ac - lam * np.eye(k)
+            P = np.linalg.matrix_power(Nil, k)
+            scale = max(1.0, float(np.max(np.abs(Ac))))
+            if float(np.max(np.abs(P))) > 1e-12 * scale**k:
+                blocks.append(_Block("loop", Ac, Bc, Cc, Tinv))
+            else:
+                blocks.append(_Block("jordan", Nil, Bc, Cc, Tinv, lam))
+    except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
+        return _Prepared((), D, n, True, model)
+    pairs = [b for b in blocks if b.kind == "pair"]
+    ref = model.markov(min(2 * n + 2, 80))
+    tol = _CHECK_TOL * max(float(np.max(np.abs(ref))), 1e-300)
+    for grouped in (True, False):
+        secs = _sections(pairs, grouped) if pairs else []
+        if secs is None:
+            continue
+        prep = _Prepared(tuple(blocks), D, n, False, model, tuple(secs))
+        if _impulse_error(prep, ref) <= tol:
+            return prep
+    return _Prepared((), D, n, True, model)
+
+
+def _impulse_error(prep: _Prepared, ref: Array) -> float:
+    """Largest deviation of the engine's impulse responses from the Markov parameters."""
+    nm, _p, m = ref.shape
+    err = 0.0
+    for j in range(m):
+        U = np.zeros((m, nm))
+        U[j, 0] = 1.0
+        Y = _run(prep, U, None)
+        err = max(err, float(np.max(np.abs(Y.T - ref[:, :, j]))))
+    return err
+
+
+def _delay(x: Array, d: int) -> Array:
+    """Shift along the last axis by ``d`` samples (zeros in)."""
+    if d == 0:
+        return x
+    out = np.zeros_like(x)
+    if d < x.shape[-1]:
+        out[..., d:] = x[..., :-d]
+    return out
+
+
+def _run_block(blk: _Block, U: Array, x0: Array | None) -> Array:
+    """Output contribution (p, N) of one block for inputs U (m, N)."""
+    k = blk.A.shape[0]
+    N = U.shape[1]
+    p = blk.C.shape[0]
+    w = _delay(blk.B @ U, 1)  # w[j] = B u[j-1]
+    z0 = blk.Tinv @ x0 if x0 is not None else None
+    if z0 is not None:
+        w[:, 0] += z0
+    if blk.kind == "pair":
+        tr = float(np.trace(blk.A))
+        if k == 1:
+            den = np.array([1.0, -tr])
+            rows = w
+        else:
+            det = float(np.linalg.det(blk.A))
+            den = np.array([1.0, -tr, det])
+            rows = w + _delay((blk.A - tr * np.eye(2)) @ w, 1)
+        if p < k:
+            return np.asarray(lfilter([1.0], den, blk.C @ rows, axis=-1))
+        return blk.C @ np.asarray(lfilter([1.0], den, rows, axis=-1))
+    if blk.kind == "jordan":
+        lam = blk.lam
+        small = abs(lam) < 1e-14
+        r = w if small else np.asarray(lfilter([1.0], [1.0, -lam], w, axis=-1))
+        total = r.copy()
+        for _ in range(1, k):
+            r = _delay(blk.A @ r, 1)
+            if not small:
+                r = np.asarray(lfilter([1.0], [1.0, -lam], r, axis=-1))
+            total += r
+        return blk.C @ total
+    # plain recursion (fallback for one awkward block)
+    X = np.empty((k, N))
+    x = np.zeros(k) if z0 is None else z0.copy()
+    Bu = blk.B @ U
+    for j in range(N):
+        X[:, j] = x
+        x = blk.A @ x + Bu[:, j]
+    return blk.C @ X
+
+
+def _loop(model: DiscreteModel, U: Array, x0: Array | None) -> Array:
+    """Reference state recursion (fallback), U (m, N) -> Y (p, N)."""
+    A, B = model.A, model.B
+    N = U.shape[1]
+    X = np.empty((model.n_states, N))
+    x = np.zeros(model.n_states) if x0 is None else x0.copy()
+    Bu = B @ U
+    for j in range(N):
+        X[:, j] = x
+        x = A @ x + Bu[:, j]
+    return np.asarray(model.C @ X + model.D @ U)
+
+
+def _block_poly(blk: _Block) -> tuple[Array, Array, Array]:
+    """Denominator (k+1,), input numerator (k+1, p, m) and x0 map (k, p, k) in q^-1."""
+    k = blk.A.shape[0]
+    tr = float(np.trace(blk.A))
+    M = blk.A - tr * np.eye(k)
+    if k == 1:
+        den = np.array([1.0, -tr])
+        num = np.stack([np.zeros_like(blk.C @ blk.B), blk.C @ blk.B])
+        free = np.stack([blk.C])
+    else:
+        den = np.array([1.0, -tr, float(np.linalg.det(blk.A))])
+        num = np.stack([np.zeros_like(blk.C @ blk.B), blk.C @ blk.B, blk.C @ M @ blk.B])
+        free = np.stack([blk.C, blk.C @ M])
+    return den, num, free
+
+
+def _group(pairs: list[_Block], grouped: bool) -> list[list[int]]:
+    """Pair low- and high-frequency blocks into sections of order <= 4 (well separated roots)."""
+    idx = list(range(len(pairs)))
+    if not grouped or len(idx) < 2:
+        return [[i] for i in idx]
+    ang = [float(np.max(np.abs(np.angle(np.linalg.eigvals(b.A))))) for b in pairs]
+    order = sorted(idx, key=lambda i: ang[i])
+    groups: list[list[int]] = []
+    lo, hi = 0, len(order) - 1
+    while lo < hi:
+        groups.append([order[lo], order[hi]])
+        lo, hi = lo + 1, hi - 1
+    if lo == hi:
+        groups.append([order[lo]])
+    return groups
+
+
+@dataclass(frozen=True)
+class _Section:
+    den: Array  # (L,)
+    num: Array  # (L, p, m), num[0] = 0
+    free: Array  # (L-1, p, n_group_states) acting on stacked block states
+    Tinv: Array  # (n_group_states, n)
+
+
+def _sections(pairs: list[_Block], grouped: bool) -> list[_Section] | None:
+    out = []
+    for g in _group(pairs, grouped):
+        polys = [_block_poly(pairs[i]) for i in g]
+        den = np.array([1.0])
+        for d, _, _ in polys:
+            den = np.convolve(den, d)
+        L = den.size
+        p, m = polys[0][1].shape[1:]
+        ks = [pairs[i].A.shape[0] for i in g]
+        num = np.zeros((L, p, m))
+        free = np.zeros((L - 1, p, sum(ks)))
+        col = 0
+        for j, (_d, nj, fj) in enumerate(polys):
+            other = np.array([1.0])
+            for i, (d, _, _) in enumerate(polys):
+                if i != j:
+                    other = np.convolve(other, d)
+            for a in range(nj.shape[0]):
+                for b in range(other.size):
+                    num[a + b] += nj[a] * other[b]
+            for a in range(fj.shape[0]):
+                for b in range(other.size):
+                    free[a + b, :, col : col + ks[j]] += fj[a] * other[b]
+            col += ks[j]
+        if len(g) > 1:
+            want = np.concatenate([np.linalg.eigvals(pairs[i].A) for i in g])
+            got = np.roots(den)
+            err = max(float(np.min(np.abs(got - w))) for w in want)
+            if err > 1e-11 * max(1.0, float(np.max(np.abs(want)))):
+                return None
+        out.append(_Section(den, num, free, np.vstack([pairs[i].Tinv for i in g])))
+    return out
+
+
+def _fir(taps: Array, U: Array) -> Array:
+    """Multi-input FIR ``sum_j sum_s taps[s, j] u_j[k - s]`` (BLAS-free: np.convolve per input)."""
+    N = U.shape[1]
+    v = np.zeros(N)
+    for j in range(U.shape[0]):
+        h = taps[:, j]
+        if np.any(h):
+            v += np.convolve(U[j], h)[:N]
+    return v
+
+
+def _mix(M: Array, U: Array) -> Array:
+    """``M @ U`` for a small (p, m) matrix without BLAS threads (slow on loaded machines)."""
+    Y = np.zeros((M.shape[0], U.shape[1]))
+    for o in range(M.shape[0]):
+        for j in range(M.shape[1]):
+            if M[o, j] != 0.0:
+                Y[o] += M[o, j] * U[j]
+    return Y
+
+
+def _run_sections(secs: list[_Section], U: Array, x0: Array | None) -> Array:
+    N = U.shape[1]
+    p = secs[0].num.shape[1]
+    Y = np.zeros((p, N))
+    imp = np.zeros(N)
+    imp[0] = 1.0
+    for sec in secs:
+        for o in range(p):
+            v = _fir(sec.num[:, o, :], U)
+            Y[o] += lfilter([1.0], sec.den, v)
+            if x0 is not None:
+                Y[o] += lfilter(sec.free[:, o] @ (sec.Tinv @ x0), sec.den, imp)
+    return Y
+
+
+def _run(prep: _Prepared, U: Array, x0: Array | None) -> Array:
+    """Outputs (p, N) for inputs U (m, N)."""
+    if prep.fallback:
+        return _loop(prep.model, U, x0)
+    Y = _mix(prep.D, U)
+    if prep.sections:
+        Y += _run_sections(list(prep.sections), U, x0)
+    for blk in prep.blocks:
+        if blk.kind != "pair":
+            Y += _run_block(blk, U, x0)
+    return Y
+
+
+def _check_inputs(model: DiscreteModel, u: Any, x0: Any) -> tuple[Array, Array | None]:
+    U = check_finite("u", u)
+    if U.ndim == 1:
+        U = U[:, None]
+    if U.ndim != 2 or U.shape[1] != model.n_inputs:
+        msg = (
+            f"u must have shape (N,) or (N, {model.n_inputs}) for a model with "
+            f"{model.n_inputs} inputs; got shape {np.shape(u)}"
+        )
+        raise DimensionError(msg)
+    X0 = None
+    if x0 is not None:
+        X0 = check_finite("x0", x0).reshape(-1)
+        if X0.size != model.n_states:
+            msg = f"x0 must have {model.n_states} entries (the model's states); got {X0.size}"
+            raise DimensionError(msg)
+    return np.ascontiguousarray(U.T), X0
+
+
+def simulate(model: DiscreteModel, u: Any, *, x0: Any = None) -> Array:
+    """Simulate a discrete model exactly and fast over a whole input record.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        The model (any size; stable or not, e.g. a rigid-body plant).
+    u : array_like, shape (N,) or (N, nu)
+        Input samples, one row per sample period ``model.dt``.
+    x0 : array_like, shape (n,), optional
+        Initial state (default zero).
+
+    Returns
+    -------
+    ndarray, shape (N, ny)
+        Outputs ``y[k] = C x[k] + D u[k]``.
+
+    Examples
+    --------
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> simulate(G, [1.0, 1.0, 1.0, 0.0])[:, 0]
+    array([0. , 0.5, 2. , 4.5])
+    """
+    U, X0 = _check_inputs(model, u, x0)
+    return np.ascontiguousarray(_run(_prepare(model), U, X0).T)
+
+
+def simulate_many(models: Sequence[DiscreteModel], u: Any, *, x0: Any = None) -> Array:
+    """Simulate several models with the same inputs; a batched :func:`simulate`.
+
+    Parameters
+    ----------
+    models : sequence of DiscreteModel
+        Models with equal input and output counts (e.g. plant variants).
+    u : array_like, shape (N,), (N, nu) or (n_models, N, nu)
+        Inputs, shared or one record per model.
+    x0 : array_like, shape (n_models, n), optional
+        Initial states (models must then have equal state counts).
+
+    Returns
+    -------
+    ndarray, shape (n_models, N, ny)
+
+    Examples
+    --------
+    >>> Gs = [DiscreteModel([[a]], [[1.0]], [[1.0]], [[0.0]], 1.0) for a in (0.5, 1.0)]
+    >>> simulate_many(Gs, [1.0, 0.0, 0.0])[:, :, 0]
+    array([[0. , 1. , 0.5],
+           [0. , 1. , 1. ]])
+    """
+    if not models:
+        msg = "models must hold at least one DiscreteModel; got an empty sequence"
+        raise ParameterError(msg)
+    uu = np.asarray(u, dtype=float)
+    per_model = uu.ndim == 3
+    if per_model and uu.shape[0] != len(models):
+        msg = f"u has {uu.shape[0]} records but {len(models)} models were given"
+        raise DimensionError(msg)
+    outs = []
+    for i, m in enumerate(models):
+        xi = None if x0 is None else np.asarray(x0, dtype=float)[i]
+        outs.append(simulate(m, uu[i] if per_model else uu, x0=xi))
+    shapes = {o.shape for o in outs}
+    if len(shapes) != 1:
+        msg = f"models must have equal output counts to be batched; got shapes {sorted(shapes)}"
+        raise DimensionError(msg)
+    return np.stack(outs)
+
+
+# --------------------------------------------------------------------------- closed loop
+
+
+def nss_closed_loop(
+    plant: ContinuousModel,
+    controller: DiscreteModel,
+    *,
+    input_filter: DiscreteModel | None = None,
+    loop_gain: float = 1.0,
+    input_dt: float | None = None,
+) -> DiscreteModel:
+    """Exact closed loop of an NSS-type multirate servo at the controller period.
+
+    Structure: ``e = -(y + d)``; controller ``C`` at ``dt``; its output held
+    over ``r = dt / input_dt`` fast steps into the input filter (at
+    ``input_dt``); plant input ``loop_gain*(v + f)`` with the force
+    disturbance ``f`` free per fast step; plant discretised exactly at
+    ``input_dt`` with its input delay; ``y`` sampled at the slow instants.
+
+    Parameters
+    ----------
+    plant : ContinuousModel
+        SISO plant (input delay included), e.g. current A -> position track.
+    controller : DiscreteModel
+        SISO controller at ``dt`` (error in, command out).
+    input_filter : DiscreteModel, optional
+        SISO filter at ``input_dt`` between controller and plant (notches).
+    loop_gain : float
+        Multiplier on the plant input.
+    input_dt : float, optional
+        Plant-input period in s (default: the filter's ``dt``, else ``controller.dt``).
+
+    Returns
+    -------
+    DiscreteModel
+        Period ``controller.dt``; inputs ``("d", "f[0]", ..., "f[r-1]")``
+        (PES-side disturbance in output units, force per fast step in input
+        units); outputs ``("pes", "y", "u")``.
+
+    Examples
+    --------
+    >>> from servoshape.plants import get_plant
+    >>> p = get_plant("nss-v1")
+    >>> L = nss_closed_loop(p.nominal, p.controller, input_filter=p.input_filter)
+    >>> L.n_states, L.inputs, L.is_stable()
+    (25, ('d', 'f[0]', 'f[1]'), True)
+    """
+    dt = controller.dt
+    if input_dt is None:
+        input_dt = input_filter.dt if input_filter is not None else dt
+    ratio = dt / input_dt
+    r = round(ratio)
+    if r < 1 or abs(ratio - r) > 1e-9 * r:
+        msg = (
+            f"input_dt must divide the controller period: dt/input_dt = {ratio:.6g} "
+            "must be an integer >= 1; pass input_dt = dt / integer"
+        )
+        raise ParameterError(msg)
+    if controller.n_inputs != 1 or controller.n_outputs != 1 or plant.n_inputs != 1:
+        msg = (
+            "nss_closed_loop handles SISO loops: controller and plant need 1 input and 1 "
+            f"output; got controller {controller.n_inputs}x{controller.n_outputs}, "
+            f"plant {plant.n_inputs} inputs"
+        )
+        raise DimensionError(msg)
+    if input_filter is not None and abs(input_filter.dt - input_dt) > 1e-12 * input_dt:
+        msg = f"input_filter.dt = {input_filter.dt:g} s must equal input_dt = {input_dt:g} s"
+        raise ParameterError(msg)
+    g = float(loop_gain)
+    P = c2d(plant, input_dt)
+    Pc = P.select(outputs=[0])
+    if input_filter is None:
+        An, Bn, Cn, Dn = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.eye(1)
+    else:
+        An, Bn, Cn, Dn = input_filter.A, input_filter.B, input_filter.C, input_filter.D
+    nn, npl = An.shape[0], Pc.n_states
+    # fast model: state [xn; xp], inputs [u, f], output y
+    Af = np.block([[An, np.zeros((nn, npl))], [g * Pc.B @ Cn, Pc.A]])
+    Bf = np.block([[Bn, np.zeros((nn, 1))], [g * Pc.B @ Dn, g * Pc.B]])
+    Cf = np.hstack([g * Pc.D @ Cn, Pc.C])
+    Df = np.hstack([g * Pc.D @ Dn, g * Pc.D])
+    fast = DiscreteModel(Af, Bf, Cf, Df, input_dt, ("u", "f"), ("y",))
+    L = lift(fast, r, held=[0], outputs="first")
+    Cg, Dgu, Dgf = L.C, L.D[:, :1], L.D[:, 1:]
+    Ac, Bc, Cc, Dc = controller.A, controller.B, controller.C, controller.D
+    alg = 1.0 + float(Dc[0, 0] * Dgu[0, 0])
+    if abs(alg) < 1e-12:
+        msg = "the loop has an algebraic loop with 1 + D_c D_p = 0; it is not well posed"
+        raise UnstableError(msg)
+    # u = (Cc xc - Dc (Cg xg + Dgf f + d)) / alg
+    ng, nc = L.n_states, controller.n_states
+    Ku_x = np.hstack([-Dc @ Cg, Cc]) / alg  # (1, ng+nc)
+    Ku_d = -Dc / alg  # (1, 1)
+    Ku_f = -Dc @ Dgf / alg  # (1, r)
+    Bu, Bfl = L.B[:, :1], L.B[:, 1:]
+    A = np.zeros((ng + nc, ng + nc))
+    A[:ng, :ng] = L.A
+    A[:ng] += Bu @ Ku_x
+    # e = -(y + d), y = Cg xg + Dgu u + Dgf f
+    Ky_x = np.hstack([Cg, np.zeros((1, nc))]) + Dgu @ Ku_x
+    Ky_d = Dgu @ Ku_d
+    Ky_f = Dgf + Dgu @ Ku_f
+    A[ng:, ng:] = Ac
+    A[ng:] += -Bc @ Ky_x
+    Bd = np.vstack([Bu @ Ku_d, -Bc @ (Ky_d + 1.0)])
+    Bff = np.vstack([Bfl + Bu @ Ku_f, -Bc @ Ky_f])
+    Bcl = np.hstack([Bd, Bff])
+    Ccl = np.vstack([Ky_x, Ky_x, Ku_x])
+    Dcl = np.vstack(
+        [np.hstack([Ky_d + 1.0, Ky_f]), np.hstack([Ky_d, Ky_f]), np.hstack([Ku_d, Ku_f])]
+    )
+    names = ("d", *(f"f[{j}]" for j in range(r)))
+    return DiscreteModel(A, Bcl, Ccl, Dcl, dt, names, ("pes", "y", "u"))
+
+
+@dataclass(frozen=True)
+class ClosedLoopResult:
+    """Closed-loop simulation of several (variant, loop gain) cases.
+
+    Attributes
+    ----------
+    pes : ndarray, shape (n_cases, N)
+        Position error signal (output units, e.g. track) at ``dt``.
+    u : ndarray or None, shape (n_cases, N)
+        Controller output (input units) when requested.
+    cases : tuple of (int, float)
+        ``(variant, loop_gain)`` per row.
+    stable : ndarray of bool, shape (n_cases,)
+    max_pole_radius : ndarray, shape (n_cases,)
+        Largest closed-loop pole modulus.
+    dt : float
+        Sample period in s.
+    status : str
+        ``"ok"``.
+    diagnostics : dict
+        ``n_states``, ``fallback`` (cases simulated by the slow path).
+    """
+
+    pes: Array
+    u: Array | None
+    cases: tuple[tuple[int, float], ...]
+    stable: Array
+    max_pole_radius: Array
+    dt: float
+    status: str = "ok"
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+
+def closed_loop_cases(
+    plant: Any,
+    *,
+    cases: Sequence[tuple[int, float]] | None = None,
+    controller: DiscreteModel | None = None,
+    input_filter: DiscreteModel | None = None,
+) -> list[DiscreteModel]:
+    """Exact closed-loop models (see :func:`nss_closed_loop`) for a plant's cases.
+
+    Parameters
+    ----------
+    plant : Plant
+        A registered plant (e.g. ``get_plant("nss-v1")``).
+    cases : sequence of (variant, loop_gain), optional
+        Default: ``plant.cases()`` (all variants x loop gains).
+    controller, input_filter : DiscreteModel, optional
+        Default: the plant's baseline controller and input filter.
+
+    Returns
+    -------
+    list of DiscreteModel
+
+    Raises
+    ------
+    UnstableError
+        If a closed loop has a pole on or outside the unit circle (names the case).
+
+    Examples
+    --------
+    >>> from servoshape.plants import get_plant
+    >>> len(closed_loop_cases(get_plant("nss-v1")))
+    30
+    """
+    ctrl = controller if controller is not None else plant.controller
+    filt = input_filter if input_filter is not None else plant.input_filter
+    if ctrl is None:
+        msg = f"plant {plant.name!r} has no baseline controller; pass controller=..."
+        raise ParameterError(msg)
+    cs = list(plant.cases() if cases is None else cases)
+    out = []
+    for v, gain in cs:
+        L = nss_closed_loop(
+            plant.variant(v), ctrl, input_filter=filt, loop_gain=gain, input_dt=plant.input_dt
+        )
+        rad = float(np.max(np.abs(L.poles())))
+        if rad >= 1.0:
+            label = plant.variant_labels[v] if v < len(plant.variant_labels) else str(v)
+            msg = (
+                f"closed loop of plant {plant.name!r} variant {v} ({label}) with loop gain "
+                f"{gain:g} is unstable: largest pole modulus {rad:.6f} >= 1; redesign the "
+                "controller or drop the case"
+            )
+            raise UnstableError(msg)
+        out.append(L)
+    return out
+
+
+def simulate_closed_loop(
+    plant: Any,
+    d: Any,
+    force: Any,
+    *,
+    cases: Sequence[tuple[int, float]] | None = None,
+    controller: DiscreteModel | None = None,
+    input_filter: DiscreteModel | None = None,
+    with_u: bool = False,
+) -> ClosedLoopResult:
+    """Simulate a plant's closed loop for every case with given disturbances.
+
+    Parameters
+    ----------
+    plant : Plant
+        E.g. ``get_plant("nss-v1")``.
+    d : array_like, shape (N,)
+        Disturbance added to the measured output (sensor + flutter + RRO), track.
+    force : array_like, shape (N * r,) or (N, r)
+        Force disturbance at the plant-input period (``r = plant.multirate``), A.
+    cases : sequence of (variant, loop_gain), optional
+        Default: all of ``plant.cases()``.
+    controller, input_filter : DiscreteModel, optional
+        Default: the plant's baseline.
+    with_u : bool
+        Also return the controller output.
+
+    Returns
+    -------
+    ClosedLoopResult
+
+    Examples
+    --------
+    >>> from servoshape.plants import get_plant
+    >>> p = get_plant("nss-v1")
+    >>> res = simulate_closed_loop(p, np.ones(2000), np.zeros(4000), cases=[(0, 1.0)])
+    >>> round(float(res.pes[0, -1]), 6)  # integral action removes a constant offset
+    0.0
+    """
+    dd = check_finite("d", d).reshape(-1)
+    r = plant.multirate
+    ff = check_finite("force", force)
+    if ff.ndim == 1:
+        if ff.size != dd.size * r:
+            msg = (
+                f"force must have N*{r} = {dd.size * r} samples at the plant-input period "
+                f"(N = {dd.size} PES samples); got {ff.size}"
+            )
+            raise DimensionError(msg)
+        ff = ff.reshape(dd.size, r)
+    if ff.shape != (dd.size, r):
+        msg = f"force must have shape ({dd.size}, {r}) or ({dd.size * r},); got {ff.shape}"
+        raise DimensionError(msg)
+    cs = list(plant.cases() if cases is None else cases)
+    models = closed_loop_cases(plant, cases=cs, controller=controller, input_filter=input_filter)
+    U = np.ascontiguousarray(np.column_stack([dd, ff]).T)
+    outs = [0, 2] if with_u else [0]
+    pes, uu, fb = [], [], []
+    for L in models:
+        prep = _prepare(L.select(outputs=outs))
+        fb.append(prep.fallback)
+        Y = _run(prep, U, None)
+        pes.append(Y[0])
+        if with_u:
+            uu.append(Y[1])
+    rad = np.array([float(np.max(np.abs(L.poles()))) for L in models])
+    return ClosedLoopResult(
+        pes=np.array(pes),
+        u=np.array(uu) if with_u else None,
+        cases=tuple((int(v), float(g)) for v, g in cs),
+        stable=rad < 1.0,
+        max_pole_radius=rad,
+        dt=plant.dt,
+        diagnostics={"n_states": models[0].n_states, "fallback": int(sum(fb))},
+    )
+
+
+@dataclass(frozen=True)
+class TrackFollowingResult:
+    """NSS track-following evaluation over a plant's cases (figures in %TP).
+
+    Attributes
+    ----------
+    cases : tuple of (int, float)
+        ``(variant, loop_gain)`` per row.
+    nrpe_3sigma, rpe_pp, pes_3sigma : ndarray, shape (n_cases,)
+    stable : ndarray of bool, shape (n_cases,)
+    revolutions : int
+    seed : int or None
+    status : str
+    diagnostics : dict
+        ``max_pole_radius`` per case, ``fallback`` count.
+    """
+
+    cases: tuple[tuple[int, float], ...]
+    nrpe_3sigma: Array
+    rpe_pp: Array
+    pes_3sigma: Array
+    stable: Array
+    revolutions: int
+    seed: int | None
+    status: str = "ok"
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """Nominal figures, 30-case mean/worst and one row per case (plain JSON types)."""
+        rows = [
+            {
+                "variant": v,
+                "loop_gain": g,
+                "nrpe_3sigma_pct": float(self.nrpe_3sigma[i]),
+                "rpe_pp_pct": float(self.rpe_pp[i]),
+                "pes_3sigma_pct": float(self.pes_3sigma[i]),
+                "stable": bool(self.stable[i]),
+            }
+            for i, (v, g) in enumerate(self.cases)
+        ]
+        return {
+            "nrpe_3sigma_pct": float(self.nrpe_3sigma[0]),
+            "rpe_pp_pct": float(self.rpe_pp[0]),
+            "pes_3sigma_pct": float(self.pes_3sigma[0]),
+            "mean": {
+                "nrpe_3sigma_pct": float(np.mean(self.nrpe_3sigma)),
+                "rpe_pp_pct": float(np.mean(self.rpe_pp)),
+            },
+            "worst": {
+                "nrpe_3sigma_pct": float(np.max(self.nrpe_3sigma)),
+                "rpe_pp_pct": float(np.max(self.rpe_pp)),
+            },
+            "revolutions": self.revolutions,
+            "seed": self.seed,
+            "cases": rows,
+        }
+
+
+def evaluate_track_following(
+    plant: Any,
+    *,
+    revolutions: int = 50,
+    seed: int | None = None,
+    cases: Sequence[tuple[int, float]] | None = None,
+    controller: DiscreteModel | None = None,
+    input_filter: DiscreteModel | None = None,
+    sources: dict[str, float] | None = None,
+) -> TrackFollowingResult:
+    """Run the NSS track-following evaluation (``evperf.m``) on every case.
+
+    Parameters
+    ----------
+    plant : Plant
+        ``get_plant("nss-v1")`` (or another plant with NSS-type extras).
+    revolutions : int
+        Revolutions simulated (220 samples each; the benchmark uses 1000).
+    seed : int, optional
+        Disturbance seed (see :func:`servoshape.disturbances.nss_disturbances`).
+    cases : sequence of (variant, loop_gain), optional
+        Default: all of ``plant.cases()``; the first case is reported as nominal.
+    controller, input_filter : DiscreteModel, optional
+        Default: the plant's baseline (PID + notches).
+    sources : dict, optional
+        Scale factors per disturbance source, e.g. ``{"rro": 0.0}``.
+
+    Returns
+    -------
+    TrackFollowingResult
+
+    Examples
+    --------
+    >>> from servoshape.plants import get_plant
+    >>> r = evaluate_track_following(get_plant("nss-v1"), revolutions=20, cases=[(0, 1.0)])
+    >>> 6.0 < float(r.nrpe_3sigma[0]) < 11.0
+    True
+    """
+    from .disturbances import nss_disturbances
+    from .metrics import pes_metrics
+
+    n_rev = int(revolutions)
+    if n_rev < 3:
+        msg = f"revolutions must be an integer >= 3; got {revolutions}"
+        raise ParameterError(msg)
+    sectors = int(plant.extras.get("sectors", 220))
+    n = n_rev * sectors
+    dist = nss_disturbances(n, seed=seed, dt=plant.dt, multirate=plant.multirate, sectors=sectors)
+    if sources:
+        dist = dist.scaled(**sources)
+    res = simulate_closed_loop(
+        plant,
+        dist.output,
+        dist.force,
+        cases=cases,
+        controller=controller,
+        input_filter=input_filter,
+    )
+    discard = float(plant.extras.get("discard_s", 0.01))
+    ms = [pes_metrics(row, dt=plant.dt, sectors=sectors, discard=discard) for row in res.pes]
+    return TrackFollowingResult(
+        cases=res.cases,
+        nrpe_3sigma=np.array([m.nrpe_3sigma for m in ms]),
+        rpe_pp=np.array([m.rpe_pp for m in ms]),
+        pes_3sigma=np.array([m.pes_3sigma for m in ms]),
+        stable=res.stable,
+        revolutions=n_rev,
+        seed=seed,
+        diagnostics={
+            "max_pole_radius": res.max_pole_radius.tolist(),
+            "fallback": res.diagnostics["fallback"],
+        },
+    )
