@@ -1,0 +1,1493 @@
+"""Inverse-based local loop shaping (Chen, Oshima & Tomizuka, 2013).
+
+The add-on structure of the paper's Fig. 2 wraps a stabilising feedback
+controller ``C`` with a stable inverse model ``z^-m P^-1`` and a filter
+``Q``; the sensitivity becomes (eq. 2)
+
+    S = (1 - z^-m Q) / (1 + P C + z^-m Q (P^-1 P - 1)),
+
+so ``1 - z^-m Q`` is stamped onto the baseline ``S_o = 1/(1 + P C)`` where the
+model is good.  ``Q = B_Q / A(alpha z^-1)`` comes from the Diophantine
+equation (10)
+
+    A(z^-1) K(z^-1) + z^-m B_Q(z^-1) = A(alpha z^-1),
+
+with ``A(gamma z^-1) = prod_i (1 - 2 gamma cos(w_i) z^-1 + gamma^2 z^-2)``,
+``1 - z^-m Q = K A(z^-1)/A(alpha z^-1)`` (eq. 5) vanishing at every band.
+
+What is here:
+
+* :func:`design_q` -- the minimum-order solution for any number of bands and
+  any delay ``m >= 1`` (a square Sylvester system with a conditioning
+  check), fixed zeros ``B_0`` (Table 1, any product, :func:`parse_b0`), the
+  IIR band-pass cascade of Sec. 3.2.2 and the gain ``k``; the result
+  :class:`QDesign` evaluates ``Q`` and ``1 - z^-m Q`` pointwise from factors
+  and realises ``Q`` as second-order sections in state space.
+* :func:`stable_inverse` -- ``z^-m P^-1`` for a minimum-phase model, or the
+  ZPETC approximate inverse (Tomizuka 1987) for non-minimum-phase zeros.
+* :func:`assemble_loop` / :class:`AddOnLoop` -- the loop of Fig. 2 in state
+  space (closed-loop poles, simulation model) and ``S``, ``T`` of eq. (1)-(2)
+  evaluated pointwise with the true plant; :func:`robust_stability` checks
+  the loop against plant variants (closed-loop poles and ``|Delta T| < 1``).
+* :func:`mv_bound_from_signal`, :func:`mv_bound_from_psd` -- the
+  ``m``-step-ahead prediction-error variance, the minimum-variance limit of
+  any causal ``Q`` behind an ``m``-sample delay.
+* :class:`ScheduledQ` -- a single-band ``Q`` re-designed at every sample on a
+  time-varying frequency, in direct form II transposed so coefficient
+  changes carry the state (no bumps).
+
+Polynomials are low order (two coefficients per band) and are stored in
+ascending powers of ``z^-1``; frequency responses are evaluated from the
+second-order factors, and simulation uses second-order sections.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "AddOnLoop",
+    "Diophantine",
+    "FixedZeros",
+    "InverseModel",
+    "MVBound",
+    "QDesign",
+    "RobustCheck",
+    "ScheduledQ",
+    "assemble_loop",
+    "band_polynomial",
+    "design_q",
+    "mv_bound_from_psd",
+    "mv_bound_from_signal",
+    "parse_b0",
+    "robust_stability",
+    "solve_diophantine",
+    "stable_inverse",
+]
+
+import itertools
+import math
+import re
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg as sla
+from scipy import signal
+
+from .errors import (
+    DimensionError,
+    ParameterError,
+    ServoshapeWarning,
+    check_finite,
+    check_positive,
+)
+from .lti import DiscreteModel, delay_line
+
+Array = np.ndarray
+
+_COND_MAX = 1e11
+
+
+# --------------------------------------------------------------------------- polynomials
+
+
+def _polyval_zinv(coef: Array, zinv: Array) -> Array:
+    """Evaluate ``sum_k coef[k] zinv**k`` (ascending powers of z^-1) by Horner."""
+    out = np.zeros_like(zinv, dtype=complex)
+    for c in coef[::-1]:
+        out = out * zinv + c
+    return out
+
+
+def _zinv(freq: Any, fs: float) -> Array:
+    f = np.atleast_1d(check_finite("freq", freq)).astype(float)
+    return np.exp(-2j * np.pi * f / fs)
+
+
+def _band_factors(freqs_hz: Sequence[float], gammas: Sequence[float], fs: float) -> list[Array]:
+    return [
+        np.array([1.0, -2.0 * g * math.cos(2.0 * math.pi * f / fs), g * g])
+        for f, g in zip(freqs_hz, gammas, strict=True)
+    ]
+
+
+def _prod(factors: Sequence[Array]) -> Array:
+    out = np.array([1.0])
+    for fac in factors:
+        out = np.convolve(out, fac)
+    return out
+
+
+def band_polynomial(bands_hz: Sequence[float], gamma: float | Sequence[float], fs: float) -> Array:
+    """Coefficients of ``A(gamma z^-1) = prod_i (1 - 2 gamma_i cos(w_i) z^-1 + gamma_i^2 z^-2)``.
+
+    Parameters
+    ----------
+    bands_hz : sequence of float
+        Band centre frequencies in Hz, shape (n,).
+    gamma : float or sequence of float
+        Radius (1 for ``A(z^-1)``, ``alpha`` for ``A(alpha z^-1)``), scalar
+        or one per band.
+    fs : float
+        Sample rate in Hz.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (2n + 1,), ascending powers of ``z^-1``.
+
+    Examples
+    --------
+    >>> band_polynomial([6600.0], 0.5, 26400.0).round(12) + 0.0
+    array([1.  , 0.  , 0.25])
+    """
+    fs = check_positive("fs", fs, unit="Hz")
+    bands = [float(b) for b in np.atleast_1d(check_finite("bands_hz", bands_hz))]
+    g = np.broadcast_to(np.asarray(check_finite("gamma", gamma), float), (len(bands),))
+    return _prod(_band_factors(bands, list(g), fs))
+
+
+# --------------------------------------------------------------------------- fixed zeros
+
+
+@dataclass(frozen=True)
+class FixedZeros:
+    """A fixed numerator part ``B_0(z^-1)`` of Q (the paper's Table 1), as factors.
+
+    Parameters
+    ----------
+    label : str
+        The specification it was parsed from (e.g. ``"1+z^-1"``).
+    factors : tuple of numpy.ndarray
+        FIR factors, ascending powers of ``z^-1``, each with constant term 1.
+
+    Examples
+    --------
+    >>> parse_b0("(1+z^-1)*(1-0.5z^-1)").poly
+    array([ 1. ,  0.5, -0.5])
+    """
+
+    label: str
+    factors: tuple[Array, ...] = ()
+
+    @property
+    def poly(self) -> Array:
+        """The product polynomial, ascending powers of ``z^-1``."""
+        return _prod(self.factors)
+
+    @property
+    def degree(self) -> int:
+        """Degree in ``z^-1``."""
+        return int(sum(len(f) - 1 for f in self.factors))
+
+    def response(self, freq: Any, fs: float) -> Array:
+        """``B_0(e^{-j 2 pi f / fs})`` at ``freq`` (Hz), shape (nf,), from the factors."""
+        zi = _zinv(freq, fs)
+        out = np.ones_like(zi)
+        for fac in self.factors:
+            out = out * _polyval_zinv(fac, zi)
+        return out
+
+
+_TERM = re.compile(r"([+-]?)\s*(\d*\.?\d*(?:[eE][+-]?\d+)?)\s*\*?\s*(z\^-(\d+)|z\^\{-(\d+)\})?")
+
+
+def _parse_poly(text: str, spec: str) -> Array:
+    s = text.replace(" ", "")
+    if not s:
+        msg = f"b0 spec {spec!r}: empty factor; write e.g. '1+z^-1' or '1-0.7z^-1'"
+        raise ParameterError(msg)
+    coefs: dict[int, float] = {}
+    pos = 0
+    while pos < len(s):
+        m = _TERM.match(s, pos)
+        if m is None or m.end() == pos:
+            msg = (
+                f"b0 spec {spec!r}: cannot read {s[pos:]!r}; terms look like 1, -0.7z^-1, "
+                "+z^-2 (powers of z^-1 only)"
+            )
+            raise ParameterError(msg)
+        sign, num, zpart = m.group(1), m.group(2), m.group(3)
+        if not num and not zpart:
+            if m.end() >= len(s):
+                msg = f"b0 spec {spec!r}: dangling sign at {s[pos:]!r}"
+            else:
+                msg = (
+                    f"b0 spec {spec!r}: cannot read {s[pos:]!r}; terms look like 1, "
+                    "-0.7z^-1, +z^-2 (powers of z^-1 only)"
+                )
+            raise ParameterError(msg)
+        if pos > 0 and not sign:
+            msg = f"b0 spec {spec!r}: terms must be joined by + or - (at {s[pos:]!r})"
+            raise ParameterError(msg)
+        value = float(num) if num else 1.0
+        if sign == "-":
+            value = -value
+        power = int(m.group(4) or m.group(5) or 0) if zpart else 0
+        coefs[power] = coefs.get(power, 0.0) + value
+        pos = m.end()
+    deg = max(coefs)
+    poly = np.zeros(deg + 1)
+    for p, v in coefs.items():
+        poly[p] = v
+    if poly[0] == 0.0:
+        msg = (
+            f"b0 spec {spec!r}: factor {text!r} has no constant term; a pure delay in B0 "
+            "breaks Q(e^-jw0) = e^(jm w0); start each factor with 1"
+        )
+        raise ParameterError(msg)
+    return poly / poly[0]
+
+
+def parse_b0(spec: str, fs: float | None = None) -> FixedZeros:
+    """Parse a fixed-zero specification ``B_0(z^-1)`` (Table 1 modules and products).
+
+    Grammar: factors joined by ``*``; a factor is a polynomial in ``z^-1``
+    (``1``, ``1+z^-1``, ``1+0.7z^-1``, ``1-z^-2``, ``1-1.2z^-1+0.36z^-2``),
+    optionally in parentheses with a power ``(1+z^-1)^2``, or
+    ``notch:FREQ:BETA`` for ``1 - 2 beta cos(w_p) z^-1 + beta^2 z^-2`` at
+    ``FREQ`` Hz (needs ``fs``).  Each factor is normalised to constant term 1.
+
+    Parameters
+    ----------
+    spec : str
+        The specification.
+    fs : float, optional
+        Sample rate in Hz (needed by ``notch:`` factors).
+
+    Returns
+    -------
+    FixedZeros
+
+    Raises
+    ------
+    ParameterError
+        On a malformed specification (the message shows the offending text).
+
+    Examples
+    --------
+    >>> parse_b0("1-z^-2").poly
+    array([ 1.,  0., -1.])
+    >>> parse_b0("notch:6600:0.5", fs=26400.0).poly.round(12)
+    array([1.  , 0.  , 0.25])
+    """
+    if not isinstance(spec, str):
+        msg = f"b0 spec must be a string like '1+z^-1'; got {type(spec).__name__}"
+        raise ParameterError(msg)
+    text = spec.strip()
+    if text in ("", "1"):
+        return FixedZeros(label="1", factors=())
+    factors: list[Array] = []
+    for raw in _split_factors(text, spec):
+        part = raw.strip()
+        if part.lower().startswith("notch:"):
+            bits = part.split(":")
+            if len(bits) != 3:
+                msg = f"b0 spec {spec!r}: notch factors are 'notch:FREQ:BETA'; got {part!r}"
+                raise ParameterError(msg)
+            if fs is None:
+                msg = f"b0 spec {spec!r}: a notch factor needs the sample rate fs"
+                raise ParameterError(msg)
+            try:
+                fp, beta = float(bits[1]), float(bits[2])
+            except ValueError as exc:
+                msg = f"b0 spec {spec!r}: FREQ and BETA must be numbers; got {part!r}"
+                raise ParameterError(msg) from exc
+            if not 0.0 <= fp <= fs / 2 or not 0.0 < beta <= 1.0:
+                msg = (
+                    f"b0 spec {spec!r}: notch needs 0 <= FREQ <= fs/2 = {fs / 2:g} Hz and "
+                    f"0 < BETA <= 1; got FREQ={fp:g}, BETA={beta:g}"
+                )
+                raise ParameterError(msg)
+            factors.append(_band_factors([fp], [beta], fs)[0])
+            continue
+        power = 1
+        pm = re.fullmatch(r"\((.*)\)\s*\^\s*(\d+)", part)
+        if pm:
+            part, power = pm.group(1), int(pm.group(2))
+        elif part.startswith("(") and part.endswith(")"):
+            part = part[1:-1]
+        poly = _parse_poly(part, spec)
+        if len(poly) > 1:
+            factors.extend([poly] * power)
+    return FixedZeros(label=text, factors=tuple(factors))
+
+
+def _split_factors(text: str, spec: str) -> list[str]:
+    parts, depth, cur = [], 0, ""
+    for ch in text:
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+            if depth < 0:
+                msg = f"b0 spec {spec!r}: unbalanced parentheses"
+                raise ParameterError(msg)
+        if ch == "*" and depth == 0:
+            parts.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    if depth != 0:
+        msg = f"b0 spec {spec!r}: unbalanced parentheses"
+        raise ParameterError(msg)
+    parts.append(cur)
+    return parts
+
+
+# --------------------------------------------------------------------------- Diophantine
+
+
+@dataclass(frozen=True)
+class Diophantine:
+    """Minimum-order solution of ``A K + z^-m B_0 B' = C`` (the paper's eq. 10 with eq. 11).
+
+    Parameters
+    ----------
+    k : numpy.ndarray
+        ``K(z^-1)``, shape (m + deg B_0,), ascending powers of ``z^-1``.
+    bprime : numpy.ndarray
+        ``B'_Q(z^-1)``, shape (deg A,).
+    cond : float
+        Condition number of the column-equilibrated Sylvester matrix.
+    residual : float
+        Max absolute coefficient residual of the identity.
+    """
+
+    k: Array
+    bprime: Array
+    cond: float
+    residual: float
+
+
+def solve_diophantine(
+    a: Any, c: Any, delay: int, b0: Any = (1.0,), *, cond_max: float = _COND_MAX
+) -> Diophantine:
+    """Solve ``A(z^-1) K(z^-1) + z^-m B_0(z^-1) B'(z^-1) = C(z^-1)`` for minimum-order K, B'.
+
+    ``deg K = m + deg B_0 - 1`` and ``deg B' = deg A - 1`` make the
+    coefficient-matching (Sylvester) system square; it is solvable iff ``A``
+    and ``z^-m B_0`` have no common root and ``deg C <= deg A + m + deg B_0 - 1``.
+
+    Parameters
+    ----------
+    a : array_like
+        ``A(z^-1)``, shape (nA + 1,), ascending powers, ``a[0] != 0``.
+    c : array_like
+        Right-hand side, ascending powers (``A(alpha z^-1)`` in the paper).
+    delay : int
+        ``m >= 1``.
+    b0 : array_like, optional
+        Fixed factor ``B_0(z^-1)`` with ``b0[0] != 0`` (default 1).
+    cond_max : float, optional
+        Largest accepted condition number of the equilibrated system.
+
+    Returns
+    -------
+    Diophantine
+
+    Raises
+    ------
+    ParameterError
+        If the system is singular or ill conditioned (``A`` and ``B_0``
+        share a root, or bands coincide) or ``C`` has too high a degree.
+
+    Examples
+    --------
+    >>> sol = solve_diophantine([1.0, -1.0], [1.0, -0.5], 1)
+    >>> sol.k, sol.bprime
+    (array([1.]), array([0.5]))
+    """
+    a = np.trim_zeros(np.atleast_1d(check_finite("a", a)).astype(float), "b")
+    c = np.trim_zeros(np.atleast_1d(check_finite("c", c)).astype(float), "b")
+    b0 = np.trim_zeros(np.atleast_1d(check_finite("b0", b0)).astype(float), "b")
+    m = int(delay)
+    if m != delay or m < 1:
+        msg = f"delay must be an integer >= 1 (samples); got {delay!r}"
+        raise ParameterError(msg)
+    if a.size < 2 or a[0] == 0.0 or b0.size == 0 or b0[0] == 0.0:
+        msg = (
+            "solve_diophantine needs A of degree >= 1 with A(0) != 0 and B0(0) != 0; "
+            f"got A={a.tolist()}, B0={b0.tolist()}"
+        )
+        raise ParameterError(msg)
+    na, n0 = a.size - 1, b0.size - 1
+    nk, nb = m + n0 - 1, na - 1
+    n = na + m + n0
+    if c.size > n:
+        msg = (
+            f"the right-hand side has degree {c.size - 1} but the minimum-order solution "
+            f"covers degree {n - 1} (deg A + m + deg B0 - 1); lower its degree"
+        )
+        raise ParameterError(msg)
+    M = np.zeros((n, nk + 1 + nb + 1))
+    for i in range(nk + 1):
+        M[i : i + na + 1, i] = a
+    zb = np.concatenate([np.zeros(m), b0])
+    for i in range(nb + 1):
+        M[i : i + zb.size, nk + 1 + i] = zb
+    rhs = np.zeros(n)
+    rhs[: c.size] = c
+    scale = np.linalg.norm(M, axis=0)
+    Ms = M / scale
+    cond = float(np.linalg.cond(Ms))
+    if not np.isfinite(cond) or cond > cond_max:
+        msg = (
+            f"the Diophantine equation is singular or ill conditioned (condition {cond:.3g} "
+            f"> {cond_max:.0e}): A(z^-1) and z^-m B0(z^-1) (nearly) share a root; move "
+            "coincident bands apart, keep bands away from 0 Hz and Nyquist, and do not put "
+            "a fixed zero of B0 on a band"
+        )
+        raise ParameterError(msg)
+    x = np.linalg.solve(Ms, rhs) / scale
+    res = float(np.max(np.abs(M @ x - rhs)))
+    return Diophantine(k=x[: nk + 1], bprime=x[nk + 1 :], cond=cond, residual=res)
+
+
+# --------------------------------------------------------------------------- Q design
+
+
+@dataclass(frozen=True)
+class QDesign:
+    """A band-limited Q filter ``Q = k B_0 B'_Q [B_bp] / A(alpha z^-1) [A(alpha z^-1)]``.
+
+    All polynomials are in ascending powers of ``z^-1``.
+
+    Parameters
+    ----------
+    q_num, q_den : numpy.ndarray
+        Numerator and denominator of the whole ``Q`` (gain and band-pass included).
+    k_poly : numpy.ndarray
+        ``K(z^-1)`` of eq. (10) (before the gain and band-pass).
+    bprime : numpy.ndarray
+        ``B'_Q`` (``B_Q = B_0 B'_Q``).
+    delay : int
+        ``m`` (samples).
+    alpha : tuple of float
+        ``alpha`` per band.
+    bands_hz : tuple of float
+        Band centres (Hz).
+    fs : float
+        Sample rate (Hz).
+    b0 : FixedZeros
+        The fixed zeros.
+    gain : float
+        ``k``.
+    eta : float or None
+        Band-pass depth ``eta`` of ``B_bp = 1 - eta A/A(alpha)`` (Sec. 3.2.2), or None.
+    cond, residual : float
+        Diophantine diagnostics.
+    """
+
+    q_num: Array
+    q_den: Array
+    k_poly: Array
+    bprime: Array
+    delay: int
+    alpha: tuple[float, ...]
+    bands_hz: tuple[float, ...]
+    fs: float
+    b0: FixedZeros
+    gain: float = 1.0
+    eta: float | None = None
+    cond: float = field(default=float("nan"), compare=False)
+    residual: float = field(default=float("nan"), compare=False)
+
+    @property
+    def dt(self) -> float:
+        """Sample period (s)."""
+        return 1.0 / self.fs
+
+    @property
+    def a_poly(self) -> Array:
+        """``A(z^-1)`` coefficients."""
+        return band_polynomial(self.bands_hz, 1.0, self.fs)
+
+    @property
+    def a_alpha_poly(self) -> Array:
+        """``A(alpha z^-1)`` coefficients."""
+        return band_polynomial(self.bands_hz, self.alpha, self.fs)
+
+    def _ratio(self, zi: Array) -> Array:
+        """``A(z^-1)/A(alpha z^-1)`` from the second-order factors."""
+        out = np.ones_like(zi)
+        for f, al in zip(self.bands_hz, self.alpha, strict=True):
+            c = math.cos(2.0 * math.pi * f / self.fs)
+            out = out * (1 - 2 * c * zi + zi * zi) / (1 - 2 * al * c * zi + al * al * zi * zi)
+        return out
+
+    def _aalpha(self, zi: Array) -> Array:
+        out = np.ones_like(zi)
+        for f, al in zip(self.bands_hz, self.alpha, strict=True):
+            c = math.cos(2.0 * math.pi * f / self.fs)
+            out = out * (1 - 2 * al * c * zi + al * al * zi * zi)
+        return out
+
+    def q(self, freq: Any) -> Array:
+        """``Q(e^{-j w})`` at ``freq`` (Hz), shape (nf,), from factors.
+
+        Examples
+        --------
+        >>> qd = design_q([3000.0], 0.993, 2, 26400.0)
+        >>> w0 = 2 * np.pi * 3000 / 26400
+        >>> bool(abs(qd.q([3000.0])[0] - np.exp(2j * w0)) < 1e-12)
+        True
+        """
+        zi = _zinv(freq, self.fs)
+        val = self.gain * self.b0.response(freq, self.fs) * _polyval_zinv(self.bprime, zi)
+        val = val / self._aalpha(zi)
+        if self.eta is not None:
+            val = val * (1.0 - self.eta * self._ratio(zi))
+        return np.asarray(val)
+
+    def one_minus_zmq(self, freq: Any) -> Array:
+        """``1 - e^{-j m w} Q(e^{-j w})`` at ``freq`` (Hz), shape (nf,).
+
+        For ``k = 1`` this equals ``K A/A(alpha)`` (times ``1 + eta z^-m Q_0/K``
+        with a band-pass), so it vanishes at every band.
+        """
+        zi = _zinv(freq, self.fs)
+        return np.asarray(1.0 - zi**self.delay * self.q(freq))
+
+    def attenuation_db(self) -> Array:
+        """``20 log10 |1 - z^-m Q|`` at each band (dB), shape (n,); ``-inf`` when exact."""
+        with np.errstate(divide="ignore"):
+            return np.asarray(20 * np.log10(np.abs(self.one_minus_zmq(list(self.bands_hz)))))
+
+    def max_amplification_db(self, n: int = 4096) -> float:
+        """Max of ``20 log10 |1 - z^-m Q|`` over ``n`` frequencies in (0, fs/2] (dB)."""
+        f = np.linspace(0.0, self.fs / 2, n + 1)[1:]
+        return float(20 * np.log10(np.max(np.abs(self.one_minus_zmq(f)))))
+
+    def sos(self) -> Array:
+        """Second-order sections of ``Q`` (scipy layout, shape (ns, 6))."""
+        return _sos_from(self.q_num, self._poles())[0]
+
+    def _poles(self) -> Array:
+        p: list[complex] = []
+        reps = 2 if self.eta is not None else 1
+        for f, al in zip(self.bands_hz, self.alpha, strict=True):
+            w = 2.0 * math.pi * f / self.fs
+            p += [al * np.exp(1j * w), al * np.exp(-1j * w)] * reps
+        return np.asarray(p)
+
+    def to_model(self) -> DiscreteModel:
+        """``Q`` as a state-space cascade of second-order sections (input e, output q).
+
+        Examples
+        --------
+        >>> qd = design_q([3000.0], 0.945, 2, 26400.0)
+        >>> G = qd.to_model()
+        >>> bool(np.allclose(G.freqresp([500.0, 3000.0])[:, 0, 0], qd.q([500.0, 3000.0])))
+        True
+        """
+        sos, lag = _sos_from(self.q_num, self._poles())
+        return _sos_model(sos, self.dt, ("e",), ("q",), lag)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON summary (coefficients in ascending powers of ``z^-1``)."""
+        return {
+            "q_num": self.q_num.tolist(),
+            "q_den": self.q_den.tolist(),
+            "k_poly": self.k_poly.tolist(),
+            "delay": self.delay,
+            "alpha": list(self.alpha),
+            "bands_hz": list(self.bands_hz),
+            "fs": self.fs,
+            "b0": self.b0.label,
+            "gain": self.gain,
+            "eta": self.eta,
+        }
+
+    def plot(self, ax: Any = None, n: int = 2000) -> Any:
+        """Plot ``|Q|`` and ``|1 - z^-m Q|`` in dB (matplotlib imported here)."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _fig, ax = plt.subplots(2, 1, sharex=True)
+        f = np.linspace(1.0, self.fs / 2, n)
+        ax[0].plot(f, 20 * np.log10(np.abs(self.one_minus_zmq(f))))
+        ax[0].set_ylabel("|1 - z^-m Q| (dB)")
+        ax[1].plot(f, 20 * np.log10(np.abs(self.q(f)) + 1e-300))
+        ax[1].set_ylabel("|Q| (dB)")
+        ax[1].set_xlabel("frequency (Hz)")
+        return ax
+
+
+def _check_bands(bands_hz: Any, fs: float) -> tuple[float, ...]:
+    bands = tuple(float(b) for b in np.atleast_1d(check_finite("bands_hz", bands_hz)))
+    if not bands:
+        msg = "bands_hz must hold at least one band frequency (Hz); got none"
+        raise ParameterError(msg)
+    for b in bands:
+        if not 0.0 < b < fs / 2:
+            msg = (
+                f"every band must satisfy 0 < f < fs/2 = {fs / 2:g} Hz (A(z^-1) needs a "
+                f"complex pair of zeros); got {b:g} Hz; move it inside the band"
+            )
+            raise ParameterError(msg)
+    srt = sorted(bands)
+    for lo, hi in itertools.pairwise(srt):
+        if hi - lo <= 1e-9 * fs:
+            msg = (
+                f"bands must be distinct; got {lo:g} Hz twice; give each band once "
+                "(a wider notch comes from a smaller alpha)"
+            )
+            raise ParameterError(msg)
+    return bands
+
+
+def design_q(
+    bands_hz: float | Sequence[float],
+    alpha: float | Sequence[float],
+    delay: int,
+    fs: float,
+    *,
+    b0: str | FixedZeros = "1",
+    bandpass: float | None = None,
+    gain: float = 1.0,
+) -> QDesign:
+    """Design the band-limited ``Q`` of Chen et al. (2013) from the Diophantine equation (10).
+
+    Solves ``A(z^-1) K + z^-m B_0 B'_Q = A(alpha z^-1)`` for the minimum
+    order, then ``Q = k B_0 B'_Q / A(alpha z^-1)``; with ``bandpass=eta``
+    the IIR band-pass ``B_bp = 1 - eta A(z^-1)/A(alpha z^-1)`` is cascaded
+    (Sec. 3.2.2).  ``B_bp(e^{-j w_i}) = 1`` at every band because ``A`` is the
+    product over all bands (a cascade of one band-pass per band would not
+    keep that).  ``1 - e^{-j m w_i} Q(e^{-j w_i}) = 1 - k`` at every band.
+
+    Parameters
+    ----------
+    bands_hz : float or sequence of float
+        Band centres in Hz, each in (0, fs/2), distinct; shape (n,).
+    alpha : float or sequence of float
+        Pole radius in (0, 1), scalar or one per band (closer to 1: narrower).
+    delay : int
+        ``m >= 1`` samples (the delay of ``z^-m P^-1``).
+    fs : float
+        Sample rate in Hz.
+    b0 : str or FixedZeros, optional
+        Fixed zeros ``B_0`` (see :func:`parse_b0`), default ``"1"``.
+    bandpass : float, optional
+        ``eta`` in (0, 1] for the band-pass cascade, default none.
+    gain : float, optional
+        ``k`` in (0, 1], default 1.
+
+    Returns
+    -------
+    QDesign
+
+    Raises
+    ------
+    ParameterError
+        Bad parameters, or a singular Diophantine system.
+
+    Examples
+    --------
+    >>> qd = design_q([880.0, 1600.0], 0.945, 3, 26400.0, gain=0.8)
+    >>> qd.k_poly.shape, qd.q_den.shape
+    ((3,), (5,))
+    >>> np.round(np.abs(qd.one_minus_zmq([880.0, 1600.0])), 12)
+    array([0.2, 0.2])
+    """
+    fs = check_positive("fs", fs, unit="Hz")
+    bands = _check_bands(bands_hz, fs)
+    al = np.atleast_1d(check_finite("alpha", alpha)).astype(float)
+    if al.size == 1:
+        al = np.full(len(bands), al[0])
+    if al.size != len(bands):
+        msg = f"alpha must be a scalar or one value per band ({len(bands)}); got {al.size}"
+        raise DimensionError(msg)
+    if np.any(al <= 0.0) or np.any(al >= 1.0):
+        msg = f"alpha must lie in (0, 1) (pole radius of A(alpha z^-1)); got {al.tolist()}"
+        raise ParameterError(msg)
+    m = int(delay) if isinstance(delay, int | np.integer) else -1
+    if m < 1:
+        msg = f"delay must be an integer >= 1 (samples); got {delay!r}"
+        raise ParameterError(msg)
+    k = float(check_finite("gain", gain))
+    if not 0.0 < k <= 1.0:
+        msg = f"gain k must lie in (0, 1] (k < 1 trades depth for less waterbed); got {k:g}"
+        raise ParameterError(msg)
+    eta: float | None = None
+    if bandpass is not None:
+        eta = float(check_finite("bandpass", bandpass))
+        if not 0.0 < eta <= 1.0:
+            msg = f"bandpass eta must lie in (0, 1]; got {eta:g}"
+            raise ParameterError(msg)
+    fz = b0 if isinstance(b0, FixedZeros) else parse_b0(b0, fs)
+    alphas = tuple(float(x) for x in al)
+    a = band_polynomial(bands, 1.0, fs)
+    aa = band_polynomial(bands, alphas, fs)
+    sol = solve_diophantine(a, aa, m, fz.poly)
+    num = k * np.convolve(fz.poly, sol.bprime)
+    den = aa.copy()
+    if eta is not None:
+        num = np.convolve(num, aa - eta * a)
+        den = np.convolve(den, aa)
+    return QDesign(
+        q_num=num,
+        q_den=den,
+        k_poly=sol.k,
+        bprime=sol.bprime,
+        delay=m,
+        alpha=alphas,
+        bands_hz=bands,
+        fs=fs,
+        b0=fz,
+        gain=k,
+        eta=eta,
+        cond=sol.cond,
+        residual=sol.residual,
+    )
+
+
+# --------------------------------------------------------------------------- realisation
+
+
+def _sos_from(num: Array, poles: Array) -> tuple[Array, int]:
+    """SOS and pure delay ``L`` of ``num(z^-1) / prod(1 - p z^-1)``.
+
+    ``num = lead z^-L prod(1 - z_i z^-1)``; the sections hold the factor form
+    (roots at the origin, added to even the counts, are factors equal to 1).
+    """
+    num = np.asarray(num, float)
+    lag = 0
+    while lag < num.size - 1 and num[lag] == 0.0:
+        lag += 1
+    core = np.trim_zeros(num[lag:], "b")
+    lead = float(core[0])
+    zeros = np.roots(core) if core.size > 1 else np.zeros(0)
+    return _factor_sos(zeros, np.asarray(poles, complex), lead), lag
+
+
+def _factor_sos(zeros: Array, poles: Array, k: float) -> Array:
+    n = max(zeros.size, poles.size, 1)
+    z = np.concatenate([zeros, np.zeros(n - zeros.size)])
+    p = np.concatenate([poles, np.zeros(n - poles.size)])
+    return np.asarray(signal.zpk2sos(z, p, k, pairing="nearest"))
+
+
+def _sos_model(
+    sos: Array, dt: float, inputs: tuple[str, ...], outputs: tuple[str, ...], lag: int = 0
+) -> DiscreteModel:
+    out: DiscreteModel | None = None
+    for sec in np.atleast_2d(sos):
+        b, a = sec[:3] / sec[3], sec[3:] / sec[3]
+        # direct form II transposed state space of (b0 + b1 z^-1 + b2 z^-2)/(1 + a1 z^-1 + a2 z^-2)
+        A = np.array([[-a[1], 1.0], [-a[2], 0.0]])
+        B = np.array([[b[1] - a[1] * b[0]], [b[2] - a[2] * b[0]]])
+        C = np.array([[1.0, 0.0]])
+        D = np.array([[b[0]]])
+        blk = DiscreteModel(A, B, C, D, dt)
+        out = blk if out is None else out.series(blk)
+    assert out is not None
+    if lag:
+        out = delay_line(1, lag, dt).series(out)
+    return DiscreteModel(out.A, out.B, out.C, out.D, dt, inputs, outputs)
+
+
+# --------------------------------------------------------------------------- inverse
+
+
+@dataclass(frozen=True)
+class InverseModel:
+    """A causal stable ``z^-m P^-1`` (exact inverse or ZPETC approximation).
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        ``z^-m P^-1`` (input plant output y, output plant-input estimate).
+    delay : int
+        ``m``.
+    method : str
+        ``"exact"`` (minimum phase) or ``"zpetc"``.
+    unstable_zeros : numpy.ndarray
+        Zeros of ``P`` on or outside the unit circle (not inverted).
+    relative_degree : int
+        ``#poles - #zeros`` of ``P``.
+    """
+
+    model: DiscreteModel
+    delay: int
+    method: str
+    unstable_zeros: Array
+    relative_degree: int
+
+    def freqresp(self, freq: Any) -> Array:
+        """Frequency response of ``z^-m P^-1`` at ``freq`` (Hz), shape (nf,)."""
+        return np.asarray(self.model.freqresp(freq)[:, 0, 0])
+
+
+def _siso_zpk(model: DiscreteModel) -> tuple[Array, Array, float, int]:
+    if model.n_inputs != 1 or model.n_outputs != 1:
+        msg = (
+            f"the model to invert must be SISO; got {model.n_outputs} outputs x "
+            f"{model.n_inputs} inputs; select the control input and the measured output"
+        )
+        raise DimensionError(msg)
+    n = model.n_states
+    poles = model.poles()
+    if n:
+        M = np.block([[model.A, model.B], [model.C, model.D]])
+        N = sla.block_diag(np.eye(n), np.zeros((1, 1)))
+        ev = sla.eigvals(M, N)
+        zeros = ev[np.isfinite(ev) & (np.abs(ev) < 1e8)]
+    else:
+        zeros = np.zeros(0, complex)
+    rel = poles.size - zeros.size
+    h = model.markov(rel + 1)[:, 0, 0]
+    k = float(h[rel])
+    if k == 0.0:
+        msg = "the model to invert has a zero leading Markov parameter; it has no inverse"
+        raise ParameterError(msg)
+    # consistency check of the zpk description
+    f = np.array([0.013, 0.17, 0.31]) / model.dt
+    z = np.exp(2j * np.pi * f * model.dt)
+    H = k * np.prod(z[:, None] - zeros[None], axis=1) / np.prod(z[:, None] - poles[None], axis=1)
+    ref = model.freqresp(f)[:, 0, 0]
+    if np.max(np.abs(H - ref) / np.maximum(np.abs(ref), 1e-300)) > 1e-6:
+        msg = (
+            "could not extract accurate zeros of the model to invert (it may have "
+            "cancelling or ill-conditioned pole/zero pairs); pass a minimal low-order model"
+        )
+        raise ParameterError(msg)
+    return np.asarray(zeros), np.asarray(poles), k, int(rel)
+
+
+def stable_inverse(
+    model: DiscreteModel,
+    delay: int,
+    *,
+    on_nmp: Literal["warn", "quiet", "raise"] = "warn",
+    zero_margin: float = 1e-6,
+) -> InverseModel:
+    """Return a causal, stable ``z^-m P^-1`` for a SISO discrete model ``P``.
+
+    Zeros strictly inside the unit circle are inverted.  Zeros on or outside
+    it are handled as in Tomizuka's ZPETC: ``1/P_u(z)`` is replaced by
+    ``P_u(z^-1)/P_u(1)^2`` (zero phase error, exact DC gain), which needs
+    ``m >= relative degree + number of such zeros``.
+
+    Parameters
+    ----------
+    model : DiscreteModel
+        SISO nominal model ``P`` (low order, minimal).
+    delay : int
+        ``m`` in samples.
+    on_nmp : {"warn", "quiet", "raise"}
+        What to do when ``P`` has non-minimum-phase zeros: warn
+        (:class:`ServoshapeWarning`) and use ZPETC, use ZPETC silently, or raise.
+    zero_margin : float
+        Zeros with ``|z| >= 1 - zero_margin`` count as unstable.
+
+    Returns
+    -------
+    InverseModel
+
+    Raises
+    ------
+    ParameterError
+        If ``m`` is too small for causality, or ``on_nmp="raise"`` and ``P`` is
+        non-minimum-phase.
+
+    Examples
+    --------
+    >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)  # 0.1 z^-1/(1 - 0.9 z^-1)
+    >>> inv = stable_inverse(P, 1)
+    >>> inv.method, np.round(inv.model.markov(3)[:, 0, 0], 12)
+    ('exact', array([10., -9.,  0.]))
+    """
+    if not isinstance(model, DiscreteModel):
+        msg = f"stable_inverse needs a DiscreteModel; got {type(model).__name__}"
+        raise ParameterError(msg)
+    m = int(delay)
+    if m != delay or m < 0:
+        msg = f"delay must be an integer >= 0 (samples); got {delay!r}"
+        raise ParameterError(msg)
+    zeros, poles, k, rel = _siso_zpk(model)
+    if np.any(np.abs(poles) >= 1.0):
+        warnings.warn(
+            "the model to invert has poles on or outside the unit circle; z^-m P^-1 then "
+            "has unstable-pole zeros, which the loop must not rely on cancelling",
+            ServoshapeWarning,
+            stacklevel=2,
+        )
+    bad = np.abs(zeros) >= 1.0 - zero_margin
+    zu, zs = zeros[bad], zeros[~bad]
+    if zu.size and on_nmp == "raise":
+        msg = (
+            f"the model has {zu.size} zero(s) on/outside the unit circle "
+            f"({np.round(zu, 4).tolist()}); its exact inverse is unstable; use on_nmp='warn' "
+            "for the ZPETC approximation"
+        )
+        raise ParameterError(msg)
+    need = rel + zu.size
+    if m < need:
+        msg = (
+            f"delay m={m} is too small: z^-m P^-1 is causal only for m >= relative degree "
+            f"{rel} + {zu.size} non-minimum-phase zero(s) = {need}; pass delay >= {need}"
+        )
+        raise ParameterError(msg)
+    if zu.size and on_nmp == "warn":
+        warnings.warn(
+            f"P has {zu.size} non-minimum-phase zero(s) {np.round(zu, 4).tolist()}; using "
+            "the ZPETC approximate inverse (zero phase error, magnitude error "
+            "|P_u(e^jw)|^2/P_u(1)^2)",
+            ServoshapeWarning,
+            stacklevel=2,
+        )
+    # factor form: z^-m P^-1 = g z^-(m - rel - n_u) prod(1 - p z^-1) prod(1 - z^-1/z_u)
+    #                                                  / prod(1 - z_s z^-1)
+    pu1 = float(np.real(np.prod(1.0 - zu))) if zu.size else 1.0
+    gain = float(np.real(np.prod(-zu))) / (k * pu1 * pu1) if zu.size else 1.0 / k
+    inv_zeros = np.concatenate([poles, 1.0 / zu]) if zu.size else poles
+    sos = _factor_sos(inv_zeros, zs, gain)
+    inv = _sos_model(sos, model.dt, ("y",), ("u_hat",), m - need)
+    return InverseModel(
+        model=inv,
+        delay=m,
+        method="zpetc" if zu.size else "exact",
+        unstable_zeros=zu,
+        relative_degree=rel,
+    )
+
+
+# --------------------------------------------------------------------------- the loop of Fig. 2
+
+
+def _interconnect(
+    blocks: Sequence[DiscreteModel], Mx: Array, Nx: Array, Cy: Array, Dy: Array
+) -> DiscreteModel:
+    """Close a loop of blocks: block inputs ``U = Mx Y + Nx W``, outputs ``Cy Y + Dy W``."""
+    A = sla.block_diag(*[b.A for b in blocks])
+    B = sla.block_diag(*[b.B for b in blocks])
+    C = sla.block_diag(*[b.C for b in blocks])
+    D = sla.block_diag(*[b.D for b in blocks])
+    n_y = D.shape[0]
+    L = np.eye(n_y) - D @ Mx
+    Ly_x = np.linalg.solve(L, C)
+    Ly_w = np.linalg.solve(L, D @ Nx)
+    Acl = A + B @ Mx @ Ly_x
+    Bcl = B @ (Mx @ Ly_w + Nx)
+    Ccl = Cy @ Ly_x
+    Dcl = Cy @ Ly_w + Dy
+    return DiscreteModel(Acl, Bcl, Ccl, Dcl, blocks[0].dt)
+
+
+@dataclass(frozen=True)
+class AddOnLoop:
+    """The loop of Fig. 2: plant, baseline ``C``, ``z^-m P^-1``, ``z^-m`` and ``Q``.
+
+    ``u = C(-y_m) - v``, ``v = Q(z^-m P^-1 y_m - z^-m u)``, ``y_m = P u + d``
+    (``d``: output disturbance at the PES).  Without ``q`` it is the baseline.
+
+    Parameters
+    ----------
+    plant : DiscreteModel
+        True plant at the controller rate; input 0 is the control, further
+        inputs are disturbances (e.g. force noise) passed to the closed loop;
+        output 0 is the measured position.
+    controller : DiscreteModel
+        Baseline controller (error in, command out).
+    q : QDesign or None
+        The add-on filter.
+    inverse : InverseModel or None
+        ``z^-m P^-1`` (needed with ``q``).
+    """
+
+    plant: DiscreteModel
+    controller: DiscreteModel
+    q: QDesign | None = None
+    inverse: InverseModel | None = None
+
+    @property
+    def delay(self) -> int:
+        """``m`` (0 without Q)."""
+        return 0 if self.q is None else self.q.delay
+
+    def closed_loop(self) -> DiscreteModel:
+        """Closed loop from ``[d, w_1, ...]`` to ``[pes, u]`` (``w_i``: plant inputs 1..).
+
+        Examples
+        --------
+        >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+        >>> C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+        >>> loop = assemble_loop(P, C, design_q([100.0], 0.9, 1, 1000.0), stable_inverse(P, 1))
+        >>> loop.is_stable()
+        True
+        """
+        P, Cc = self.plant, self.controller
+        nw = P.n_inputs - 1
+        blocks: list[DiscreteModel] = [P.select([0]), Cc]
+        if self.q is not None:
+            if self.inverse is None:
+                msg = "an AddOnLoop with Q needs the inverse model z^-m P^-1 (inverse=...)"
+                raise ParameterError(msg)
+            if self.inverse.delay != self.q.delay:
+                msg = (
+                    f"the inverse model has delay m={self.inverse.delay} but Q was designed "
+                    f"for m={self.q.delay}; use one m for both"
+                )
+                raise ParameterError(msg)
+            blocks += [self.q.to_model(), self.inverse.model, delay_line(1, self.q.delay, P.dt)]
+        nb = len(blocks)
+        # outputs Y = [y, c, (v, uhat, udel)]; inputs U = [u_p (1 + nw), e, (wq, y_m, u)]
+        ny = nb
+        nu = P.n_inputs + (nb - 1)
+        Mx = np.zeros((nu, ny))
+        Nx = np.zeros((nu, 1 + nw))
+        # u_p[0] = c - v
+        Mx[0, 1] = 1.0
+        if nb > 2:
+            Mx[0, 2] = -1.0
+        for i in range(nw):
+            Nx[1 + i, 1 + i] = 1.0
+        ie = P.n_inputs
+        Mx[ie, 0] = -1.0  # e = -(y + d)
+        Nx[ie, 0] = -1.0
+        if nb > 2:
+            Mx[ie + 1, 3] = 1.0  # Q input = uhat - udel
+            Mx[ie + 1, 4] = -1.0
+            Mx[ie + 2, 0] = 1.0  # inverse input = y_m
+            Nx[ie + 2, 0] = 1.0
+            Mx[ie + 3, 1] = 1.0  # delay input = u
+            Mx[ie + 3, 2] = -1.0
+        Cy = np.zeros((2, ny))
+        Dy = np.zeros((2, 1 + nw))
+        Cy[0, 0] = 1.0
+        Dy[0, 0] = 1.0
+        Cy[1, 1] = 1.0
+        if nb > 2:
+            Cy[1, 2] = -1.0
+        # reorder block inputs: plant (all inputs) first, then the rest
+        full_blocks = [P, *blocks[1:]]
+        cl = _interconnect(full_blocks, Mx, Nx, Cy, Dy)
+        names = ("d", *(f"w{i + 1}" for i in range(nw)))
+        return DiscreteModel(cl.A, cl.B, cl.C, cl.D, cl.dt, names, ("pes", "u"))
+
+    def poles(self) -> Array:
+        """Closed-loop poles (z-plane)."""
+        return self.closed_loop().poles()
+
+    def is_stable(self, *, margin: float = 0.0) -> bool:
+        """True if every closed-loop pole has ``|z| < 1 - margin``."""
+        return self.closed_loop().is_stable(margin=margin)
+
+    def _parts(self, freq: Any) -> tuple[Array, Array, Array, Array, Array]:
+        f = np.atleast_1d(check_finite("freq", freq)).astype(float)
+        P = self.plant.freqresp(f)[:, 0, 0]
+        Cf = self.controller.freqresp(f)[:, 0, 0]
+        zm = np.exp(-2j * np.pi * f * self.plant.dt * self.delay)
+        if self.q is None:
+            Q = np.zeros_like(P)
+            Mi = np.zeros_like(P)
+        else:
+            assert self.inverse is not None
+            Q = self.q.q(f)
+            Mi = self.inverse.freqresp(f)
+        return P, Cf, Q, Mi, zm
+
+    def sensitivity(self, freq: Any) -> Array:
+        """``S`` of eq. (2) with the true plant at ``freq`` (Hz), shape (nf,).
+
+        ``S = (1 - z^-m Q)/(1 + P C + Q (z^-m P^-1 P - z^-m))``, pointwise.
+        """
+        P, Cf, Q, Mi, zm = self._parts(freq)
+        return np.asarray((1.0 - zm * Q) / (1.0 + P * Cf + Q * (Mi * P - zm)))
+
+    def complementary(self, freq: Any) -> Array:
+        """``T`` of eq. (1) with the true plant at ``freq`` (Hz), shape (nf,)."""
+        P, Cf, Q, Mi, zm = self._parts(freq)
+        return np.asarray((P * Cf + Q * Mi * P) / (1.0 + P * Cf + Q * (Mi * P - zm)))
+
+    def waterbed(self, n: int = 4096) -> dict[str, Any]:
+        """Max ``|S|`` (dB, frequency) and ``|S|``, ``|S/S_o|`` at each band (dB)."""
+        fs = 1.0 / self.plant.dt
+        f = np.linspace(0.0, fs / 2, n + 1)[1:]
+        S = np.abs(self.sensitivity(f))
+        i = int(np.argmax(S))
+        out: dict[str, Any] = {
+            "max_s_db": float(20 * np.log10(S[i])),
+            "max_s_freq_hz": float(f[i]),
+        }
+        if self.q is not None:
+            bands = np.asarray(self.q.bands_hz)
+            base = AddOnLoop(self.plant, self.controller)
+            Sb = np.abs(self.sensitivity(bands))
+            So = np.abs(base.sensitivity(bands))
+            with np.errstate(divide="ignore"):
+                out["s_db_at_bands"] = (20 * np.log10(Sb)).tolist()
+                out["attenuation_db_at_bands"] = (20 * np.log10(Sb / So)).tolist()
+        return out
+
+
+def assemble_loop(
+    plant: DiscreteModel,
+    controller: DiscreteModel,
+    q: QDesign | None = None,
+    inverse: InverseModel | None = None,
+) -> AddOnLoop:
+    """Assemble the loop of Fig. 2 (checks sample periods and SISO sizes).
+
+    Parameters
+    ----------
+    plant : DiscreteModel
+        True plant at the controller rate (input 0 control, output 0 position).
+    controller : DiscreteModel
+        Baseline controller, SISO, same ``dt``.
+    q : QDesign, optional
+        Add-on filter (``q.fs`` must equal ``1/dt``).
+    inverse : InverseModel, optional
+        ``z^-m P^-1`` with the same ``m`` as ``q``.
+
+    Returns
+    -------
+    AddOnLoop
+
+    Examples
+    --------
+    >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+    >>> C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+    >>> loop = assemble_loop(P, C)
+    >>> loop.closed_loop().n_states
+    2
+    """
+    for name, mdl in (("plant", plant), ("controller", controller)):
+        if not isinstance(mdl, DiscreteModel):
+            msg = f"{name} must be a DiscreteModel; got {type(mdl).__name__}"
+            raise ParameterError(msg)
+    if controller.n_inputs != 1 or controller.n_outputs != 1:
+        msg = f"controller must be SISO; got {controller.n_outputs}x{controller.n_inputs}"
+        raise DimensionError(msg)
+    if not math.isclose(plant.dt, controller.dt, rel_tol=1e-9):
+        msg = f"plant dt={plant.dt:g} s and controller dt={controller.dt:g} s differ"
+        raise ParameterError(msg)
+    if plant.n_outputs != 1:
+        msg = f"plant must have one (measured) output; got {plant.n_outputs}"
+        raise DimensionError(msg)
+    if q is not None and not math.isclose(q.fs * plant.dt, 1.0, rel_tol=1e-9):
+        msg = f"Q was designed at fs={q.fs:g} Hz but the plant runs at {1 / plant.dt:g} Hz"
+        raise ParameterError(msg)
+    if q is not None and inverse is None:
+        msg = "assemble_loop with q needs inverse=stable_inverse(P_hat, m)"
+        raise ParameterError(msg)
+    return AddOnLoop(plant, controller, q, inverse)
+
+
+@dataclass(frozen=True)
+class RobustCheck:
+    """Stability of an add-on loop against plant variants.
+
+    Parameters
+    ----------
+    labels : tuple of str
+        One label per case.
+    stable : numpy.ndarray
+        Closed-loop-pole stability per case, shape (n,).
+    max_pole_radius : numpy.ndarray
+        Largest closed-loop pole modulus per case, shape (n,).
+    max_delta_t : numpy.ndarray
+        ``max_w |Delta T|`` per case (the sufficient test of Sec. 2), shape (n,).
+    """
+
+    labels: tuple[str, ...]
+    stable: Array
+    max_pole_radius: Array
+    max_delta_t: Array
+
+    @property
+    def all_stable(self) -> bool:
+        """True if every case has all closed-loop poles inside the unit circle."""
+        return bool(np.all(self.stable))
+
+    @property
+    def all_small_gain(self) -> bool:
+        """True if ``|Delta T| < 1`` at every frequency for every case."""
+        return bool(np.all(self.max_delta_t < 1.0))
+
+
+def robust_stability(
+    nominal: AddOnLoop,
+    plants: Sequence[DiscreteModel],
+    labels: Sequence[str] | None = None,
+    *,
+    n_freq: int = 2048,
+) -> RobustCheck:
+    """Check an add-on loop against plant variants (closed-loop poles and ``|Delta T| < 1``).
+
+    For each true plant ``P~`` the loop is re-assembled with the same ``C``,
+    ``Q`` and ``z^-m P^-1`` and its closed-loop poles are computed (exact);
+    ``Delta = P~/P - 1`` is evaluated pointwise against the nominal loop's
+    ``T`` (eq. 1), giving the small-gain margin ``max |Delta T|``.
+
+    Parameters
+    ----------
+    nominal : AddOnLoop
+        The loop with the nominal plant.
+    plants : sequence of DiscreteModel
+        True plants (same input layout as the nominal plant).
+    labels : sequence of str, optional
+        One label per plant.
+    n_freq : int
+        Frequencies in (0, fs/2] for the small-gain test.
+
+    Returns
+    -------
+    RobustCheck
+
+    Examples
+    --------
+    >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+    >>> C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+    >>> rc = robust_stability(assemble_loop(P, C), [P.scale_output(1.1)])
+    >>> rc.all_stable
+    True
+    """
+    labs = tuple(labels) if labels is not None else tuple(f"case {i}" for i in range(len(plants)))
+    if len(labs) != len(plants):
+        msg = f"labels: expected {len(plants)} labels, got {len(labs)}"
+        raise DimensionError(msg)
+    fs = 1.0 / nominal.plant.dt
+    f = np.linspace(0.0, fs / 2, n_freq + 1)[1:]
+    T = nominal.complementary(f)
+    P0 = nominal.plant.freqresp(f)[:, 0, 0]
+    stable, rad, mdt = [], [], []
+    for Pv in plants:
+        loop = AddOnLoop(Pv, nominal.controller, nominal.q, nominal.inverse)
+        p = loop.poles()
+        r = float(np.max(np.abs(p))) if p.size else 0.0
+        stable.append(r < 1.0)
+        rad.append(r)
+        Pt = Pv.freqresp(f)[:, 0, 0]
+        mdt.append(float(np.max(np.abs((Pt / P0 - 1.0) * T))))
+    return RobustCheck(labs, np.asarray(stable), np.asarray(rad), np.asarray(mdt))
+
+
+# --------------------------------------------------------------------------- minimum variance
+
+
+@dataclass(frozen=True)
+class MVBound:
+    """Minimum-variance limit behind an ``m``-sample delay.
+
+    Parameters
+    ----------
+    variance : float
+        ``m``-step-ahead prediction-error variance (signal units squared).
+    innovation_variance : float
+        One-step prediction-error variance ``sigma_e^2``.
+    impulse : numpy.ndarray
+        First ``m`` coefficients ``h_0 = 1, h_1, ...`` of the monic minimum-phase
+        spectral factor, shape (m,).
+    delay : int
+        ``m``.
+    method : str
+        ``"ar"`` or ``"spectral"``.
+    """
+
+    variance: float
+    innovation_variance: float
+    impulse: Array
+    delay: int
+    method: str
+
+    @property
+    def three_sigma(self) -> float:
+        """``3 sqrt(variance)``."""
+        return 3.0 * math.sqrt(self.variance)
+
+
+def _check_delay(delay: int) -> int:
+    m = int(delay) if isinstance(delay, int | np.integer) else -1
+    if m < 1:
+        msg = f"delay must be an integer >= 1 (samples); got {delay!r}"
+        raise ParameterError(msg)
+    return m
+
+
+def mv_bound_from_signal(x: Any, delay: int, *, order: int = 64) -> MVBound:
+    """``m``-step prediction-error variance of ``x`` from a long AR (Yule-Walker) model.
+
+    With ``PES = (1 - z^-m Q) PES_o`` (perfect model), the best causal ``Q``
+    leaves the ``m``-step-ahead prediction error of the baseline PES: its
+    variance ``sigma_e^2 (h_0^2 + ... + h_{m-1}^2)`` is what no causal
+    controller behind an ``m``-sample delay can beat.
+
+    Parameters
+    ----------
+    x : array_like
+        The signal (e.g. baseline PES), shape (N,), N >> order.
+    delay : int
+        ``m >= 1``.
+    order : int
+        AR order.
+
+    Returns
+    -------
+    MVBound
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> e = rng.standard_normal(200_000)
+    >>> x = signal.lfilter([1.0], [1.0, -0.8], e)
+    >>> round(mv_bound_from_signal(x, 2, order=4).variance, 1)  # 1 + 0.8^2
+    1.6
+    """
+    m = _check_delay(delay)
+    x = np.asarray(check_finite("x", x), float).ravel()
+    p = int(order)
+    if p < 1 or x.size < 10 * p:
+        msg = (
+            f"order must be >= 1 and the signal >= 10*order samples; got order={order}, N={x.size}"
+        )
+        raise ParameterError(msg)
+    x = x - x.mean()
+    n = x.size
+    nfft = 1 << math.ceil(math.log2(2 * n))
+    X = np.fft.rfft(x, nfft)
+    r = np.fft.irfft(X * np.conj(X), nfft)[: p + 1] / n
+    if r[0] <= 0:
+        msg = "x is constant; its prediction error is zero"
+        raise ParameterError(msg)
+    a = sla.solve_toeplitz(r[:p], r[1 : p + 1])
+    s2 = float(r[0] - a @ r[1 : p + 1])
+    den = np.concatenate([[1.0], -a])
+    imp = np.zeros(m)
+    imp[0] = 1.0
+    h = signal.lfilter([1.0], den, imp)
+    return MVBound(float(s2 * np.sum(h * h)), s2, h, m, "ar")
+
+
+def mv_bound_from_psd(psd: Any, delay: int) -> MVBound:
+    """``m``-step prediction-error variance from a two-sided spectrum (cepstral factorisation).
+
+    Kolmogorov-Szego: ``sigma_e^2 = exp(mean log psd)``; the monic
+    minimum-phase factor ``H = exp(sum_{k>=1} c_k z^-k)`` from the cepstrum
+    ``c`` gives ``h_0..h_{m-1}``.
+
+    Parameters
+    ----------
+    psd : array_like
+        Spectrum on the uniform grid ``w_k = 2 pi k / N``, ``k = 0..N-1``
+        (full circle), normalised so that ``var x = mean(psd)``; shape (N,), N even, > 0.
+    delay : int
+        ``m >= 1``.
+
+    Returns
+    -------
+    MVBound
+
+    Examples
+    --------
+    >>> w = 2 * np.pi * np.arange(4096) / 4096
+    >>> psd = 1.0 / np.abs(1 - 0.8 * np.exp(-1j * w)) ** 2
+    >>> round(mv_bound_from_psd(psd, 2).variance, 9)
+    1.64
+    """
+    m = _check_delay(delay)
+    S = np.asarray(check_finite("psd", psd), float).ravel()
+    N = S.size
+    if N < 8 or N % 2 or np.any(S <= 0):
+        msg = f"psd must be positive on an even grid of >= 8 points; got N={N}, min={S.min():g}"
+        raise ParameterError(msg)
+    c = np.fft.ifft(np.log(S)).real
+    s2 = float(math.exp(c[0]))
+    cc = np.zeros(N)
+    # log S = log s2 + log H(z) + log H(1/z): the causal half of the cepstrum is log H
+    cc[1 : N // 2] = c[1 : N // 2]
+    H = np.exp(np.fft.fft(cc))
+    h = np.fft.ifft(H).real[:m]
+    return MVBound(float(s2 * np.sum(h * h)), s2, h, m, "spectral")
+
+
+# --------------------------------------------------------------------------- scheduled Q
+
+
+class ScheduledQ:
+    """Single-band ``Q`` re-designed at every sample on a time-varying frequency.
+
+    ``Q_k = B_Q(z^-1; f_k) / A(alpha z^-1; f_k)`` from :func:`design_q` with
+    one band at ``f_k``; the filter runs in direct form II transposed and its
+    state is carried across coefficient changes, so switching is bumpless:
+    the output right after a change is ``b_0(f_k) u_k + s_1`` with ``s_1``
+    built from the past, with no reset transient.  A constant schedule
+    reproduces the fixed design exactly.
+
+    Parameters
+    ----------
+    alpha : float
+        Pole radius in (0, 1).
+    delay : int
+        ``m >= 1``.
+    fs : float
+        Sample rate (Hz).
+    gain : float
+        ``k`` in (0, 1].
+    b0 : str
+        Fixed zeros (:func:`parse_b0`).
+
+    Examples
+    --------
+    >>> sq = ScheduledQ(0.98, 4, 1000.0)
+    >>> u = np.sin(2 * np.pi * 15 * np.arange(50) / 1000)
+    >>> y = sq.filter(u, np.full(50, 15.0))
+    >>> qd = design_q([15.0], 0.98, 4, 1000.0)
+    >>> bool(np.allclose(y, signal.lfilter(qd.q_num, qd.q_den, u), rtol=0, atol=1e-12))
+    True
+    """
+
+    def __init__(
+        self, alpha: float, delay: int, fs: float, *, gain: float = 1.0, b0: str = "1"
+    ) -> None:
+        self.alpha = float(alpha)
+        self.delay = _check_delay(delay)
+        self.fs = check_positive("fs", fs, unit="Hz")
+        self.gain = float(gain)
+        self.b0 = parse_b0(b0, fs)
+        probe = design_q([fs / 4], self.alpha, self.delay, fs, b0=self.b0, gain=self.gain)
+        self._order = max(probe.q_num.size, probe.q_den.size) - 1
+        self._state = np.zeros(self._order)
+        self._freq = float("nan")
+        self._b = np.zeros(self._order + 1)
+        self._a = np.zeros(self._order + 1)
+        self.coefficient_changes = 0
+
+    def reset(self) -> None:
+        """Zero the filter state."""
+        self._state[:] = 0.0
+
+    def coefficients(self, freq: float) -> tuple[Array, Array]:
+        """``(b, a)`` of ``Q`` at ``freq`` (Hz), padded to the common order."""
+        qd = design_q([freq], self.alpha, self.delay, self.fs, b0=self.b0, gain=self.gain)
+        b = np.zeros(self._order + 1)
+        a = np.zeros(self._order + 1)
+        b[: qd.q_num.size] = qd.q_num
+        a[: qd.q_den.size] = qd.q_den
+        return b, a
+
+    def step(self, u: float, freq: float) -> float:
+        """Filter one sample with ``Q`` designed at ``freq`` (Hz); return the output."""
+        if freq != self._freq:
+            self._b, self._a = self.coefficients(freq)
+            self._freq = float(freq)
+            self.coefficient_changes += 1
+        b, a, s = self._b, self._a, self._state
+        y = b[0] * u + (s[0] if s.size else 0.0)
+        n = s.size
+        for i in range(n - 1):
+            s[i] = s[i + 1] + b[i + 1] * u - a[i + 1] * y
+        if n:
+            s[n - 1] = b[n] * u - a[n] * y
+        return float(y)
+
+    def filter(self, u: Any, freqs: Any) -> Array:
+        """Filter a sequence ``u`` with the schedule ``freqs`` (Hz), both shape (N,)."""
+        u = np.asarray(check_finite("u", u), float).ravel()
+        fr = np.asarray(check_finite("freqs", freqs), float).ravel()
+        if fr.size != u.size:
+            msg = f"freqs must have one value per sample ({u.size}); got {fr.size}"
+            raise DimensionError(msg)
+        return np.array([self.step(float(x), float(f)) for x, f in zip(u, fr)])

@@ -1,0 +1,852 @@
+"""Reproduction of Chen, Oshima & Tomizuka (2013): inverse-based local loop shaping.
+
+Two case studies of the paper's Sec. 4, on our own substitutes for the data
+the paper does not publish.
+
+HDD audio-vibration rejection (Sec. 4.1, Table 2, Figs. 3-9)
+    Plant ``nss-v1`` (the NSS/IEEJ benchmark the paper uses): notch filters at
+    ``Ts/2`` in front of the plant, the PID output held over ``Ts``; the
+    notched plant lifted to ``Ts`` is ``P`` of Fig. 2.
+
+    *Baseline controller* (ours; the paper's is not published beyond "PID,
+    1.19 kHz"): ``C(z) = g/1665 [4 + 0.05 z^-1/(1 - z^-1) + 120 (1 - z^-1)]
+    (1 - 0.4)/(1 - 0.4 z^-1)``, i.e. the NSS PID structure with P = 4,
+    D = 120 and a first-order roll-off pole at ``z = 0.4``; ``g`` is set so the
+    open-loop gain crosses 0 dB at 1.19 kHz (phase margin about 38 deg).  A
+    plain gain increase of the NSS PID (which crosses at 990 Hz) to
+    1.19 kHz destabilises some of the 30 cases; this one keeps all 30 stable.
+
+    *Inverse model*: ``P_hat`` = the first NSS mode (90 Hz, with the 10 us
+    delay) behind the four notches, lifted to ``Ts`` -- relative degree 1
+    with two non-minimum-phase zeros (-1.163 +- 0.477j), so its ZPETC
+    inverse needs ``m = 1 + 2 = 3``, the paper's ``m``.
+
+    *Disturbance* (synthetic, seeded; the paper scales measured audio data):
+    an output disturbance made of two independent white-noise sequences
+    through second-order resonators, centres tuned so that the baseline PES
+    spectrum peaks at 880 Hz and 1600 Hz, -3 dB widths 150 Hz and 200 Hz (chosen
+    from a few trials so that the B0 = 1 reduction lands near the paper's 29 %;
+    the other Table 2 columns are then outcomes), with equal PES peak heights;
+    plus the NSS sensor noise (1.5e-2 track) and force noise (1e-4 A at Ts,
+    free per Ts/2 step).  The audio part is scaled so that the baseline PES
+    3 sigma is exactly 33.54 %TP.  No RRO or flutter.
+
+    *Minimum-variance bound*: with a perfect model ``PES = (1 - z^-m Q)
+    PES_o``, so the best causal ``Q`` leaves the ``m``-step-ahead prediction
+    error of the baseline PES.  Computed from the exact baseline PES spectrum
+    (cepstral factorisation) and cross-checked by a long AR model fitted to
+    the simulated baseline PES.
+
+EPS harmonic cancellation (Sec. 4.2)
+    ``G(s) = 1/(J s + B)`` with ``J = 5e-4 kg m^2``, ``B = 5e-3 N m s/rad``
+    (a 0.1 s mechanical time constant, plausible for an EPS assist motor),
+    sampled at 1 ms with 3 ms transport delay plus the ZOH sample, i.e. the
+    paper's 4 ms input-to-output delay and ``m = 4``.  Baseline velocity PI
+    ``C = Kp + Ki Ts/(1 - z^-1)`` crossing at 5 Hz with its zero at 1 Hz.
+    Disturbance: a motor torque ripple whose frequency is 15 Hz at constant
+    steering speed (amplitude scaled so the baseline error 3 sigma is the
+    paper's 0.20826 rad/s) plus white velocity-sensor noise of 3 sigma
+    0.05 rad/s (our choice, near the paper's compensated level, so the
+    reduction measures how much of the harmonic is removed).  Variable speed:
+    the ripple frequency follows the steering speed, 15 Hz x (1 + 0.4 sin),
+    and ``Q`` is re-designed on that frequency at every sample
+    (:class:`servoshape.loopshape.ScheduledQ`, state carried across changes).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import signal
+
+from .._io import atomic_open, write_json
+from ..errors import ParameterError
+from ..loopshape import (
+    AddOnLoop,
+    InverseModel,
+    QDesign,
+    ScheduledQ,
+    assemble_loop,
+    design_q,
+    mv_bound_from_psd,
+    mv_bound_from_signal,
+    robust_stability,
+    stable_inverse,
+)
+from ..lti import ContinuousModel, DiscreteModel, c2d, lift, modal_sum
+from ..plants import Plant, get_plant
+
+__all__ = [
+    "BASELINE_3SIGMA_PCT",
+    "HDD_ALPHA",
+    "HDD_BANDS",
+    "HDD_DELAY",
+    "HDD_GAIN",
+    "PAPER_TABLE2",
+    "TABLE2_DESIGNS",
+    "baseline_controller",
+    "eps_loop",
+    "eps_simulate",
+    "hdd_designs",
+    "hdd_inverse",
+    "nominal_loop",
+    "notched_plant",
+    "run",
+]
+
+BASELINE_3SIGMA_PCT = 33.54  # %TP, the paper's baseline
+PAPER_TABLE2: dict[str, tuple[float, float]] = {
+    "1": (23.79, 29.07),
+    "1+z^-1": (24.33, 27.46),
+    "1-z^-2": (24.76, 26.18),
+    "IIR bandpass": (26.21, 21.85),
+}
+HDD_BANDS = (880.0, 1600.0)
+HDD_ALPHA = 0.945
+HDD_GAIN = 0.8
+HDD_DELAY = 3
+# (label, b0 spec, band-pass eta)
+TABLE2_DESIGNS: tuple[tuple[str, str, float | None], ...] = (
+    ("1", "1", None),
+    ("1+z^-1", "1+z^-1", None),
+    ("1-z^-2", "1-z^-2", None),
+    ("IIR bandpass", "1", HDD_ALPHA),
+)
+
+# baseline PID (NSS units 1/1665) and its roll-off pole
+_PID = (4.0, 0.05, 120.0)
+_PID_POLE = 0.4
+_CROSSOVER_HZ = 1190.0
+
+# synthetic audio vibration: target PES peaks, resonator -3 dB widths (Hz)
+_AUDIO_PEAKS = (880.0, 1600.0)
+_AUDIO_WIDTHS = (150.0, 200.0)
+_SEED = 2013
+
+# EPS
+EPS_TS = 1e-3
+EPS_J = 5e-4  # kg m^2
+EPS_B = 5e-3  # N m s / rad
+EPS_DELAY = 4
+EPS_F0 = 15.0  # Hz
+EPS_ALPHA = 0.98
+EPS_BASE_3SIGMA = 0.20826  # rad/s (paper, constant speed)
+EPS_VAR_BASE_3SIGMA = 0.19402  # rad/s (paper, variable speed)
+EPS_NOISE_3SIGMA = 0.05  # rad/s, our sensor-noise choice
+
+
+def _plant() -> Plant:
+    return get_plant("nss-v1")
+
+
+def _lifted(
+    cont: ContinuousModel, plant: Plant, *, loop_gain: float = 1.0, force: bool = True
+) -> DiscreteModel:
+    """Notches at Ts/2 then the plant, controller output held over Ts; lifted to Ts."""
+    assert plant.input_filter is not None
+    N = plant.input_filter
+    Pd = c2d(cont, plant.input_dt)
+    nn, npl = N.n_states, Pd.n_states
+    A = np.block([[N.A, np.zeros((nn, npl))], [Pd.B @ N.C, Pd.A]])
+    B = np.block([[N.B, np.zeros((nn, 1))], [Pd.B @ N.D, Pd.B]])
+    C = np.hstack([Pd.D @ N.C, Pd.C]) * loop_gain
+    D = np.hstack([Pd.D @ N.D, Pd.D]) * loop_gain
+    if not force:
+        B, D = B[:, :1], D[:, :1]
+    fast = DiscreteModel(A, B, C, D, plant.input_dt)
+    r = plant.multirate
+    out = lift(fast, r, held=[0])
+    names = ("u", *(f"force[{j}]" for j in range(r))) if force else ("u",)
+    return DiscreteModel(out.A, out.B, out.C, out.D, out.dt, names, ("position",))
+
+
+def notched_plant(variant: int = 0, loop_gain: float = 1.0, *, force: bool = True) -> DiscreteModel:
+    """The notched ``nss-v1`` plant at ``Ts`` (held input), the ``P`` of Fig. 2.
+
+    Parameters
+    ----------
+    variant : int
+        Mechanical variant 0..9.
+    loop_gain : float
+        Loop-gain perturbation (1, 1.1, 0.9 in the benchmark).
+    force : bool
+        Keep the force-disturbance inputs (one per ``Ts/2`` step).
+
+    Returns
+    -------
+    DiscreteModel
+        Inputs ``u`` (A, held) and ``force[0], force[1]`` (A), output position (track).
+
+    Examples
+    --------
+    >>> notched_plant().inputs
+    ('u', 'force[0]', 'force[1]')
+    """
+    p = _plant()
+    return _lifted(p.variant(variant), p, loop_gain=loop_gain, force=force)
+
+
+def baseline_controller() -> DiscreteModel:
+    """Our 1.19 kHz PID baseline for ``nss-v1`` (error track -> current A, at Ts).
+
+    Examples
+    --------
+    >>> C = baseline_controller()
+    >>> P = notched_plant(force=False)
+    >>> round(float(abs(P.freqresp([1190.0])[0, 0, 0] * C.freqresp([1190.0])[0, 0, 0])), 9)
+    1.0
+    """
+    p = _plant()
+    kp, ki, kd = _PID
+    a = _PID_POLE
+    num = np.convolve(np.array([kp + kd, -kp - 2 * kd + ki, kd]) / 1665.0, [1.0 - a])
+    den = np.convolve([1.0, -1.0], [1.0, -a])
+    Ass, Bss, Css, Dss = signal.tf2ss(num, den)
+    C0 = DiscreteModel(Ass, Bss, Css, Dss, p.dt)
+    P = notched_plant(force=False)
+    g = 1.0 / abs(P.freqresp([_CROSSOVER_HZ])[0, 0, 0] * C0.freqresp([_CROSSOVER_HZ])[0, 0, 0])
+    return DiscreteModel(C0.A, C0.B, g * C0.C, g * C0.D, p.dt, ("error",), ("current",))
+
+
+def hdd_inverse(delay: int = HDD_DELAY) -> InverseModel:
+    """ZPETC ``z^-m P_hat^-1`` of the first NSS mode behind the notches (see module notes).
+
+    Examples
+    --------
+    >>> inv = hdd_inverse()
+    >>> inv.method, inv.unstable_zeros.size, inv.relative_degree
+    ('zpetc', 2, 1)
+    """
+    p = _plant()
+    nom = p.nominal
+    first = modal_sum(nom.gain, [nom.modes[0]], delay=nom.delay)
+    P_hat = _lifted(first, p, force=False)
+    return stable_inverse(P_hat, delay, on_nmp="quiet")
+
+
+def nominal_loop(q: QDesign | None = None, *, force: bool = True) -> AddOnLoop:
+    """The nominal HDD loop of Fig. 2 (baseline when ``q`` is None)."""
+    inv = hdd_inverse(q.delay) if q is not None else None
+    return assemble_loop(notched_plant(force=force), baseline_controller(), q, inv)
+
+
+def hdd_designs(fs: float | None = None) -> dict[str, QDesign]:
+    """The four Table 2 designs: two bands, alpha 0.945, k 0.8, m 3."""
+    fs = 1.0 / _plant().dt if fs is None else fs
+    return {
+        label: design_q(HDD_BANDS, HDD_ALPHA, HDD_DELAY, fs, b0=b0, bandpass=eta, gain=HDD_GAIN)
+        for label, b0, eta in TABLE2_DESIGNS
+    }
+
+
+# --------------------------------------------------------------------------- simulation
+
+
+def _simulate(model: DiscreteModel, u: np.ndarray) -> np.ndarray:
+    """Exact simulation (``servoshape.sim`` when present, else a state recursion)."""
+    try:
+        from ..sim import simulate
+
+        return np.asarray(simulate(model, u))
+    except ImportError:  # pragma: no cover - sim is part of the package
+        x = np.zeros(model.n_states)
+        U = np.atleast_2d(u.T).T
+        Bu = U @ model.B.T
+        X = np.empty((U.shape[0], model.n_states))
+        for k in range(U.shape[0]):
+            X[k] = x
+            x = model.A @ x + Bu[k]
+        return np.asarray(X @ model.C.T + U @ model.D.T)
+
+
+def _resonator(f0: float, width: float, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    """Second-order band-pass (unit peak gain) at f0 with -3 dB width ``width`` (Hz)."""
+    r = math.exp(-math.pi * width / fs)
+    w = 2 * math.pi * f0 / fs
+    a = np.array([1.0, -2 * r * math.cos(w), r * r])
+    b = np.array([1.0, 0.0, -1.0])
+    g = abs(np.polyval(a[::-1], np.exp(-1j * w)) / np.polyval(b[::-1], np.exp(-1j * w)))
+    return b * g, a
+
+
+def _audio_filters(base: AddOnLoop, fs: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Resonators whose baseline PES spectra peak at 880 / 1600 Hz with equal heights."""
+    f = np.linspace(300.0, 3000.0, 27001)
+    So = np.abs(base.sensitivity(f))
+    filt = []
+    for peak, width in zip(_AUDIO_PEAKS, _AUDIO_WIDTHS, strict=True):
+        centre = peak
+        for _ in range(20):  # fixed point: move the centre until the PES peak sits at `peak`
+            b, a = _resonator(centre, width, fs)
+            _w, h = signal.freqz(b, a, worN=f, fs=fs)
+            fpk = f[np.argmax(np.abs(h) * So)]
+            if abs(fpk - peak) < 0.2:
+                break
+            centre += peak - fpk
+        b, a = _resonator(centre, width, fs)
+        _w, h = signal.freqz(b, a, worN=f, fs=fs)
+        filt.append((b / float(np.max(np.abs(h) * So)), a))
+    return filt
+
+
+def _three_sigma(x: np.ndarray) -> float:
+    return float(3.0 * np.std(x))
+
+
+def _welch(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
+    n = min(4096, x.size // 4)
+    f, pxx = signal.welch(x, fs=fs, nperseg=n)
+    return f, pxx
+
+
+# --------------------------------------------------------------------------- EPS
+
+
+def eps_plant() -> DiscreteModel:
+    """EPS motor velocity plant ``1/(J s + B)`` at 1 ms, 4-sample input-output delay."""
+    one = np.ones((1, 1))
+    cont = ContinuousModel(-EPS_B / EPS_J * one, one / EPS_J, one, 0 * one, delay=3e-3)
+    d = c2d(cont, EPS_TS)
+    return DiscreteModel(d.A, d.B, d.C, d.D, EPS_TS, ("torque",), ("velocity",))
+
+
+def eps_controller() -> DiscreteModel:
+    """Baseline velocity PI crossing at 5 Hz, zero at 1 Hz (rad/s error -> N m)."""
+    P = eps_plant()
+    kp = 1.0 / abs(P.freqresp([5.0])[0, 0, 0])
+    ki = kp * 2 * math.pi * 1.0
+    # C = kp + ki Ts / (1 - z^-1): x[k+1] = x[k] + e[k], u = ki Ts x + (kp + ki Ts) e
+    one = np.ones((1, 1))
+    return DiscreteModel(
+        one, one, ki * EPS_TS * one, (kp + ki * EPS_TS) * one, EPS_TS, ("error",), ("torque",)
+    )
+
+
+def eps_loop(freq: float = EPS_F0) -> AddOnLoop:
+    """EPS loop with a single-band ``Q`` at ``freq`` (m = 4, exact inverse)."""
+    P = eps_plant()
+    q = design_q([freq], EPS_ALPHA, EPS_DELAY, 1.0 / EPS_TS)
+    Pd = DiscreteModel(P.A, np.hstack([P.B, P.B]), P.C, np.hstack([P.D, P.D]), EPS_TS)
+    return assemble_loop(Pd, eps_controller(), q, stable_inverse(P, EPS_DELAY))
+
+
+def eps_simulate(
+    torque: np.ndarray, noise: np.ndarray, freqs: np.ndarray | None, *, fixed: float | None = None
+) -> np.ndarray:
+    """EPS loop sample by sample, ``Q`` scheduled on ``freqs`` (Hz) or fixed; returns the error.
+
+    ``freqs=None`` and ``fixed=None`` runs the baseline.  Blocks: plant with
+    the torque ripple at its input, PI, exact ``z^-4 P^-1``, ``z^-4`` and the
+    DF-II-transposed scheduled ``Q``.
+
+    Parameters
+    ----------
+    torque : numpy.ndarray
+        Torque ripple at the plant input (N m), shape (N,).
+    noise : numpy.ndarray
+        Velocity-sensor noise (rad/s), shape (N,).
+    freqs : numpy.ndarray or None
+        Disturbance frequency per sample (Hz), shape (N,).
+    fixed : float, optional
+        Run a fixed ``Q`` at this frequency instead of the schedule.
+
+    Returns
+    -------
+    numpy.ndarray
+        Velocity error ``-(y + noise)`` (rad/s), shape (N,).
+    """
+    P = eps_plant()
+    Cc = eps_controller()
+    inv = stable_inverse(P, EPS_DELAY).model
+    n = torque.size
+    use_q = freqs is not None or fixed is not None
+    sq = ScheduledQ(EPS_ALPHA, EPS_DELAY, 1.0 / EPS_TS) if use_q else None
+    xp = np.zeros(P.n_states)
+    xc = np.zeros(Cc.n_states)
+    xi = np.zeros(inv.n_states)
+    dl = np.zeros(EPS_DELAY)
+    err = np.empty(n)
+    Ap, Bp, Cp = P.A, P.B[:, 0], P.C[0]
+    Ac, Bc, Ccc, Dc = Cc.A, Cc.B[:, 0], Cc.C[0], float(Cc.D[0, 0])
+    Ai, Bi, Ci, Di = inv.A, inv.B[:, 0], inv.C[0], float(inv.D[0, 0])
+    for k in range(n):
+        ym = float(Cp @ xp) + noise[k]
+        e = -ym
+        c = float(Ccc @ xc) + Dc * e
+        v = 0.0
+        if sq is not None:
+            uhat = float(Ci @ xi) + Di * ym
+            fk = fixed if fixed is not None else float(freqs[k])  # type: ignore[index]
+            v = sq.step(uhat - dl[-1], fk)
+            xi = Ai @ xi + Bi * ym
+        u = c - v
+        dl[1:] = dl[:-1]
+        dl[0] = u
+        xp = Ap @ xp + Bp * (u + torque[k])
+        xc = Ac @ xc + Bc * e
+        err[k] = e
+    return err
+
+
+def _eps_study(out: Path, quick: bool, rng: np.random.Generator) -> dict[str, Any]:
+    fs = 1.0 / EPS_TS
+    n = 6000 if quick else 30000
+    t = np.arange(n) * EPS_TS
+    discard = 2000
+    noise = rng.standard_normal(n) * EPS_NOISE_3SIGMA / 3.0
+    phase0 = rng.uniform(0, 2 * math.pi)
+    zero = np.zeros(n)
+    # constant speed: ripple at 15 Hz, unit torque amplitude, scaled afterwards
+    rip = np.sin(2 * math.pi * EPS_F0 * t + phase0)
+    e_r = eps_simulate(rip, zero, None)
+    e_n = eps_simulate(zero, noise, None)
+    a = _scale_to(e_r[discard:], e_n[discard:], EPS_BASE_3SIGMA)
+    base = a * e_r + e_n
+    comp = eps_simulate(a * rip, noise, None, fixed=EPS_F0)
+    s_base, s_comp = _three_sigma(base[discard:]), _three_sigma(comp[discard:])
+    # variable speed: the frequency follows the steering speed
+    fvar = EPS_F0 * (1.0 + 0.4 * np.sin(2 * math.pi * 0.25 * t))
+    ph = phase0 + 2 * math.pi * np.cumsum(fvar) * EPS_TS
+    rip_v = np.sin(ph)
+    ev_r = eps_simulate(rip_v, zero, None)
+    av = _scale_to(ev_r[discard:], e_n[discard:], EPS_VAR_BASE_3SIGMA)
+    vbase = av * ev_r + e_n
+    vfixed = eps_simulate(av * rip_v, noise, None, fixed=EPS_F0)
+    vsched = eps_simulate(av * rip_v, noise, fvar)
+    sv = [_three_sigma(x[discard:]) for x in (vbase, vfixed, vsched)]
+    loop = eps_loop()
+    stable = loop.is_stable()
+    figs = _eps_figures(out, t, base, comp, vbase, vsched, fvar, fs, discard)
+    return {
+        "plant": {"J": EPS_J, "B": EPS_B, "ts": EPS_TS, "delay_samples": EPS_DELAY},
+        "alpha": EPS_ALPHA,
+        "constant_speed": {
+            "three_sigma_before": s_base,
+            "three_sigma_after": s_comp,
+            "reduction_pct": 100 * (1 - s_comp / s_base),
+            "paper_reduction_pct": 74.77,
+        },
+        "variable_speed": {
+            "three_sigma_before": sv[0],
+            "three_sigma_fixed_q": sv[1],
+            "three_sigma_scheduled_q": sv[2],
+            "reduction_pct": 100 * (1 - sv[2] / sv[0]),
+            "paper": {"before": 0.19402, "after": 0.102},
+        },
+        "stable": stable,
+        "figures": figs,
+    }
+
+
+def _scale_to(x: np.ndarray, y: np.ndarray, target3s: float) -> float:
+    """``a`` with ``3 std(a x + y) = target3s`` (a > 0)."""
+    x = x - x.mean()
+    y = y - y.mean()
+    vx, cxy, vy = float(x @ x), float(x @ y), float(y @ y)
+    n = x.size
+    t2 = (target3s / 3.0) ** 2 * n
+    disc = cxy * cxy - vx * (vy - t2)
+    if disc < 0 or vy >= t2:
+        msg = "the noise alone exceeds the target 3 sigma; lower the noise level"
+        raise ParameterError(msg)
+    return float((-cxy + math.sqrt(disc)) / vx)
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def _fig_path(out: Path, name: str) -> Path:
+    return out / name
+
+
+def _savefig(fig: Any, path: Path) -> None:
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format="png", dpi=110)
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+
+
+def _db(x: np.ndarray) -> np.ndarray:
+    return np.asarray(20 * np.log10(np.maximum(np.abs(x), 1e-12)))
+
+
+def _eps_figures(
+    out: Path,
+    t: np.ndarray,
+    base: np.ndarray,
+    comp: np.ndarray,
+    vbase: np.ndarray,
+    vsched: np.ndarray,
+    fvar: np.ndarray,
+    fs: float,
+    discard: int,
+) -> list[dict[str, str]]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figs = []
+    fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    ax[0].plot(t, vbase, lw=0.6, label="baseline")
+    ax[0].plot(t, vsched, lw=0.6, label="scheduled Q")
+    ax[0].set_ylabel("velocity error (rad/s)")
+    ax[0].legend()
+    ax[1].plot(t, fvar)
+    ax[1].set_ylabel("ripple frequency (Hz)")
+    ax[1].set_xlabel("time (s)")
+    _savefig(fig, _fig_path(out, "fig10_eps_variable_speed.png"))
+    figs.append(
+        {
+            "file": "fig10_eps_variable_speed.png",
+            "caption": "EPS variable-speed test: error without and with the scheduled Q",
+        }
+    )
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for x, lab in ((base, "baseline"), (comp, "with Q")):
+        f, p = _welch(x[discard:], fs)
+        ax.semilogy(f, p, label=lab)
+    ax.set_xlim(0, 60)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("PSD ((rad/s)^2/Hz)")
+    ax.legend()
+    _savefig(fig, _fig_path(out, "fig11_eps_spectra.png"))
+    figs.append(
+        {"file": "fig11_eps_spectra.png", "caption": "EPS constant speed: error spectra (15 Hz)"}
+    )
+    return figs
+
+
+def _hdd_figures(
+    out: Path,
+    designs: dict[str, QDesign],
+    base: AddOnLoop,
+    loops: dict[str, AddOnLoop],
+    pes: dict[str, np.ndarray],
+    fs: float,
+) -> list[dict[str, str]]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    figs: list[dict[str, str]] = []
+    f = np.linspace(5.0, fs / 2, 4000)
+
+    def add(fig: Any, name: str, caption: str) -> None:
+        _savefig(fig, _fig_path(out, name))
+        figs.append({"file": name, "caption": caption})
+
+    # Fig. 3 / 4: alpha 0.993 and 0.945 at 3 kHz, m = 2
+    ex = {a: design_q([3000.0], a, 2, fs) for a in (0.945, 0.993)}
+    fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for a, q in ex.items():
+        ax[0].plot(f, _db(q.one_minus_zmq(f)), label=f"alpha={a}")
+        ax[1].plot(f, _db(q.q(f)), label=f"alpha={a}")
+    ax[0].set_ylabel("|1 - z^-m Q| (dB)")
+    ax[1].set_ylabel("|Q| (dB)")
+    ax[1].set_xlabel("frequency (Hz)")
+    ax[0].legend()
+    add(fig, "fig3_q_examples.png", "Fig. 3: Q and 1 - z^-mQ, 3 kHz, m = 2")
+    So = base.sensitivity(f)
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    ax.plot(f, _db(So), ":", label="S_o")
+    for a, q in ex.items():
+        ax.plot(f, _db(So * q.one_minus_zmq(f)), label=f"S_o(1 - z^-mQ), alpha={a}")
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|S| (dB)")
+    ax.legend()
+    add(fig, "fig4_sensitivity_examples.png", "Fig. 4: sensitivity with the Fig. 3 designs")
+    # Fig. 5: B0 = 1, 1 + 0.7 z^-1, IIR band-pass
+    f5 = {
+        "B0 = 1": design_q([3000.0], 0.945, 2, fs),
+        "B0 = 1 + 0.7z^-1": design_q([3000.0], 0.945, 2, fs, b0="1+0.7z^-1"),
+        "IIR band-pass": design_q([3000.0], 0.945, 2, fs, bandpass=0.945),
+    }
+    fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for lab, q in f5.items():
+        ax[0].plot(f, _db(q.one_minus_zmq(f)), label=lab)
+        ax[1].plot(f, _db(q.q(f)), label=lab)
+    ax[0].set_ylabel("|1 - z^-m Q| (dB)")
+    ax[1].set_ylabel("|Q| (dB)")
+    ax[1].set_xlabel("frequency (Hz)")
+    ax[0].legend()
+    add(fig, "fig5_fixed_zeros.png", "Fig. 5: fixed zeros and the IIR band-pass cascade")
+    # Fig. 6: plant
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for v in range(_plant().n_variants):
+        ax.semilogx(f, _db(notched_plant(v, force=False).freqresp(f)[:, 0, 0]), lw=0.6)
+    ax.set_xlabel("frequency (Hz)")
+    ax.set_ylabel("|P| (dB track/A)")
+    add(fig, "fig6_plant.png", "Fig. 6: notched nss-v1 plant at Ts, 10 variants")
+    # Fig. 7: PES spectra
+    fig, ax = plt.subplots(2, 1, figsize=(7, 5), sharex=True)
+    for i, key in enumerate(("baseline", "1")):
+        fr, pxx = _welch(pes[key], fs)
+        ax[i].plot(fr, 10 * np.log10(pxx))
+        ax[i].set_ylabel("PSD (dB %TP^2/Hz)")
+        ax[i].set_title("baseline" if key == "baseline" else "with Q (B0 = 1)")
+    ax[1].set_xlabel("frequency (Hz)")
+    add(fig, "fig7_pes_spectra.png", "Fig. 7: PES spectra without and with local loop shaping")
+    # Fig. 8: HDD Q designs and S
+    fig, ax = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    for lab, q in designs.items():
+        ax[0].plot(f, _db(q.one_minus_zmq(f)), label=f"B0 = {lab}")
+        ax[1].plot(f, _db(q.q(f)), label=f"B0 = {lab}")
+        ax[2].plot(f, _db(loops[lab].sensitivity(f)), label=f"B0 = {lab}")
+    ax[2].plot(f, _db(So), "k:", label="S_o")
+    ax[0].set_ylabel("|1 - z^-m Q| (dB)")
+    ax[1].set_ylabel("|Q| (dB)")
+    ax[2].set_ylabel("|S| (dB)")
+    ax[2].set_xlabel("frequency (Hz)")
+    ax[0].legend(fontsize=7)
+    add(fig, "fig8_hdd_q.png", "Fig. 8: HDD two-band Q (880/1600 Hz), 1 - z^-mQ and S")
+    # Fig. 9: time traces
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    n = min(2000, pes["baseline"].size)
+    tt = np.arange(n) / fs * 1e3
+    ax.plot(tt, pes["baseline"][:n], lw=0.6, label="baseline")
+    ax.plot(tt, pes["1"][:n], lw=0.6, label="with Q (B0 = 1)")
+    ax.set_xlabel("time (ms)")
+    ax.set_ylabel("PES (%TP)")
+    ax.legend()
+    add(fig, "fig9_pes_time.png", "Fig. 9: PES time traces")
+    return figs
+
+
+# --------------------------------------------------------------------------- run
+
+
+def _pes_psd_full(
+    loop: AddOnLoop, filt: Any, scale: float, sig: dict[str, float], nfft: int
+) -> Any:
+    """Exact two-sided PES spectrum of a loop on the full-circle grid (track^2 per rad/sample)."""
+    fs = 1.0 / loop.plant.dt
+    fgrid = np.arange(nfft) * fs / nfft
+    H = loop.closed_loop().freqresp(fgrid)[:, 0, :]  # pes from [d, force0, force1]
+    Hd = H[:, 0]
+    psd = sig["sensor"] ** 2 * np.abs(Hd) ** 2
+    for j in range(1, H.shape[1]):
+        psd = psd + sig["force"] ** 2 * np.abs(H[:, j]) ** 2
+    zi = np.exp(-2j * np.pi * fgrid / fs)
+    for b, a in filt:
+        F = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
+        psd = psd + (scale**2) * np.abs(Hd * F) ** 2
+    return psd
+
+
+def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
+    """Run the Chen et al. (2013) reproduction; write figures/CSV into ``out``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Output directory (created).
+    quick : bool
+        Short records (for tests); the full run simulates 1000 revolutions.
+
+    Returns
+    -------
+    dict
+        The summary (see the module notes and ``studies/__init__``).
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    p = _plant()
+    fs = 1.0 / p.dt
+    rng = np.random.default_rng(_SEED)
+    tp_pct = 100.0  # track -> %TP
+    n = 40_000 if quick else p.extras.get("sectors", 220) * 1000
+    discard = 2000
+    sig = {"sensor": 1.5e-2, "force": 1.0e-4 * math.sqrt(p.dt / p.input_dt)}
+    dist = p.extras.get("disturbances", {})
+    sig["sensor"] = float(dist.get("sensor_sigma", sig["sensor"]))
+    sig["force"] = float(dist.get("force_sigma", 1e-4)) * math.sqrt(p.dt / p.input_dt)
+
+    base = nominal_loop()
+    filt = _audio_filters(base, fs)
+    audio = np.zeros(n)
+    for b, a in filt:
+        audio += signal.lfilter(b, a, rng.standard_normal(n))
+    sensor = rng.standard_normal(n) * sig["sensor"]
+    force = rng.standard_normal((n, p.multirate)) * sig["force"]
+    zeros = np.zeros((n, p.multirate))
+
+    cl0 = base.closed_loop()
+    pes_audio = _simulate(cl0, np.column_stack([audio, zeros]))[:, 0]
+    pes_noise = _simulate(cl0, np.column_stack([sensor, force]))[:, 0]
+    scale = _scale_to(
+        pes_audio[discard:] * tp_pct, pes_noise[discard:] * tp_pct, BASELINE_3SIGMA_PCT
+    )
+    d_out = scale * audio + sensor
+    w = np.column_stack([d_out, force])
+    pes: dict[str, np.ndarray] = {"baseline": (scale * pes_audio + pes_noise)[discard:] * tp_pct}
+    s0 = _three_sigma(pes["baseline"])
+
+    designs = hdd_designs(fs)
+    inv = hdd_inverse()
+    loops = {
+        lab: assemble_loop(notched_plant(), baseline_controller(), q, inv)
+        for lab, q in designs.items()
+    }
+    cases = p.cases()
+    variants = [notched_plant(v, g) for v, g in cases]
+    labels = [f"variant {v + 1}, gain {g:g}" for v, g in cases]
+    base_rc = robust_stability(base, variants, labels)
+    rows = []
+    for lab, q in designs.items():
+        loop = loops[lab]
+        pes[lab] = _simulate(loop.closed_loop(), w)[discard:, 0] * tp_pct
+        s = _three_sigma(pes[lab])
+        rc = robust_stability(loop, variants, labels)
+        wb = loop.waterbed()
+        rows.append(
+            {
+                "b0": lab,
+                "three_sigma_pct": s,
+                "reduction_pct": 100.0 * (1.0 - s / s0),
+                "stable_all_variants": rc.all_stable,
+                "nominal_stable": loop.is_stable(),
+                "max_pole_radius": float(np.max(rc.max_pole_radius)),
+                "max_delta_t": float(np.max(rc.max_delta_t)),
+                "max_s_db": wb["max_s_db"],
+                "s_db_at_bands": wb["s_db_at_bands"],
+                "attenuation_db_at_bands": wb["attenuation_db_at_bands"],
+                "max_amplification_db": q.max_amplification_db(),
+                "q_high_freq_db": float(_db(q.q([fs / 2 * 0.999]))[0]),
+                "paper_three_sigma_pct": PAPER_TABLE2[lab][0],
+                "paper_reduction_pct": PAPER_TABLE2[lab][1],
+                "q_num": q.q_num.tolist(),
+                "q_den": q.q_den.tolist(),
+                "k_poly": q.k_poly.tolist(),
+            }
+        )
+
+    # minimum-variance bound: m-step prediction error of the baseline PES
+    nfft = 1 << 15
+    psd = _pes_psd_full(base, filt, scale, sig, nfft)
+    mv_spec = mv_bound_from_psd(psd * tp_pct**2, HDD_DELAY)
+    mv_ar = mv_bound_from_signal(pes["baseline"], HDD_DELAY, order=64 if quick else 128)
+    spec_var_check = float(3.0 * math.sqrt(np.mean(psd)) * tp_pct)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        figs = _hdd_figures(out, designs, base, loops, pes, fs)
+    eps = _eps_study(out, quick, np.random.default_rng(_SEED + 1))
+    figs += eps.pop("figures")
+
+    with atomic_open(out / "table2.csv", "w") as fh:
+        fh.write("b0,three_sigma_pct,reduction_pct,stable_all_variants,paper_three_sigma_pct\n")
+        for r in rows:
+            fh.write(
+                f"{r['b0']},{r['three_sigma_pct']:.4f},{r['reduction_pct']:.4f},"
+                f"{r['stable_all_variants']},{r['paper_three_sigma_pct']}\n"
+            )
+    fr, p0 = _welch(pes["baseline"], fs)
+    _fr, p1 = _welch(pes["1"], fs)
+    with atomic_open(out / "pes_spectra.csv", "w") as fh:
+        fh.write("freq_hz,baseline_psd,b0_1_psd\n")
+        for a_, b_, c_ in zip(fr, p0, p1):
+            fh.write(f"{a_:.3f},{b_:.6e},{c_:.6e}\n")
+
+    q1 = designs["1"]
+    ex993 = design_q([3000.0], 0.993, 2, fs)
+    ex945 = design_q([3000.0], 0.945, 2, fs)
+    fgrid = np.linspace(1.0, fs / 2, 200_001)
+    qa = np.abs(ex945.q(fgrid))
+    pb = fgrid[qa >= 10 ** (-3 / 20)]
+    claims = [
+        {
+            "claim": "alpha 0.993, m 2, 3 kHz: |Q| at low / high frequency (dB)",
+            "paper": "-35 / -50",
+            "ours": f"{_db(ex993.q([100.0]))[0]:.1f} / {_db(ex993.q([fs / 2]))[0]:.1f}",
+            "plant": "-",
+        },
+        {
+            "claim": "alpha 0.945: -3 dB pass band of Q (Hz)",
+            "paper": "~475",
+            "ours": f"{pb.max() - pb.min():.1f}",
+            "plant": "-",
+        },
+        {
+            "claim": "baseline PES 3 sigma (%TP)",
+            "paper": "33.54",
+            "ours": f"{s0:.2f} (scaled)",
+            "plant": "nss-v1",
+        },
+    ]
+    for r in rows:
+        claims.append(
+            {
+                "claim": f"Table 2, B0 = {r['b0']}: 3 sigma %TP (reduction %)",
+                "paper": f"{r['paper_three_sigma_pct']} ({r['paper_reduction_pct']})",
+                "ours": f"{r['three_sigma_pct']:.2f} ({r['reduction_pct']:.2f})",
+                "plant": "nss-v1",
+            }
+        )
+    claims.append(
+        {
+            "claim": "EPS constant speed: 3 sigma reduction (%)",
+            "paper": "74.77",
+            "ours": f"{eps['constant_speed']['reduction_pct']:.2f}",
+            "plant": "EPS 1/(Js+B)",
+        }
+    )
+    claims.append(
+        {
+            "claim": "EPS variable speed: 3 sigma before -> after (rad/s)",
+            "paper": "0.19402 -> 0.102",
+            "ours": (
+                f"{eps['variable_speed']['three_sigma_before']:.4f} -> "
+                f"{eps['variable_speed']['three_sigma_scheduled_q']:.4f}"
+            ),
+            "plant": "EPS 1/(Js+B)",
+        }
+    )
+    summary: dict[str, Any] = {
+        "three_sigma_before_pct": s0,
+        "designs": rows,
+        "mv_bound_three_sigma_pct": mv_spec.three_sigma,
+        "mv_bound_ar_three_sigma_pct": mv_ar.three_sigma,
+        "mv_spectrum_total_three_sigma_pct": spec_var_check,
+        "baseline": {
+            "controller": "PID P=4 I=0.05 D=120 (1/1665 units) x (1-0.4)/(1-0.4z^-1), "
+            "gain set for 1.19 kHz crossover",
+            "crossover_hz": _CROSSOVER_HZ,
+            "stable_all_variants": base_rc.all_stable,
+            "max_pole_radius": float(np.max(base_rc.max_pole_radius)),
+            "max_s_db": base.waterbed()["max_s_db"],
+        },
+        "inverse": {
+            "method": inv.method,
+            "unstable_zeros": [[float(z.real), float(z.imag)] for z in inv.unstable_zeros],
+            "relative_degree": inv.relative_degree,
+            "delay": HDD_DELAY,
+        },
+        "disturbance": {
+            "audio_scale": scale,
+            "audio_peaks_hz": list(_AUDIO_PEAKS),
+            "audio_widths_hz": list(_AUDIO_WIDTHS),
+            "sensor_sigma_track": sig["sensor"],
+            "force_sigma_a_per_step": sig["force"],
+            "samples": n,
+            "seed": _SEED,
+        },
+        "paper_facts": {
+            "q993_low_db": float(_db(ex993.q([100.0]))[0]),
+            "q993_high_db": float(_db(ex993.q([fs / 2]))[0]),
+            "q945_passband_hz": float(pb.max() - pb.min()),
+            "q945_passband_approx_hz": (1 - 0.945**2) / ((1 + 0.945**2) * math.pi / fs),
+            "hdd_max_amplification_db": q1.max_amplification_db(),
+        },
+        "eps": eps,
+        "figures": figs,
+        "claims": claims,
+    }
+    write_json(out / "table2.json", rows)
+    return summary

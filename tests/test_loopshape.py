@@ -1,0 +1,456 @@
+"""Tests of servoshape.loopshape (Chen, Oshima & Tomizuka 2013)."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+from scipy import signal
+
+from servoshape.errors import DimensionError, ParameterError, ServoshapeWarning
+from servoshape.loopshape import (
+    AddOnLoop,
+    ScheduledQ,
+    assemble_loop,
+    band_polynomial,
+    design_q,
+    mv_bound_from_psd,
+    mv_bound_from_signal,
+    parse_b0,
+    robust_stability,
+    solve_diophantine,
+    stable_inverse,
+)
+from servoshape.lti import DiscreteModel
+
+FS = 26400.0
+
+
+def _db(x: np.ndarray) -> np.ndarray:
+    return 20 * np.log10(np.abs(x))
+
+
+# ----------------------------------------------------------------- paper facts (Sec. 3.1)
+
+
+def test_paper_alpha_0993_q_levels() -> None:
+    q = design_q([3000.0], 0.993, 2, FS)
+    assert_allclose(_db(q.q([20.0, 100.0, 500.0])), -35.0, atol=0.6)
+    high = _db(q.q([11000.0, 12500.0, FS / 2]))
+    assert np.all(high < -47.0)
+    assert np.all(high > -51.0)
+    assert_allclose(abs(q.q([3000.0])[0]), 1.0, atol=1e-12)
+
+
+def test_paper_alpha_0945_passband() -> None:
+    q = design_q([3000.0], 0.945, 2, FS)
+    f = np.linspace(1.0, FS / 2, 400_001)
+    band = f[np.abs(q.q(f)) >= 10 ** (-3 / 20)]
+    width = band.max() - band.min()
+    assert 475.0 < width < 478.0
+    approx = (1 - 0.945**2) / ((1 + 0.945**2) * math.pi / FS)
+    assert_allclose(approx, 474.88, atol=0.01)
+
+
+def test_equation_9_closed_form_m1() -> None:
+    a, f0 = 0.95, 3000.0
+    w0 = 2 * math.pi * f0 / FS
+    q = design_q([f0], a, 1, FS)
+    assert_allclose(q.q_num, [-2 * (a - 1) * math.cos(w0), a * a - 1], atol=1e-14)
+    assert_allclose(q.k_poly, [1.0], atol=1e-14)
+
+
+@pytest.mark.parametrize(
+    ("bands", "alpha", "m", "b0", "eta"),
+    [
+        ([3000.0], 0.993, 2, "1", None),
+        ([3000.0], 0.945, 2, "1+0.7z^-1", None),
+        ([3000.0], 0.945, 2, "1", 0.945),
+        ([880.0, 1600.0], 0.945, 3, "1", None),
+        ([880.0, 1600.0], 0.945, 3, "1+z^-1", None),
+        ([880.0, 1600.0], 0.945, 3, "1-z^-2", None),
+        ([880.0, 1600.0], 0.945, 3, "1", 0.945),
+        ([500.0, 2500.0, 6000.0], [0.9, 0.95, 0.98], 5, "(1+z^-1)^2*(1-z^-1)", 0.5),
+        ([15.0], 0.98, 4, "1", None),
+        ([1000.0], 0.9, 1, "notch:8000:0.9", None),
+    ],
+)
+def test_one_minus_zmq_vanishes_at_bands(bands, alpha, m, b0, eta) -> None:
+    q = design_q(bands, alpha, m, FS, b0=b0, bandpass=eta)
+    assert_allclose(np.abs(q.one_minus_zmq(bands)), 0.0, atol=1e-12)
+    # the same through the coefficient polynomials (independent of the factor evaluation)
+    zi = np.exp(-2j * np.pi * np.asarray(bands) / FS)
+    Qc = np.polyval(q.q_num[::-1], zi) / np.polyval(q.q_den[::-1], zi)
+    assert_allclose(np.abs(1 - zi**m * Qc), 0.0, atol=1e-8)
+    f = np.linspace(10.0, FS / 2 - 10, 57)
+    assert_allclose(
+        q.q(f),
+        np.polyval(q.q_num[::-1], np.exp(-2j * np.pi * f / FS))
+        / np.polyval(q.q_den[::-1], np.exp(-2j * np.pi * f / FS)),
+        rtol=1e-9,
+        atol=1e-12,
+    )
+
+
+@pytest.mark.parametrize("k", [0.8, 0.5, 1.0])
+def test_gain_k_leaves_one_minus_k(k: float) -> None:
+    q = design_q([880.0, 1600.0], 0.945, 3, FS, gain=k)
+    assert_allclose(q.one_minus_zmq([880.0, 1600.0]), 1.0 - k, atol=1e-12)
+
+
+def test_b0_nyquist_zero() -> None:
+    q = design_q([3000.0], 0.945, 2, FS, b0="1+z^-1")
+    assert abs(q.q([FS / 2])[0]) < 1e-12
+    q0 = design_q([3000.0], 0.945, 2, FS, b0="1-z^-1")
+    assert abs(q0.q([0.0])[0]) < 1e-12
+
+
+def test_k_is_power_series_of_ratio() -> None:
+    # B0 = 1: K = first m terms of A(alpha z^-1)/A(z^-1) (independent of the Sylvester solve)
+    bands, m = [700.0, 2100.0], 4
+    a = band_polynomial(bands, 1.0, FS)
+    aa = band_polynomial(bands, 0.93, FS)
+    imp = np.zeros(m)
+    imp[0] = 1.0
+    series = signal.lfilter(aa, a, imp)
+    q = design_q(bands, 0.93, m, FS)
+    assert_allclose(q.k_poly, series, atol=1e-12)
+    assert q.k_poly.size == m
+    assert q.bprime.size == a.size - 1
+
+
+def test_bandpass_multiband_unity_at_every_band() -> None:
+    bands = [880.0, 1600.0]
+    a = band_polynomial(bands, 1.0, FS)
+    aa = band_polynomial(bands, 0.945, FS)
+    zi = np.exp(-2j * np.pi * np.asarray(bands) / FS)
+    bbp = 1 - 0.945 * np.polyval(a[::-1], zi) / np.polyval(aa[::-1], zi)
+    assert_allclose(bbp, 1.0, atol=1e-12)
+    # a cascade of one band-pass per band does not keep B0 = 1 at the bands
+    casc = np.ones(2, complex)
+    for b in bands:
+        ai = band_polynomial([b], 1.0, FS)
+        aai = band_polynomial([b], 0.945, FS)
+        casc *= 1 - 0.945 * np.polyval(ai[::-1], zi) / np.polyval(aai[::-1], zi)
+    assert np.max(np.abs(casc - 1.0)) > 0.05
+
+
+# ----------------------------------------------------------------- Diophantine (hypothesis)
+
+
+_B0S = ["1", "1+z^-1", "1-z^-2", "1+0.6z^-1", "1-0.7z^-1", "(1+z^-1)^2", "(1+0.8z^-1)*(1-z^-1)"]
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    st.lists(st.floats(200.0, 12000.0), min_size=1, max_size=3),
+    st.floats(0.8, 0.995),
+    st.integers(1, 6),
+    st.sampled_from(_B0S),
+)
+def test_diophantine_identity(bands, alpha, m, b0) -> None:
+    bands = sorted(bands)
+    if any(hi - lo < 300.0 for lo, hi in itertools.pairwise(bands)):
+        return
+    q = design_q(bands, alpha, m, FS, b0=b0)
+    a = band_polynomial(bands, 1.0, FS)
+    aa = band_polynomial(bands, alpha, FS)
+    bq = np.convolve(parse_b0(b0).poly, q.bprime)
+    lhs = np.convolve(a, q.k_poly)
+    zb = np.concatenate([np.zeros(m), bq])
+    n = max(lhs.size, zb.size)
+    total = np.pad(lhs, (0, n - lhs.size)) + np.pad(zb, (0, n - zb.size))
+    assert_allclose(total, np.pad(aa, (0, n - aa.size)), atol=1e-9)
+    # minimum order (paper): deg B_Q = deg K + deg A - m, deg A(alpha) <= deg B_Q + m
+    assert bq.size - 1 == q.k_poly.size - 1 + a.size - 1 - m
+    assert aa.size - 1 <= bq.size - 1 + m
+    assert np.all(np.abs(np.roots(q.q_den)) < 1.0)
+
+
+def test_near_coincident_bands_still_exact() -> None:
+    # A and z^-m stay coprime when bands nearly coincide: the design is well posed
+    q = design_q([1000.0, 1000.0001], 0.945, 2, FS)
+    assert q.cond < 1e6
+    assert_allclose(np.abs(q.one_minus_zmq([1000.0, 1000.0001])), 0.0, atol=1e-9)
+
+
+def test_solve_diophantine_doc_case() -> None:
+    sol = solve_diophantine([1.0, -1.0], [1.0, -0.5], 1)
+    assert_allclose(sol.k, [1.0])
+    assert_allclose(sol.bprime, [0.5])
+    assert sol.residual < 1e-15
+
+
+# ----------------------------------------------------------------- errors
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"bands_hz": [0.0]}, "0 < f < fs/2"),
+        ({"bands_hz": [FS / 2]}, "0 < f < fs/2"),
+        ({"bands_hz": [1000.0, 1000.0]}, "distinct"),
+        ({"bands_hz": [2000.0], "b0": "notch:2000.000001:1"}, "ill conditioned"),
+        ({"bands_hz": [2000.0], "b0": "notch:2000:1"}, "share a root"),
+        ({"alpha": 1.0}, r"alpha must lie in \(0, 1\)"),
+        ({"alpha": [0.9, 0.9]}, "one value per band"),
+        ({"delay": 0}, "delay must be an integer >= 1"),
+        ({"gain": 1.5}, r"gain k must lie in \(0, 1\]"),
+        ({"bandpass": 0.0}, "bandpass eta"),
+    ],
+)
+def test_design_errors(kwargs, match) -> None:
+    args = {"bands_hz": [3000.0], "alpha": 0.945, "delay": 2, "fs": FS}
+    args.update(kwargs)
+    with pytest.raises(ParameterError, match=match):
+        design_q(**args)
+
+
+@pytest.mark.parametrize(
+    ("spec", "poly"),
+    [
+        ("1", [1.0]),
+        ("1+z^-1", [1.0, 1.0]),
+        ("1+0.7z^-1", [1.0, 0.7]),
+        ("1-0.7z^-1", [1.0, -0.7]),
+        ("1-z^-1", [1.0, -1.0]),
+        ("1-z^-2", [1.0, 0.0, -1.0]),
+        ("(1+z^-1)^2", [1.0, 2.0, 1.0]),
+        ("(1+0.5z^-1)*(1-z^-1)", [1.0, -0.5, -0.5]),
+        ("2+z^-1", [1.0, 0.5]),
+        ("1 - 1.2z^-1 + 0.36z^-2", [1.0, -1.2, 0.36]),
+    ],
+)
+def test_parse_b0_table(spec: str, poly: list[float]) -> None:
+    assert_allclose(parse_b0(spec).poly, poly, atol=1e-15)
+
+
+def test_parse_b0_notch() -> None:
+    w = 2 * math.pi * 5000.0 / FS
+    assert_allclose(
+        parse_b0("notch:5000:0.9", fs=FS).poly, [1.0, -1.8 * math.cos(w), 0.81], atol=1e-15
+    )
+
+
+@pytest.mark.parametrize(
+    ("spec", "match"),
+    [
+        ("1+x", "cannot read"),
+        ("z^-1", "no constant term"),
+        ("(1+z^-1", "unbalanced"),
+        ("notch:5000", "notch:FREQ:BETA"),
+        ("notch:abc:0.5", "must be numbers"),
+        ("notch:5000:1.5", "BETA <= 1"),
+        ("1+", "dangling sign"),
+    ],
+)
+def test_parse_b0_errors(spec: str, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        parse_b0(spec, fs=FS)
+
+
+def test_parse_b0_notch_needs_fs() -> None:
+    with pytest.raises(ParameterError, match="needs the sample rate"):
+        parse_b0("notch:5000:0.5")
+
+
+# ----------------------------------------------------------------- realisation
+
+
+@pytest.mark.parametrize("b0", ["1", "1+z^-1", "1-z^-2"])
+@pytest.mark.parametrize("eta", [None, 0.945])
+def test_to_model_matches_coefficients(b0: str, eta: float | None) -> None:
+    q = design_q([880.0, 1600.0], 0.945, 3, FS, b0=b0, bandpass=eta, gain=0.8)
+    G = q.to_model()
+    f = np.linspace(0.0, FS / 2, 41)
+    assert_allclose(G.freqresp(f)[:, 0, 0], q.q(f), rtol=1e-8, atol=1e-10)
+    imp = np.zeros(60)
+    imp[0] = 1.0
+    assert_allclose(G.markov(60)[:, 0, 0], signal.lfilter(q.q_num, q.q_den, imp), atol=1e-10)
+    assert G.is_stable()
+
+
+# ----------------------------------------------------------------- inverse
+
+
+def _first_order(a: float = 0.9, b: float = 0.1, dt: float = 1e-3) -> DiscreteModel:
+    return DiscreteModel([[a]], [[1.0]], [[b]], [[0.0]], dt=dt)
+
+
+def test_exact_inverse_min_phase() -> None:
+    P = DiscreteModel(
+        [[1.2, -0.5], [1.0, 0.0]], [[1.0], [0.0]], [[1.0, 0.4]], [[0.0]], dt=1e-3
+    )  # zero at -0.4
+    inv = stable_inverse(P, 2)
+    assert inv.method == "exact"
+    f = np.linspace(0.0, 499.0, 31)
+    prod = inv.freqresp(f) * P.freqresp(f)[:, 0, 0] * np.exp(2j * np.pi * f * 1e-3 * 2)
+    assert_allclose(prod, 1.0, atol=1e-10)
+
+
+def test_zpetc_inverse_nmp() -> None:
+    # zero at -1.5 (outside): H = (z + 1.5)/((z - 0.5)(z - 0.8))
+    P = DiscreteModel([[1.3, -0.4], [1.0, 0.0]], [[1.0], [0.0]], [[1.0, 1.5]], [[0.0]], dt=1e-3)
+    with pytest.warns(ServoshapeWarning, match="ZPETC"):
+        inv = stable_inverse(P, 2)
+    assert inv.method == "zpetc"
+    assert_allclose(inv.unstable_zeros, [-1.5], atol=1e-12)
+    f = np.linspace(0.0, 499.0, 31)
+    prod = inv.freqresp(f) * P.freqresp(f)[:, 0, 0] * np.exp(2j * np.pi * f * 1e-3 * 2)
+    assert_allclose(np.angle(prod), 0.0, atol=1e-9)  # zero phase error
+    w = 2 * np.pi * f * 1e-3
+    assert_allclose(np.abs(prod), np.abs(np.exp(1j * w) + 1.5) ** 2 / 2.5**2, rtol=1e-9)
+    assert inv.model.is_stable()
+    with pytest.raises(ParameterError, match="m >= relative degree 1"):
+        stable_inverse(P, 1, on_nmp="quiet")
+    with pytest.raises(ParameterError, match="exact inverse is unstable"):
+        stable_inverse(P, 2, on_nmp="raise")
+
+
+def test_inverse_errors() -> None:
+    P = _first_order()
+    with pytest.raises(ParameterError, match="m >= relative degree 1"):
+        stable_inverse(P, 0)
+    M = DiscreteModel([[0.5]], [[1.0, 1.0]], [[1.0]], [[0.0, 0.0]], dt=1.0)
+    with pytest.raises(DimensionError, match="SISO"):
+        stable_inverse(M, 1)
+
+
+# ----------------------------------------------------------------- loop of Fig. 2
+
+
+def _toy_loop(perfect: bool = True) -> tuple[AddOnLoop, DiscreteModel]:
+    dt = 1e-3
+    P = DiscreteModel([[1.2, -0.5], [1.0, 0.0]], [[1.0], [0.0]], [[1.0, 0.4]], [[0.0]], dt=dt)
+    C = DiscreteModel([[1.0]], [[1.0]], [[0.02]], [[0.3]], dt=dt)
+    q = design_q([60.0, 150.0], 0.95, 2, 1 / dt, gain=0.9)
+    Ph = P if perfect else P.scale_output(1.1)
+    return assemble_loop(P, C, q, stable_inverse(Ph, 2)), C
+
+
+@pytest.mark.parametrize("perfect", [True, False])
+def test_sensitivity_pointwise_equals_state_space(perfect: bool) -> None:
+    loop, _C = _toy_loop(perfect)
+    f = np.linspace(1.0, 499.0, 37)
+    cl = loop.closed_loop()
+    assert_allclose(cl.freqresp(f)[:, 0, 0], loop.sensitivity(f), rtol=1e-8, atol=1e-12)
+    assert loop.is_stable()
+
+
+def test_perfect_model_factorisation() -> None:
+    loop, C = _toy_loop(True)
+    base = AddOnLoop(loop.plant, C)
+    f = np.linspace(1.0, 499.0, 23)
+    assert loop.q is not None
+    assert_allclose(loop.sensitivity(f), base.sensitivity(f) * loop.q.one_minus_zmq(f), rtol=1e-9)
+    assert_allclose(loop.sensitivity(f) + loop.complementary(f), 1.0, atol=1e-12)
+    wb = loop.waterbed()
+    assert_allclose(wb["attenuation_db_at_bands"], 20 * math.log10(0.1), atol=1e-6)
+
+
+def test_robust_stability_detects_unstable_variant() -> None:
+    loop, _C = _toy_loop(True)
+    rc = robust_stability(
+        loop, [loop.plant, loop.plant.scale_output(1.05), loop.plant.scale_output(40.0)]
+    )
+    assert rc.stable.tolist()[:2] == [True, True]
+    assert not rc.stable[2]
+    assert not rc.all_stable
+    assert rc.max_delta_t[0] < 1e-12
+
+
+def test_assemble_errors() -> None:
+    P = _first_order()
+    C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=2e-3)
+    with pytest.raises(ParameterError, match="differ"):
+        assemble_loop(P, C)
+    q = design_q([100.0], 0.9, 1, 1000.0)
+    with pytest.raises(ParameterError, match="needs inverse"):
+        assemble_loop(P, DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3), q)
+
+
+# ----------------------------------------------------------------- minimum variance
+
+
+@pytest.mark.parametrize(("a", "m"), [(0.8, 1), (0.8, 2), (0.9, 3), (-0.5, 4)])
+def test_mv_ar1_closed_form(a: float, m: int) -> None:
+    exact = (1 - a ** (2 * m)) / (1 - a * a)
+    w = 2 * np.pi * np.arange(8192) / 8192
+    psd = 1.0 / np.abs(1 - a * np.exp(-1j * w)) ** 2
+    mv = mv_bound_from_psd(psd, m)
+    assert_allclose(mv.variance, exact, rtol=1e-9)
+    assert_allclose(mv.innovation_variance, 1.0, rtol=1e-9)
+    assert_allclose(mv.impulse, a ** np.arange(m), atol=1e-9)
+
+
+def test_mv_ar2_closed_form(rng: np.random.Generator) -> None:
+    r, th = 0.95, 0.4
+    den = [1.0, -2 * r * math.cos(th), r * r]
+    m = 3
+    imp = np.zeros(m)
+    imp[0] = 1.0
+    h = signal.lfilter([1.0], den, imp)
+    exact = 4.0 * float(np.sum(h * h))  # sigma_e = 2
+    w = 2 * np.pi * np.arange(16384) / 16384
+    zi = np.exp(-1j * w)
+    psd = 4.0 / np.abs(1 + den[1] * zi + den[2] * zi**2) ** 2
+    assert_allclose(mv_bound_from_psd(psd, m).variance, exact, rtol=1e-8)
+    x = signal.lfilter([2.0], den, rng.standard_normal(300_000))
+    est = mv_bound_from_signal(x, m, order=8)
+    assert_allclose(est.variance, exact, rtol=0.03)
+    assert_allclose(est.three_sigma, 3 * math.sqrt(est.variance))
+
+
+def test_mv_errors() -> None:
+    with pytest.raises(ParameterError, match="delay must be an integer >= 1"):
+        mv_bound_from_psd(np.ones(16), 0)
+    with pytest.raises(ParameterError, match="positive on an even grid"):
+        mv_bound_from_psd(np.ones(15), 1)
+    with pytest.raises(ParameterError, match="10\\*order"):
+        mv_bound_from_signal(np.ones(50), 1, order=10)
+
+
+# ----------------------------------------------------------------- scheduled Q
+
+
+def test_scheduled_constant_equals_fixed(rng: np.random.Generator) -> None:
+    u = rng.standard_normal(500)
+    sq = ScheduledQ(0.98, 4, 1000.0, gain=0.9)
+    y = sq.filter(u, np.full(500, 15.0))
+    q = design_q([15.0], 0.98, 4, 1000.0, gain=0.9)
+    assert_allclose(y, signal.lfilter(q.q_num, q.q_den, u), rtol=0, atol=1e-13)
+    assert sq.coefficient_changes == 1
+
+
+def test_scheduled_switch_is_bumpless() -> None:
+    fs = 1000.0
+    n = 800
+    t = np.arange(n) / fs
+    u = np.sin(2 * np.pi * 15.0 * t)
+    freqs = np.where(np.arange(n) < 400, 15.0, 15.5)
+    sq = ScheduledQ(0.98, 4, fs)
+    y = sq.filter(u, freqs)
+    steady = np.max(np.abs(np.diff(y[300:400])))
+    jump = np.max(np.abs(np.diff(y[398:404])))
+    assert jump <= 1.05 * steady
+    # a reset at the switch (state not carried) is a bump
+    sq2 = ScheduledQ(0.98, 4, fs)
+    y2a = sq2.filter(u[:400], freqs[:400])
+    sq2.reset()
+    y2b = sq2.filter(u[400:], freqs[400:])
+    y2 = np.concatenate([y2a, y2b])
+    assert np.max(np.abs(np.diff(y2[398:404]))) > 2 * steady
+    assert_allclose(y[:400], y2[:400], atol=0)
+
+
+def test_scheduled_errors() -> None:
+    sq = ScheduledQ(0.98, 4, 1000.0)
+    with pytest.raises(DimensionError, match="one value per sample"):
+        sq.filter(np.ones(5), np.ones(4))
+    with pytest.raises(ParameterError, match="0 < f < fs/2"):
+        sq.step(1.0, 600.0)
