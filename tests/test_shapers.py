@@ -1,0 +1,284 @@
+"""Tests for servoshape.shapers: reference values, exact sampled zeros, DC gain, products."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+
+from servoshape.errors import ParameterError
+from servoshape.shapers import (
+    ShapeFilter,
+    convolve,
+    ei,
+    ei_hump,
+    mzv,
+    negative,
+    oatf,
+    parse_shaper_spec,
+    rect,
+    si,
+    zv,
+    zvd,
+    zvd_n,
+    zvdd,
+)
+
+# reference/input-shaping.md section 6.3 (zeta = 0, band where V <= 5.05 %)
+REF_63 = [
+    ("zv", 2, 0.5, 0.968, 1.032),
+    ("mzv", 3, 0.75, 0.951, 1.056),
+    ("zvd", 3, 1.0, 0.856, 1.144),
+    ("zvdd", 4, 1.5, 0.759, 1.241),
+    ("zvddd", 5, 2.0, 0.686, 1.314),
+    ("ei", 3, 1.0, 0.800, 1.200),
+    ("ei2", 4, 1.5, 0.637, 1.363),
+    ("ei3", 5, 2.0, 0.518, 1.482),
+]
+
+
+def _make(kind: str, f: float, z: float, dt: float) -> ShapeFilter:
+    if kind in ("ei", "ei2", "ei3"):
+        return parse_shaper_spec(f"{kind}:{f}:{z}:0.05", dt)
+    return parse_shaper_spec(f"{kind}:{f}:{z}", dt)
+
+
+@pytest.mark.parametrize(("kind", "n_imp", "dur", "lo", "hi"), REF_63)
+def test_reference_table(kind: str, n_imp: int, dur: float, lo: float, hi: float) -> None:
+    f0 = 1000.0
+    fl = _make(kind, f0, 0.0, 1e-6)
+    assert fl.amplitudes is not None
+    assert fl.amplitudes.size == n_imp
+    assert_allclose(fl.duration * f0, dur, atol=1e-9)
+    band = fl.insensitivity(0.05)
+    assert band is not None
+    assert_allclose(np.array(band) / f0, [lo, hi], atol=6e-4)
+    # the sampled taps at a fine rate give the same band
+    bs = fl.insensitivity(0.05, sampled=True)
+    assert bs is not None
+    assert_allclose(np.array(bs) / f0, [lo, hi], atol=1.5e-3)
+
+
+def test_residual_formula_independent() -> None:
+    # section 6.1 formula evaluated by hand for ZVD at zeta 0.1, off-design
+    f0, z, f = 500.0, 0.1, 560.0
+    fl = zvd(f0, z, dt=1e-5)
+    assert fl.amplitudes is not None
+    assert fl.times is not None
+    w = 2 * math.pi * f
+    wd = w * math.sqrt(1 - z * z)
+    A, t = fl.amplitudes, fl.times
+    C = np.sum(A * np.exp(z * w * t) * np.cos(wd * t))
+    S = np.sum(A * np.exp(z * w * t) * np.sin(wd * t))
+    V = math.exp(-z * w * t[-1]) * math.hypot(C, S) / A.sum()
+    assert_allclose(fl.residual(f, z), V, rtol=1e-12)
+    # ZVD amplitudes: [1, 2K, K^2] normalised
+    K = math.exp(-z * math.pi / math.sqrt(1 - z * z))
+    assert_allclose(A, np.array([1, 2 * K, K * K]) / (1 + K) ** 2, rtol=1e-14)
+
+
+FAMILIES = ["zv", "zvd", "zvdd", "zvddd", "mzv", "neg", "oatf", "rect", "rect2", "si"]
+
+
+def _family(kind: str, f: float, z: float, dt: float) -> ShapeFilter:
+    if kind == "rect2":
+        return rect(f, z, dt=dt, order=2)
+    if kind == "si":
+        return si(f, z, 0.05, 0.3, dt=dt)
+    return _make(kind, f, z, dt)
+
+
+@pytest.mark.parametrize("kind", FAMILIES)
+@pytest.mark.parametrize("dt", [1e-5, 2e-5, 3.79e-5])
+def test_zero_at_design_mode(kind: str, dt: float) -> None:
+    f0, z = 973.9, 0.08
+    fl = _family(kind, f0, z, dt)
+    assert_allclose(fl.dc_gain, 1.0, atol=1e-13)
+    assert float(fl.residual_sampled(f0)) < 1e-10
+    # explicit z-domain check: sum h_k z_p^{-k} = 0
+    w = 2 * math.pi * f0
+    zp = np.exp((-z * w + 1j * w * math.sqrt(1 - z * z)) * dt)
+    k = np.arange(fl.samples)
+    assert abs(np.sum(fl.taps * zp ** (-k.astype(float)))) * abs(zp) ** (fl.samples - 1) < 1e-10
+    if kind not in ("neg",):
+        assert fl.taps.min() >= -1e-12
+    if kind == "neg":
+        assert fl.taps.min() < 0
+
+
+@pytest.mark.parametrize("kind", ["ei", "ei2", "ei3"])
+@pytest.mark.parametrize("dt", [1e-5, 2e-5, 3.79e-5])
+@pytest.mark.parametrize("z", [0.0, 0.05, 0.15])
+def test_ei_residual_at_design(kind: str, dt: float, z: float) -> None:
+    f0 = 973.9
+    fl = _make(kind, f0, z, dt)
+    if kind == "ei2":  # a zero at the design mode: exact in the taps, ~0 in the fit
+        assert float(fl.residual(f0)) < 2e-3
+        assert float(fl.residual_sampled(f0)) < 1e-10
+    else:  # V = v_tol at the design mode: exact in the taps, ~v_tol in the fit
+        assert abs(float(fl.residual(f0)) - 0.05) < 4e-3
+        assert abs(float(fl.residual_sampled(f0)) - 0.05) < 1e-9
+    assert_allclose(fl.dc_gain, 1.0, atol=1e-13)
+
+
+def test_zvd_sampled_zero_multiplicity() -> None:
+    # the sampled ZVDD keeps a triple zero: V ~ (df)^3 near the mode
+    fl = zvdd(1000.0, 0.02, dt=3.79e-5)
+    v1 = float(fl.residual_sampled(1010.0))
+    v2 = float(fl.residual_sampled(1020.0))
+    assert_allclose(v2 / v1, 8.0, rtol=0.05)
+
+
+def test_convolution_residual_is_product() -> None:
+    a = zvd(700.0, 0.05, dt=2e-5)
+    b = rect(1600.0, 0.08, dt=2e-5)
+    c = convolve(a, b)
+    f = np.linspace(100, 5000, 50)
+    for z in (0.0, 0.05, 0.2):
+        assert_allclose(
+            c.residual(f, z), a.residual(f, z) * b.residual(f, z), rtol=1e-10, atol=1e-15
+        )
+        assert_allclose(
+            c.residual_sampled(f, z),
+            a.residual_sampled(f, z) * b.residual_sampled(f, z),
+            rtol=1e-9,
+            atol=1e-14,
+        )
+    assert_allclose(c.dc_gain, 1.0, atol=1e-13)
+    assert c.modes == ((700.0, 0.05), (1600.0, 0.08))
+
+
+def test_convolved_impulses() -> None:
+    c = convolve(zv(100.0, 0.0, dt=1e-4), zv(300.0, 0.0, dt=1e-4))
+    assert c.amplitudes is not None
+    assert c.times is not None
+    assert_allclose(c.amplitudes, [0.25, 0.25, 0.25, 0.25])
+    assert_allclose(c.times, [0.0, 1 / 600, 1 / 200, 1 / 200 + 1 / 600])
+
+
+def test_rect_transform_and_rolloff() -> None:
+    f0, z = 974.0, 0.7
+    fl = rect(f0, z, dt=2e-5)
+    T = 1 / (f0 * math.sqrt(1 - z * z))
+    assert_allclose(fl.duration, T, rtol=1e-12)
+    assert float(fl.residual(f0)) < 1e-12
+    # numerical integral of the continuous definition (section 6.1) at another mode
+    f, zt = 2500.0, 0.05
+    w = 2 * math.pi * f
+    wd = w * math.sqrt(1 - zt * zt)
+    tau = np.linspace(0, T, 200001)
+    wt = np.exp(-2 * math.pi * f0 * z * tau)
+    integrand = wt * np.exp(-zt * w * (T - tau)) * np.exp(1j * wd * tau)
+    V = abs(np.trapezoid(integrand, tau)) / np.trapezoid(wt, tau)
+    assert_allclose(fl.residual(f, zt), V, rtol=1e-6)
+    # rolls off: high-frequency residual well below 1
+    assert float(fl.residual(10 * f0, 0.01)) < 0.1
+    # order 2 squares V and doubles the duration
+    f2 = rect(f0, z, dt=2e-5, order=2)
+    assert_allclose(f2.residual(f, zt), V**2, rtol=1e-6)
+    assert_allclose(f2.duration, 2 * T, rtol=1e-12)
+
+
+def test_oatf_taps() -> None:
+    f0, z, dt = 1000.0, 0.05, 2e-5
+    fl = oatf(f0, z, dt=dt, delay_samples=7)
+    w = 2 * math.pi * f0
+    wd = w * math.sqrt(1 - z * z)
+    K = math.exp(-z * w * 7 * dt)
+    c = math.cos(wd * 7 * dt)
+    expect = np.array([1, -2 * K * c, K * K]) / (1 - 2 * K * c + K * K)
+    assert_allclose(fl.taps[[0, 7, 14]], expect, rtol=1e-14)
+    assert fl.samples == 15
+    assert float(fl.residual_sampled(f0)) < 1e-13
+    # Delta < Td/4 gives a negative middle tap
+    assert oatf(f0, z, dt=dt, delay_samples=5).taps[5] < 0
+    # default: shortest non-negative
+    d = oatf(f0, z, dt=dt)
+    assert d.taps.min() >= 0
+    assert d.diagnostics["delay_samples"] == math.ceil(1 / (4 * f0 * math.sqrt(1 - z * z)) / dt)
+
+
+def test_negative_um_zv() -> None:
+    fl = negative(100.0, 0.0, dt=1e-6)
+    assert fl.times is not None
+    assert_allclose(fl.times * 100, [0, 1 / 6, 1 / 3], atol=1e-12)
+    fz = negative(100.0, 0.1, dt=1e-6)
+    assert fz.times is not None
+    # Singhose's damped UM-ZV fit, t2/T = 0.16658 + 0.29277 z + 0.07544 z^2 + 0.21335 z^3
+    assert_allclose(fz.times[1] * 100, 0.16658 + 0.029277 + 0.0007544 + 0.00021335, atol=2e-4)
+    assert float(fz.residual(100.0)) < 1e-12
+
+
+def test_si_band() -> None:
+    fl = si(1000.0, 0.02, 0.05, 0.5, dt=2e-5)
+    f = np.linspace(750, 1250, 401)
+    assert np.max(fl.residual_sampled(f)) <= 0.05 + 1e-6
+    assert fl.taps.min() >= 0
+    # shorter than a ZVDD that also covers it? at least not longer than 3 periods
+    assert fl.sampled_duration < 3e-3
+
+
+def test_fine_sampling_converges_to_continuous() -> None:
+    fl = zvd(1234.0, 0.03, dt=1e-7)
+    f = np.linspace(500, 2000, 31)
+    assert_allclose(fl.residual_sampled(f), fl.residual(f), atol=2e-3)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    f=st.floats(50.0, 3000.0),
+    z=st.floats(0.0, 0.3),
+    dt=st.floats(1e-5, 6e-5),
+    kind=st.sampled_from(["zv", "zvd", "mzv", "oatf", "rect", "ei", "neg"]),
+)
+def test_exact_zero_property(f: float, z: float, dt: float, kind: str) -> None:
+    if f * dt > 0.1:
+        return
+    fl = _make(kind, f, z, dt) if kind != "rect" else rect(f, z, dt=dt)
+    assert_allclose(fl.dc_gain, 1.0, atol=1e-12)
+    target = 0.05 if kind == "ei" else 0.0
+    assert abs(float(fl.residual_sampled(f)) - target) < 1e-9
+
+
+@pytest.mark.parametrize(
+    ("spec", "dt", "match"),
+    [
+        ("zv:100:0", None, "pass --dt"),
+        ("foo:100:0", 1e-4, "unknown family 'foo'"),
+        ("zv:100", 1e-4, "expected zv:FREQ:ZETA"),
+        ("ei:100:0", 1e-4, "expected ei:FREQ:ZETA:VTOL"),
+        ("rect:100:0.1:1.5", 1e-4, "ORDER must be a whole number"),
+        ("zv:abc:0", 1e-4, "must be a number"),
+        ("zv:6000:0", 1e-4, "Nyquist"),
+        ("zv:100:1.2", 1e-4, "0 <= zeta < 1"),
+        ("ei:100:0.05:0.7", 1e-4, "v_tol must be in"),
+    ],
+)
+def test_spec_errors(spec: str, dt: float | None, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        parse_shaper_spec(spec, dt)
+
+
+def test_spec_forms() -> None:
+    assert parse_shaper_spec("zvddd:100:0", 1e-4).amplitudes.size == 5  # type: ignore[union-attr]
+    assert parse_shaper_spec("rect:974:0.7:3", 2e-5).name.endswith("^3")
+    combo = parse_shaper_spec("rect:974:0.7+rect:1623:0.08", 2e-5)
+    assert len(combo.modes) == 2
+    assert parse_shaper_spec("si:1000:0.02:0.05:0.3", 2e-5).v_tol == 0.05
+    assert zvd_n(100.0, 0.0, 0, dt=1e-4).name.startswith("zv(")
+    assert mzv(100.0, 0.1, dt=1e-4).taps.size > 0
+    assert ei(100.0, 0.1, 0.03, dt=1e-4).v_tol == 0.03
+    assert ei_hump(100.0, 0.1, 0.03, humps=2, dt=1e-4).amplitudes.size == 4  # type: ignore[union-attr]
+    d = zv(100.0, 0.0, dt=1e-4).to_dict()
+    assert set(d) >= {
+        "taps",
+        "amplitudes",
+        "times",
+        "duration",
+        "residual_at_design",
+        "insensitivity_5pct",
+    }
