@@ -1,0 +1,162 @@
+"""Benchmark of the closed-loop seek (Boettcher et al. 2012) against the same problem in cvxpy.
+
+Case: the minimum-time + minimum-energy 10-track seek, M = 60, N = 200,
+eps = 0.1 track, |u| <= 3000 DAC units: bisection over k* with LPs, then the
+QP -- ours (persistent HiGHS LP + DAQP) and the same rows posed in cvxpy with
+its default solvers (as the paper did with CVX), in the same run.  Then a
+seek table for every length 1..1000 tracks (warm-started).
+
+Loop: the ``boettcher2012`` plant when it exists, else a stand-in built here:
+21.6 kHz, VCM double integrator with the NSS v2 seek-mode modes (mode 1 ->
+rigid body), one sample of computation delay, a PID (crossover 500 Hz), the
+DAC gain chosen so that the 10-track minimum time is 10 samples.
+
+Usage: ``python benchmarks/seek.py [--quick] [--json]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from servoshape.lti import DiscreteModel, Mode, c2d, modal_sum
+from servoshape.plants._tables import NSS_V2_MODES
+from servoshape.seek import ClosedLoop, seek, seek_table
+
+FS = 21600.0
+DT = 1.0 / FS
+GAIN = 7.6e4  # track/(DAC s^2): 10-track minimum time = 10 samples at eps = 0.1
+
+
+def standin_loop(gain: float = GAIN) -> ClosedLoop:
+    """The stand-in closed loop described in the module docstring."""
+    modes = [Mode(0.0, 0.0, 1.0)] + [Mode(f, z, k) for f, z, k in NSS_V2_MODES[1:]]
+    G = c2d(modal_sum(gain, modes, delay=DT, inputs=("u",), outputs=("y",)), DT)
+    wc = 2 * math.pi * 500.0
+    wz, wi = wc, 0.02 * wc
+    kc = wc**2 / (math.sqrt(2.0) * gain)
+    kp, kd, ki = kc, kc / (wz * DT), kc * wi * DT
+    C = DiscreteModel([[1.0, 0.0], [0.0, 0.0]], [[1.0], [1.0]], [[ki, -kd]], [[kp + ki + kd]], DT)
+    return ClosedLoop.from_plant(G, C, references="r1", label="stand-in 21.6 kHz VCM + PID")
+
+
+def get_loop() -> tuple[ClosedLoop, float, str]:
+    try:
+        from servoshape.plants import get_plant, list_plants
+
+        if "boettcher2012" in list_plants():
+            p = get_plant("boettcher2012")
+            G = p.discrete(0, dt=p.dt)
+            loop = ClosedLoop.from_plant(G, p.controller, references="r1")
+            return loop, float(p.limits.get("u_max", 3000.0)), "boettcher2012"
+    except Exception:
+        pass
+    return standin_loop(), 3000.0, "stand-in (no boettcher2012 plant yet)"
+
+
+def run_pair(loop: ClosedLoop, u_max: float, reps: int) -> dict[str, Any]:
+    opts = {"u_max": u_max, "control_horizon": 60, "horizon": 200}
+    ours, theirs = [], []
+    r_o = r_c = None
+    for _ in range(reps):
+        t = time.perf_counter()
+        r_o = seek(loop, 10.0, 0.1, **opts)  # type: ignore[arg-type]
+        ours.append((time.perf_counter() - t) * 1e3)
+        t = time.perf_counter()
+        r_c = seek(loop, 10.0, 0.1, solver="cvxpy", **opts)  # type: ignore[arg-type]
+        theirs.append((time.perf_counter() - t) * 1e3)
+    assert r_o is not None
+    assert r_c is not None
+    mo, mc = statistics.median(ours), statistics.median(theirs)
+    return {
+        "speedup": mc / mo,
+        "median_ms": mo,
+        "cvxpy_median_ms": mc,
+        "same_kstar": r_o.k_star == r_c.k_star,
+        "k_star": r_o.k_star,
+        "k_star_cvxpy": r_c.k_star,
+        "k_star_minimal": r_o.k_star_minimal,
+        "energy": r_o.energy,
+        "energy_cvxpy": r_c.energy,
+        "energy_rel_diff": abs(r_o.energy - r_c.energy) / abs(r_c.energy),
+        "settle_samples": r_o.settle_samples,
+        "lps": len(r_o.trace),
+        "solver": r_o.solver,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--json", action="store_true")
+    a = ap.parse_args(argv)
+    loop, u_max, which = get_loop()
+    seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
+    res = run_pair(loop, u_max, 3 if a.quick else 7)
+    res["loop"] = which
+    if a.quick:
+        out = {k: res[k] for k in ("speedup", "median_ms", "cvxpy_median_ms", "same_kstar")}
+        print(json.dumps(out) if a.json else out)
+        return 0
+    # seek table 1..1000 tracks
+    t = time.perf_counter()
+    tab = seek_table(
+        loop,
+        np.arange(1, 1001, dtype=float),
+        0.1,
+        u_max=u_max,
+        horizon=300,
+        control_horizon=120,
+    )
+    table_s = time.perf_counter() - t
+    res["table_s"] = table_s
+    res["table_kstar_10_100_1000"] = [int(tab.k_star[9]), int(tab.k_star[99]), int(tab.k_star[999])]
+    res["table_all_minimal"] = bool(np.all(tab.minimal))
+    res["table_lps"] = tab.lp_count
+    from _results import update_section
+
+    rows = [
+        [
+            "10-track min-time + min-energy seek (LP bisection + QP)",
+            "M=60, N=200",
+            f"{res['median_ms']:.1f} ms",
+            "same problem in cvxpy (default solvers)",
+            f"{res['cvxpy_median_ms']:.0f} ms",
+            f"{res['speedup']:.1f}x",
+            f"k*={res['k_star']} (cvxpy {res['k_star_cvxpy']}), energy rel diff "
+            f"{res['energy_rel_diff']:.1e}",
+        ],
+        [
+            "seek table 1..1000 tracks, warm-started",
+            "M=120, N=300",
+            f"{table_s:.1f} s",
+            "target",
+            "20 s",
+            f"{20.0 / table_s:.2f}x",
+            f"k*(10/100/1000)={res['table_kstar_10_100_1000']}, all minimal "
+            f"{res['table_all_minimal']}, {tab.lp_count} LPs",
+        ],
+    ]
+    update_section(
+        "seek",
+        "Closed-loop seek (Boettcher 2012)",
+        rows,
+        "python benchmarks/seek.py",
+        notes=f"Loop: {which}.  Machine shared with other jobs: times are noisy.",
+    )
+    print(json.dumps(res, default=float) if a.json else res)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

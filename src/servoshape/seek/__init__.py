@@ -1,0 +1,30 @@
+"""Closed-loop reference shaping by convex optimisation (Boettcher et al. 2012).
+
+* :class:`ClosedLoop` -- the loop of eq. (1)-(9), or a closed-loop model given directly;
+* :func:`prediction` -- Psi, Omega, Delta of eq. (10)-(13);
+* :func:`seek` -- LP (31) + bisection (Table I) for minimum time, QP (32) /
+  SDP (39) for minimum energy, robust multi-model designs, diagnostics;
+* :func:`seek_table` -- minimum-time seeks for many lengths, warm-started;
+* :func:`robust_seek` -- one reference for several models.
+"""
+
+from __future__ import annotations
+
+from .closedloop import ClosedLoop
+from .constraints import ConstraintStack, reference_rate_matrix
+from .prediction import Prediction, prediction
+from .problem import SeekResult, SeekTable, seek, seek_table
+from .robust import robust_seek
+
+__all__ = [
+    "ClosedLoop",
+    "ConstraintStack",
+    "Prediction",
+    "SeekResult",
+    "SeekTable",
+    "prediction",
+    "reference_rate_matrix",
+    "robust_seek",
+    "seek",
+    "seek_table",
+]

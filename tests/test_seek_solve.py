@@ -1,0 +1,263 @@
+"""Tests of servoshape.seek.problem: LP (31) + bisection, QP (32), SDP (39), diagnostics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy.optimize import linprog
+
+from servoshape.errors import InfeasibleError, ParameterError
+from servoshape.lti import DiscreteModel
+from servoshape.seek import ClosedLoop, seek
+from servoshape.seek.problem import _make_spec, _Problem
+
+
+def _plant(gain: float = 1.0, mode: tuple[float, float] | None = (0.6, 0.05)) -> DiscreteModel:
+    """Double integrator (ZOH, dt = 1) with a one-sample input delay and optionally a mode."""
+    A = np.array([[1.0, 1.0, 0.5 * gain], [0.0, 1.0, gain], [0.0, 0.0, 0.0]])
+    B = np.array([[0.0], [0.0], [1.0]])
+    C = np.array([[1.0, 0.0, 0.0]])
+    G = DiscreteModel(A, B, C, [[0.0]], 1.0)
+    if mode is None:
+        return G
+    w, z = mode
+    rr = np.exp(-z * w)
+    Am = rr * np.array([[np.cos(w), np.sin(w)], [-np.sin(w), np.cos(w)]])
+    F = DiscreteModel(Am, [[0.0], [1.0 - rr]], [[1.0, 0.3]], [[1.0]], 1.0)  # near unit DC gain
+    dc = float(F.dcgain()[0, 0])
+    F = DiscreteModel(F.A, F.B, F.C / dc, F.D / dc, 1.0)
+    return F.series(G)
+
+
+def _pd(kp: float, kd: float) -> DiscreteModel:
+    return DiscreteModel([[0.0]], [[1.0]], [[-kd]], [[kp + kd]], 1.0)
+
+
+def _loop(gain: float, kp: float, kd: float, refs: str = "r1") -> ClosedLoop:
+    return ClosedLoop.from_plant(_plant(gain), _pd(kp, kd), references=refs)
+
+
+def _independent_kmin(
+    loop: ClosedLoop, t: float, eps: float, umax: float, N: int, M: int
+) -> int | None:
+    """k*_min by scipy linprog on matrices built from direct simulations."""
+    nr = loop.n_r
+    rs = loop.residual(t)
+    base = loop.simulate(np.vstack([np.zeros((M, nr)), np.tile(rs, (N - M, 1))]))
+    Y, U = [], []
+    for i in range(M * nr):
+        e = np.zeros((N, nr))
+        e[i // nr, i % nr] = 1.0
+        s = loop.simulate(e)
+        Y.append(s["y"][:, 0])
+        U.append(s["u"][:, 0])
+    Ym, Um = np.array(Y).T, np.array(U).T
+    y0, u0 = base["y"][:, 0], base["u"][:, 0]
+    su = np.max(np.abs(Um), axis=1)
+    su = np.where(su > 0, su, 1.0)
+    for k in range(M + 1):
+        sy = np.max(np.abs(Ym[k:]), axis=1)
+        sy = np.where(sy > 0, sy, 1.0)
+        A = np.vstack(
+            [Ym[k:] / sy[:, None], -Ym[k:] / sy[:, None], Um / su[:, None], -Um / su[:, None]]
+        )
+        b = np.concatenate(
+            [(t + eps - y0[k:]) / sy, (y0[k:] - t + eps) / sy, (umax - u0) / su, (umax + u0) / su]
+        )
+        res = linprog(np.zeros(M * nr), A_ub=A, b_ub=b, bounds=(None, None), method="highs")
+        if res.status == 0:
+            return k
+    return None
+
+
+CASES = [
+    # gain, kp, kd, target, eps, u_max
+    (1.0, 0.02, 0.2, 10.0, 0.1, 1.0),
+    (0.5, 0.02, 0.15, 4.0, 0.05, 1.5),
+    (2.0, 0.01, 0.1, 25.0, 0.5, 2.0),
+    (1.0, 0.01, 0.1, 1.0, 0.02, 0.3),
+]
+
+
+@pytest.mark.parametrize(("gain", "kp", "kd", "t", "eps", "umax"), CASES)
+def test_kmin_matches_independent_lp(
+    gain: float, kp: float, kd: float, t: float, eps: float, umax: float
+) -> None:
+    loop = _loop(gain, kp, kd)
+    assert np.max(np.abs(loop.poles())) < 1.0
+    N, M = 70, 25
+    res = seek(loop, t, eps, u_max=umax, horizon=N, control_horizon=M, objective="feasible")
+    ref = _independent_kmin(loop, t, eps, umax, N, M)
+    assert res.feasible
+    assert ref is not None
+    assert res.k_star == ref
+    assert res.k_star_minimal is True
+    # the reported trace shows k* feasible and k*-1 infeasible
+    states = dict(res.trace)
+    assert states[res.k_star] == "feasible"
+    if res.k_star > 0:
+        assert states[res.k_star - 1] == "infeasible"
+
+
+def test_feasibility_is_monotone_in_kstar() -> None:
+    loop = _loop(1.0, 0.02, 0.2)
+    spec = _make_spec([loop], 10.0, 0.1, 1.0, None, None, None, None, None, None, None, None, None)
+    pb = _Problem([loop], spec, 70, 25)
+    states = [pb.feasible(k)[0] for k in range(26)]
+    assert "unknown" not in states
+    first = states.index("feasible")
+    assert all(s == "feasible" for s in states[first:])
+    assert all(s == "infeasible" for s in states[:first])
+
+
+def test_closed_loop_kmin_equals_open_loop_minimum_time() -> None:
+    """With r2 free the reference shapes u_G freely: same minimum time as the open loop."""
+    G = _plant(1.0, mode=None)
+    opts = {"u_max": 1.0, "horizon": 120, "control_horizon": 30, "objective": "feasible"}
+    ol = seek(ClosedLoop.from_plant(G), 10.0, 0.05, **opts)
+    cl = seek(ClosedLoop.from_plant(G, _pd(0.02, 0.2), references="both"), 10.0, 0.05, **opts)
+    assert ol.k_star_minimal
+    assert cl.k_star_minimal
+    assert ol.k_star == cl.k_star
+    # a rest-to-rest bang-bang of the delayed double integrator reaches n^2 in 2n + 1
+    # samples: with 2n + 1 = k* - 1 it falls short of the band, so k* is not trivial
+    n = (ol.k_star - 2) // 2
+    assert n * n < 10.0 - 0.05
+
+
+@pytest.fixture(scope="module")
+def qp_case() -> tuple[ClosedLoop, dict[str, object]]:
+    loop = _loop(1.0, 0.02, 0.2)
+    kmin = seek(loop, 10.0, 0.1, u_max=1.0, horizon=60, control_horizon=20).k_star
+    assert kmin is not None
+    return loop, {"u_max": 1.0, "horizon": 60, "control_horizon": 20, "k_star": kmin + 2}
+
+
+@pytest.mark.parametrize("solver", ["piqp", "highs", "clarabel"])
+def test_qp_backends_agree(qp_case: tuple[ClosedLoop, dict[str, object]], solver: str) -> None:
+    loop, opts = qp_case
+    ref = seek(loop, 10.0, 0.1, solver="daqp", **opts)  # type: ignore[arg-type]
+    other = seek(loop, 10.0, 0.1, solver=solver, **opts)  # type: ignore[arg-type]
+    assert ref.status == "optimal"
+    assert other.status == "optimal"
+    tol = 1e-6 if solver != "highs" else 1e-5
+    assert_allclose(other.energy, ref.energy, rtol=tol)
+
+
+def test_qp_energy_below_lp_point(qp_case: tuple[ClosedLoop, dict[str, object]]) -> None:
+    loop, opts = qp_case
+    lp = seek(loop, 10.0, 0.1, objective="feasible", **opts)  # type: ignore[arg-type]
+    qp = seek(loop, 10.0, 0.1, **opts)  # type: ignore[arg-type]
+    assert qp.energy <= lp.energy * (1 + 1e-9)
+    assert qp.settle_samples is not None
+    assert qp.settle_samples <= qp.k_star
+    assert np.max(np.abs(qp.u)) <= 1.0 + 1e-6
+
+
+def test_all_limit_groups_hold_in_simulation() -> None:
+    loop = _loop(1.0, 0.02, 0.2, refs="both")
+    res = seek(
+        loop,
+        8.0,
+        0.1,
+        u_max=1.0,
+        du_max=0.5,
+        r_max=12.0,
+        dr_max=4.0,
+        y_bounds=(-0.2, 8.3),
+        horizon=80,
+        control_horizon=25,
+    )
+    assert res.feasible
+    assert res.status == "optimal"
+    assert np.max(np.abs(res.u)) <= 1.0 + 1e-6
+    assert np.max(np.abs(res.du)) <= 0.5 + 1e-6
+    assert np.max(np.abs(res.r)) <= 12.0 + 1e-6
+    dr = np.diff(np.vstack([np.zeros((1, 2)), res.r, loop.residual(8.0)]), axis=0)
+    assert np.max(np.abs(dr)) <= 4.0 + 1e-6
+    assert res.y.min() >= -0.2 - 1e-6
+    assert res.y.max() <= 8.3 + 1e-6
+    assert set(res.active) >= {"settle", "u", "du", "dr", "targeting", "r"}
+
+
+def test_open_loop_tail_guard_and_velocity_bound() -> None:
+    G = _plant(1.0, mode=None)
+    loop = ClosedLoop.from_plant(G)
+    free = seek(loop, 10.0, 0.05, u_max=1.0, control_horizon=20)
+    assert free.settle_samples is not None
+    assert free.settle_samples <= free.k_star
+    assert free.verify_samples >= 10 * free.horizon
+    vel = seek(
+        loop,
+        10.0,
+        0.05,
+        u_max=1.0,
+        control_horizon=30,
+        output_bounds={"velocity": ([0.0, 1.0, 0.0], -1.0, 1.0)},
+    )
+    x = loop.simulate(np.vstack([vel.r, np.zeros((5, 1))]))["x"]
+    assert np.max(np.abs(x[:, 1])) <= 1.0 + 1e-6
+    assert vel.k_star > free.k_star  # type: ignore[operator]
+
+
+def test_infeasible_diagnosis_names_the_limit() -> None:
+    loop = _loop(1.0, 0.02, 0.2)
+    res = seek(loop, 10.0, 0.1, u_max=1.0, k_star=4, horizon=60, control_horizon=20)
+    assert not res.feasible
+    assert res.blocking in ("u", "settle")
+    assert res.diagnosis is not None
+    assert "k*=4" in res.diagnosis
+    assert res.suggestion is not None
+    assert "widen" in res.suggestion
+    if res.blocking == "u":
+        factor = float(res.suggestion.split("x", 1)[1].split()[0])
+        ok = seek(
+            loop, 10.0, 0.1, u_max=1.0 * factor * 1.001, k_star=4, horizon=60, control_horizon=20
+        )
+        assert ok.feasible
+    with pytest.raises(InfeasibleError, match="block") as info:
+        seek(
+            loop,
+            10.0,
+            0.1,
+            u_max=1.0,
+            k_star=4,
+            horizon=60,
+            control_horizon=20,
+            raise_infeasible=True,
+        )
+    assert info.value.blocking == res.blocking
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"solver": "osqp"}, "solver must be one of"),
+        ({"u_max": -1.0}, "u_max must be"),
+        ({"k_star": -2}, "k_star must be"),
+        ({"objective": "time"}, "objective must be"),
+        ({"weights": [0, 0, 0, 0]}, "weights must be"),
+    ],
+)
+def test_bad_parameters(kw: dict[str, object], match: str) -> None:
+    loop = _loop(1.0, 0.02, 0.2)
+    with pytest.raises(ParameterError, match=match):
+        seek(loop, 1.0, 0.1, **kw)  # type: ignore[arg-type]
+
+
+def test_bad_settle_band() -> None:
+    with pytest.raises(ParameterError, match="settle_band must be"):
+        seek(_loop(1.0, 0.02, 0.2), 1.0, 0.0)
+
+
+def test_nonzero_initial_state() -> None:
+    """Start on the way (x0 != 0): the predicted and simulated outputs agree."""
+    loop = _loop(1.0, 0.02, 0.2)
+    x0 = np.zeros(loop.n_states)
+    x0[loop.plant_states[2]] = 2.0  # plant position 2 (states: mode filter, position, ...)
+    res = seek(loop, 6.0, 0.1, u_max=1.0, x0=x0, horizon=60, control_horizon=20)
+    assert res.feasible
+    assert res.settle_samples <= res.k_star
+    sim = loop.simulate(np.vstack([res.r, np.tile(loop.residual(6.0), (40, 1))]), x0)
+    assert_allclose(sim["y"][:60, 0], res.y, atol=1e-8)
