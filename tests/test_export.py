@@ -12,7 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from servoshape.errors import ParameterError
-from servoshape.export import export, to_c_header
+from servoshape.export import export_arrays, to_c_header
 
 
 @pytest.fixture
@@ -25,7 +25,7 @@ def data(rng: np.random.Generator) -> dict[str, np.ndarray]:
 
 
 def test_csv_roundtrip(tmp_path: Path, data: dict[str, np.ndarray]) -> None:
-    r = export(tmp_path / "a.csv", data, metadata={"dt": 2e-5})
+    r = export_arrays(tmp_path / "a.csv", data, metadata={"dt": 2e-5})
     assert r.format == "csv"
     lines = r.path.read_text().splitlines()
     assert lines[0] == "# dt: 2e-05"
@@ -39,17 +39,17 @@ def test_csv_roundtrip(tmp_path: Path, data: dict[str, np.ndarray]) -> None:
 
 def test_records_csv(tmp_path: Path) -> None:
     recs = [{"distance": 10.0, "samples": 12}, {"distance": 100.0, "samples": 24}]
-    r = export(tmp_path / "t.csv", recs)
+    r = export_arrays(tmp_path / "t.csv", recs)
     assert r.path.read_text().splitlines() == ["distance,samples", "10.0,12.0", "100.0,24.0"]
 
 
 def test_npz_json(tmp_path: Path, data: dict[str, np.ndarray]) -> None:
-    r = export(tmp_path / "a.npz", {**data, "mat": np.eye(3)}, metadata={"dt": 2e-5})
+    r = export_arrays(tmp_path / "a.npz", {**data, "mat": np.eye(3)}, metadata={"dt": 2e-5})
     with np.load(r.path) as z:
         assert_allclose(z["u"], data["u"], rtol=0)
         assert_allclose(z["mat"], np.eye(3))
         assert float(z["meta_dt"]) == 2e-5
-    r = export(tmp_path / "a.json", data, metadata={"name": "x"})
+    r = export_arrays(tmp_path / "a.json", data, metadata={"name": "x"})
     doc = json.loads(r.path.read_text())
     assert_allclose(doc["arrays"]["big"], data["big"], rtol=1e-15)
     assert doc["metadata"] == {"name": "x"}
@@ -71,7 +71,7 @@ def test_header_quantisation(data: dict[str, np.ndarray]) -> None:
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed")
 def test_header_compiles_and_prints_back(tmp_path: Path, data: dict[str, np.ndarray]) -> None:
-    r = export(tmp_path / "seek-table.h", {**data, "m": np.arange(6.0).reshape(2, 3)})
+    r = export_arrays(tmp_path / "seek-table.h", {**data, "m": np.arange(6.0).reshape(2, 3)})
     assert r.format == "h"
     prog = tmp_path / "main.c"
     body = []
@@ -112,11 +112,11 @@ def test_header_compiles_and_prints_back(tmp_path: Path, data: dict[str, np.ndar
 
 def test_errors(tmp_path: Path) -> None:
     with pytest.raises(ParameterError, match="extension must be one of"):
-        export(tmp_path / "a.txt", {"u": [1.0]})
+        export_arrays(tmp_path / "a.txt", {"u": [1.0]})
     with pytest.raises(ParameterError, match="CSV holds 1-D columns"):
-        export(tmp_path / "a.csv", {"m": np.eye(2)})
+        export_arrays(tmp_path / "a.csv", {"m": np.eye(2)})
     with pytest.raises(ParameterError, match="data is empty"):
-        export(tmp_path / "a.csv", {})
+        export_arrays(tmp_path / "a.csv", {})
     with pytest.raises(ParameterError, match="must be finite"):
-        export(tmp_path / "a.h", {"u": [np.nan]})
+        export_arrays(tmp_path / "a.h", {"u": [np.nan]})
     assert not (tmp_path / "a.csv").exists()

@@ -2,11 +2,15 @@
 
 The public API is defined here, and only here.  Modules (``lti``, ``plants``,
 ``profiles``, ``shapers``, ``seek``, ``ident``, ``loopshape``, ``sim``,
-``metrics``, ``studies``, ``export``, ``report``) hold the implementations.
+``metrics``, ``studies``, ``export``, ``report``, ``sweep``) hold the
+implementations.  The closed-loop optimiser keeps its own namespace:
+``servoshape.seek.seek(...)`` (the subpackage ``seek`` is exported as such).
 """
 
 from __future__ import annotations
 
+from . import seek
+from .disturbances import NSSDisturbances, nss_disturbances
 from .errors import (
     ConfigError,
     ConvergenceError,
@@ -17,6 +21,17 @@ from .errors import (
     ServoshapeWarning,
     SolverError,
     UnstableError,
+)
+from .export import ExportResult, export_arrays, to_c_header
+from .loopshape import (
+    AddOnLoop,
+    QDesign,
+    assemble_loop,
+    design_q,
+    mv_bound_from_psd,
+    mv_bound_from_signal,
+    robust_stability,
+    solve_diophantine,
 )
 from .lti import (
     ContinuousModel,
@@ -30,34 +45,117 @@ from .lti import (
     modal_sum,
     series,
 )
+from .metrics import PESMetrics, overshoot, pes_metrics, residual_pp, settle_time, sigma3, spectrum
 from .plants import Plant, get_plant, list_plants
+from .plants.files import load_plant_file
+from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
+from .report import build_report
+from .seek import ClosedLoop, SeekResult, SeekTable, robust_seek, seek_table
+from .shapers import (
+    ShapeFilter,
+    convolve,
+    ei,
+    ei_hump,
+    mzv,
+    negative,
+    oatf,
+    parse_shaper_spec,
+    rect,
+    si,
+    zv,
+    zvd,
+    zvd_n,
+    zvdd,
+)
+from .sim import (
+    evaluate_track_following,
+    nss_closed_loop,
+    simulate,
+    simulate_closed_loop,
+    simulate_many,
+)
+from .sweep import SweepConfig, load_store, run_sweep
 
 __version__ = "0.1.0"
 
 __all__ = (
+    "AddOnLoop",
+    "ClosedLoop",
     "ConfigError",
     "ContinuousModel",
     "ConvergenceError",
     "DimensionError",
     "DiscreteModel",
+    "ExportResult",
     "InfeasibleError",
     "Mode",
+    "NSSDisturbances",
+    "PESMetrics",
     "ParameterError",
     "Plant",
+    "Profile",
+    "QDesign",
+    "SeekResult",
+    "SeekTable",
     "ServoshapeError",
     "ServoshapeWarning",
+    "ShapeFilter",
+    "ShapedProfile",
     "SolverError",
+    "SweepConfig",
     "UnstableError",
     "__version__",
     "as_discrete",
+    "assemble_loop",
+    "build_report",
     "c2d",
+    "convolve",
     "delay_line",
+    "design_q",
+    "ei",
+    "ei_hump",
+    "evaluate_track_following",
+    "export_arrays",
     "get_plant",
     "lift",
     "list_plants",
+    "load_plant_file",
+    "load_store",
     "modal_form",
     "modal_sum",
+    "mv_bound_from_psd",
+    "mv_bound_from_signal",
+    "mzv",
+    "negative",
+    "nss_closed_loop",
+    "nss_disturbances",
+    "oatf",
+    "overshoot",
+    "parse_shaper_spec",
+    "pes_metrics",
+    "rect",
+    "residual_pp",
+    "robust_seek",
+    "robust_stability",
+    "run_sweep",
+    "seek",
+    "seek_table",
     "series",
+    "settle_time",
+    "shape_profile",
+    "si",
+    "sigma3",
+    "simulate",
+    "simulate_closed_loop",
+    "simulate_many",
+    "solve_diophantine",
+    "spectrum",
+    "time_optimal_profile",
+    "to_c_header",
+    "zv",
+    "zvd",
+    "zvd_n",
+    "zvdd",
 )
 
 

@@ -10,7 +10,7 @@ worst quantisation error is written in a comment and returned.
 
 from __future__ import annotations
 
-__all__ = ["ExportResult", "export", "to_c_header"]
+__all__ = ["ExportResult", "export_arrays", "to_c_header"]
 
 import csv
 import io
@@ -184,7 +184,7 @@ def to_c_header(
     return "\n".join(lines) + "\n", used, errs
 
 
-def export(
+def export_arrays(
     path: str | Path,
     data: Mapping[str, Any] | Sequence[Mapping[str, Any]],
     *,
@@ -218,7 +218,7 @@ def export(
     --------
     >>> import tempfile, os
     >>> d = tempfile.mkdtemp()
-    >>> r = export(os.path.join(d, "u.csv"), {"u": [1.0, -1.0]})
+    >>> r = export_arrays(os.path.join(d, "u.csv"), {"u": [1.0, -1.0]})
     >>> open(r.path).read().splitlines()
     ['u', '1.0', '-1.0']
     """

@@ -1421,7 +1421,7 @@ def export_seek_table(
     residual, settle_samples`` (``m1, n1, alpha = -1`` where the method has
     none); ``plant``, ``method`` and ``shaper`` go into the
     metadata, so a table holds one of each.  Written with
-    :func:`servoshape.export.export`: the suffix of ``out`` picks CSV, NPZ,
+    :func:`servoshape.export.export_arrays`: the suffix of ``out`` picks CSV, NPZ,
     JSON or a C header (``.h``, float and int16 fixed-point arrays).
 
     Parameters
@@ -1444,7 +1444,7 @@ def export_seek_table(
         If the store is not a complete ``profile`` sweep, mixes plants,
         methods or shapers, or ``out`` has another suffix.
     """
-    from .export import export
+    from .export import export_arrays
 
     path = Path(store)
     status = store_status(path)
@@ -1488,4 +1488,4 @@ def export_seek_table(
     rows.sort(key=lambda r: (r["variant"], r["distance"]))
     table = {c: np.asarray([r[c] for r in rows]) for c in cols}
     table["alpha"] = np.where(np.isnan(table["alpha"]), -1.0, table["alpha"])  # firmware: no NaN
-    return Path(export(Path(out), table, metadata=meta).path)
+    return Path(export_arrays(Path(out), table, metadata=meta).path)

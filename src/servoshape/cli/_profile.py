@@ -16,7 +16,7 @@ import numpy as np
 import typer
 
 from ..errors import ParameterError, check_positive
-from ..export import export
+from ..export import export_arrays
 from ..profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, parse_shaper_spec
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
@@ -114,7 +114,7 @@ def profile_cmd(
         data["base_samples"] = base.samples
         data["limits_ok"] = res.limits_ok
     if p["out"] is not None:
-        export(
+        export_arrays(
             p["out"],
             {"u": res.u, "position": res.position, "velocity": res.velocity},
             metadata={"samples": res.samples, "method": base.method, "dt": step},
@@ -165,7 +165,7 @@ def shaper_cmd(
         fl.plot(p["plot"])
         data["plot"] = str(p["plot"])
     if p["out"] is not None:
-        export(p["out"], {"taps": fl.taps}, metadata={"name": fl.name, "dt": fl.dt})
+        export_arrays(p["out"], {"taps": fl.taps}, metadata={"name": fl.name, "dt": fl.dt})
         data["out"] = str(p["out"])
 
     def human() -> None:
