@@ -23,6 +23,7 @@ from .errors import (
     UnstableError,
 )
 from .export import ExportResult, export_arrays, to_c_header
+from .ident import IdentResult, fit_percent, identify_step
 from .loopshape import (
     AddOnLoop,
     QDesign,
@@ -87,6 +88,7 @@ __all__ = (
     "DimensionError",
     "DiscreteModel",
     "ExportResult",
+    "IdentResult",
     "InfeasibleError",
     "Mode",
     "NSSDisturbances",
@@ -116,7 +118,9 @@ __all__ = (
     "ei_hump",
     "evaluate_track_following",
     "export_arrays",
+    "fit_percent",
     "get_plant",
+    "identify_step",
     "lift",
     "list_plants",
     "load_plant_file",
