@@ -12,6 +12,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from servoshape.cli import main
@@ -95,6 +96,116 @@ def test_cli_seek_table_example_and_export(
     rows = [r for r in out.read_text().splitlines() if not r.startswith("#")]
     assert len(rows) == 13
     assert [r.split(",")[1] for r in rows[1:]] == [f"{d}.0" for d in range(1, 13)]
+
+
+def test_cli_seek_kind_serial_matches_library(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from numpy.testing import assert_allclose
+
+    from servoshape.plants import get_plant
+    from servoshape.seek import ClosedLoop, seek
+
+    cfg = _write(
+        tmp_path / "seek.toml",
+        '[sweep]\nname = "sk"\nkind = "seek"\nstore = "sk.sweep"\n'
+        '[grid]\nplant = ["boettcher2012", "zhou2005"]\ndistance = [1.0, 3.0]\n'
+        "[options]\nsettle_band = 0.1\nhorizon = 100\ncontrol_horizon = 40\n",
+    )
+    argv = ["sweep", str(cfg), "--workers", "0", "--no-fsync", "--no-progress", "--json"]
+    assert main(argv) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["n_run"], data["n_failed"], data["scheduler"]) == (4, 0, "serial")
+    rows = read_records(tmp_path / "sk.sweep")
+    assert [(r["plant"], r["distance"]) for r in rows] == [
+        ("boettcher2012", 1.0),
+        ("boettcher2012", 3.0),
+        ("zhou2005", 1.0),
+        ("zhou2005", 3.0),
+    ]
+    for row in rows:
+        plant = get_plant(row["plant"])
+        G = plant.discrete(0, dt=plant.dt)
+        ctrl = plant.controller  # boettcher2012: closed loop; zhou2005: open loop
+        loop = (
+            ClosedLoop.from_plant(G)
+            if ctrl is None
+            else ClosedLoop.from_plant(G, ctrl, references="r1")
+        )
+        ref = seek(
+            loop,
+            row["distance"],
+            0.1,
+            u_max=plant.limits["u_max"],
+            horizon=100,
+            control_horizon=40,
+        )
+        assert row["status"] == "ok"
+        assert row["feasible"] is ref.feasible is True
+        assert (row["k_star_used"], row["settle_samples"]) == (ref.k_star, ref.settle_samples)
+        assert row["worst_settle_samples"] == ref.worst_settle_samples
+        assert_allclose(row["energy"], ref.energy, rtol=1e-9)
+        assert_allclose(row["peak_u"], np.max(np.abs(ref.u)), rtol=1e-9)
+        assert_allclose(row["settle_ms"], ref.settle_samples * plant.dt * 1e3, rtol=1e-12)
+        assert row["solver_used"] == ref.solver
+        assert (row["horizon_used"], row["control_horizon_used"]) == (100, 40)
+
+
+def test_cli_loopshape_kind_serial_matches_library(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from numpy.testing import assert_allclose
+
+    from servoshape.loopshape import assemble_loop, design_q, robust_stability
+    from servoshape.plants import get_plant
+    from servoshape.studies import chen2013
+
+    cfg = _write(
+        tmp_path / "ls.toml",
+        '[sweep]\nname = "ls"\nkind = "loopshape"\n'
+        '[grid]\nb0 = ["1", "1+z^-1"]\nbandpass = [0.945]\n'
+        "[options]\nbands = [880, 1600]\nalpha = 0.945\ndelay = 3\ngain = 0.8\n",
+    )
+    store = tmp_path / "ls.sweep"
+    argv = ["sweep", str(cfg), "--workers", "0", "--out", str(store), "--no-progress", "--json"]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["n_run"] == 2
+    rows = read_records(store)
+    P, C = chen2013.notched_plant(), chen2013.baseline_controller()
+    cases = [chen2013.notched_plant(v, g) for v, g in get_plant("nss-v1").cases()]
+    for row in rows:
+        assert row["bands"] == "[880.0,1600.0]"  # list parameters: canonical JSON text
+        q = design_q([880.0, 1600.0], 0.945, 3, 1 / P.dt, b0=row["b0"], bandpass=0.945, gain=0.8)
+        loop = assemble_loop(P, C, q, chen2013.hdd_inverse(3))
+        rc = robust_stability(loop, cases)
+        wb = loop.waterbed()
+        got = json.loads(row["attenuation_db"])
+        assert_allclose(got, wb["attenuation_db_at_bands"], atol=1e-8)
+        assert_allclose(row["max_amplification_db"], q.max_amplification_db(), rtol=1e-12)
+        assert_allclose(row["max_s_db"], wb["max_s_db"], rtol=1e-12)
+        assert row["stable"] is loop.is_stable()
+        assert row["robust_all_variants"] is rc.all_stable
+        assert_allclose(row["worst_pole_radius"], np.max(rc.max_pole_radius), rtol=1e-12)
+
+
+def test_cli_new_kind_config_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = _write(
+        tmp_path / "bad_seek.toml",
+        '[sweep]\nname = "b"\nkind = "seek"\n[grid]\ndistance = [1.0]\n'
+        "[options]\nsettle_band = 0.1\nsettle = 3\n",
+    )
+    assert main(["sweep", str(bad), "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "bad_seek.toml: [options] key 'settle': not a parameter of kind 'seek'" in err
+    assert err.count("\n") == 1
+    ls = _write(
+        tmp_path / "bad_ls.toml",
+        '[sweep]\nname = "b"\nkind = "loopshape"\n[grid]\nalpha = [0.9, 1.0]\n',
+    )
+    assert main(["sweep", str(ls), "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "bad_ls.toml: [grid] key 'alpha' at grid point {'alpha': 1.0}" in err
+    assert "less than 1" in err
 
 
 def _kill_group(proc: subprocess.Popen[bytes]) -> None:

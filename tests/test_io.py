@@ -43,3 +43,15 @@ def test_interrupted_write_leaves_old_file_and_no_temp(tmp_path):
 )
 def test_to_jsonable(value, expected):
     assert to_jsonable(value) == expected
+
+
+def test_atomic_write_uses_umask_permissions(tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        p = atomic_write_text(tmp_path / "perm.txt", "x")
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(p.stat().st_mode) == 0o644

@@ -162,8 +162,246 @@ def test_task_ids_stable_and_seeded() -> None:
 
 def test_builtin_kinds_registered() -> None:
     kinds = task_kinds()
-    assert {"simulate", "profile", "sleep"} <= set(kinds)
+    assert {"simulate", "profile", "seek", "loopshape", "sleep"} <= set(kinds)
     assert "residual_pp" in kinds["simulate"].outputs
+    assert {"feasible", "k_star_used", "settle_ms", "worst_settle_samples"} <= set(
+        kinds["seek"].outputs
+    )
+    assert {"attenuation_db", "robust_all_variants", "worst_pole_radius"} <= set(
+        kinds["loopshape"].outputs
+    )
+
+
+_SEEK = {"plant": "boettcher2012", "settle_band": 0.1, "horizon": 80, "control_horizon": 20}
+
+
+@pytest.mark.parametrize(
+    ("grid", "options", "match"),
+    [
+        (
+            {"distnace": [1.0]},
+            {"settle_band": 0.1},
+            r"\[grid\] key 'distnace': not a parameter of kind 'seek'; its parameters are "
+            r"\['plant', 'variant', 'distance'",
+        ),
+        ({"distance": [1.0]}, {}, r"\[options\] key 'settle_band' .*Field required"),
+        (
+            {"distance": [1.0]},
+            {"settle_band": -0.1},
+            r"\[options\] key 'settle_band' at grid point \{'distance': 1\.0\}: Input should "
+            r"be greater than 0 \(got -0\.1\)",
+        ),
+        (
+            {"distance": [1.0], "u_max": [3000.0, 0.0]},
+            _SEEK,
+            r"\[grid\] key 'u_max' at grid point .*'u_max': 0\.0.*greater than 0",
+        ),
+        (
+            {"distance": [1.0]},
+            {**_SEEK, "solver": "gurobi"},
+            r"\[options\] key 'solver'.*'auto', 'highs'.*got 'gurobi'",
+        ),
+        (
+            {"distance": [1.0]},
+            {"plant": "nss-v2-seek", "settle_band": 0.1},
+            r"u_max is required: plant 'nss-v2-seek' has no 'u_max' in its limits; set u_max",
+        ),
+        (
+            {"distance": [1.0]},
+            {**_SEEK, "horizon": 10},
+            r"horizon N=10 must be >= control_horizon M=20",
+        ),
+        (
+            {"k_star": [5, 90]},
+            {**_SEEK, "distance": 1.0},
+            r"grid point \{'k_star': 90\}.*k_star=90 must be below horizon N=80",
+        ),
+        (
+            {"variant": [0, 18]},
+            {**_SEEK, "distance": 1.0},
+            r"variant must be in 0\.\.17 for plant 'boettcher2012'; got 18",
+        ),
+        (
+            {"distance": [1.0, float("inf")]},
+            _SEEK,
+            r"distance must be finite \(tracks\); got inf",
+        ),
+    ],
+)
+def test_seek_kind_config_errors(grid: Any, options: Any, match: str) -> None:
+    with pytest.raises(ConfigError, match=r"test\.toml: .*" + match):
+        _cfg("seek", grid=grid, options=options)
+
+
+@pytest.mark.parametrize(
+    ("grid", "options", "match"),
+    [
+        (
+            {"alpah": [0.9]},
+            {},
+            r"\[grid\] key 'alpah': not a parameter of kind 'loopshape'; its parameters are "
+            r"\['plant', 'bands', 'alpha', 'delay', 'b0', 'bandpass', 'gain'\]",
+        ),
+        ({"alpha": [0.9, 1.2]}, {}, r"\[grid\] key 'alpha' at grid point .*less than 1"),
+        ({"gain": [0.0]}, {}, r"\[grid\] key 'gain'.*greater than 0"),
+        ({"alpha": [0.9]}, {"plant": "zhou2005"}, r"\[options\] key 'plant'.*'nss-v1'"),
+        ({"alpha": [0.9]}, {"bands": []}, r"\[options\] key 'bands'.*at least 1 item"),
+        (
+            {"bands": [[880.0], [880.0, 20000.0]]},
+            {},
+            r"every band must satisfy 0 < f < fs/2 = 13200 Hz.*got 20000 Hz",
+        ),
+        ({"b0": ["1", "1+q"]}, {}, r"grid point \{'b0': '1\+q'\}.*b0 spec '1\+q'"),
+        (
+            {"delay": [3, 2]},
+            {},
+            r"grid point \{'delay': 2\}.*delay m=2 is too small.*pass delay >= 3",
+        ),
+        ({"bandpass": [0.5, 1.5]}, {}, r"\[grid\] key 'bandpass'.*less than or equal to 1"),
+    ],
+)
+def test_loopshape_kind_config_errors(grid: Any, options: Any, match: str) -> None:
+    with pytest.raises(ConfigError, match=r"test\.toml: .*" + match):
+        _cfg("loopshape", grid=grid, options=options)
+
+
+def _direct_seek(p: dict[str, Any]) -> Any:
+    """The seek of a task computed with servoshape.seek directly (no sweep code)."""
+    from servoshape.plants import get_plant
+    from servoshape.seek import ClosedLoop, seek
+
+    plant = get_plant(p["plant"])
+
+    def loop(i: int) -> Any:
+        G = plant.discrete(i, dt=plant.dt)
+        if plant.controller is None:
+            return ClosedLoop.from_plant(G)
+        return ClosedLoop.from_plant(G, plant.controller, references="r1")
+
+    v = p.get("variant", 0)
+    models = [loop(i) for i in range(plant.n_variants) if i != v] if p.get("robust") else None
+    return seek(
+        loop(v),
+        p["distance"],
+        p["settle_band"],
+        u_max=p.get("u_max", plant.limits.get("u_max")),
+        du_max=p.get("du_max"),
+        k_star=p.get("k_star"),
+        horizon=p.get("horizon"),
+        control_horizon=p.get("control_horizon"),
+        models=models,
+    )
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {
+            "plant": "boettcher2012",
+            "distance": 3.0,
+            "settle_band": 0.1,
+            "horizon": 80,
+            "control_horizon": 20,
+        },
+        {
+            "plant": "boettcher2012",
+            "variant": 3,
+            "distance": 3.0,
+            "settle_band": 0.1,
+            "horizon": 80,
+            "control_horizon": 20,
+            "k_star": 25,
+        },
+        {
+            "plant": "boettcher2012",
+            "distance": 2.0,
+            "settle_band": 0.2,
+            "horizon": 60,
+            "control_horizon": 20,
+            "robust": True,
+            "du_max": 2000.0,
+        },
+        {
+            "plant": "zhou2005",
+            "distance": 10.0,
+            "settle_band": 0.5,
+            "horizon": 120,
+            "control_horizon": 40,
+            "robust": True,
+        },
+    ],
+    ids=["min-time", "fixed-k-star", "robust-du-max", "open-loop-robust"],
+)
+def test_seek_kind_matches_library(params: dict[str, Any]) -> None:
+    r = run_task("seek", params)
+    ref = _direct_seek(params)
+    assert ref.feasible
+    assert r["feasible"]
+    assert r["k_star_used"] == ref.k_star
+    assert r["settle_samples"] == ref.settle_samples
+    assert r["worst_settle_samples"] == ref.worst_settle_samples
+    assert_allclose(r["energy"], ref.energy, rtol=1e-9)
+    assert_allclose(r["peak_u"], np.max(np.abs(ref.model_u)), rtol=1e-9)
+    assert r["solver_used"] == ref.solver
+    assert r["n_models"] == (ref.model_u.shape[0])
+    dt = 1 / 21600 if params["plant"] == "boettcher2012" else 2e-5
+    assert_allclose(r["settle_ms"], ref.settle_samples * dt * 1e3, rtol=1e-12)
+    assert r["blocking"] == ""
+    if params.get("k_star") is not None:
+        assert r["k_star_used"] == params["k_star"]
+    else:
+        assert r["k_star_minimal"]
+    if params.get("robust"):
+        assert r["n_models"] > 1
+    # u_max defaulted to the plant's limit
+    assert r["peak_u"] <= (3000.0 if params["plant"] == "boettcher2012" else 1.0) * (1 + 1e-9)
+
+
+def test_infeasible_seek_is_a_stored_result(tmp_path: Path) -> None:
+    pd = pytest.importorskip("pandas")
+    opts = {**_SEEK, "distance": 3.0, "horizon": 60}
+    cfg = _cfg("seek", grid={"k_star": [4, 25]}, options=opts)
+    r = run_sweep(cfg, store=tmp_path / "s", n_workers=0, durable=False)
+    assert (r.n_run, r.n_failed) == (2, 0)
+    bad, good = read_records(tmp_path / "s")
+    ref = _direct_seek({**opts, "k_star": 4})
+    assert not ref.feasible
+    assert (bad["status"], bad["feasible"], bad["seek_status"]) == ("ok", False, ref.status)
+    assert bad["blocking"] == ref.blocking == "settle"
+    assert (bad["k_star_used"], bad["settle_samples"], bad["worst_settle_samples"]) == (-1,) * 3
+    assert np.isnan([bad["energy"], bad["settle_ms"], bad["peak_u"]]).all()
+    assert (good["feasible"], good["k_star_used"]) == (True, 25)
+    # one schema for every part: the parts read as one Parquet dataset
+    df = pd.read_parquet(tmp_path / "s" / "parts")
+    assert sorted(df["k_star_used"].tolist()) == [-1, 25]
+    assert str(df["k_star_used"].dtype) == "int64"
+
+
+def test_loopshape_kind_matches_library() -> None:
+    from servoshape.loopshape import assemble_loop, design_q, robust_stability
+    from servoshape.plants import get_plant
+    from servoshape.studies import chen2013
+
+    r = run_task("loopshape", {"b0": "1+z^-1", "alpha": 0.93, "gain": 0.6})
+    P, C = chen2013.notched_plant(), chen2013.baseline_controller()
+    q = design_q([880.0, 1600.0], 0.93, 3, 1 / P.dt, b0="1+z^-1", gain=0.6)
+    loop = assemble_loop(P, C, q, chen2013.hdd_inverse(3))
+    cases = [chen2013.notched_plant(v, g) for v, g in get_plant("nss-v1").cases()]
+    rc = robust_stability(loop, cases)
+    wb = loop.waterbed()
+    assert_allclose(json.loads(r["attenuation_db"]), wb["attenuation_db_at_bands"], atol=1e-8)
+    assert_allclose(r["attenuation_worst_db"], max(wb["attenuation_db_at_bands"]), rtol=1e-12)
+    assert_allclose(r["max_amplification_db"], q.max_amplification_db(), rtol=1e-12)
+    assert_allclose(r["max_s_db"], wb["max_s_db"], rtol=1e-12)
+    assert r["stable"] is loop.is_stable()
+    assert r["robust_all_variants"] is rc.all_stable
+    assert_allclose(r["worst_pole_radius"], np.max(rc.max_pole_radius), rtol=1e-12)
+    assert_allclose(r["max_delta_t"], np.max(rc.max_delta_t), rtol=1e-12)
+    assert r["n_cases"] == 30
+    # gain k = 1 stamps exact zeros at the bands: floored, finite, JSON-safe
+    exact = run_task("loopshape", {"bands": [880.0], "gain": 1.0})
+    assert json.loads(exact["attenuation_db"])[0] < -200
+    assert exact["attenuation_worst_db"] >= -400.0
 
 
 def test_simulate_kind_physics() -> None:
@@ -370,13 +608,55 @@ def test_local_cluster_equals_serial(tmp_path: Path) -> None:
     assert len({row["worker"] for row in rows}) >= 1
 
 
-@pytest.mark.parametrize(
-    "example",
-    sorted((Path(__file__).parents[1] / "examples").glob("sweep_*.toml")),
-    ids=lambda p: p.name,
-)
+@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
+def test_local_cluster_seek_tasks(tmp_path: Path) -> None:
+    pytest.importorskip("distributed")
+    cfg = _cfg("seek", grid={"distance": [1.0, 3.0]}, options=_SEEK)
+    r = run_sweep(cfg, store=tmp_path / "k", n_workers=1, durable=False)
+    assert (r.n_run, r.n_failed, r.n_lost, r.scheduler) == (2, 0, 0, "local:1")
+    rows = read_records(tmp_path / "k")
+    assert {row["worker"].rsplit(":", 1)[1] for row in rows} != {str(os.getpid())}
+    for task, row in zip(cfg.tasks(), rows):
+        serial = run_task("seek", task.params)
+        assert row["feasible"] is serial["feasible"] is True
+        for key in ("k_star_used", "settle_samples", "worst_settle_samples", "solver_used"):
+            assert row[key] == serial[key]
+        assert_allclose(row["energy"], serial["energy"], rtol=1e-9)
+        assert_allclose(row["peak_u"], serial["peak_u"], rtol=1e-9)
+
+
+_EXAMPLES = Path(__file__).parents[1] / "examples"
+
+
+@pytest.mark.parametrize("example", sorted(_EXAMPLES.glob("sweep_*.toml")), ids=lambda p: p.name)
 def test_example_configs_validate(example: Path) -> None:
     cfg = load_config(example)
     assert cfg.n_tasks > 0
     assert cfg.store is not None
     assert cfg.store.parent == example.parent
+
+
+@pytest.mark.parametrize(
+    ("name", "kind", "n_tasks"),
+    [
+        ("sweep_plant_variants.toml", "simulate", 50),
+        ("sweep_seek_table.toml", "profile", 1000),
+        ("sweep_shaped_seek_table.toml", "profile", 200),
+        ("sweep_seek_lengths.toml", "seek", 100),
+        ("sweep_loopshape_alpha.toml", "loopshape", 24),
+    ],
+)
+def test_shipped_examples(name: str, kind: str, n_tasks: int) -> None:
+    cfg = load_config(_EXAMPLES / name)  # every shipped example exists and validates
+    assert (cfg.kind, cfg.n_tasks) == (kind, n_tasks)
+    if kind == "seek":
+        assert cfg.grid["distance"] == tuple(range(1, 101))
+        assert all(t.params["k_star"] is None for t in cfg.tasks())  # minimum time
+        assert cfg.options["plant"] == "boettcher2012"
+    if kind == "loopshape":
+        assert cfg.grid == {
+            "alpha": (0.9, 0.93, 0.945, 0.96),
+            "gain": (0.6, 0.8, 1.0),
+            "b0": ("1", "1+z^-1"),
+        }
+        assert cfg.options["plant"] == "nss-v1"

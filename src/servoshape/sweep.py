@@ -40,6 +40,15 @@ would replace its own part, not add a second one.  ``resume=True`` lists
 the parts whose status is ``"ok"`` and submits only the other tasks
 (failed tasks are retried).
 
+**Kinds.**  ``simulate`` (open-loop input on a plant variant), ``profile``
+(time-optimal seek profile and its residual), ``seek`` (closed-loop
+reference shaping with :func:`servoshape.seek.seek`: plant variants x seek
+lengths x methods), ``loopshape`` (a Chen 2013 Q filter on the ``nss-v1``
+baseline loop) and ``sleep`` (engine diagnostics); the parameters of each
+are the fields of its ``*Params`` model.  Models a task needs (closed
+loops, lifted plants, inverse models) are built once per worker process
+and cached.
+
 Results are plain scalars (float, int, bool, str) per task; a task that
 raises stores ``status = "error"`` and the message, so one infeasible seek
 does not stop a thousand-task sweep.
@@ -242,7 +251,7 @@ def task_kinds() -> dict[str, TaskKind]:
 
     Examples
     --------
-    >>> {"profile", "simulate", "sleep"} <= set(task_kinds())
+    >>> {"loopshape", "profile", "seek", "simulate", "sleep"} <= set(task_kinds())
     True
     """
     return dict(_KINDS)
@@ -509,6 +518,287 @@ def _profile_task(p: ProfileParams, ctx: TaskContext) -> dict[str, Any]:
         "residual": float(np.max(np.abs(err[p.residual_delay :]))),
         "settle_samples": settle,
         "settled": bool(settle < err.size),
+    }
+
+
+# ---- seek: closed-loop (or open-loop) reference shaping, servoshape.seek
+
+
+@functools.lru_cache(maxsize=128)
+def _seek_loop(plant: str, variant: int) -> Any:
+    """The :class:`~servoshape.seek.ClosedLoop` of one plant variant, built once per process.
+
+    A plant with a baseline controller gives the closed loop of eq. (1)-(9)
+    with the references ``plant.extras["seek_references"]`` (default
+    ``"r1"``, the set point, as in the paper's HDD study); a plant without one
+    gives the open loop (``C = 0``, the reference is the plant input).  The
+    model is exact ZOH at the controller period ``plant.dt``.  This is what
+    ``servoshape seek --plant`` builds.
+    """
+    from .plants import get_plant
+    from .seek import ClosedLoop
+
+    p = get_plant(plant)
+    G = p.discrete(variant, dt=p.dt)
+    if p.controller is None:
+        return ClosedLoop.from_plant(G)
+    refs = str(p.extras.get("seek_references", "r1"))
+    return ClosedLoop.from_plant(G, p.controller, references=refs)
+
+
+def _seek_loops(plant: str, variant: int, robust: bool) -> tuple[Any, list[Any]]:
+    """Nominal loop and the further models (every other variant when ``robust``)."""
+    from .plants import get_plant
+
+    nominal = _seek_loop(plant, variant)
+    if not robust:
+        return nominal, []
+    n = get_plant(plant).n_variants
+    return nominal, [_seek_loop(plant, i) for i in range(n) if i != variant]
+
+
+class SeekParams(_Params):
+    """Parameters of the ``seek`` kind: a closed-loop seek designed by :func:`servoshape.seek.seek`.
+
+    ``plant`` with a baseline controller (``boettcher2012``, ``nss-v1``, ...)
+    is seeked in closed loop (the set point ``r1`` is shaped); a plant
+    without one (``zhou2005``, ``nss-v2-seek``) in open loop (the plant input
+    is the reference).  ``distance`` is the target (tracks), ``settle_band``
+    the half-width ``eps`` of the settle band (tracks), ``u_max`` /
+    ``du_max`` the limits on the plant input and its rate per sample (plant
+    input units, e.g. DAC; ``u_max`` defaults to the plant's
+    ``limits["u_max"]``).  ``k_star = None`` is the minimum-time design
+    (LP bisection), an integer a fixed settle sample; both end with the
+    minimum-energy QP.  ``horizon`` (N) and ``control_horizon`` (M) default
+    to :func:`~servoshape.seek.seek`'s automatic choice; ``boettcher2012``
+    recommends ``horizon = 300``, ``control_horizon = 100``
+    (``extras["seek_horizon"]``).  ``robust = true`` constrains every plant
+    variant with one reference (``variant`` is the nominal model whose
+    response is reported).  Times are samples of the controller period
+    ``plant.dt``.
+    """
+
+    plant: str = "boettcher2012"
+    variant: int = 0
+    distance: float
+    settle_band: float = pydantic.Field(gt=0)
+    u_max: float | None = pydantic.Field(default=None, gt=0)
+    du_max: float | None = pydantic.Field(default=None, gt=0)
+    k_star: int | None = pydantic.Field(default=None, ge=0)
+    horizon: int | None = pydantic.Field(default=None, ge=1)
+    control_horizon: int | None = pydantic.Field(default=None, ge=1)
+    robust: bool = False
+    solver: Literal["auto", "highs", "daqp", "piqp", "clarabel", "cvxpy"] = "auto"
+
+    @pydantic.model_validator(mode="after")
+    def _check(self) -> SeekParams:
+        _check_plant(self.plant, self.variant)
+        if not math.isfinite(self.distance):
+            raise ValueError(f"distance must be finite (tracks); got {self.distance}")
+        from .plants import get_plant
+
+        if self.u_max is None and "u_max" not in get_plant(self.plant).limits:
+            msg = (
+                f"u_max is required: plant {self.plant!r} has no 'u_max' in its limits; "
+                "set u_max (plant input units) in [options]"
+            )
+            raise ValueError(msg)
+        N, M = self.horizon, self.control_horizon
+        if N is not None and M is not None and N < M:
+            msg = (
+                f"horizon N={N} must be >= control_horizon M={M}; lengthen horizon or "
+                "shorten control_horizon"
+            )
+            raise ValueError(msg)
+        if N is not None and self.k_star is not None and self.k_star >= N:
+            msg = f"k_star={self.k_star} must be below horizon N={N}; lengthen horizon"
+            raise ValueError(msg)
+        return self
+
+
+def _int_or(v: int | None, missing: int = -1) -> int:
+    return missing if v is None else int(v)
+
+
+@register_task_kind(
+    "seek",
+    SeekParams,
+    [
+        "feasible",
+        "k_star_used",
+        "k_star_minimal",
+        "settle_samples",
+        "settle_ms",
+        "worst_settle_samples",
+        "energy",
+        "peak_u",
+        "solve_ms",
+        "solver_used",
+        "seek_status",
+        "blocking",
+        "horizon_used",
+        "control_horizon_used",
+        "n_models",
+    ],
+    description="closed-/open-loop seek reference by LP bisection + QP (servoshape.seek)",
+)
+def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
+    """One seek; an infeasible design is a result (``feasible = False``), not an error.
+
+    Integers that do not exist (no ``k*``, never settles) are ``-1``, floats
+    ``NaN``; ``peak_u`` is the largest ``|u_G|`` over every model;
+    ``blocking`` names the blocking constraint group when infeasible.
+    """
+    from .plants import get_plant
+    from .seek import seek
+
+    plant = get_plant(p.plant)
+    loop, models = _seek_loops(p.plant, p.variant, p.robust)
+    u_max = p.u_max if p.u_max is not None else plant.limits["u_max"]
+    res = seek(
+        loop,
+        p.distance,
+        p.settle_band,
+        u_max=u_max,
+        du_max=p.du_max,
+        k_star=p.k_star,
+        horizon=p.horizon,
+        control_horizon=p.control_horizon,
+        solver=p.solver,
+        models=models or None,
+    )
+    settle = _int_or(res.settle_samples)
+    u_all = res.model_u if res.model_u.size else res.u
+    return {
+        "feasible": bool(res.feasible),
+        "k_star_used": _int_or(res.k_star),
+        "k_star_minimal": bool(res.k_star_minimal),
+        "settle_samples": settle,
+        "settle_ms": settle * plant.dt * 1e3 if settle >= 0 else math.nan,
+        "worst_settle_samples": _int_or(res.worst_settle_samples),
+        "energy": float(res.energy) if res.feasible else math.nan,
+        "peak_u": float(np.max(np.abs(u_all))) if u_all.size else math.nan,
+        "solve_ms": float(res.solve_ms),
+        "solver_used": res.solver,
+        "seek_status": res.status,
+        "blocking": res.blocking or "",
+        "horizon_used": int(res.horizon),
+        "control_horizon_used": int(res.control_horizon),
+        "n_models": 1 + len(models),
+    }
+
+
+# ---- loopshape: Q filter of Chen et al. (2013) on the nss-v1 baseline loop
+
+_ATTEN_FLOOR_DB = -400.0
+
+
+@functools.lru_cache(maxsize=4)
+def _ls_base(plant: str) -> tuple[Any, Any, tuple[Any, ...]]:
+    """Nominal notched plant, baseline controller and the evaluation cases (built once)."""
+    from .plants import get_plant
+    from .studies import chen2013
+
+    cases = tuple(chen2013.notched_plant(v, g) for v, g in get_plant(plant).cases())
+    return chen2013.notched_plant(), chen2013.baseline_controller(), cases
+
+
+@functools.lru_cache(maxsize=16)
+def _ls_inverse(plant: str, delay: int) -> Any:
+    """``z^-m P_hat^-1`` of the chen2013 inverse model for delay ``m`` (built once)."""
+    from .studies import chen2013
+
+    return chen2013.hdd_inverse(delay)
+
+
+class LoopshapeParams(_Params):
+    """Parameters of the ``loopshape`` kind: a Q filter (Chen et al. 2013) on a baseline loop.
+
+    ``Q`` comes from :func:`servoshape.loopshape.design_q` with band centres
+    ``bands`` (Hz), pole radius ``alpha``, delay ``delay`` (m, samples),
+    fixed zeros ``b0`` (a :func:`~servoshape.loopshape.parse_b0` spec such
+    as ``"1"``, ``"1+z^-1"``, ``"1-z^-2"``), optional IIR band-pass depth
+    ``bandpass`` (eta) and gain ``gain`` (k), at the plant's sample rate.
+    It is added to the baseline loop of :mod:`servoshape.studies.chen2013`
+    (``nss-v1``: notched plant at Ts, 1.19 kHz PID, ZPETC inverse of the
+    first mode, which needs ``delay >= 3``) and checked against every
+    evaluation case of the plant (10 variants x 3 loop gains).  The
+    defaults are the paper's Table 2 design (880 and 1600 Hz, alpha 0.945,
+    m = 3, k = 0.8).
+    """
+
+    plant: Literal["nss-v1"] = "nss-v1"
+    bands: tuple[float, ...] = pydantic.Field(default=(880.0, 1600.0), min_length=1)
+    alpha: float = pydantic.Field(default=0.945, gt=0, lt=1)
+    delay: int = pydantic.Field(default=3, ge=1)
+    b0: str = "1"
+    bandpass: float | None = pydantic.Field(default=None, gt=0, le=1)
+    gain: float = pydantic.Field(default=0.8, gt=0, le=1)
+
+    @pydantic.model_validator(mode="after")
+    def _check(self) -> LoopshapeParams:
+        try:
+            _ls_design(self)
+            _ls_inverse(self.plant, self.delay)
+        except ServoshapeError as exc:
+            raise ValueError(str(exc)) from exc
+        return self
+
+
+def _ls_design(p: LoopshapeParams) -> Any:
+    from .loopshape import design_q
+    from .plants import get_plant
+
+    fs = 1.0 / get_plant(p.plant).dt
+    return design_q(list(p.bands), p.alpha, p.delay, fs, b0=p.b0, bandpass=p.bandpass, gain=p.gain)
+
+
+@register_task_kind(
+    "loopshape",
+    LoopshapeParams,
+    [
+        "attenuation_db",
+        "attenuation_worst_db",
+        "max_amplification_db",
+        "max_s_db",
+        "stable",
+        "robust_all_variants",
+        "worst_pole_radius",
+        "max_delta_t",
+        "n_cases",
+    ],
+    description="local loop shaping Q filter (Chen 2013) on the nss-v1 baseline loop",
+)
+def _loopshape_task(p: LoopshapeParams, ctx: TaskContext) -> dict[str, Any]:
+    """Attenuation, waterbed and nominal / robust stability of one Q design.
+
+    ``attenuation_db``: ``20 log10 |S / S_o|`` at each band with the nominal
+    plant (dB, JSON list in band order, floored at -400 dB where it is an
+    exact zero); ``attenuation_worst_db`` its maximum (the shallowest band);
+    ``max_amplification_db``: the peak of ``|1 - z^-m Q|`` (dB);
+    ``max_s_db``: the peak of the nominal ``|S|`` (dB); ``stable``: nominal
+    closed-loop poles inside the unit circle; ``robust_all_variants``: the
+    same for every case; ``worst_pole_radius`` and ``max_delta_t`` (the
+    small-gain measure ``max |Delta T|``) are maxima over the cases.
+    """
+    from .loopshape import assemble_loop, robust_stability
+
+    P, C, cases = _ls_base(p.plant)
+    q = _ls_design(p)
+    loop = assemble_loop(P, C, q, _ls_inverse(p.plant, p.delay))
+    wb = loop.waterbed()
+    atten = [max(float(a), _ATTEN_FLOOR_DB) for a in wb["attenuation_db_at_bands"]]
+    rc = robust_stability(loop, list(cases))
+    return {
+        "attenuation_db": _canonical([round(a, 9) for a in atten]),
+        "attenuation_worst_db": max(atten),
+        "max_amplification_db": q.max_amplification_db(),
+        "max_s_db": float(wb["max_s_db"]),
+        "stable": loop.is_stable(),
+        "robust_all_variants": rc.all_stable,
+        "worst_pole_radius": float(np.max(rc.max_pole_radius)),
+        "max_delta_t": float(np.max(rc.max_delta_t)),
+        "n_cases": len(cases),
     }
 
 

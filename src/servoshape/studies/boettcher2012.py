@@ -455,12 +455,14 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "paper": "10 samples",
             "ours": f"{k10} samples (identified model), {kmin10_true.k_star} (full plant)",
             "plant": "boettcher2012",
+            "ok": k10 is not None and abs(k10 - 10) <= 1,
         },
         {
             "claim": "minimum seek time, 100 tracks, eps = 10 tracks",
             "paper": "24 samples",
             "ours": f"{k100} samples (identified model), {kmin100_true.k_star} (full plant)",
             "plant": "boettcher2012",
+            "ok": k100 is not None and abs(k100 - 24) <= 1,
         },
         {
             "claim": "closed-loop model identified from a 10-track step",
@@ -468,6 +470,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "ours": f"order {ident.order}, fit y_G {fit[0]:.2f} %, y_C {fit[1]:.2f} % "
             f"(noise 0.01 track / 2 DAC)",
             "plant": "boettcher2012",
+            "ok": ident.order == 12 and min(fit) > 95.0,
         },
         {
             "claim": "shaped seek has no residual vibration on the real loop",

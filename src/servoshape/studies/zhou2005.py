@@ -535,12 +535,15 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "paper": "5.6 ms",
             "ours": f"{base.samples} samples = {base.samples * dt * 1e3:.2f} ms",
             "plant": "zhou2005",
+            # 279 samples at Ts = 20 us is the paper's 5.6 ms to its printed precision
+            "ok": abs(base.samples * dt * 1e3 - 5.6) < 0.05,
         },
         {
             "claim": "m1, n1",
             "paper": "eq. (4), (13)",
             "ours": f"m1={base.m1}, n1={base.n1}",
             "plant": "zhou2005",
+            "ok": (base.m1, base.n1) == (76, 127),
         },
         {
             "claim": "mode-1 rectangle filter removes mode-1 residual, mode 2 remains",
@@ -548,6 +551,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "ours": f"residual {c_to['residual_pp_tracks']:.3g} -> {c_1['residual_pp_tracks']:.3g} "
             "tracks p-p",
             "plant": "zhou2005",
+            "ok": c_1["residual_pp_tracks"] < 0.1 * c_to["residual_pp_tracks"],
         },
         {
             "claim": "modes-1+2 filter suppresses the residual (incl. unmodelled modes)",
@@ -556,6 +560,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 f"{c_12['residual_pp_tracks']:.3g} tracks p-p, settle {c_12['settle_ms']:.2f} ms"
             ),
             "plant": "zhou2005",
+            "ok": c_12["residual_pp_tracks"] < min(0.1, 0.1 * c_1["residual_pp_tracks"]),
         },
     ]
     summary: dict[str, Any] = {
