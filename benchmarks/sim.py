@@ -3,9 +3,11 @@
 Rows: the 30 nss-v1 closed loops (25 states, 3 inputs -> PES) over 2^17 samples,
 and a 25-state random stable SISO system over 2^17 samples.  Each is timed for
 our engine and for the anchor in the same run; outputs must agree to 1e-9
-relative.  ``--quick`` uses 6 closed-loop cases; ``--json`` prints one JSON
-object ``{"speedup", "max_rel_err", ...}``; the full run writes its rows to
-``benchmarks/RESULTS.md``.
+relative.  Every timed repeat of ours starts with an empty decomposition
+cache, so preparation is counted once per distinct system; a separate row
+times a warm-cache re-run (preparation skipped).  ``--quick`` uses 6
+closed-loop cases; ``--json`` prints one JSON object ``{"speedup",
+"max_rel_err", ...}``; the full run writes its rows to ``benchmarks/RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -26,15 +28,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from servoshape.lti import DiscreteModel
 from servoshape.plants import get_plant
-from servoshape.sim import closed_loop_cases, simulate
+from servoshape.sim import _clear_cache, closed_loop_cases, simulate
 
 
-def _median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+def _times(fn: Callable[[], Any], repeats: int) -> tuple[list[float], Any]:
     times, out = [], None
     for _ in range(repeats):
         t0 = time.perf_counter()
         out = fn()
         times.append(time.perf_counter() - t0)
+    return times, out
+
+
+def _median_time(fn: Callable[[], Any], repeats: int) -> tuple[float, Any]:
+    times, out = _times(fn, repeats)
     return statistics.median(times), out
 
 
@@ -52,21 +59,44 @@ def run(quick: bool) -> dict[str, Any]:
     U = rng.standard_normal((n, 3)) * np.array([0.05, 1.4e-4, 1.4e-4])
     T = np.arange(n) * plant.dt
     ctl = [m.to_control() for m in models]
-    ours_t, ours = _median_time(lambda: [simulate(m, U)[:, 0] for m in models], 3)
+
+    def ours_cold() -> list[np.ndarray]:
+        _clear_cache()  # preparation counted once per distinct system
+        return [simulate(m, U)[:, 0] for m in models]
+
+    def ours_warm() -> list[np.ndarray]:
+        return [simulate(m, U)[:, 0] for m in models]
+
+    # ours is timed before and after the (long) anchor run: the median then
+    # samples the same period of machine load as the anchor
+    reps = 2 if quick else 3
+    before, ours = _times(ours_cold, reps)
+    warm_before, warm = _times(ours_warm, reps)
     anchor_t, ref = _median_time(
         lambda: [np.asarray(control.forced_response(s, T, U.T).outputs) for s in ctl], 1
     )
-    err_cl = max(_rel(a, b) for a, b in zip(ours, ref, strict=True))
+    after, _ = _times(ours_cold, reps)
+    warm_after, _ = _times(ours_warm, reps)
+    ours_t = statistics.median(before + after)
+    warm_t = statistics.median(warm_before + warm_after)
+    err_cl = max(_rel(a, b) for a, b in zip([*ours, *warm], [*ref, *ref], strict=True))
 
     A = rng.standard_normal((25, 25))
     A *= 0.98 / np.max(np.abs(np.linalg.eigvals(A)))
     G = DiscreteModel(A, rng.standard_normal((25, 1)), rng.standard_normal((1, 25)), [[0.0]], 1.0)
     u = rng.standard_normal(n)
     gs = G.to_control()
-    r_t, r_ours = _median_time(lambda: simulate(G, u)[:, 0], 5)
+
+    def r_cold() -> np.ndarray:
+        _clear_cache()
+        return simulate(G, u)[:, 0]
+
+    r_before, r_ours = _times(r_cold, 4)
     r_anchor_t, r_ref = _median_time(
         lambda: np.asarray(control.forced_response(gs, np.arange(n), u).outputs), 1 if quick else 3
     )
+    r_after, _ = _times(r_cold, 4)
+    r_t = statistics.median(r_before + r_after)
     err_r = _rel(r_ours, r_ref)
     return {
         "speedup": anchor_t / ours_t,
@@ -78,6 +108,8 @@ def run(quick: bool) -> dict[str, Any]:
             "anchor_s": anchor_t,
             "speedup": anchor_t / ours_t,
             "max_rel_err": err_cl,
+            "ours_warm_s": warm_t,
+            "speedup_warm": anchor_t / warm_t,
         },
         "random25": {
             "samples": n,
@@ -104,6 +136,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{cl['anchor_s']:.3f} s, x{cl['speedup']:.1f}, rel err {cl['max_rel_err']:.1e}"
         )
         print(
+            f"closed loop x{cl['cases']}, warm cache: ours {cl['ours_warm_s']:.3f} s, "
+            f"x{cl['speedup_warm']:.1f}"
+        )
+        print(
             f"random 25-state: ours {rr['ours_s'] * 1e3:.1f} ms, forced_response "
             f"{rr['anchor_s']:.3f} s, x{rr['speedup']:.1f}, rel err {rr['max_rel_err']:.1e}"
         )
@@ -121,6 +157,15 @@ def main(argv: list[str] | None = None) -> int:
                 f"max rel err {cl['max_rel_err']:.1e}",
             ),
             (
+                f"same, warm decomposition cache (preparation skipped) x{cl['cases']}",
+                f"{cl['samples']} samples",
+                f"{cl['ours_warm_s']:.3f} s",
+                "control.forced_response",
+                f"{cl['anchor_s']:.2f} s",
+                f"{cl['speedup_warm']:.0f}x",
+                f"max rel err {cl['max_rel_err']:.1e}",
+            ),
+            (
                 "random stable 25-state SISO",
                 f"{rr['samples']} samples",
                 f"{rr['ours_s'] * 1e3:.1f} ms",
@@ -135,8 +180,12 @@ def main(argv: list[str] | None = None) -> int:
             "Simulation engine (servoshape.sim.simulate)",
             rows,
             "python benchmarks/sim.py",
-            notes="Block-diagonal (real Schur + Sylvester) form, low-order sections run by "
-            "scipy.signal.lfilter; prepared per call (decomposition time included).",
+            notes="Real modal form (one eigendecomposition when poles are simple; Schur + "
+            "Sylvester only for repeated-pole clusters), blocks grouped into sections of order "
+            "<= 8 run by np.convolve + scipy.signal.lfilter, checked against Markov parameters. "
+            "Rows 1 and 3: the decomposition cache is cleared before every timed repeat, so "
+            "preparation is counted once per distinct system per repeat. Row 2: the same 30 "
+            "models re-run with the cache warm (preparation skipped).",
         )
     return 0
 

@@ -92,3 +92,13 @@ def test_spectrum_sine_and_parseval(rng):
     assert_allclose(p2.max(), 0.125, rtol=0.02)
     with pytest.raises(ParameterError, match="scaling must be"):
         spectrum(x, dt, scaling="psd")
+
+
+def test_settle_time_band_edge_met_to_rounding_counts_inside():
+    from servoshape.metrics import settle_time
+
+    y = [0.0, 0.5, 0.9 - 1e-13, 1.1 + 1e-13, 1.0]
+    assert settle_time(y, 1.0, 0.1) == (2, 2.0)
+    # the NSS rule: exactly |e| >= eps beyond rounding is outside
+    assert settle_time([0.0, 0.5, 0.89, 1.0], 1.0, 0.1) == (3, 3.0)
+    assert settle_time(y, 1.0, 0.1, rtol=0.0)[0] == 4

@@ -9,13 +9,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy import signal
+from scipy.linalg import block_diag as sla_block_diag
 
 from servoshape.errors import DimensionError, ParameterError, UnstableError
-from servoshape.lti import DiscreteModel
+from servoshape.lti import DiscreteModel, delay_line
 from servoshape.plants import get_plant
 from servoshape.sim import (
+    _clear_cache,
     _loop,
     _prepare,
+    _prepared,
     closed_loop_cases,
     nss_closed_loop,
     simulate,
@@ -109,6 +112,127 @@ def test_simulate_many(rng):
     assert Y.shape == (3, 100, 1)
     for G, y in zip(Gs, Y, strict=True):
         assert_allclose(y, simulate(G, u), rtol=0, atol=0)
+
+
+def _similar(rng: np.random.Generator, A0: np.ndarray, m: int, p: int) -> DiscreteModel:
+    """A model with the poles (and Jordan structure) of ``A0`` in a random basis."""
+    n = A0.shape[0]
+    S = np.eye(n) + 0.3 * rng.standard_normal((n, n))
+    A = S @ A0 @ np.linalg.inv(S)
+    return DiscreteModel(
+        A,
+        rng.standard_normal((n, m)),
+        rng.standard_normal((p, n)),
+        rng.standard_normal((p, m)),
+        1.0,
+    )
+
+
+def _rotation(r: float, th: float) -> np.ndarray:
+    return r * np.array([[np.cos(th), np.sin(th)], [-np.sin(th), np.cos(th)]])
+
+
+def test_fast_path_simple_poles(rng):
+    """Simple poles: one eigendecomposition, only 1x1/2x2 blocks, D folded into a section."""
+    G = _random_stable(rng, 25, 3, 2, 0.98)
+    prep = _prepare(G)
+    assert not prep.fallback
+    assert prep.folded
+    assert {b.kind for b in prep.blocks} == {"pair"}
+    assert max(s.den.size for s in prep.sections) <= 9
+    u = rng.standard_normal((4000, 3))
+    x0 = rng.standard_normal(25)
+    assert _rel(simulate(G, u, x0=x0).T, _loop(G, u.T, x0)) < 1e-9
+
+
+@pytest.mark.parametrize(("lam", "size"), [(0.9, 2), (1.0, 2), (-0.5, 2), (0.9, 3), (1.0, 3)])
+def test_repeated_real_poles_with_simple_rest(rng, lam, size):
+    """A Jordan block split off by Schur + Sylvester, the simple rest by one eig.
+
+    Size 2 in a dense random basis; size 3 (poles split by eps^(1/3) in a dense
+    basis, beyond any modal method) in an exact basis: permutation and
+    power-of-two scaling.
+    """
+    J = lam * np.eye(size) + np.diag(np.ones(size - 1), 1)
+    A0 = sla_block_diag(J, _rotation(0.95, 0.4), _rotation(0.8, 2.0), [[0.3]], [[-0.7]])
+    if size == 2:
+        G = _similar(rng, A0, 2, 2)
+    else:
+        n = A0.shape[0]
+        P = np.eye(n)[rng.permutation(n)] * 2.0 ** rng.integers(-3, 4, n)
+        A = P @ A0 @ np.linalg.inv(P)
+        G = DiscreteModel(
+            A, rng.standard_normal((n, 2)), rng.standard_normal((2, n)), np.zeros((2, 2)), 1.0
+        )
+    prep = _prepare(G)
+    assert not prep.fallback
+    assert size == 2 or "jordan" in {b.kind for b in prep.blocks}
+    u = rng.standard_normal((600, 2))
+    x0 = rng.standard_normal(G.n_states)
+    ref = _loop(G, u.T, x0)
+    assert _rel(simulate(G, u, x0=x0).T, ref) < 1e-9
+
+
+def test_delay_states_at_zero(rng):
+    """Delay line (nilpotent block at z = 0) in series with lightly damped modes."""
+    modes = _similar(rng, sla_block_diag(_rotation(0.999, 0.05), _rotation(0.99, 1.3)), 1, 1)
+    G = delay_line(1, 4, 1.0).series(modes)
+    prep = _prepare(G)
+    assert not prep.fallback
+    assert "jordan" in {b.kind for b in prep.blocks}
+    u = rng.standard_normal(3000)
+    x0 = rng.standard_normal(G.n_states)
+    assert _rel(simulate(G, u, x0=x0).T, _loop(G, u[None], x0)) < 1e-9
+
+
+@pytest.mark.parametrize("N", [1, 2, 3, 9])
+def test_short_records_with_initial_state(rng, N):
+    """Records shorter than a section's order: free response and feedthrough still exact."""
+    G = _random_stable(rng, 12, 2, 2, 0.95)
+    u = rng.standard_normal((N, 2))
+    x0 = rng.standard_normal(12)
+    assert_allclose(simulate(G, u, x0=x0).T, _loop(G, u.T, x0), rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(min_value=0, max_value=2**31), st.booleans())
+def test_property_random_batch(seed, per_model):
+    """simulate_many on a random batch (shared or per-model inputs, initial states)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 26))
+    Gs = [_random_stable(rng, n, 3, 1, float(rng.uniform(0.3, 0.995))) for _ in range(4)]
+    u = rng.standard_normal((4, 500, 3) if per_model else (500, 3))
+    x0 = rng.standard_normal((4, n))
+    Y = simulate_many(Gs, u, x0=x0)
+    assert Y.shape == (4, 500, 1)
+    for i, G in enumerate(Gs):
+        ui = u[i] if per_model else u
+        assert _rel(Y[i].T, _loop(G, ui.T, x0[i])) < 1e-9
+
+
+def test_nss_closed_loops_use_fast_path():
+    p = get_plant("nss-v1")
+    for L in closed_loop_cases(p)[:6]:
+        prep = _prepare(L.select(outputs=[0]))
+        assert not prep.fallback
+        assert {b.kind for b in prep.blocks} == {"pair"}
+
+
+def test_decomposition_cache(rng):
+    _clear_cache()
+    G = _random_stable(rng, 6, 1, 1, 0.9)
+    first = _prepared(G)
+    assert _prepared(G) is first
+    same = DiscreteModel(G.A.copy(), G.B.copy(), G.C.copy(), G.D.copy(), 1.0)
+    assert _prepared(same) is first
+    u = rng.standard_normal(200)
+    y0 = simulate(G, u)
+    G.A[0, 0] += 0.01  # changed in place: a new key, a new decomposition
+    assert _prepared(G) is not first
+    assert _rel(simulate(G, u).T, _loop(G, u[None], None)) < 1e-9
+    assert np.max(np.abs(simulate(G, u) - y0)) > 0
+    _clear_cache()
+    assert _prepared(same) is not first
 
 
 def test_input_errors(rng):

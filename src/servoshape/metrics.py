@@ -45,9 +45,14 @@ def _vector(name: str, y: Any) -> Array:
 
 
 def settle_time(
-    y: Any, target: float, eps: float, *, dt: float = 1.0, start: int = 0
+    y: Any, target: float, eps: float, *, dt: float = 1.0, start: int = 0, rtol: float = 1e-9
 ) -> tuple[int, float]:
     """Settle time into the band ``|y - target| < eps``: after the last sample outside it.
+
+    A sample is outside when ``|y - target| >= eps`` (the NSS seek-time rule).
+    Optimised seeks put samples exactly on the band edge, where rounding
+    decides the side; ``rtol`` widens the edge by ``eps * rtol`` so a band
+    constraint ``|y - target| <= eps`` met to rounding counts as inside.
 
     Parameters
     ----------
@@ -61,6 +66,8 @@ def settle_time(
         Sample period in s (for the time in s).
     start : int
         Sample index the command started at (the count starts there).
+    rtol : float
+        Relative tolerance on the band edge (default 1e-9).
 
     Returns
     -------
@@ -78,7 +85,7 @@ def settle_time(
     v = _vector("y", y)
     e = check_positive("eps", eps)
     dt = check_positive("dt", dt, unit="s")
-    outside = np.flatnonzero(np.abs(v - float(target)) >= e)
+    outside = np.flatnonzero(np.abs(v - float(target)) >= e * (1.0 + float(rtol)))
     last = int(outside[-1]) + 1 if outside.size else 0
     n = max(last - int(start), 0)
     return n, n * dt

@@ -1,20 +1,28 @@
 """Fast exact simulation of discrete LTI models, open loop and NSS-type closed loops.
 
 Engine.  A discrete model ``x[k+1] = A x[k] + B u[k]``, ``y = C x + D u`` is
-block-diagonalised once (real Schur form, eigenvalue clusters decoupled by
-Sylvester equations, then a real modal basis): simple real poles become 1x1
+block-diagonalised once into a real modal basis: simple real poles become 1x1
 blocks, complex pole pairs 2x2 blocks, and repeated real poles (the rigid-body
 double integrator, delay lines at ``z = 0``) blocks ``lam*I + N`` with ``N``
-nilpotent.  Every block is then run as a low-order recursion in C by
-:func:`scipy.signal.lfilter` over the whole record:
+nilpotent.  When all poles are simple this is one eigendecomposition (complex
+pairs made real, one inverse); otherwise the repeated-pole clusters are split
+off by reordered real Schur forms and Sylvester equations and the simple rest
+by one eigendecomposition.  Every block is then run as a low-order recursion
+in C by :func:`scipy.signal.lfilter` over the whole record:
 
 * a 2x2 block obeys ``x = (I + q^-1 (A - tr A I)) w / (1 - tr A q^-1 + det A q^-2)``
   with ``w[0] = x0`` and ``w[k] = B u[k-1]`` (Cayley-Hamilton; exact);
 * a ``lam*I + N`` block obeys ``x = sum_j (N q^-1)^j (1 - lam q^-1)^-(j+1) w``.
 
-The decomposition is checked against the original Markov parameters; when it
-is ill conditioned (or a repeated complex pair appears) the simulation falls
-back to a plain state recursion (correct, slower).
+The 1x1 / 2x2 blocks are grouped (poles of well separated angles) into
+sections of order <= 8 that act on the outputs directly: per section and
+output one ``np.convolve`` per input and one ``lfilter``; ``D u`` rides in the
+fastest-decaying section (taps ``+ D den``).  The decomposition is checked
+against the original Markov parameters (smaller sections are tried when a
+grouping fails); when it is ill conditioned (or a repeated complex pair
+appears) the simulation falls back to a plain state recursion (correct,
+slower).  Prepared decompositions are kept in a small LRU cache keyed by the
+bytes of ``(A, B, C, D)``, so repeated calls on one model skip preparation.
 
 Closed loop.  :func:`nss_closed_loop` builds the NSS benchmark loop exactly at
 the controller period ``dt``: controller output held (ZOH) into the input
@@ -37,8 +45,12 @@ __all__ = [
     "simulate_many",
 ]
 
+import cmath
+import hashlib
+import threading
+from collections import OrderedDict
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -53,6 +65,9 @@ Array = np.ndarray
 _CLUSTER_TOL = 1e-6  # relative distance below which poles are one cluster
 _MAX_COND = 1e12  # largest accepted condition number of the block transformation
 _CHECK_TOL = 1e-10  # relative Markov-parameter mismatch that triggers the fallback
+_GROUP_SIZES = (4, 3, 2, 1)  # blocks per recursion tried in turn (order <= 2 * size)
+_CACHE_SIZE = 64  # prepared decompositions kept (least recently used dropped)
+_ONE = np.ones(1)
 
 
 # --------------------------------------------------------------------------- engine
@@ -66,6 +81,17 @@ class _Block:
     C: Array  # (p, k)
     Tinv: Array  # (k, n): block state = Tinv @ x
     lam: float = 0.0
+    poles: Array | None = None  # eigenvalues of a "pair" block
+
+
+@dataclass(frozen=True)
+class _Section:
+    """One recursion ``den(q^-1) y_o = sum_j taps_oj(q^-1) u_j`` of order <= 4."""
+
+    den: Array  # (L,)
+    taps: tuple[tuple[tuple[int, Array], ...], ...]  # per output: (input, taps (L,)), nonzero
+    free: Array  # (L-1, p, n): free[t, o] @ x0 is added to output o's section input at t
+    radius: float = 0.0  # largest pole modulus
 
 
 @dataclass(frozen=True)
@@ -75,7 +101,18 @@ class _Prepared:
     n: int
     fallback: bool
     model: DiscreteModel
-    sections: tuple[Any, ...] = ()
+    sections: tuple[_Section, ...] = ()
+    folded: bool = False  # D u is computed inside one section (taps += D den)
+
+
+def _close(lam: Array) -> Array:
+    """Boolean matrix: eigenvalues ``i != j`` closer than the cluster tolerance."""
+    mag = np.maximum(1.0, np.abs(lam))
+    near = np.abs(lam[:, None] - lam[None, :]) < _CLUSTER_TOL * np.maximum(
+        mag[:, None], mag[None, :]
+    )
+    np.fill_diagonal(near, False)
+    return near
 
 
 def _clusters(lam: Array) -> list[list[int]]:
@@ -89,24 +126,65 @@ def _clusters(lam: Array) -> list[list[int]]:
             i = parent[i]
         return i
 
-    scale = np.maximum(1.0, np.abs(lam))
-    for i in range(n):
-        for j in range(i + 1, n):
-            if abs(lam[i] - lam[j]) < _CLUSTER_TOL * max(scale[i], scale[j]):
-                parent[find(i)] = find(j)
+    for i, j in zip(*np.nonzero(np.triu(_close(lam))), strict=True):
+        parent[find(int(i))] = find(int(j))
     groups: dict[int, list[int]] = {}
     for i in range(n):
         groups.setdefault(find(i), []).append(i)
     return list(groups.values())
 
 
-def _split_clusters(A: Array) -> list[tuple[Array, Array, Array]]:
-    """Block-diagonalise ``A`` by eigenvalue clusters: list of (T_i, Tinv_i, A_i)."""
+def _eig_blocks(A: Array) -> list[tuple[Array, Array, Array]] | None:
+    """Real modal blocks from one eigendecomposition when all poles are distinct.
+
+    Returns (T_i, Tinv_i, A_i) per real pole (1x1) or complex pair (2x2,
+    ``[[a, b], [-b, a]]``), or None when poles cluster or the basis is ill conditioned.
+    """
+    n = A.shape[0]
+    lam, V = np.linalg.eig(A)
+    if np.any(_close(lam)):
+        return None
+    cols: list[Array] = []
+    mats: list[Array] = []
+    for i in range(n):
+        z = lam[i]
+        if z.imag == 0.0:
+            cols.append(V[:, i : i + 1].real)
+            mats.append(np.array([[z.real]]))
+        elif z.imag > 0.0:
+            v = V[:, i]
+            v = v * np.exp(-0.5j * np.angle(v @ v))  # Re v orthogonal to Im v
+            cols.append(np.column_stack([v.real, v.imag]))
+            mats.append(np.array([[z.real, z.imag], [-z.imag, z.real]]))
+    if sum(c.shape[1] for c in cols) != n:
+        return None
+    T = np.hstack(cols)
+    Tinv = np.linalg.inv(T)
+    cond = float(np.linalg.norm(T, 1) * np.linalg.norm(Tinv, 1))  # 1-norm condition number
+    if not np.isfinite(cond) or cond > _MAX_COND:
+        return None
+    out = []
+    pos = 0
+    for c, a in zip(cols, mats, strict=True):
+        k = c.shape[1]
+        out.append((c, Tinv[pos : pos + k], a))
+        pos += k
+    return out
+
+
+def _split_clusters(A: Array, merge_simple: bool = False) -> list[tuple[Array, Array, Array]]:
+    """Block-diagonalise ``A`` by eigenvalue clusters: list of (T_i, Tinv_i, A_i).
+
+    With ``merge_simple`` the simple poles (clusters of one pole or one complex
+    pair) stay together in the last part, to be split by :func:`_eig_blocks`;
+    only the repeated-pole clusters are peeled off by reordered Schur forms.
+    """
     n = A.shape[0]
     lam = np.linalg.eigvals(A)
     groups = _clusters(lam)
     # merge each cluster with its conjugate cluster
     reps: list[tuple[list[int], complex, float]] = []
+    simple: list[int] = []
     used: set[int] = set()
     for gi, g in enumerate(groups):
         if gi in used:
@@ -114,6 +192,7 @@ def _split_clusters(A: Array) -> list[tuple[Array, Array, Array]]:
         used.add(gi)
         centre = lam[g].mean()
         members = list(g)
+        partner = 0
         if abs(centre.imag) > _CLUSTER_TOL * max(1.0, abs(centre)):
             for gj, h in enumerate(groups):
                 if gj not in used and abs(lam[h].mean() - np.conj(centre)) < 1e-6 * max(
@@ -121,10 +200,16 @@ def _split_clusters(A: Array) -> list[tuple[Array, Array, Array]]:
                 ):
                     used.add(gj)
                     members += h
+                    partner = len(h)
                     break
         spread = float(np.max(np.abs(lam[g] - centre)))
         radius = max(2.0 * spread, _CLUSTER_TOL * max(1.0, abs(centre)))
+        if merge_simple and len(g) == 1 and partner <= 1:
+            simple += members
+            continue
         reps.append((members, complex(centre), radius))
+    if simple:
+        reps.append((simple, 0j, 0.0))  # last: never used to select
     out: list[tuple[Array, Array, Array]] = []
     T_acc = np.eye(n)
     Arem = A.copy()
@@ -164,75 +249,180 @@ def _split_clusters(A: Array) -> list[tuple[Array, Array, Array]]:
     return res
 
 
-def _modal_blocks(Ac: Array) -> list[tuple[Array, Array, Array]] | None:
-    """Real modal blocks of one cluster with distinct poles (1 or 2 poles), else None."""
+def _pair_poles(Ac: Array) -> Array | None:
+    """Poles of a 1x1 block or of a 2x2 block with a complex pair, else None."""
     k = Ac.shape[0]
     if k == 1:
-        return [(np.eye(1), np.eye(1), Ac)]
-    if k == 2:
-        lam = np.linalg.eigvals(Ac)
-        if abs(lam[0].imag) > 0:
-            return [(np.eye(2), np.eye(2), Ac)]
-    return None
+        return np.array([complex(Ac[0, 0])])
+    if k != 2:
+        return None
+    h = 0.5 * float(Ac[0, 0] + Ac[1, 1])
+    disc = h * h - float(Ac[0, 0] * Ac[1, 1] - Ac[0, 1] * Ac[1, 0])
+    if disc >= 0.0:
+        return None
+    w = float(np.sqrt(-disc))
+    return np.array([complex(h, w), complex(h, -w)])
 
 
-def _prepare(model: DiscreteModel) -> _Prepared:
-    """Decompose ``model`` into blocks for :func:`_run`, with a Markov-parameter check."""
-    A, B, C, D = model.A, model.B, model.C, model.D
-    n = model.n_states
-    if n == 0:
-        return _Prepared((), D, 0, False, model)
-    blocks: list[_Block] = []
-    try:
-        parts = _split_clusters(A)
+def _cluster_parts(A: Array) -> list[tuple[Array, Array, Array]]:
+    """Parts (T_i, Tinv_i, A_i) for a matrix with repeated poles (Schur + Sylvester + eig)."""
+    for merge in (True, False):
+        parts = _split_clusters(A, merge_simple=merge)
+        if merge and len(parts) == 1:
+            continue  # no repeated cluster: the eigendecomposition path already covers it
         Tfull = np.hstack([t for t, _, _ in parts])
         cond = float(np.linalg.cond(Tfull))
         if not np.isfinite(cond) or cond > _MAX_COND:
             raise np.linalg.LinAlgError(f"modal transformation condition {cond:.3g}")
+        out: list[tuple[Array, Array, Array]] = []
+        ok = True
         for T, Tinv, Ac in parts:
-            Bc, Cc = Tinv @ B, C @ T
-            k = Ac.shape[0]
-            sub = _modal_blocks(Ac)
-            if sub is not None:
-                blocks.append(_Block("pair", Ac, Bc, Cc, Tinv))
+            if _pair_poles(Ac) is not None:
+                out.append((T, Tinv, Ac))
                 continue
-            lam_c = np.linalg.eigvals(Ac)
-            if np.max(np.abs(lam_c.imag)) > _CLUSTER_TOL * max(1.0, float(np.max(np.abs(lam_c)))):
-                blocks.append(_Block("loop", Ac, Bc, Cc, Tinv))
-                continue
-            lam = float(np.trace(Ac)) / k
-            Nil = Ac - lam * np.eye(k)
-            P = np.linalg.matrix_power(Nil, k)
-            scale = max(1.0, float(np.max(np.abs(Ac))))
-            if float(np.max(np.abs(P))) > 1e-12 * scale**k:
-                blocks.append(_Block("loop", Ac, Bc, Cc, Tinv))
+            sub = _eig_blocks(Ac)
+            if sub is None:
+                lam = np.linalg.eigvals(Ac)
+                ok = ok and bool(np.all(_close(lam) | np.eye(lam.size, dtype=bool)))
+                out.append((T, Tinv, Ac))
             else:
-                blocks.append(_Block("jordan", Nil, Bc, Cc, Tinv, lam))
-    except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
-        return _Prepared((), D, n, True, model)
+                out += [(T @ t, ti @ Tinv, a) for t, ti, a in sub]
+        if ok or not merge:
+            return out
+    raise AssertionError("unreachable")  # pragma: no cover
+
+
+def _blocks(model: DiscreteModel, parts: list[tuple[Array, Array, Array]]) -> list[_Block]:
+    """Classify the parts (T_i, Tinv_i, A_i) into pair, Jordan and plain-loop blocks."""
+    B, C = model.B, model.C
+    blocks: list[_Block] = []
+    for T, Tinv, Ac in parts:
+        Bc, Cc = Tinv @ B, C @ T
+        k = Ac.shape[0]
+        poles = _pair_poles(Ac)
+        if poles is not None:
+            blocks.append(_Block("pair", Ac, Bc, Cc, Tinv, poles=poles))
+            continue
+        lam_c = np.linalg.eigvals(Ac)
+        if np.max(np.abs(lam_c.imag)) > _CLUSTER_TOL * max(1.0, float(np.max(np.abs(lam_c)))):
+            blocks.append(_Block("loop", Ac, Bc, Cc, Tinv))
+            continue
+        lam = float(np.trace(Ac)) / k
+        Nil = Ac - lam * np.eye(k)
+        P = np.linalg.matrix_power(Nil, k)
+        scale = max(1.0, float(np.max(np.abs(Ac))))
+        if float(np.max(np.abs(P))) > 1e-12 * scale**k:
+            blocks.append(_Block("loop", Ac, Bc, Cc, Tinv))
+        else:
+            blocks.append(_Block("jordan", Nil, Bc, Cc, Tinv, lam))
+    return blocks
+
+
+def _checked(model: DiscreteModel, blocks: list[_Block], ref: Array) -> _Prepared | None:
+    """Sections for the blocks that reproduce the Markov parameters ``ref``, else None."""
+    D, n = model.D, model.n_states
     pairs = [b for b in blocks if b.kind == "pair"]
-    ref = model.markov(min(2 * n + 2, 80))
     tol = _CHECK_TOL * max(float(np.max(np.abs(ref))), 1e-300)
-    for grouped in (True, False):
-        secs = _sections(pairs, grouped) if pairs else []
+    for size in _GROUP_SIZES:
+        secs = _sections(pairs, size) if pairs else []
         if secs is None:
             continue
-        prep = _Prepared(tuple(blocks), D, n, False, model, tuple(secs))
-        if _impulse_error(prep, ref) <= tol:
+        for fold in (True, False) if secs and np.any(D) else (False,):
+            use = _fold_feedthrough(secs, D) if fold else secs
+            prep = _Prepared(tuple(blocks), D, n, False, model, tuple(use), fold)
+            if _impulse_error(prep, ref) <= tol:
+                return prep
+    return None
+
+
+def _prepare(model: DiscreteModel) -> _Prepared:
+    """Decompose ``model`` into blocks for :func:`_run`, with a Markov-parameter check.
+
+    Fast path: one eigendecomposition when all poles are simple.  Otherwise (or
+    when its check fails) the repeated-pole clusters (delay states at
+    ``z = 0``, rigid-body poles at ``z = 1``) are split off by Schur +
+    Sylvester and the rest by one eigendecomposition.  If that fails too, the
+    plain state recursion is used.
+    """
+    n = model.n_states
+    if n == 0:
+        return _Prepared((), model.D, 0, False, model)
+    ref = model.markov(min(2 * n + 2, 80))
+    for method in (_eig_blocks, _cluster_parts):
+        try:
+            parts = method(model.A)
+            if parts is None:
+                continue
+            prep = _checked(model, _blocks(model, parts), ref)
+        except (np.linalg.LinAlgError, ValueError, sla.LinAlgError):
+            continue
+        if prep is not None:
             return prep
-    return _Prepared((), D, n, True, model)
+    return _Prepared((), model.D, n, True, model)
+
+
+def _key(model: DiscreteModel) -> bytes:
+    """Digest of the model's matrices (shapes and bytes): the cache key."""
+    h = hashlib.blake2b(digest_size=20)
+    for M in (model.A, model.B, model.C, model.D):
+        a = np.ascontiguousarray(M, dtype=float)
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.digest()
+
+
+_CACHE: OrderedDict[bytes, _Prepared] = OrderedDict()
+_CACHE_LOCK = threading.Lock()
+
+
+def _prepared(model: DiscreteModel) -> _Prepared:
+    """:func:`_prepare` through a small LRU cache keyed by the matrices' bytes."""
+    key = _key(model)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key)
+        if hit is not None:
+            _CACHE.move_to_end(key)
+            return hit
+    prep = _prepare(model)
+    # keep private copies: the caller may change its arrays in place later
+    own = DiscreteModel(model.A.copy(), model.B.copy(), model.C.copy(), model.D.copy(), model.dt)
+    prep = replace(prep, D=own.D, model=own)
+    with _CACHE_LOCK:
+        _CACHE[key] = prep
+        while len(_CACHE) > _CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return prep
+
+
+def _clear_cache() -> None:
+    """Forget all prepared decompositions (benchmarks time preparation this way)."""
+    with _CACHE_LOCK:
+        _CACHE.clear()
 
 
 def _impulse_error(prep: _Prepared, ref: Array) -> float:
-    """Largest deviation of the engine's impulse responses from the Markov parameters."""
-    nm, _p, m = ref.shape
-    err = 0.0
-    for j in range(m):
+    """Largest deviation of the engine's impulse responses from the Markov parameters.
+
+    Uses the prepared sections' own coefficients (one :func:`lfilter` call per
+    section for all inputs and outputs) and runs the other blocks.
+    """
+    nm, p, m = ref.shape
+    H = np.zeros((nm, p, m))
+    if not prep.folded:
+        H[0] = prep.D
+    for sec in prep.sections:
+        X = np.zeros((p, m, nm))
+        for o, taps in enumerate(sec.taps):
+            for j, h in taps:
+                X[o, j, : min(h.size, nm)] = h[:nm]
+        H += np.asarray(lfilter(_ONE, sec.den, X, axis=-1)).transpose(2, 0, 1)
+    others = [b for b in prep.blocks if b.kind != "pair"]
+    for j in range(m if others else 0):
         U = np.zeros((m, nm))
         U[j, 0] = 1.0
-        Y = _run(prep, U, None)
-        err = max(err, float(np.max(np.abs(Y.T - ref[:, :, j]))))
-    return err
+        for blk in others:
+            H[:, :, j] += _run_block(blk, U, None).T
+    return float(np.max(np.abs(H - ref)))
 
 
 def _delay(x: Array, d: int) -> Array:
@@ -300,29 +490,20 @@ def _loop(model: DiscreteModel, U: Array, x0: Array | None) -> Array:
     return np.asarray(model.C @ X + model.D @ U)
 
 
-def _block_poly(blk: _Block) -> tuple[Array, Array, Array]:
-    """Denominator (k+1,), input numerator (k+1, p, m) and x0 map (k, p, k) in q^-1."""
-    k = blk.A.shape[0]
-    tr = float(np.trace(blk.A))
-    M = blk.A - tr * np.eye(k)
-    if k == 1:
-        den = np.array([1.0, -tr])
-        num = np.stack([np.zeros_like(blk.C @ blk.B), blk.C @ blk.B])
-        free = np.stack([blk.C])
-    else:
-        den = np.array([1.0, -tr, float(np.linalg.det(blk.A))])
-        num = np.stack([np.zeros_like(blk.C @ blk.B), blk.C @ blk.B, blk.C @ M @ blk.B])
-        free = np.stack([blk.C, blk.C @ M])
-    return den, num, free
+def _group(pairs: list[_Block], size: int) -> list[list[int]]:
+    """Blocks per section (``size`` of them, order <= 2 size) with well separated poles.
 
-
-def _group(pairs: list[_Block], grouped: bool) -> list[list[int]]:
-    """Pair low- and high-frequency blocks into sections of order <= 4 (well separated roots)."""
+    Blocks are sorted by pole angle; pairs take the lowest with the highest,
+    larger groups take every ``S``-th block (``S`` sections).
+    """
     idx = list(range(len(pairs)))
-    if not grouped or len(idx) < 2:
+    if size <= 1 or len(idx) < 2:
         return [[i] for i in idx]
-    ang = [float(np.max(np.abs(np.angle(np.linalg.eigvals(b.A))))) for b in pairs]
+    ang = [abs(cmath.phase(b.poles[0])) if b.poles is not None else 0.0 for b in pairs]
     order = sorted(idx, key=lambda i: ang[i])
+    if size > 2:
+        S = -(-len(order) // size)
+        return [order[i::S] for i in range(S)]
     groups: list[list[int]] = []
     lo, hi = 0, len(order) - 1
     while lo < hi:
@@ -333,92 +514,140 @@ def _group(pairs: list[_Block], grouped: bool) -> list[list[int]]:
     return groups
 
 
-@dataclass(frozen=True)
-class _Section:
-    den: Array  # (L,)
-    num: Array  # (L, p, m), num[0] = 0
-    free: Array  # (L-1, p, n_group_states) acting on stacked block states
-    Tinv: Array  # (n_group_states, n)
+def _sections(pairs: list[_Block], size: int) -> list[_Section] | None:
+    """Recursions of the 1x1 / 2x2 blocks, ``size`` blocks per section.
 
-
-def _sections(pairs: list[_Block], grouped: bool) -> list[_Section] | None:
+    A section with states ``A_g, B_g, C_g`` (block diagonal, order ``L - 1``)
+    and denominator ``den`` (product of the blocks' ``1 - tr q^-1 + det q^-2``)
+    has numerator ``den * h`` truncated to degree ``L - 1``, with its Markov
+    parameters ``h[t] = C_g A_g^(t-1) B_g``, and free response ``den * (C_g A_g^t)``
+    truncated to degree ``L - 2``.  Returns None if the product denominator
+    loses the blocks' poles (then a smaller ``size`` is tried).
+    """
     out = []
-    for g in _group(pairs, grouped):
-        polys = [_block_poly(pairs[i]) for i in g]
+    for g in _group(pairs, size):
+        blks = [pairs[i] for i in g]
         den = np.array([1.0])
-        for d, _, _ in polys:
+        for blk in blks:
+            k = blk.A.shape[0]
+            A = blk.A
+            tr = float(A[0, 0]) if k == 1 else float(A[0, 0] + A[1, 1])
+            d = (
+                np.array([1.0, -tr])
+                if k == 1
+                else np.array([1.0, -tr, float(A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])])
+            )
             den = np.convolve(den, d)
         L = den.size
-        p, m = polys[0][1].shape[1:]
-        ks = [pairs[i].A.shape[0] for i in g]
-        num = np.zeros((L, p, m))
-        free = np.zeros((L - 1, p, sum(ks)))
-        col = 0
-        for j, (_d, nj, fj) in enumerate(polys):
-            other = np.array([1.0])
-            for i, (d, _, _) in enumerate(polys):
-                if i != j:
-                    other = np.convolve(other, d)
-            for a in range(nj.shape[0]):
-                for b in range(other.size):
-                    num[a + b] += nj[a] * other[b]
-            for a in range(fj.shape[0]):
-                for b in range(other.size):
-                    free[a + b, :, col : col + ks[j]] += fj[a] * other[b]
-            col += ks[j]
         if len(g) > 1:
-            want = np.concatenate([np.linalg.eigvals(pairs[i].A) for i in g])
+            want = np.concatenate([p for b in blks if (p := b.poles) is not None])
             got = np.roots(den)
-            err = max(float(np.min(np.abs(got - w))) for w in want)
+            err = float(np.max(np.min(np.abs(got[:, None] - want[None, :]), axis=0)))
             if err > 1e-11 * max(1.0, float(np.max(np.abs(want)))):
                 return None
-        out.append(_Section(den, num, free, np.vstack([pairs[i].Tinv for i in g])))
+        Ag = np.zeros((L - 1, L - 1))
+        pos = 0
+        for b in blks:
+            k = b.A.shape[0]
+            Ag[pos : pos + k, pos : pos + k] = b.A
+            pos += k
+        Bg = np.vstack([b.B for b in blks])
+        Cg = np.hstack([b.C for b in blks])
+        Tinv = np.vstack([b.Tinv for b in blks])
+        p, m = Cg.shape[0], Bg.shape[1]
+        # F[t] = C_g A_g^t (t = 0 .. L-2); h[t] = F[t-1] B_g (t = 1 .. L-1)
+        F = np.empty((L - 1, p, Ag.shape[0]))
+        F[0] = Cg
+        for t in range(1, L - 1):
+            F[t] = F[t - 1] @ Ag
+        H = np.zeros((L, p, m))
+        H[1:] = F @ Bg
+        Toe = np.zeros((L, L))  # lower triangular Toeplitz: (Toe @ h)[t] = sum_i den[i] h[t-i]
+        for i in range(L):
+            Toe[i:, i] = den[: L - i]
+        num = np.tensordot(Toe, H, axes=1)
+        free = np.tensordot(Toe[: L - 1, : L - 1], F @ Tinv, axes=1)
+        taps = tuple(
+            tuple((j, np.ascontiguousarray(num[:, o, j])) for j in range(m) if np.any(num[:, o, j]))
+            for o in range(p)
+        )
+        radius = max(abs(b.poles[0]) for b in blks if b.poles is not None)
+        out.append(_Section(den, taps, free, radius))
     return out
 
 
-def _fir(taps: Array, U: Array) -> Array:
-    """Multi-input FIR ``sum_j sum_s taps[s, j] u_j[k - s]`` (BLAS-free: np.convolve per input)."""
-    N = U.shape[1]
-    v = np.zeros(N)
-    for j in range(U.shape[0]):
-        h = taps[:, j]
-        if np.any(h):
-            v += np.convolve(U[j], h)[:N]
-    return v
+def _fold_feedthrough(secs: list[_Section], D: Array) -> list[_Section]:
+    """Move ``D u`` into the fastest-decaying section: its taps become ``taps + D den``.
+
+    ``(taps + D den) / den = taps / den + D`` exactly; it saves a pass over the
+    record per input, and the recursion's rounding stays at the level of that
+    section's (small) noise gain.
+    """
+    i = min(range(len(secs)), key=lambda k: secs[k].radius)
+    sec = secs[i]
+    taps = []
+    for o, row in enumerate(sec.taps):
+        by_input = dict(row)
+        for j in range(D.shape[1]):
+            if D[o, j] != 0.0:
+                by_input[j] = by_input.get(j, np.zeros(sec.den.size)) + D[o, j] * sec.den
+        taps.append(tuple(sorted(by_input.items(), key=lambda t: t[0])))
+    out = list(secs)
+    out[i] = replace(sec, taps=tuple(taps))
+    return out
 
 
 def _mix(M: Array, U: Array) -> Array:
     """``M @ U`` for a small (p, m) matrix without BLAS threads (slow on loaded machines)."""
     Y = np.zeros((M.shape[0], U.shape[1]))
+    tmp = np.empty(U.shape[1])
     for o in range(M.shape[0]):
         for j in range(M.shape[1]):
             if M[o, j] != 0.0:
-                Y[o] += M[o, j] * U[j]
+                np.multiply(U[j], M[o, j], out=tmp)
+                Y[o] += tmp
     return Y
 
 
-def _run_sections(secs: list[_Section], U: Array, x0: Array | None) -> Array:
+def _run_sections(secs: Sequence[_Section], U: Array, x0: Array | None, Y: Array) -> None:
+    """Add the sections' outputs to ``Y`` (p, N) for inputs ``U`` (m, N), in place.
+
+    Per section and output: one ``np.convolve`` per input with non-zero taps
+    (full length, summed in place), the free response folded into the first
+    samples, then one :func:`scipy.signal.lfilter` with numerator ``[1]``.
+    Few short-lived large temporaries (fresh pages are costly).
+    """
     N = U.shape[1]
-    p = secs[0].num.shape[1]
-    Y = np.zeros((p, N))
-    imp = np.zeros(N)
-    imp[0] = 1.0
     for sec in secs:
-        for o in range(p):
-            v = _fir(sec.num[:, o, :], U)
-            Y[o] += lfilter([1.0], sec.den, v)
+        L = sec.den.size
+        for o, taps in enumerate(sec.taps):
+            v: Array | None = None
+            for j, h in taps:
+                c = np.convolve(U[j], h)  # (N + L - 1,)
+                if v is None:
+                    v = c
+                else:
+                    v += c
+                    del c
             if x0 is not None:
-                Y[o] += lfilter(sec.free[:, o] @ (sec.Tinv @ x0), sec.den, imp)
-    return Y
+                if v is None:
+                    v = np.zeros(N + L - 1)
+                v[: L - 1] += sec.free[:, o] @ x0
+            if v is None:
+                continue
+            Y[o] += lfilter(_ONE, sec.den, v[:N])
+            del v
 
 
 def _run(prep: _Prepared, U: Array, x0: Array | None) -> Array:
     """Outputs (p, N) for inputs U (m, N)."""
     if prep.fallback:
         return _loop(prep.model, U, x0)
-    Y = _mix(prep.D, U)
+    Y = np.zeros((prep.D.shape[0], U.shape[1])) if prep.folded else _mix(prep.D, U)
+    if U.shape[1] == 0:
+        return Y
     if prep.sections:
-        Y += _run_sections(list(prep.sections), U, x0)
+        _run_sections(prep.sections, U, x0, Y)
     for blk in prep.blocks:
         if blk.kind != "pair":
             Y += _run_block(blk, U, x0)
@@ -435,13 +664,17 @@ def _check_inputs(model: DiscreteModel, u: Any, x0: Any) -> tuple[Array, Array |
             f"{model.n_inputs} inputs; got shape {np.shape(u)}"
         )
         raise DimensionError(msg)
-    X0 = None
-    if x0 is not None:
-        X0 = check_finite("x0", x0).reshape(-1)
-        if X0.size != model.n_states:
-            msg = f"x0 must have {model.n_states} entries (the model's states); got {X0.size}"
-            raise DimensionError(msg)
-    return np.ascontiguousarray(U.T), X0
+    return np.ascontiguousarray(U.T), _check_x0(model, x0)
+
+
+def _check_x0(model: DiscreteModel, x0: Any) -> Array | None:
+    if x0 is None:
+        return None
+    X0 = check_finite("x0", x0).reshape(-1)
+    if X0.size != model.n_states:
+        msg = f"x0 must have {model.n_states} entries (the model's states); got {X0.size}"
+        raise DimensionError(msg)
+    return X0
 
 
 def simulate(model: DiscreteModel, u: Any, *, x0: Any = None) -> Array:
@@ -468,7 +701,7 @@ def simulate(model: DiscreteModel, u: Any, *, x0: Any = None) -> Array:
     array([0. , 0.5, 2. , 4.5])
     """
     U, X0 = _check_inputs(model, u, x0)
-    return np.ascontiguousarray(_run(_prepare(model), U, X0).T)
+    return np.ascontiguousarray(_run(_prepared(model), U, X0).T)
 
 
 def simulate_many(models: Sequence[DiscreteModel], u: Any, *, x0: Any = None) -> Array:
@@ -502,10 +735,17 @@ def simulate_many(models: Sequence[DiscreteModel], u: Any, *, x0: Any = None) ->
     if per_model and uu.shape[0] != len(models):
         msg = f"u has {uu.shape[0]} records but {len(models)} models were given"
         raise DimensionError(msg)
+    # shared inputs: checked and transposed once for all models
+    shared = not per_model and len({m.n_inputs for m in models}) == 1
+    Us = _check_inputs(models[0], uu, None)[0] if shared else None
+    X0 = None if x0 is None else np.asarray(x0, dtype=float)
     outs = []
     for i, m in enumerate(models):
-        xi = None if x0 is None else np.asarray(x0, dtype=float)[i]
-        outs.append(simulate(m, uu[i] if per_model else uu, x0=xi))
+        xi = None if X0 is None else X0[i]
+        if Us is None:
+            outs.append(simulate(m, uu[i] if per_model else uu, x0=xi))
+        else:
+            outs.append(np.ascontiguousarray(_run(_prepared(m), Us, _check_x0(m, xi)).T))
     shapes = {o.shape for o in outs}
     if len(shapes) != 1:
         msg = f"models must have equal output counts to be batched; got shapes {sorted(shapes)}"
@@ -777,7 +1017,7 @@ def simulate_closed_loop(
     outs = [0, 2] if with_u else [0]
     pes, uu, fb = [], [], []
     for L in models:
-        prep = _prepare(L.select(outputs=outs))
+        prep = _prepared(L.select(outputs=outs))
         fb.append(prep.fallback)
         Y = _run(prep, U, None)
         pes.append(Y[0])
