@@ -1,0 +1,42 @@
+"""Every command of the CLI has --json and --config, and --help works for all."""
+
+from __future__ import annotations
+
+import typer
+
+from servoshape.cli import app, main
+
+
+def _commands(group, prefix=()):
+    for name, cmd in group.commands.items():
+        path = (*prefix, name)
+        if hasattr(cmd, "commands"):
+            yield from _commands(cmd, path)
+        else:
+            yield path, cmd
+
+
+def _all():
+    return list(_commands(typer.main.get_command(app)))
+
+
+def test_expected_commands_are_registered():
+    names = {" ".join(p) for p, _ in _all()}
+    for want in ("plants", "plant show", "plant export", "simulate", "profile", "shaper",
+                 "seek", "identify", "loopshape", "reproduce", "compare", "sweep"):
+        assert want in names
+
+
+def test_every_command_has_json_and_config():
+    for path, cmd in _all():
+        opts = {o for p in cmd.params for o in getattr(p, "opts", [])}
+        assert "--json" in opts, path
+        assert "--config" in opts, path
+
+
+def test_help_for_every_command(capsys):
+    assert main(["--help"]) == 0
+    for path, _ in _all():
+        assert main([*path, "--help"]) == 0, path
+    out = capsys.readouterr().out
+    assert "Usage" in out
