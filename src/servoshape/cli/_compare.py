@@ -1,9 +1,117 @@
-"""CLI commands (being written)."""
+"""``servoshape compare``: one seek on one plant with every method, against the LP bound."""
 
 from __future__ import annotations
 
+import math
+from pathlib import Path
+from typing import Annotated, Any
+
 import typer
+
+from ..errors import ParameterError
+from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+
+__all__ = ["register"]
+
+
+def _cell(v: Any, digits: int = 4) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return "never" if math.isinf(v) else f"{v:.{digits}g}"
+    return str(v)
+
+
+def compare_cmd(
+    ctx: typer.Context,
+    plant: Annotated[
+        str | None,
+        typer.Option("--plant", help="zhou2005, nss-v2-seek or boettcher2012."),
+    ] = None,
+    distance: Annotated[
+        float | None, typer.Option("--distance", help="Seek length (tracks).")
+    ] = None,
+    settle_band: Annotated[
+        float | None,
+        typer.Option("--settle-band", help="Half-width of the settle band (tracks), default 0.1."),
+    ] = None,
+    no_variants: Annotated[
+        bool,
+        typer.Option("--no-variants", help="Nominal plant only (no worst case, no robust design)."),
+    ] = False,
+    quick: Annotated[
+        bool, typer.Option("--quick", help="At most three variants, no SI filters.")
+    ] = False,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Directory for the table CSV and the figure PNG."),
+    ] = None,
+    config: ConfigOpt = None,
+    json_out: JsonOpt = False,
+) -> None:
+    """Run the same seek with every method and compare settle times with the LP bound."""
+    from ..studies.compare import compare
+
+    p = resolve_config(ctx, config, compare_cmd)
+    missing = [f"--{k}" for k in ("plant", "distance") if p[k] is None]
+    if missing:
+        msg = f"compare needs {' and '.join(missing)}; e.g. --plant zhou2005 --distance 2e4"
+        raise ParameterError(msg)
+    res = compare(
+        str(p["plant"]),
+        float(p["distance"]),
+        settle_band=p["settle_band"],
+        variants=not p["no_variants"],
+        quick=bool(p["quick"]),
+    )
+    files: list[str] = []
+    if p["out"] is not None:
+        outdir = Path(p["out"])
+        if outdir.exists() and not outdir.is_dir():
+            msg = f"--out must be a directory; got the file {str(outdir)!r}; pass a directory"
+            raise ParameterError(msg)
+        outdir.mkdir(parents=True, exist_ok=True)
+        stem = f"compare_{res.plant.replace('-', '_')}"
+        files.append(str(res.write_csv(outdir / f"{stem}.csv")))
+        res.plot(outdir / f"{stem}.png")
+        files.append(str(outdir / f"{stem}.png"))
+
+    def human() -> None:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(
+            title=f"{res.plant}: {res.distance:g}-track seek, +-{res.settle_band:g} track; "
+            f"LP bound {res.bound_settle_ms:.4g} ms ({res.bound_settle_samples} samples)"
+        )
+        for col in (
+            "method",
+            "settle ms",
+            "x bound",
+            "residual p-p",
+            "peak u",
+            "energy",
+            "worst ms",
+        ):
+            t.add_column(col, justify="left" if col == "method" else "right", no_wrap=True)
+        for r in res.rows:
+            t.add_row(
+                r.method + ("" if r.limits_ok else " (limits!)"),
+                _cell(r.settle_ms),
+                _cell(r.ratio_to_bound, 3),
+                _cell(r.residual_pp, 3),
+                _cell(r.peak_input),
+                _cell(r.energy, 3),
+                _cell(r.worst_settle_ms_over_variants),
+            )
+        con = Console()
+        con.print(t)
+        for f in files:
+            con.print(f"wrote {f}")
+
+    emit(res.to_dict(), bool(p["json_out"]), human)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's commands to ``app``."""
+    """Add the ``compare`` command to ``app``."""
+    app.command("compare")(compare_cmd)
