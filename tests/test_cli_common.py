@@ -59,6 +59,7 @@ def test_config_table_named_after_command(demo_app, tmp_path, capsys):
     cfg = tmp_path / "c.toml"
     cfg.write_text("[demo]\ndistance = 2.5\n")
     rc, out, _ = _run(["demo", "--config", str(cfg), "--json"], capsys)
+    assert rc == 0
     assert json.loads(out)["distance"] == 2.5
 
 

@@ -22,9 +22,14 @@ def test_atomic_write_replaces_whole_file(tmp_path):
 def test_interrupted_write_leaves_old_file_and_no_temp(tmp_path):
     p = tmp_path / "out.json"
     write_json(p, {"ok": 1})
-    with pytest.raises(RuntimeError, match="boom"), atomic_open(p) as fh:
-        fh.write('{"half": ')
-        raise RuntimeError("boom")
+
+    def interrupted_write() -> None:
+        with atomic_open(p) as fh:
+            fh.write('{"half": ')
+            raise RuntimeError("boom")
+
+    with pytest.raises(RuntimeError, match="boom"):
+        interrupted_write()
     assert json.loads(p.read_text()) == {"ok": 1}
     assert [f.name for f in tmp_path.iterdir()] == ["out.json"]
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -12,16 +13,20 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy import signal
 
-from servoshape.errors import DimensionError, ParameterError, ServoshapeWarning
+from servoshape.errors import DimensionError, InfeasibleError, ParameterError, ServoshapeWarning
 from servoshape.loopshape import (
     AddOnLoop,
+    InverseModel,
+    RobustFamily,
     ScheduledQ,
     assemble_loop,
     band_polynomial,
     design_q,
+    design_q_robust,
     mv_bound_from_psd,
     mv_bound_from_signal,
     parse_b0,
+    predict_pes_variance,
     robust_stability,
     solve_diophantine,
     stable_inverse,
@@ -372,6 +377,121 @@ def test_assemble_errors() -> None:
     q = design_q([100.0], 0.9, 1, 1000.0)
     with pytest.raises(ParameterError, match="needs inverse"):
         assemble_loop(P, DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3), q)
+
+
+# ----------------------------------------------------------------- robust design
+
+
+def _toy_robust() -> tuple[AddOnLoop, InverseModel, list[DiscreteModel], np.ndarray]:
+    loop, C = _toy_loop(False)
+    base = AddOnLoop(loop.plant, C)
+    assert loop.inverse is not None
+    N = 4096
+    w = 2 * np.pi * np.arange(N) / N
+    zi = np.exp(-1j * w)
+    # baseline PES: white floor plus two resonant peaks at 60 and 150 Hz (fs = 1 kHz)
+    psd = 1.0 + sum(
+        30.0 / np.abs(1 - 2 * 0.97 * np.cos(2 * np.pi * f0 / 1000) * zi + 0.97**2 * zi**2) ** 2
+        for f0 in (60.0, 150.0)
+    )
+    plants = [loop.plant.scale_output(g) for g in (0.7, 1.0, 1.3, 2.5)]
+    return base, loop.inverse, plants, psd
+
+
+_TOY_FAMILY = RobustFamily(
+    alphas=(0.9, 0.95),
+    gains=(0.5, 0.9),
+    rhos=(0.7, 1.0),
+    n1=(0, 1),
+    n2=(0, 1),
+    notches=((), ((400.0, 0.9),)),
+    etas=(None, 0.5),
+)
+
+
+def test_predicted_variance_equals_closed_loop_spectrum() -> None:
+    base, inv, _plants, psd = _toy_robust()
+    q = design_q([60.0, 150.0], 0.95, 2, 1000.0, gain=0.9, b0="1+0.7z^-1")
+    loop = assemble_loop(base.plant, base.controller, q, inv)
+    f = np.arange(psd.size) * 1000.0 / psd.size
+    f[0] = 1e-6 * 1000.0 / psd.size  # C has an integrator: DC just above 0 Hz
+    ratio = loop.closed_loop().freqresp(f)[:, 0, 0] / base.closed_loop().freqresp(f)[:, 0, 0]
+    expected = float(np.mean(np.abs(ratio) ** 2 * psd))
+    assert_allclose(predict_pes_variance(base, inv, q, psd), expected, rtol=1e-10)
+
+
+def test_robust_family_specs_parse() -> None:
+    specs = _TOY_FAMILY.b0_specs()
+    assert specs[0] == "1"
+    assert "(1+0.7z^-1)*(1-z^-1)*notch:400:0.9" not in specs  # factors are joined plainly
+    assert "1+0.7z^-1*1-z^-1*notch:400:0.9" in specs
+    for spec in specs:
+        parse_b0(spec, 1000.0)
+    # n1 = 0 drops rho: 1 + 2 rhos for n1 in (0, 1), times n2 (2) and notches (2)
+    assert len(specs) == 3 * 2 * 2
+    assert _TOY_FAMILY.size == len(specs) * 2 * 2 * 2
+
+
+def test_robust_design_is_stable_on_all_plants_and_optimal() -> None:
+    base, inv, plants, psd = _toy_robust()
+    rd = design_q_robust(
+        [60.0, 150.0], 2, base, inv, plants, psd, family=_TOY_FAMILY, gain_margin=1.2
+    )
+    loop = assemble_loop(base.plant, base.controller, rd.q, inv)
+    rc = robust_stability(loop, plants)
+    # the fast pole check agrees with the full loop assembly
+    assert_allclose(rd.pole_radius, rc.max_pole_radius, rtol=0, atol=1e-10)
+    assert rc.all_stable
+    assert rd.worst_pole_radius <= 1 - rd.margin
+    assert_allclose(rd.nominal_pole_radius, np.max(np.abs(loop.poles())), atol=1e-10)
+    # designed attenuation at the bands: |1 - z^-m Q| = 1 - k
+    assert_allclose(np.abs(rd.q.one_minus_zmq([60.0, 150.0])), 1 - rd.q.gain, atol=1e-10)
+    # optimal over the family: every better-predicted candidate fails on some case
+    better = []
+    for b0, a, eta, k in _TOY_FAMILY.candidates():
+        q = design_q([60.0, 150.0], a, 2, 1000.0, b0=b0, bandpass=eta, gain=k)
+        if predict_pes_variance(base, inv, q, psd) < rd.predicted_variance:
+            better.append(q)
+    assert len(better) == len(rd.rejected) > 0
+    for q in better:
+        q12 = dataclasses.replace(q, q_num=1.2 * q.q_num, gain=1.2 * q.gain)
+        radii = [
+            np.max(np.abs(AddOnLoop(Pv, base.controller, qq, inv).poles()))
+            for qq in (q, q12)
+            for Pv in [base.plant, *plants]
+        ]
+        assert max(radii) > 1 - 1e-4
+    assert 0.0 < rd.predicted_reduction_pct < 100.0
+
+
+def test_robust_design_is_deterministic() -> None:
+    base, inv, plants, psd = _toy_robust()
+    a = design_q_robust([60.0, 150.0], 2, base, inv, plants, psd, family=_TOY_FAMILY)
+    b = design_q_robust([60.0, 150.0], 2, base, inv, plants[::-1], psd, family=_TOY_FAMILY)
+    assert a.label == b.label
+    assert_allclose(a.q.q_num, b.q.q_num, rtol=0, atol=0)
+    assert_allclose(a.predicted_variance, b.predicted_variance, rtol=0, atol=0)
+    assert_allclose(a.pole_radius, b.pole_radius[::-1], rtol=0, atol=0)
+
+
+def test_robust_design_errors() -> None:
+    base, inv, plants, psd = _toy_robust()
+    args = ([60.0, 150.0], 2, base, inv)
+    with pytest.raises(InfeasibleError, match="none of the"):
+        design_q_robust(*args, [base.plant.scale_output(60.0)], psd, family=_TOY_FAMILY)
+    with pytest.raises(ParameterError, match="gain_margin must be >= 1"):
+        design_q_robust(*args, plants, psd, gain_margin=0.5)
+    with pytest.raises(ParameterError, match="margin must lie"):
+        design_q_robust(*args, plants, psd, margin=1.0)
+    with pytest.raises(DimensionError, match="labels"):
+        design_q_robust(*args, plants, psd, labels=["a"])
+    with pytest.raises(ParameterError, match="baseline_psd"):
+        design_q_robust(*args, plants, psd[:-1])
+    with pytest.raises(ParameterError, match="inverse has delay"):
+        design_q_robust([60.0, 150.0], 3, base, inv, plants, psd)
+    loop, _C = _toy_loop(False)
+    with pytest.raises(ParameterError, match="baseline AddOnLoop"):
+        design_q_robust([60.0, 150.0], 2, loop, inv, plants, psd)
 
 
 # ----------------------------------------------------------------- minimum variance

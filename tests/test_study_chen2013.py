@@ -11,6 +11,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from servoshape._io import to_jsonable
+from servoshape.loopshape import AddOnLoop, RobustFamily, design_q, robust_stability
 from servoshape.studies import chen2013, get_study
 
 
@@ -24,7 +25,8 @@ def test_summary_contract(summary: tuple[dict[str, Any], Path]) -> None:
     s, out = summary
     json.dumps(to_jsonable(s))
     assert_allclose(s["three_sigma_before_pct"], 33.54, rtol=1e-9)
-    assert [d["b0"] for d in s["designs"]] == ["1", "1+z^-1", "1-z^-2", "IIR bandpass"]
+    assert [d["b0"] for d in s["designs"][:4]] == ["1", "1+z^-1", "1-z^-2", "IIR bandpass"]
+    assert s["designs"][4]["b0"] == f"robust: {s['robust']['label']}"
     for d in s["designs"]:
         assert set(d) >= {"b0", "three_sigma_pct", "reduction_pct", "stable_all_variants"}
         assert d["nominal_stable"] is True
@@ -34,7 +36,8 @@ def test_summary_contract(summary: tuple[dict[str, Any], Path]) -> None:
         assert d["three_sigma_pct"] > s["mv_bound_three_sigma_pct"]
     for fig in s["figures"]:
         assert (out / fig["file"]).stat().st_size > 1000
-    assert (out / "table2.csv").read_text().count("\n") == 5
+    assert (out / "table2.csv").read_text().count("\n") == 6
+    assert "fig12_robust_sensitivity.png" in {fig["file"] for fig in s["figures"]}
     assert {"claim", "paper", "ours", "plant"} <= set(s["claims"][0])
 
 
@@ -98,3 +101,109 @@ def test_eps_results(summary: tuple[dict[str, Any], Path]) -> None:
     vs = eps["variable_speed"]
     assert vs["three_sigma_scheduled_q"] < vs["three_sigma_fixed_q"] < vs["three_sigma_before"]
     assert eps["stable"] is True
+
+
+# ----------------------------------------------------------------- robust design (beyond the paper)
+
+
+def _robust_q(s: dict[str, Any]) -> Any:
+    r = s["robust"]
+    fs = 1.0 / chen2013.notched_plant().dt
+    q = design_q(
+        chen2013.HDD_BANDS,
+        r["alpha"],
+        chen2013.HDD_DELAY,
+        fs,
+        b0=r["b0"],
+        bandpass=r["eta"],
+        gain=r["gain"],
+    )
+    assert_allclose(q.q_num, s["designs"][4]["q_num"], rtol=1e-12, atol=1e-15)
+    return q
+
+
+def _case_plants() -> list[Any]:
+    return [chen2013.notched_plant(v, g) for v, g in chen2013._plant().cases()]
+
+
+def test_robust_row_stable_on_all_30_cases(summary: tuple[dict[str, Any], Path]) -> None:
+    s, _ = summary
+    row = s["designs"][4]
+    assert row["stable_all_variants"] is True
+    q = _robust_q(s)
+    variants = _case_plants()
+    assert len(variants) == 30
+    loop = chen2013.nominal_loop(q)
+    rc = robust_stability(loop, variants)
+    assert rc.all_stable
+    assert float(np.max(rc.max_pole_radius)) <= 1.0 - chen2013.ROBUST_MARGIN
+    assert_allclose(rc.max_pole_radius, s["robust"]["pole_radius_per_case"], atol=1e-10)
+    # the required gain margin: Q scaled by 1.5 keeps all 30 cases stable too
+    q15 = design_q(q.bands_hz, q.alpha, q.delay, q.fs, b0=q.b0, bandpass=q.eta, gain=1.0)
+    scale = chen2013.ROBUST_GAIN_MARGIN * q.gain
+    q15 = type(q15)(**{**q15.__dict__, "q_num": scale * q15.q_num, "gain": scale})
+    assert all(
+        AddOnLoop(Pv, loop.controller, q15, loop.inverse).is_stable(margin=1e-4) for Pv in variants
+    )
+    # the paper's nominal designs are not all robust (the honest finding stays)
+    assert [d["stable_all_variants"] for d in s["designs"][:4]] == [False, False, False, True]
+
+
+def test_robust_row_attenuates_the_bands(summary: tuple[dict[str, Any], Path]) -> None:
+    s, _ = summary
+    q = _robust_q(s)
+    # as designed: |1 - e^{-jmw} Q| = 1 - k at both bands, and S/S_o follows with the true plant
+    assert_allclose(np.abs(q.one_minus_zmq(list(chen2013.HDD_BANDS))), 1 - q.gain, atol=1e-10)
+    att = s["designs"][4]["attenuation_db_at_bands"]
+    assert_allclose(att, 20 * np.log10(1 - q.gain), atol=1.5)
+    # its resonance zeros make |Q| small where the variants move the modes
+    paper = chen2013.hdd_designs()["1"]
+    for f_hz in (2850.0, 4750.0, 6970.0, 13000.0):
+        assert abs(q.q([f_hz])[0]) < 0.3 * abs(paper.q([f_hz])[0])
+    assert 20 * np.log10(abs(q.q([6970.0])[0])) < -30.0
+
+
+def test_robust_three_sigma_between_bound_and_baseline(
+    summary: tuple[dict[str, Any], Path],
+) -> None:
+    s, _ = summary
+    r = s["robust"]
+    row = s["designs"][4]
+    assert s["mv_bound_three_sigma_pct"] < row["three_sigma_pct"] < s["three_sigma_before_pct"]
+    assert_allclose(row["three_sigma_pct"], r["three_sigma_pct"], rtol=1e-12)
+    # the frequency-domain proxy used in the search predicts the simulated reductions
+    for lab, d in zip(["1", "1+z^-1", "1-z^-2", "IIR bandpass"], s["designs"], strict=False):
+        pc = r["proxy_check"][lab]
+        assert_allclose(pc["predicted_three_sigma_pct"], d["three_sigma_pct"], rtol=0.04)
+    assert_allclose(r["predicted_three_sigma"], row["three_sigma_pct"], rtol=0.04)
+
+
+def test_robust_search_is_deterministic(summary: tuple[dict[str, Any], Path]) -> None:
+    s, _ = summary
+    base = chen2013.nominal_loop()
+    fs = 1.0 / base.plant.dt
+    dist = s["disturbance"]
+    sig = {"sensor": dist["sensor_sigma_track"], "force": dist["force_sigma_a_per_step"]}
+    filt = chen2013._audio_filters(base, fs)
+    psd = chen2013._pes_psd_full(base, filt, dist["audio_scale"], sig, 1 << 15) * 1e4
+    variants = _case_plants()
+    rd = chen2013.robust_design(psd, variants=variants)
+    # the same winner as inside run(), to the last bit
+    assert rd.label == s["robust"]["label"]
+    assert_allclose(rd.predicted_three_sigma, s["robust"]["predicted_three_sigma"], rtol=0, atol=0)
+    small = RobustFamily(
+        alphas=(0.85, 0.945),
+        gains=(0.7, 0.8),
+        rhos=(1.0,),
+        n1=(0, 2),
+        n2=(0,),
+        notches=((), chen2013.ROBUST_FAMILY.notches[4]),
+    )
+    a = chen2013.robust_design(psd, family=small, variants=variants)
+    b = chen2013.robust_design(psd, family=small, variants=variants)
+    assert (a.label, a.n_checked, a.n_pole_evaluations) == (
+        b.label,
+        b.n_checked,
+        b.n_pole_evaluations,
+    )
+    assert_allclose(a.pole_radius, b.pole_radius, rtol=0, atol=0)

@@ -37,6 +37,25 @@ HDD audio-vibration rejection (Sec. 4.1, Table 2, Figs. 3-9)
     (cepstral factorisation) and cross-checked by a long AR model fitted to
     the simulated baseline PES.
 
+Robust design over the 30 nss-v1 cases (beyond the paper)
+    The paper designs ``Q`` on the nominal plant; on the 30 benchmark cases
+    (10 mechanical variants x loop gain 1, 1.1, 0.9) three of its four
+    Table 2 designs are unstable, because the variants move resonances
+    (8.2 kHz -> 6.97 kHz, 3 kHz -> 2.85 kHz, 5 kHz -> 4.75 kHz) off the
+    notches where ``|Q|`` is still -10 to -16 dB.  :func:`robust_design`
+    searches :data:`ROBUST_FAMILY` with
+    :func:`servoshape.loopshape.design_q_robust`: fixed zeros
+    ``(1 + rho z^-1)^n1 (1 - z^-1)^n2`` (rho 0.5/0.7/1, n1 0..2, n2 0..1)
+    times resonance zeros ``beta e^{+-j w_p}`` at none, 6.97 kHz, 6.97 +
+    2.85 kHz, 6.97 + 4.75 kHz or all three (beta 0.95 or 1), with or without
+    the IIR band-pass (eta = 0.945), alpha 0.8..0.945 and k 0.5..1 (9072
+    candidates).  Candidates are ranked by the nominal PES variance
+    predicted from the exact baseline PES spectrum times ``|S/S_o|^2``
+    (checked against the simulation for all designs, ``robust.proxy_check``)
+    and the best one whose closed-loop poles stay within ``|z| <= 1 - 1e-4``
+    on all 30 cases, also with ``Q`` scaled by 1.5, wins; it is then
+    simulated like the Table 2 designs (extra row, ``robust:`` label).
+
 EPS harmonic cancellation (Sec. 4.2)
     ``G(s) = 1/(J s + B)`` with ``J = 5e-4 kg m^2``, ``B = 5e-3 N m s/rad``
     (a 0.1 s mechanical time constant, plausible for an EPS assist motor),
@@ -56,6 +75,7 @@ EPS harmonic cancellation (Sec. 4.2)
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from pathlib import Path
 from typing import Any
@@ -69,11 +89,15 @@ from ..loopshape import (
     AddOnLoop,
     InverseModel,
     QDesign,
+    RobustDesign,
+    RobustFamily,
     ScheduledQ,
     assemble_loop,
     design_q,
+    design_q_robust,
     mv_bound_from_psd,
     mv_bound_from_signal,
+    predict_pes_variance,
     robust_stability,
     stable_inverse,
 )
@@ -87,6 +111,9 @@ __all__ = [
     "HDD_DELAY",
     "HDD_GAIN",
     "PAPER_TABLE2",
+    "ROBUST_FAMILY",
+    "ROBUST_GAIN_MARGIN",
+    "ROBUST_MARGIN",
     "TABLE2_DESIGNS",
     "baseline_controller",
     "eps_loop",
@@ -95,6 +122,7 @@ __all__ = [
     "hdd_inverse",
     "nominal_loop",
     "notched_plant",
+    "robust_design",
     "run",
 ]
 
@@ -116,6 +144,27 @@ TABLE2_DESIGNS: tuple[tuple[str, str, float | None], ...] = (
     ("1-z^-2", "1-z^-2", None),
     ("IIR bandpass", "1", HDD_ALPHA),
 )
+
+# robust design over the 30 nss-v1 cases (beyond the paper); see the module notes
+_RES_HZ = (6970.0, 2850.0, 4750.0)  # low ends of the variant spread of the 8.2k/3k/5k modes
+ROBUST_FAMILY = RobustFamily(
+    alphas=(0.8, 0.825, 0.85, 0.875, 0.9, 0.945),
+    gains=(0.5, 0.6, 0.7, 0.8, 0.9, 1.0),
+    rhos=(0.5, 0.7, 1.0),
+    n1=(0, 1, 2),
+    n2=(0, 1),
+    notches=(
+        (),
+        *(
+            tuple((fp, beta) for fp in (_RES_HZ[0], *extra))
+            for beta in (0.95, 1.0)
+            for extra in ((), (_RES_HZ[1],), (_RES_HZ[2],), _RES_HZ[1:])
+        ),
+    ),
+    etas=(None, HDD_ALPHA),
+)
+ROBUST_MARGIN = 1e-4  # every closed-loop pole radius <= 1 - 1e-4, all 30 cases
+ROBUST_GAIN_MARGIN = 1.5  # ... also with Q scaled by 1.5
 
 # baseline PID (NSS units 1/1665) and its roll-off pole
 _PID = (4.0, 0.05, 120.0)
@@ -241,6 +290,57 @@ def hdd_designs(fs: float | None = None) -> dict[str, QDesign]:
         label: design_q(HDD_BANDS, HDD_ALPHA, HDD_DELAY, fs, b0=b0, bandpass=eta, gain=HDD_GAIN)
         for label, b0, eta in TABLE2_DESIGNS
     }
+
+
+def robust_design(
+    baseline_psd: np.ndarray,
+    *,
+    family: RobustFamily = ROBUST_FAMILY,
+    variants: list[DiscreteModel] | None = None,
+) -> RobustDesign:
+    """A ``Q`` stable on all 30 ``nss-v1`` cases (beyond the paper; see the module notes).
+
+    :func:`servoshape.loopshape.design_q_robust` over ``family`` with the
+    two audio bands, ``m = 3``, pole radius ``<= 1 - ROBUST_MARGIN`` on every
+    case, also with ``Q`` scaled by ``ROBUST_GAIN_MARGIN``.
+
+    Parameters
+    ----------
+    baseline_psd : numpy.ndarray
+        Baseline PES spectrum on the full-circle grid (``var = mean``), shape (N,).
+    family : RobustFamily
+        The searched family (default :data:`ROBUST_FAMILY`).
+    variants : list of DiscreteModel, optional
+        The 30 case plants ``notched_plant(v, g)`` in ``Plant.cases()`` order
+        (built when omitted).
+
+    Returns
+    -------
+    RobustDesign
+
+    Examples
+    --------
+    >>> fam = RobustFamily(alphas=(0.945,), gains=(0.5,), rhos=(1.0,), n1=(2,), n2=(0,),
+    ...                    notches=(((6970.0, 0.95), (2850.0, 0.95), (4750.0, 0.95)),))
+    >>> rd = robust_design(np.ones(4096), family=fam)
+    >>> rd.q.gain, rd.worst_pole_radius <= 1 - ROBUST_MARGIN
+    (0.5, True)
+    """
+    p = _plant()
+    cases = p.cases()
+    plants = [notched_plant(v, g) for v, g in cases] if variants is None else variants
+    return design_q_robust(
+        HDD_BANDS,
+        HDD_DELAY,
+        nominal_loop(),
+        hdd_inverse(),
+        plants,
+        baseline_psd,
+        family=family,
+        labels=[f"variant {v + 1}, gain {g:g}" for v, g in cases],
+        margin=ROBUST_MARGIN,
+        gain_margin=ROBUST_GAIN_MARGIN,
+    )
 
 
 # --------------------------------------------------------------------------- simulation
@@ -619,6 +719,52 @@ def _hdd_figures(
     return figs
 
 
+def _robust_figure(
+    out: Path,
+    q_paper: QDesign,
+    rd: RobustDesign,
+    base: AddOnLoop,
+    variants: list[DiscreteModel],
+    inv: InverseModel,
+    fs: float,
+) -> list[dict[str, str]]:
+    """|S| of the paper's B0 = 1 design and of the robust design on all 30 cases."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    f = np.linspace(5.0, fs / 2, 3000)
+    So = _db(base.sensitivity(f))
+    fig, ax = plt.subplots(2, 1, figsize=(7, 6), sharex=True, sharey=True)
+    for a, (q, title) in zip(
+        ax, ((q_paper, "paper B0 = 1 (k = 0.8, alpha = 0.945)"), (rd.q, f"robust: {rd.label}"))
+    ):
+        for Pv in variants:
+            loop = AddOnLoop(Pv, base.controller, q, inv)
+            stable = loop.is_stable()
+            a.plot(f, _db(loop.sensitivity(f)), lw=0.5, color="C0" if stable else "C3")
+        nom = AddOnLoop(base.plant, base.controller, q, inv)
+        a.plot(f, _db(nom.sensitivity(f)), "k", lw=1.2, label="nominal")
+        a.plot(f, So, "k:", lw=1.0, label="S_o nominal")
+        a.set_title(title, fontsize=8)
+        a.set_ylabel("|S| (dB)")
+        a.set_ylim(-40, 30)
+        a.legend(fontsize=7, loc="lower right")
+    ax[1].set_xlabel("frequency (Hz)")
+    name = "fig12_robust_sensitivity.png"
+    _savefig(fig, _fig_path(out, name))
+    return [
+        {
+            "file": name,
+            "caption": (
+                "Beyond the paper: |S| on all 30 nss-v1 cases (blue stable, red unstable "
+                "loop) for the paper's B0 = 1 design and the robust design"
+            ),
+        }
+    ]
+
+
 # --------------------------------------------------------------------------- run
 
 
@@ -734,18 +880,94 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     mv_ar = mv_bound_from_signal(pes["baseline"], HDD_DELAY, order=64 if quick else 128)
     spec_var_check = float(3.0 * math.sqrt(np.mean(psd)) * tp_pct)
 
+    # beyond the paper: the best structured Q that is stable on all 30 cases
+    t0 = time.perf_counter()
+    rd = robust_design(psd * tp_pct**2, variants=variants)
+    search_s = time.perf_counter() - t0
+    rloop = assemble_loop(notched_plant(), baseline_controller(), rd.q, inv)
+    pes["robust"] = _simulate(rloop.closed_loop(), w)[discard:, 0] * tp_pct
+    s_rob = _three_sigma(pes["robust"])
+    rc_rob = robust_stability(rloop, variants, labels)
+    wb_rob = rloop.waterbed()
+    f_s = np.linspace(5.0, fs / 2, 4000)
+    rows.append(
+        {
+            "b0": f"robust: {rd.label}",
+            "three_sigma_pct": s_rob,
+            "reduction_pct": 100.0 * (1.0 - s_rob / s0),
+            "stable_all_variants": rc_rob.all_stable,
+            "nominal_stable": rloop.is_stable(),
+            "max_pole_radius": float(np.max(rc_rob.max_pole_radius)),
+            "max_delta_t": float(np.max(rc_rob.max_delta_t)),
+            "max_s_db": wb_rob["max_s_db"],
+            "s_db_at_bands": wb_rob["s_db_at_bands"],
+            "attenuation_db_at_bands": wb_rob["attenuation_db_at_bands"],
+            "max_amplification_db": rd.q.max_amplification_db(),
+            "q_high_freq_db": float(_db(rd.q.q([fs / 2 * 0.999]))[0]),
+            "paper_three_sigma_pct": None,
+            "paper_reduction_pct": None,
+            "q_num": rd.q.q_num.tolist(),
+            "q_den": rd.q.q_den.tolist(),
+            "k_poly": rd.q.k_poly.tolist(),
+        }
+    )
+    predicted = {
+        lab: 3.0 * math.sqrt(predict_pes_variance(base, inv, q, psd)) * tp_pct
+        for lab, q in designs.items()
+    }
+    robust_summary = {
+        **rd.to_dict(),
+        "three_sigma_pct": s_rob,
+        "reduction_pct": 100.0 * (1.0 - s_rob / s0),
+        "pole_radius_per_case": rd.pole_radius.tolist(),
+        "case_labels": list(rd.labels),
+        "gain_margin": ROBUST_GAIN_MARGIN,
+        "search_seconds": search_s,
+        "family": {
+            "alphas": list(ROBUST_FAMILY.alphas),
+            "gains": list(ROBUST_FAMILY.gains),
+            "rhos": list(ROBUST_FAMILY.rhos),
+            "n1": list(ROBUST_FAMILY.n1),
+            "n2": list(ROBUST_FAMILY.n2),
+            "notches": [[list(pair) for pair in opt] for opt in ROBUST_FAMILY.notches],
+            "etas": list(ROBUST_FAMILY.etas),
+        },
+        "max_s_db_all_variants": float(
+            max(
+                _db(AddOnLoop(Pv, rloop.controller, rd.q, inv).sensitivity(f_s)).max()
+                for Pv in variants
+            )
+        ),
+        "baseline_max_s_db_all_variants": float(
+            max(_db(AddOnLoop(Pv, rloop.controller).sensitivity(f_s)).max() for Pv in variants)
+        ),
+        "proxy_check": {
+            lab: {
+                "predicted_three_sigma_pct": predicted[lab],
+                "simulated_three_sigma_pct": r["three_sigma_pct"],
+            }
+            for lab, r in zip(designs, rows, strict=False)
+        },
+    }
+    robust_summary["proxy_check"]["robust"] = {
+        "predicted_three_sigma_pct": rd.predicted_three_sigma,
+        "simulated_three_sigma_pct": s_rob,
+    }
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         figs = _hdd_figures(out, designs, base, loops, pes, fs)
+        figs += _robust_figure(out, designs["1"], rd, base, variants, inv, fs)
     eps = _eps_study(out, quick, np.random.default_rng(_SEED + 1))
     figs += eps.pop("figures")
 
     with atomic_open(out / "table2.csv", "w") as fh:
         fh.write("b0,three_sigma_pct,reduction_pct,stable_all_variants,paper_three_sigma_pct\n")
         for r in rows:
+            paper = "" if r["paper_three_sigma_pct"] is None else r["paper_three_sigma_pct"]
             fh.write(
-                f"{r['b0']},{r['three_sigma_pct']:.4f},{r['reduction_pct']:.4f},"
-                f"{r['stable_all_variants']},{r['paper_three_sigma_pct']}\n"
+                f'"{r["b0"]}",{r["three_sigma_pct"]:.4f},{r["reduction_pct"]:.4f},'
+                f"{r['stable_all_variants']},{paper}\n"
             )
     fr, p0 = _welch(pes["baseline"], fs)
     _fr, p1 = _welch(pes["1"], fs)
@@ -780,7 +1002,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "plant": "nss-v1",
         },
     ]
-    for r in rows:
+    for r in rows[: len(designs)]:
         claims.append(
             {
                 "claim": f"Table 2, B0 = {r['b0']}: 3 sigma %TP (reduction %)",
@@ -789,6 +1011,20 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 "plant": "nss-v1",
             }
         )
+    n_stable = {lab: int(np.sum(robust_stability(loops[lab], variants).stable)) for lab in designs}
+    claims.append(
+        {
+            "claim": (
+                f"beyond the paper: robust Q ({rd.label}) stable on all {len(variants)} nss-v1 "
+                "cases: 3 sigma %TP (reduction %), worst pole radius"
+            ),
+            "paper": "- (paper designs on the nominal plant; ours stable on "
+            + ", ".join(f"B0 = {lab}: {n}/{len(variants)}" for lab, n in n_stable.items())
+            + ")",
+            "ours": (f"{s_rob:.2f} ({100.0 * (1.0 - s_rob / s0):.2f}), {rd.worst_pole_radius:.5f}"),
+            "plant": "nss-v1, 30 cases",
+        }
+    )
     claims.append(
         {
             "claim": "EPS constant speed: 3 sigma reduction (%)",
@@ -814,6 +1050,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "mv_bound_three_sigma_pct": mv_spec.three_sigma,
         "mv_bound_ar_three_sigma_pct": mv_ar.three_sigma,
         "mv_spectrum_total_three_sigma_pct": spec_var_check,
+        "robust": robust_summary,
         "baseline": {
             "controller": "PID P=4 I=0.05 D=120 (1/1665 units) x (1-0.4)/(1-0.4z^-1), "
             "gain set for 1.19 kHz crossover",
