@@ -988,12 +988,19 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "paper": "-35 / -50",
             "ours": f"{_db(ex993.q([100.0]))[0]:.1f} / {_db(ex993.q([fs / 2]))[0]:.1f}",
             "plant": "-",
+            "tolerance": "2 dB (values read off the paper's Fig. 3)",
+            "ok": bool(
+                abs(_db(ex993.q([100.0]))[0] + 35.0) <= 2.0
+                and abs(_db(ex993.q([fs / 2]))[0] + 50.0) <= 2.0
+            ),
         },
         {
             "claim": "alpha 0.945: -3 dB pass band of Q (Hz)",
             "paper": "~475",
             "ours": f"{pb.max() - pb.min():.1f}",
             "plant": "-",
+            "tolerance": "2 %",
+            "ok": bool(abs((pb.max() - pb.min()) / 475.0 - 1.0) <= 0.02),
         },
         {
             "claim": "baseline PES 3 sigma (%TP)",
@@ -1009,6 +1016,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 "paper": f"{r['paper_three_sigma_pct']} ({r['paper_reduction_pct']})",
                 "ours": f"{r['three_sigma_pct']:.2f} ({r['reduction_pct']:.2f})",
                 "plant": "nss-v1",
+                "tolerance": "3 points of reduction (synthetic disturbance, see the study)",
+                "ok": bool(abs(r["reduction_pct"] - float(r["paper_reduction_pct"])) <= 3.0),
             }
         )
     n_stable = {lab: int(np.sum(robust_stability(loops[lab], variants).stable)) for lab in designs}
@@ -1023,6 +1032,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             + ")",
             "ours": (f"{s_rob:.2f} ({100.0 * (1.0 - s_rob / s0):.2f}), {rd.worst_pole_radius:.5f}"),
             "plant": "nss-v1, 30 cases",
+            "ok": bool(rd.worst_pole_radius < 1.0 and s_rob < s0),
         }
     )
     claims.append(
@@ -1031,6 +1041,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "paper": "74.77",
             "ours": f"{eps['constant_speed']['reduction_pct']:.2f}",
             "plant": "EPS 1/(Js+B)",
+            "tolerance": "3 points",
+            "ok": bool(abs(eps["constant_speed"]["reduction_pct"] - 74.77) <= 3.0),
         }
     )
     claims.append(
@@ -1042,6 +1054,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 f"{eps['variable_speed']['three_sigma_scheduled_q']:.4f}"
             ),
             "plant": "EPS 1/(Js+B)",
+            "tolerance": "at least the paper's reduction",
+            "ok": bool(eps["variable_speed"]["three_sigma_scheduled_q"] <= 0.102),
         }
     )
     summary: dict[str, Any] = {
