@@ -22,8 +22,20 @@ def _all():
 
 def test_expected_commands_are_registered():
     names = {" ".join(p) for p, _ in _all()}
-    for want in ("plants", "plant show", "plant export", "simulate", "profile", "shaper",
-                 "seek", "identify", "loopshape", "reproduce", "compare", "sweep"):
+    for want in (
+        "plants",
+        "plant show",
+        "plant export",
+        "simulate",
+        "profile",
+        "shaper",
+        "seek",
+        "identify",
+        "loopshape",
+        "reproduce",
+        "compare",
+        "sweep",
+    ):
         assert want in names
 
 
@@ -40,3 +52,25 @@ def test_help_for_every_command(capsys):
         assert main([*path, "--help"]) == 0, path
     out = capsys.readouterr().out
     assert "Usage" in out
+
+
+def test_seek_cli_uses_the_plants_recommended_horizons(capsys):
+    import json
+
+    rc = main(
+        [
+            "seek",
+            "--plant",
+            "boettcher2012",
+            "--target",
+            "10",
+            "--settle-band",
+            "0.1",
+            "--min-time",
+            "--json",
+        ]
+    )
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["feasible"] is True
+    assert out["k_star"] == 10  # the paper's headline figure

@@ -14,7 +14,9 @@ from ..errors import ConfigError, InfeasibleError, ParameterError
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 
-def _loops_from_plant(name: str, variant: int, robust: bool) -> tuple[list[Any], dict[str, float]]:
+def _loops_from_plant(
+    name: str, variant: int, robust: bool
+) -> tuple[list[Any], dict[str, float], dict[str, int]]:
     from ..plants import get_plant
     from ..seek import ClosedLoop
 
@@ -32,7 +34,13 @@ def _loops_from_plant(name: str, variant: int, robust: bool) -> tuple[list[Any],
             if ctrl is not None
             else ClosedLoop.from_plant(G)
         )
-    return loops, dict(plant.limits)
+    # a plant may recommend seek horizons (boettcher2012's slow PID zeros need M ~ 100)
+    horizons = {
+        key: int(plant.extras[src])
+        for key, src in (("horizon", "seek_horizon"), ("control_horizon", "seek_control_horizon"))
+        if src in plant.extras
+    }
+    return loops, dict(plant.limits), horizons
 
 
 def _loop_from_model(path: Path) -> Any:
@@ -134,8 +142,11 @@ def seek_command(
         msg = "seek: pass --min-time (minimum settle time) or --k-star K (fixed settle sample)"
         raise ParameterError(msg)
     limits: dict[str, float] = {}
+    horizons: dict[str, int] = {}
     if p["plant"] is not None:
-        loops, limits = _loops_from_plant(p["plant"], int(p["variant"]), bool(p["robust"]))
+        loops, limits, horizons = _loops_from_plant(
+            p["plant"], int(p["variant"]), bool(p["robust"])
+        )
     else:
         if p["robust"]:
             msg = "seek: --robust needs --plant (it uses every variant of the plant)"
@@ -152,8 +163,12 @@ def seek_command(
         r_max=p["r_max"],
         dr_max=p["dr_max"],
         k_star=p["k_star"],
-        horizon=p["horizon"],
-        control_horizon=p["control_horizon"],
+        horizon=p["horizon"] if p["horizon"] is not None else horizons.get("horizon"),
+        control_horizon=(
+            p["control_horizon"]
+            if p["control_horizon"] is not None
+            else horizons.get("control_horizon")
+        ),
         weights=w,
         solver=p["solver"],
         models=loops[1:] or None,
