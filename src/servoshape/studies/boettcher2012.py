@@ -47,6 +47,7 @@ from ..ident import IdentResult, identify_step, step_response
 from ..lti import DiscreteModel
 from ..plants import get_plant
 from ..plants.boettcher2012 import boettcher_closed_loop
+from ..report.figures import save_figure
 
 Array = np.ndarray
 
@@ -93,11 +94,6 @@ def _write_csv(path: Path, columns: dict[str, Any]) -> None:
                 else:
                     row.append(f"{float(v[i]):.10g}")
             w.writerow(row)
-
-
-def _save(fig: Any, path: Path) -> None:
-    with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
 
 
 def _new_figure(rows: int, cols: int, size: tuple[float, float]) -> tuple[Any, Any]:
@@ -223,7 +219,7 @@ def _plot_columns(path: Path, cases: list[dict[str, Any]], title: str, show: int
     axes[1, 0].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path, dpi=100)
 
 
 def _plot_family(path: Path, cases: list[dict[str, Any]], title: str, show: int = 40) -> None:
@@ -254,7 +250,7 @@ def _plot_family(path: Path, cases: list[dict[str, Any]], title: str, show: int 
         a.grid(True, alpha=0.3)
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path, dpi=100)
 
 
 def _identify(true_cl: DiscreteModel) -> tuple[IdentResult, Array, Array]:
@@ -401,7 +397,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     axl[0, 0].legend(fontsize=8)
     axl[0, 0].grid(True, alpha=0.3)
     fl.tight_layout()
-    _save(fl, out / "fig09_long.png")
+    save_figure(fl, out / "fig09_long.png", dpi=100)
     fig(
         "fig09_long.png",
         "y_G over a longer span on the full plant (stability after the seek), cf. Fig. 9",

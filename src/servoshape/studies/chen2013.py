@@ -103,6 +103,7 @@ from ..loopshape import (
 )
 from ..lti import ContinuousModel, DiscreteModel, c2d, lift, modal_sum
 from ..plants import Plant, get_plant
+from ..report.figures import save_figure
 
 __all__ = [
     "BASELINE_3SIGMA_PCT",
@@ -563,14 +564,6 @@ def _fig_path(out: Path, name: str) -> Path:
     return out / name
 
 
-def _savefig(fig: Any, path: Path) -> None:
-    with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=110)
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-
-
 def _db(x: np.ndarray) -> np.ndarray:
     return np.asarray(20 * np.log10(np.maximum(np.abs(x), 1e-12)))
 
@@ -600,7 +593,7 @@ def _eps_figures(
     ax[1].plot(t, fvar)
     ax[1].set_ylabel("ripple frequency (Hz)")
     ax[1].set_xlabel("time (s)")
-    _savefig(fig, _fig_path(out, "fig10_eps_variable_speed.png"))
+    save_figure(fig, _fig_path(out, "fig10_eps_variable_speed.png"), dpi=110)
     figs.append(
         {
             "file": "fig10_eps_variable_speed.png",
@@ -615,7 +608,7 @@ def _eps_figures(
     ax.set_xlabel("frequency (Hz)")
     ax.set_ylabel("PSD ((rad/s)^2/Hz)")
     ax.legend()
-    _savefig(fig, _fig_path(out, "fig11_eps_spectra.png"))
+    save_figure(fig, _fig_path(out, "fig11_eps_spectra.png"), dpi=110)
     figs.append(
         {"file": "fig11_eps_spectra.png", "caption": "EPS constant speed: error spectra (15 Hz)"}
     )
@@ -639,7 +632,7 @@ def _hdd_figures(
     f = np.linspace(5.0, fs / 2, 4000)
 
     def add(fig: Any, name: str, caption: str) -> None:
-        _savefig(fig, _fig_path(out, name))
+        save_figure(fig, _fig_path(out, name), dpi=110)
         figs.append({"file": name, "caption": caption})
 
     # Fig. 3 / 4: alpha 0.993 and 0.945 at 3 kHz, m = 2
@@ -753,7 +746,7 @@ def _robust_figure(
         a.legend(fontsize=7, loc="lower right")
     ax[1].set_xlabel("frequency (Hz)")
     name = "fig12_robust_sensitivity.png"
-    _savefig(fig, _fig_path(out, name))
+    save_figure(fig, _fig_path(out, name), dpi=110)
     return [
         {
             "file": name,

@@ -34,6 +34,7 @@ from .._io import atomic_open
 from ..lti import DiscreteModel
 from ..plants import get_plant
 from ..profiles import Method, Profile, time_optimal_profile
+from ..report.figures import save_figure
 from ..shapers import ShapeFilter, convolve, ei, rect, si, zv, zvd
 
 Array = np.ndarray
@@ -186,14 +187,6 @@ def _write_csv(path: Path, columns: dict[str, Array]) -> None:
             w.writerow([f"{float(v[i]):.10g}" if i < len(v) else "" for v in columns.values()])
 
 
-def _save(fig: Any, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    with atomic_open(path, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=100)
-    plt.close(fig)
-
-
 def _plot_series(
     path: Path,
     t_ms: Array,
@@ -221,7 +214,7 @@ def _plot_series(
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    _save(fig, path)
+    save_figure(fig, path, dpi=100)
 
 
 def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
@@ -400,7 +393,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     ax.set(xlabel="frequency (Hz)", ylabel="|R| (dB)", title="Fig. 7: resonance structure R(s)")
     ax.grid(alpha=0.3)
     f7.tight_layout()
-    _save(f7, out / "fig07_resonance.png")
+    save_figure(f7, out / "fig07_resonance.png", dpi=100)
     fig("fig07_resonance.png", "Bode magnitude of the substitute R(s) (5 modes)")
 
     spec: list[tuple[str, str, Array, str, str, tuple[float, float] | None, bool]] = []
@@ -525,7 +518,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     )
     ax.legend(fontsize=7, ncol=3)
     fb.tight_layout()
-    _save(fb, out / "beyond_near_target.png")
+    save_figure(fb, out / "beyond_near_target.png", dpi=100)
     fig("beyond_near_target.png", "Near-target position for each filter family (zhou2005 profile)")
 
     c_to, c_1, c_12 = cases["time_optimal"], cases["shaped_mode1"], cases["shaped_modes12"]
