@@ -11,10 +11,21 @@ Loop: the ``boettcher2012`` plant when it exists, else a stand-in built here:
 rigid body), one sample of computation delay, a PID (crossover 500 Hz), the
 DAC gain chosen so that the 10-track minimum time is 10 samples.
 
+Then (full run only) the zhou2005 open-loop LP bound through ``seek`` (2e4
+tracks, |u| <= 1 A, |v| <= 100 tracks/sample, default horizons).
+
+BLAS runs single-threaded (``OPENBLAS_NUM_THREADS=1`` unless set) for both
+sides: on the loaded 2-core machine the BLAS thread pool doubled the CPU time
+of these small dense products.
+
 Usage: ``python benchmarks/seek.py [--quick] [--json]``.
 """
 
 from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy is imported
 
 import argparse
 import json
@@ -95,6 +106,28 @@ def run_pair(loop: ClosedLoop, u_max: float, reps: int) -> dict[str, Any]:
     }
 
 
+def zhou_bound() -> dict[str, Any]:
+    """The zhou2005 minimum-time LP bound posed through :func:`seek` (default horizons)."""
+    from servoshape.plants import get_plant
+
+    p = get_plant("zhou2005")
+    G = p.discrete(0)
+    c = np.zeros(G.n_states)
+    c[-1] = G.dt  # rigid-body velocity (tracks/s) -> tracks/sample
+    loop = ClosedLoop.from_plant(G)
+    t = time.perf_counter()
+    r = seek(loop, 2e4, 0.1, u_max=1.0, output_bounds={"velocity": (c, -100.0, 100.0)})
+    return {
+        "seconds": time.perf_counter() - t,
+        "k_star": r.k_star,
+        "minimal": r.k_star_minimal,
+        "M": r.control_horizon,
+        "N": r.horizon,
+        "settle_samples": r.settle_samples,
+        "solver": r.solver,
+    }
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -121,8 +154,12 @@ def main(argv: list[str] | None = None) -> int:
     table_s = time.perf_counter() - t
     res["table_s"] = table_s
     res["table_kstar_10_100_1000"] = [int(tab.k_star[9]), int(tab.k_star[99]), int(tab.k_star[999])]
-    res["table_all_minimal"] = bool(np.all(tab.minimal))
+    ok = tab.k_star >= 0
+    res["table_all_minimal"] = bool(np.all(tab.minimal[ok]))  # every feasible length proven
     res["table_lps"] = tab.lp_count
+    res["table_feasible"] = int(np.sum(tab.k_star >= 0))
+    zhou = zhou_bound()
+    res["zhou2005"] = zhou
     from _results import update_section
 
     rows = [
@@ -143,8 +180,19 @@ def main(argv: list[str] | None = None) -> int:
             "target",
             "20 s",
             f"{20.0 / table_s:.2f}x",
-            f"k*(10/100/1000)={res['table_kstar_10_100_1000']}, all minimal "
-            f"{res['table_all_minimal']}, {tab.lp_count} LPs",
+            f"k*(10/100/1000)={res['table_kstar_10_100_1000']}, all feasible ones minimal "
+            f"{res['table_all_minimal']}, {res['table_feasible']}/1000 feasible within M, "
+            f"{tab.lp_count} solves",
+        ],
+        [
+            "zhou2005 open-loop LP bound through seek (2e4 tracks, abs(v) <= 100)",
+            f"M={zhou['M']}, N={zhou['N']}",
+            f"{zhou['seconds']:.2f} s",
+            "before this change",
+            "296 s",
+            f"{296.0 / zhou['seconds']:.0f}x",
+            f"k*={zhou['k_star']} (minimal {zhou['minimal']}), simulated settle "
+            f"{zhou['settle_samples']}, {zhou['solver']}",
         ],
     ]
     update_section(

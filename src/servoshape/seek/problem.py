@@ -2,13 +2,21 @@
 
 :func:`seek` is the one entry point: it builds the prediction (eq. 10-13)
 for every model once, stacks the constraint rows (16)-(29) scaled to unit
-infinity-norm, finds ``k*_min`` by bisection with one persistent HiGHS LP
-whose row bounds change between steps, then solves the minimum-energy QP at
-that ``k*`` and checks the answer by simulating well past the horizon.
+infinity-norm, finds ``k*_min`` and solves the minimum-energy QP at that
+``k*``, then checks the answer by simulating well past the horizon.
+
+The search over ``k*`` (:func:`_search`) steers with fast DAQP claims (the
+minimum-norm point of the rows, ~1 ms; a feasible claim is a point checked
+against every row) and proves only the neighbour ``k* - 1`` infeasible: a
+phase-1 LP whose Farkas certificate is re-derived by NNLS on the binding rows
+and checked in numpy, or HiGHS (cold) when that is inconclusive or the
+problem is large.  ``solver="highs"`` keeps the old Table I with one
+persistent HiGHS LP per step (a cross-check).
 
 Monotonicity that makes the bisection valid: raising ``k*`` turns settle
 rows ``y_G(k*)`` back into (looser or free) targeting rows and changes
-nothing else, so the feasible set only grows with ``k*``.
+nothing else, so the feasible set only grows with ``k*``; hence one proof at
+``k* - 1`` covers every smaller ``k*``.
 """
 
 from __future__ import annotations
@@ -29,6 +37,7 @@ from .closedloop import ClosedLoop
 from .constraints import ConstraintStack, Limit, as_limit
 from .prediction import Prediction, prediction
 from .solvers import (
+    DaqpFeasibility,
     HighsLP,
     QPResult,
     lp_cvxpy,
@@ -86,7 +95,9 @@ class SeekResult:
     k_star_minimal : bool or None
         For minimum time: ``k*`` feasible and ``k* - 1`` proven infeasible.
     trace : tuple
-        ``(k*, state)`` of every feasibility LP, in order.
+        ``(k*, state)`` of every feasibility solve, in order: ``"feasible"``
+        (checked point), ``"infeasible"`` (proven: certificate or HiGHS),
+        ``"rejected"`` (DAQP's fast claim, not a proof), ``"unknown"``.
     model_y, model_u, model_du : ndarray, shape (n_models, N)
         Per-model outputs (robust designs; one row otherwise).
     model_settle : tuple of int or None
@@ -214,6 +225,9 @@ class _Problem:
             self.preds.append(pr)
         self.stack = _build_stack(self)
         self._lp: HighsLP | None = None
+        self._fast: DaqpFeasibility | None = None
+        self.used_highs = False
+        self.n_claims = 0
         self._H: tuple[Array, Array, float] | None = None
         self.trace: list[tuple[int, str]] = []
 
@@ -253,24 +267,84 @@ class _Problem:
             self._lp = HighsLP(self.stack.G)
         return self._lp
 
+    @property
+    def fast(self) -> DaqpFeasibility:
+        if self._fast is None:
+            self._fast = DaqpFeasibility(self.stack.G)
+        return self._fast
+
+    def x_bound(self, x_ref: Array | None = None) -> float:
+        """``|r|_inf`` range a Farkas certificate must cover (1e6 x the problem's scale)."""
+        st = self.stack
+        fin = np.concatenate([st.col_lo[np.isfinite(st.col_lo)], st.col_hi[np.isfinite(st.col_hi)]])
+        if fin.size == st.col_lo.size + st.col_hi.size:
+            return float(np.max(np.abs(fin))) if fin.size else 1.0
+        ref = [1.0, float(np.max(np.abs(self.r_s))) if self.r_s.size else 0.0]
+        ref.append(float(np.max(np.abs(self.spec.target))))
+        if x_ref is not None and x_ref.size:
+            ref.append(float(np.max(np.abs(x_ref))))
+        return 1e6 * max(ref)
+
     def feasible(
         self,
         k: int,
         *,
         relax: tuple[str, ...] = (),
         widen: dict[str, float] | None = None,
-        solver: str = "highs",
+        solver: str = "auto",
         log: bool = True,
+        x_ref: Array | None = None,
     ) -> tuple[str, Array | None]:
+        """Proven tri-state feasibility of ``k*``: feasible / infeasible / unknown.
+
+        ``solver="auto"`` (or ``"daqp"``): DAQP's minimum-norm point (checked
+        against every row), else the phase-1 LP with a numpy-checked Farkas
+        certificate, else the persistent HiGHS LP.  ``"highs"``: HiGHS only;
+        ``"cvxpy"``: the LP posed in cvxpy.
+        """
         lo, hi, clo, chi, ok = self.stack.bounds(k, relax=relax, widen=widen)
         if not ok:
             state, x = "infeasible", None
         elif solver == "cvxpy":
             state, x = lp_cvxpy(self.stack.G, lo, hi, clo, chi)
-        else:
+        elif solver == "highs":
             state, x = self.lp.solve(lo, hi, clo, chi)
+        else:
+            state, x = self.fast.claim(lo, hi, clo, chi)
+            if state != "feasible":
+                state, x = self.fast.prove(lo, hi, clo, chi, self.x_bound(x_ref))
+            if state == "unknown":
+                self.used_highs = True
+                state, x = self.lp.solve(lo, hi, clo, chi, cold=True)
         if log:
             self.trace.append((k, state))
+        return state, x
+
+    def prove(self, k: int, x_ref: Array | None = None) -> tuple[str, Array | None]:
+        """Proven answer for ``k*`` without a first claim: phase-1 LP + certificate, then HiGHS."""
+        lo, hi, clo, chi, ok = self.stack.bounds(k)
+        if not ok:
+            state, x = "infeasible", None
+        else:
+            state, x = self.fast.prove(lo, hi, clo, chi, self.x_bound(x_ref), x_ref)
+            if state == "unknown":
+                self.used_highs = True
+                state, x = self.lp.solve(lo, hi, clo, chi, cold=True)
+        self.trace.append((k, state))
+        return state, x
+
+    @property
+    def prove_first(self) -> bool:
+        """The proof is cheap (DAQP phase-1): skip the claim at ``k* - 1``."""
+        return self.nv <= DaqpFeasibility.MAX_PHASE1
+
+    def claim(self, k: int) -> tuple[str, Array | None]:
+        """Fast DAQP claim for ``k*`` (a search step): ``"feasible"`` (checked point),
+        ``"rejected"`` (DAQP's infeasible exit -- not a proof) or ``"unknown"``."""
+        lo, hi, clo, chi, ok = self.stack.bounds(k)
+        state, x = ("infeasible", None) if not ok else self.fast.claim(lo, hi, clo, chi)
+        self.trace.append((k, state))
+        self.n_claims += 1
         return state, x
 
     # -- QP
@@ -311,14 +385,17 @@ class _Problem:
                     total += wt * float(np.sum((Y[s] - t) ** 2))
         return total / len(self.preds) + float(w[3]) * float(x @ x)
 
-    def qp(self, k: int, solver: str) -> QPResult:
+    def qp(self, k: int, solver: str, x_start: Array | None = None) -> QPResult:
         H, f, _ = self.objective()
         lo, hi, clo, chi, ok = self.stack.bounds(k)
         if not ok:
             return QPResult(None, "infeasible", solver)
         args = (H, f, self.stack.G, lo, hi, clo, chi)
         if solver in ("auto", "daqp"):
-            res = qp_daqp(*args)
+            # the same QP with single-entry rows as variable bounds, free rows dropped
+            blo, bhi = self.fast._merged(lo, hi, clo, chi)
+            Gr, lor, hir = self.fast._rows(lo, hi)
+            res = qp_daqp(H, f, Gr, lor, hir, blo, bhi, x_start=x_start)
             if res.status != "optimal" and solver == "auto":
                 res2 = qp_piqp(*args)
                 return res2 if res2.status == "optimal" else res
@@ -428,7 +505,7 @@ def _tail(lp: ClosedLoop, xM: Array, r_s: Array, L: int) -> Array:
         # x(k) = x_eq + V diag(lam^k) V^-1 (x(M) - x_eq), y = C x + D r_s
         xeq = xeq_map @ r_s
         c0 = Vinv @ (xM - xeq)
-        P = np.power(lam[None, :], np.arange(L)[:, None])
+        P = _powers(lam, L)
         Y = np.real((P * c0[None, :]) @ CV.T) + (m.C @ xeq + Dm @ r_s)[None, :]
         return np.asarray(Y)
     Aa = np.block([[m.A, m.B], [np.zeros((nr, n)), np.eye(nr)]])
@@ -447,6 +524,20 @@ def _tail(lp: ClosedLoop, xM: Array, r_s: Array, L: int) -> Array:
         z = jump @ z
         done += Bk
     return np.vstack(out)[:L]
+
+
+def _powers(lam: Array, L: int, block: int = 128) -> Array:
+    """``lam ** k`` for ``k < L``, shape (L, n): one block by running products, then blocks."""
+    B = min(block, L)
+    P = np.empty((L, lam.size), dtype=complex)
+    P[0] = 1.0
+    if B > 1:
+        P[1:B] = np.cumprod(np.broadcast_to(lam.astype(complex), (B - 1, lam.size)), axis=0)
+    step = P[B - 1] * lam
+    for j in range(B, L, B):
+        e = min(j + B, L)
+        P[j:e] = P[j - B : e - B] * step
+    return P
 
 
 def _marginal_left_basis(A: Array, tol: float = 1e-7) -> Array | None:
@@ -664,6 +755,113 @@ def _bisect(pb: _Problem, lo: int, hi: int, solver: str) -> tuple[int | None, Ar
     return best, best_x, lo_proven
 
 
+def _search(
+    pb: _Problem,
+    lo: int,
+    hi: int,
+    solver: str,
+    hint: int | None = None,
+    *,
+    grow: bool = False,
+    lo_guess: int | None = None,
+) -> tuple[int | None, Array | None, bool]:
+    """Minimum ``k*`` in ``(lo, hi]``: fast DAQP claims, then a proof at ``k* - 1``.
+
+    Without ``hint`` the top ``hi`` is claimed first, then Table I bisects
+    ``(lo_guess or lo, hi]``; with ``hint`` the search gallops from it (down
+    while feasible, up while not, the step doubling) and bisects the bracket.
+    Every step is a DAQP claim (:meth:`_Problem.claim`, ~1 ms); only ``k* - 1``
+    needs a proof (phase-1 LP + checked Farkas certificate, or HiGHS): by
+    monotonicity it covers every smaller ``k*``, so guesses and claims steer the
+    search but never decide minimality.  Should the proof find ``k* - 1``
+    feasible after all (a wrong claim), the search continues below it.
+    ``grow=True``: return ``None`` as soon as ``hi`` is not claimed feasible (the
+    caller lengthens the control horizon).  ``"highs"``/``"cvxpy"``: Table I
+    with proven LPs (:func:`_bisect`).
+
+    Returns ``(k_min, x, minimal)`` as :func:`_bisect`; ``unknown`` is never
+    taken as infeasible (it clears ``minimal``).
+    """
+    if solver in ("highs", "cvxpy"):
+        return _bisect(pb, lo, hi, solver)
+    lo0 = lo
+
+    def top() -> tuple[Array | None, bool]:
+        state, x = pb.claim(hi)
+        if state == "feasible":
+            return x, True
+        if grow:
+            return None, False
+        state, x = pb.feasible(hi)  # a proven answer for the top of the range
+        return x, state == "feasible"
+
+    gallop = False
+    if hint is None or hint >= hi:
+        x, ok = top()
+        if not ok:
+            return None, None, False
+        best, best_x = hi, x
+        if lo_guess is not None and lo < lo_guess < hi:
+            lo = lo_guess
+    else:
+        h = max(int(hint), lo + 1)
+        state, x = pb.claim(h)
+        if state == "feasible":
+            best, best_x, gallop = h, x, True
+        else:
+            lo, step, found = h, 1, None
+            while found is None and lo + step < hi:
+                k = lo + step
+                state, x = pb.claim(k)
+                if state == "feasible":
+                    found = (k, x)
+                else:
+                    lo, step = k, 2 * step
+            if found is None:
+                x, ok = top()
+                if not ok:
+                    return None, None, False
+                found = (hi, x)
+            best, best_x = found
+    while True:
+        # gallop down from best (near a hint), then bisect (lo, best)
+        step = 1
+        while gallop and best - lo > 1:
+            k = max(best - step, lo + 1)
+            if k == best - 1 and pb.prove_first:  # the neighbour: prove it directly
+                state, x = pb.prove(k, best_x)
+                if state == "infeasible":
+                    return best, best_x, True
+                if state != "feasible":
+                    return best, best_x, False
+                best, best_x, step = k, x, 2 * step
+                continue
+            state, x = pb.claim(k)
+            if state == "feasible":
+                best, best_x, step = k, x, 2 * step
+            else:
+                lo = k
+                break
+        while best - lo > 1:
+            mid = (best + lo) // 2
+            if mid == best - 1 and pb.prove_first:
+                break  # proven just below
+            state, x = pb.claim(mid)
+            if state == "feasible":
+                best, best_x = mid, x
+            else:
+                lo = mid
+        if best - 1 <= lo0:
+            return best, best_x, True
+        state, x = pb.prove(best - 1, best_x)
+        if state == "infeasible":
+            return best, best_x, True
+        if state != "feasible":
+            return best, best_x, False
+        best, best_x, lo = best - 1, x, lo0  # a wrong claim: do not trust the others
+        gallop = True
+
+
 def _default_N(loops: list[ClosedLoop], M: int, k_hi: int) -> int:
     """``k*_max`` plus a settling tail from the slowest decaying closed-loop pole."""
     rho = 0.0
@@ -802,10 +1000,11 @@ def seek(
     """Design the reference of a closed-loop seek (Boettcher et al. 2012).
 
     Minimum time (``k_star=None``): bisection over the settle sample ``k*``
-    with the feasibility LP (31) (Table I), one persistent HiGHS model whose
-    row bounds change between steps; ``k*`` is proven minimal when ``k* - 1``
-    is infeasible.  Then the minimum-energy QP (32) at that ``k*``.  The
-    answer is verified by simulating every model well past ``N``.
+    (Table I) with fast DAQP feasibility claims, then a proof that ``k* - 1``
+    is infeasible (the LP (31) as a phase-1 LP with a checked Farkas
+    certificate, or HiGHS); ``k*`` is reported minimal only with that proof.
+    Then the minimum-energy QP (32) at that ``k*``.  The answer is verified
+    by simulating every model well past ``N``.
 
     Parameters
     ----------
@@ -830,7 +1029,7 @@ def seek(
         slowest closed-loop pole; extended automatically if the simulated
         answer leaves the band after ``N``).
     control_horizon : int, optional
-        Control horizon ``M`` (default 60, or ``k_star + 20``; doubled
+        Control horizon ``M`` (default 60, or ``k_star + 20``; grown by x1.5
         automatically when no ``k* <= M`` is feasible).
     weights : sequence or dict, optional
         Diagonal weights ``(y_G, u_G, du_G, r)`` of ``P1``/``P2`` (default
@@ -840,7 +1039,9 @@ def seek(
     solver : {"auto", "highs", "daqp", "piqp", "clarabel", "cvxpy"}
         QP back end (``"clarabel"``: the SDP (39) via cvxpy; ``"cvxpy"``:
         LPs and QP posed in cvxpy, the slow reference; ``"highs"``: HiGHS for
-        the LPs and the QP).  ``"auto"``: DAQP, PIQP if DAQP fails.
+        the LPs and the QP).  ``"auto"``: DAQP, PIQP if DAQP fails.  The
+        feasibility search uses the DAQP oracle with a proven ``k* - 1`` for
+        every value but ``"highs"`` and ``"cvxpy"`` (their own LPs, Table I).
     x0 : array_like, shape (n,) or (n_models, n), optional
         Initial closed-loop state(s) (default 0).
     models : sequence of ClosedLoop, optional
@@ -912,6 +1113,9 @@ def seek(
     if M < 1:
         msg = f"control_horizon must be >= 1 sample; got {control_horizon}"
         raise ParameterError(msg)
+    lp_solver = solver if solver in ("cvxpy", "highs") else "daqp"
+    hint: int | None = None
+    lo_guess: int | None = None
     while True:
         k_hi = M if k_star is None else int(k_star)
         N = int(horizon) if horizon is not None else _default_N(loops, M, k_hi)
@@ -922,13 +1126,18 @@ def seek(
             )
             raise ParameterError(msg)
         pb = _Problem(loops, spec, N, M)
-        lp_solver = "cvxpy" if solver == "cvxpy" else "highs"
         minimal: bool | None = None
         if k_star is None:
-            k, x, minimal_b = _bisect(pb, -1, min(M, N - 1), lp_solver)
+            can_grow = auto_M and M < _MAX_M
+            k, x, minimal_b = _search(
+                pb, -1, min(M, N - 1), lp_solver, hint, grow=can_grow, lo_guess=lo_guess
+            )
             minimal = minimal_b
-            if k is None and auto_M and M < _MAX_M:
-                M = min(2 * M, _MAX_M)
+            if k is None and can_grow:
+                # no k* <= M claimed: a longer control horizon (x1.5); the last M
+                # is only a guess for the bracket (the final proof decides)
+                lo_guess = min(M, N - 1)
+                M = min(max(M + 1, (3 * M) // 2), _MAX_M)
                 continue
         else:
             k = int(k_star)
@@ -937,11 +1146,11 @@ def seek(
                 k = None
         if k is None or x is None:
             return _infeasible(pb, k_star, solver, t0, raise_infeasible)
-        used = lp_solver
+        used = lp_solver + ("+highs" if pb.used_highs and lp_solver == "daqp" else "")
         status = "feasible"
         if objective == "energy":
-            res = pb.qp(k, solver)
-            used = f"{lp_solver}+{res.solver}" if lp_solver != res.solver else lp_solver
+            res = pb.qp(k, solver, x)
+            used = f"{used}+{res.solver}" if lp_solver != res.solver else used
             if res.status == "optimal" and res.x is not None:
                 x = res.x
                 status = "optimal"
@@ -950,8 +1159,8 @@ def seek(
                 used += f"({res.status}: LP point)"
         sims, settles, ok, L = pb.verify(x, k)
         if not ok and auto_N and N < _MAX_N:
-            horizon_next = min(2 * N, _MAX_N)
-            horizon = horizon_next
+            horizon = min(2 * N, _MAX_N)
+            hint = k
             continue
         if not ok:
             status = "tail_violation"
@@ -1091,7 +1300,7 @@ def _infeasible(
         energy=math.nan,
         settle_samples=None,
         status="unknown" if any(s == "unknown" for _, s in pb.trace) else "infeasible",
-        solver="highs" if solver != "cvxpy" else "cvxpy",
+        solver=solver if solver in ("highs", "cvxpy") else "daqp",
         solve_ms=(time.perf_counter() - t0) * 1e3,
         diagnosis=diagnosis,
         blocking=blocking,
@@ -1153,9 +1362,11 @@ def seek_table(
 ) -> SeekTable:
     """Minimum-time seeks for every length, warm-started from the previous one.
 
-    One persistent LP serves all lengths (only bounds change with the
-    target); each search starts at the previous ``k*`` (``k*`` grows with the
-    length) and needs two LPs when it is unchanged or grows by one.
+    One problem serves all lengths (only bounds change with the target); each
+    search claims the previous ``k*`` with DAQP, gallops down or up from it
+    (``k*`` is only roughly monotone in the length, so both directions) and
+    proves ``k* - 1`` infeasible (phase-1 LP + checked Farkas certificate, or
+    HiGHS): usually two or three small solves per length.
 
     Parameters
     ----------
@@ -1216,37 +1427,22 @@ def seek_table(
     en = np.full(L.size, np.nan)
     mins = np.zeros(L.size, dtype=bool)
     rs: list[Array] = []
-    k_prev = 0
+    lp_solver = "highs" if solver in ("highs", "cvxpy") else "daqp"
+    k_prev: int | None = None
     for i, t in enumerate(L):
         pb.retarget(float(t), eps)
-        k = max(k_prev, 0)
-        state, x = pb.feasible(min(k, M), solver="highs")
-        while state != "feasible" and k < M:
-            k += 1
-            state, x = pb.feasible(k, solver="highs")
-        if state != "feasible":
+        # warm start: claim the previous k*, gallop down/up from it, prove k* - 1
+        k, x, minimal = _search(pb, -1, min(M, N - 1), lp_solver, k_prev)
+        if k is None or x is None:
             rs.append(np.zeros((0, pb.n_r)))
             continue
-        minimal = False
-        kk = k
-        while kk > 0:
-            s2, x2 = pb.feasible(kk - 1, solver="highs")
-            if s2 == "feasible":
-                kk, x = kk - 1, x2
-            else:
-                minimal = s2 == "infeasible"
-                break
-        else:
-            minimal = True
-        k = kk
         ks[i], mins[i] = k, minimal
         k_prev = k
         if energy:
-            res = pb.qp(k, solver)
+            res = pb.qp(k, solver, x)
             if res.status == "optimal" and res.x is not None:
                 x = res.x
                 en[i] = pb.energy(x)
-        assert x is not None
         rs.append(x.reshape(M, pb.n_r))
     return SeekTable(
         lengths=L,
