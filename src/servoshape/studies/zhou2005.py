@@ -12,10 +12,9 @@ with the paper's and the exact minimum-time profile; for each the command
 length, settle time (+-0.1 track), residual, and the worst over the five
 plant variants (mode frequencies x0.9 ... x1.1); and the LP minimum-time
 bound for the flexible plant (settle in +-0.1 track and stay, |u| <= 1 A,
-|v| <= 100 tracks/sample) as the physical limit.  The bound is computed by a
-small condensed LP here (Markov parameters by recurrence, HiGHS, bisection
-over the settle sample); ``servoshape.seek.seek`` solves the same problem in
-general but took minutes at this size on the project machine.
+|v| <= 100 tracks/sample) as the physical limit: the open-loop case of
+``servoshape.seek.seek`` (the velocity limit as a bound on a further linear
+output), with k* - 1 proven infeasible.
 """
 
 from __future__ import annotations
@@ -35,6 +34,7 @@ from ..lti import DiscreteModel
 from ..plants import get_plant
 from ..profiles import Method, Profile, time_optimal_profile
 from ..report.figures import save_figure
+from ..seek import ClosedLoop, seek
 from ..shapers import ShapeFilter, convolve, ei, rect, si, zv, zvd
 
 Array = np.ndarray
@@ -103,68 +103,31 @@ def _case(
     return out, ys[0]
 
 
-def _markov(model: DiscreteModel, n: int) -> Array:
-    """Markov parameters of both outputs, shape (n, 2) (recurrence, no powers)."""
-    return model.markov(n)[:, :, 0]
-
-
 def _lp_bound(
-    model: DiscreteModel, target: float, k_lo: int, k_hi: int, *, u_max: float, v_max: float
+    model: DiscreteModel, target: float, *, u_max: float, v_max: float
 ) -> tuple[int, Array]:
-    """Minimum settle sample of the flexible plant (condensed LP, HiGHS, bisection).
+    """Minimum settle sample of the flexible plant: the open-loop case of :func:`seek.seek`.
 
-    Variables ``u[0..M-1]`` (``M = k* + 40``, zero after); constraints
-    ``|u| <= u_max``, ``|v[k]| <= v_max`` for all k, ``sum u = 0`` (no drift) and
-    ``|y[k] - target| <= BAND`` for ``k*  <= k < M + 300``.
+    ``|u| <= u_max``, ``|v[k]| <= v_max`` on the rigid-body velocity output
+    and ``|y[k] - target| <= BAND`` from ``k*`` on; returns ``k*`` and the
+    input over the control horizon (zero after it).  The control horizon
+    (360 samples) leaves the command free well past the ~290-sample minimum,
+    so the bound does not depend on it.
     """
-    import scipy.sparse as sp
-    from scipy.optimize import linprog
-
-    tail = 300
-    extra = 40
-    n_max = k_hi + extra + tail
-    h = _markov(model, n_max + 1)  # h[j] = response at k to u[k-j]
-
-    def feasible(k_star: int) -> Array | None:
-        M = k_star + extra
-        N = M + tail
-        idx = np.arange(N)[:, None] - np.arange(M)[None, :]
-        mask = idx >= 0
-        idc = np.where(mask, idx, 0)
-        Py = np.where(mask, h[idc, 0], 0.0)
-        Pv = np.where(mask, h[idc, 1], 0.0)
-        rows = Py[k_star:]
-        A_ub = sp.csr_matrix(np.vstack([rows, -rows, Pv, -Pv]))
-        b_ub = np.concatenate(
-            [
-                np.full(rows.shape[0], target + BAND),
-                np.full(rows.shape[0], BAND - target),
-                np.full(2 * N, v_max),
-            ]
-        )
-        res = linprog(
-            np.zeros(M),
-            A_ub=A_ub,
-            b_ub=b_ub,
-            A_eq=np.ones((1, M)),
-            b_eq=[0.0],
-            bounds=(-u_max, u_max),
-            method="highs",
-        )
-        return np.asarray(res.x) if res.status == 0 else None
-
-    best = feasible(k_hi)
-    while best is None:
-        k_lo, k_hi = k_hi, k_hi + 40
-        best = feasible(k_hi)
-    while k_hi - k_lo > 1:
-        mid = (k_lo + k_hi) // 2
-        sol = feasible(mid)
-        if sol is None:
-            k_lo = mid
-        else:
-            k_hi, best = mid, sol
-    return k_hi, best
+    G = model.select(outputs=[0])
+    res = seek(
+        ClosedLoop.from_plant(G),
+        target,
+        BAND,
+        u_max=u_max,
+        output_bounds={"velocity": (model.C[1], -v_max, v_max)},
+        control_horizon=360,
+        horizon=700,
+    )
+    if not res.feasible or res.k_star is None:
+        msg = f"zhou2005 LP bound: no feasible seek ({res.diagnosis})"
+        raise RuntimeError(msg)
+    return int(res.k_star), np.asarray(res.u[: res.control_horizon])
 
 
 def _filters(dt: float, f1: float, z1: float, f2: float, z2: float) -> dict[str, ShapeFilter]:
@@ -290,7 +253,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     bound: dict[str, Any] | None = None
     if not quick:
         t0 = time.perf_counter()
-        k_b, u_b = _lp_bound(models[0], DISTANCE, 270, 330, u_max=u_max, v_max=v_max)
+        k_b, u_b = _lp_bound(models[0], DISTANCE, u_max=u_max, v_max=v_max)
         yb = _simulate(models[0], u_b, tail=TAIL)
         mb = _metrics(yb, u_b.size, DISTANCE, dt, band=BAND * (1 + 1e-6))
         bound = {
@@ -298,7 +261,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "settle_ms": k_b * dt * 1e3,
             "simulated_settle_samples": mb["settle_samples"],
             "solve_s": time.perf_counter() - t0,
-            "method": "condensed LP (HiGHS), bisection",
+            "method": "servoshape.seek open-loop LP (DAQP search, certified k*-1)",
         }
 
     # ---- beyond the paper
