@@ -80,7 +80,7 @@ def test_lp_bound_small_case() -> None:
 
     G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
     m = _model(1.0, G)
-    k, u = _lp_bound(m, 50.0, 5, 30, u_max=1.0, v_max=4.0)
+    k, u = _lp_bound(m, 50.0, u_max=1.0, v_max=4.0)
     n = next(n for n in range(1, 60) if max_distance(n, 1.0, 4.0) >= 49.9)
     assert n - 3 <= k <= n
     assert np.max(np.abs(u)) <= 1.0 + 1e-7
@@ -88,6 +88,22 @@ def test_lp_bound_small_case() -> None:
     assert np.max(np.abs(y[k:, 0] - 50.0)) <= 0.1 + 1e-6
     assert np.abs(y[k - 1, 0] - 50.0) > 0.1 - 1e-6 or k == n
     assert np.max(np.abs(y[:, 1])) <= 4.0 + 1e-6
-    # one sample less is infeasible
-    k2, _ = _lp_bound(m, 50.0, 5, k, u_max=1.0, v_max=4.0)
-    assert k2 == k
+    # one sample less is infeasible: an independent LP (scipy HiGHS) on the Markov parameters
+    from scipy.optimize import linprog
+
+    M, N = 360, 700
+    h = m.markov(N)[:, :, 0]
+    idx = np.arange(N)[:, None] - np.arange(M)[None, :]
+    Py = np.where(idx >= 0, h[np.maximum(idx, 0), 0], 0.0)
+    Pv = np.where(idx >= 0, h[np.maximum(idx, 0), 1], 0.0)
+    rows = Py[k - 1 :]
+    res = linprog(
+        np.zeros(M),
+        A_ub=np.vstack([rows, -rows, Pv, -Pv]),
+        b_ub=np.concatenate(
+            [np.full(len(rows), 50.1), np.full(len(rows), -49.9), np.full(2 * N, 4.0)]
+        ),
+        bounds=(-1.0, 1.0),
+        method="highs",
+    )
+    assert res.status == 2  # infeasible
