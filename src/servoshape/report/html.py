@@ -666,9 +666,12 @@ table.data tbody tr:nth-child(even){background:#fafbfd}
 table.data tbody tr:hover{background:#eef4fb}
 table.kv th{font-weight:500;color:#2a3346;white-space:nowrap;background:transparent}
 table.claims{width:100%}
-table.claims td.num{white-space:normal;min-width:8em;font-variant-numeric:tabular-nums}
-table.claims td:nth-child(2){min-width:16em}
-table.claims td:nth-child(5){white-space:nowrap}
+table.claims{table-layout:fixed}
+table.claims th:nth-child(1){width:13%}table.claims th:nth-child(2){width:24%}
+table.claims th:nth-child(3){width:17%}table.claims th:nth-child(4){width:21%}
+table.claims th:nth-child(5){width:12%}table.claims th:nth-child(6){width:13%}
+table.claims td{overflow-wrap:break-word}table.claims .badge{white-space:normal}
+table.claims td.num{font-variant-numeric:tabular-nums}
 tr.failed td{background:var(--fail-bg)}
 tr.claim-fail td{background:#fff6f6}
 .badge{display:inline-block;font-size:.78rem;font-weight:600;padding:.05rem .5rem;
