@@ -130,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"simulate x{sim.n_tasks}: 1 worker {m['t1_s']:.2f} s, 2 workers "
                   f"{m['t2_s']:.2f} s, speed-up {m['speedup']:.2f}")  # fmt: skip
         return 0
-    sim = _simulate_cfg(8, 50_000)  # 40 tasks
+    sim = _simulate_cfg(8, 200_000)  # 40 tasks of ~0.7 s: long enough to amortise scheduling
     seek = _seek_cfg(500)
     t = time.perf_counter()
     ms = _measure(sim, durable=True, serial=True, repeats=args.repeats)
@@ -139,7 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     load1 = os.getloadavg()[0]
     rows = [
         (
-            "simulate sweep (zhou2005 bang-bang, 50k-step recursion per task)",
+            "simulate sweep (zhou2005 bang-bang, 200k-step recursion per task)",
             f"{sim.n_tasks} tasks",
             f"{ms['t0_s']:.2f} s",
             f"{ms['t1_s']:.2f} s",
