@@ -4,7 +4,11 @@ Case: the minimum-time + minimum-energy 10-track seek, M = 60, N = 200,
 eps = 0.1 track, |u| <= 3000 DAC units: bisection over k* with LPs, then the
 QP -- ours (persistent HiGHS LP + DAQP) and the same rows posed in cvxpy with
 its default solvers (as the paper did with CVX), in the same run.  Then a
-seek table for every length 1..1000 tracks (warm-started).
+seek table for every length 1..1000 tracks (warm-started, horizon policy
+M >= ceil(1.3 k*_prev) + 20 grown x1.5 in steps, no QP): once with
+``prove=False`` (DAQP rejections of k*-1 as evidence) over every length, once
+with ``prove=True`` (every k* certified) over 1..1000 step 10 (``--table-step``),
+extrapolated x10 to 1000 lengths (stated in the row).
 
 Loop: the ``boettcher2012`` plant when it exists, else a stand-in built here:
 21.6 kHz, VCM double integrator with the NSS v2 seek-mode modes (mode 1 ->
@@ -132,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
+    ap.add_argument("--table-step", type=int, default=10, help="length step of the proven table")
     a = ap.parse_args(argv)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
@@ -141,23 +146,37 @@ def main(argv: list[str] | None = None) -> int:
         out = {k: res[k] for k in ("speedup", "median_ms", "cvxpy_median_ms", "same_kstar")}
         print(json.dumps(out) if a.json else out)
         return 0
-    # seek table 1..1000 tracks
-    t = time.perf_counter()
-    tab = seek_table(
-        loop,
-        np.arange(1, 1001, dtype=float),
-        0.1,
-        u_max=u_max,
-        horizon=300,
-        control_horizon=120,
-    )
-    table_s = time.perf_counter() - t
-    res["table_s"] = table_s
-    res["table_kstar_10_100_1000"] = [int(tab.k_star[9]), int(tab.k_star[99]), int(tab.k_star[999])]
-    ok = tab.k_star >= 0
-    res["table_all_minimal"] = bool(np.all(tab.minimal[ok]))  # every feasible length proven
-    res["table_lps"] = tab.lp_count
-    res["table_feasible"] = int(np.sum(tab.k_star >= 0))
+    # seek tables 1..1000 tracks: every length unproven, every table_step-th proven
+    tabs = {}
+    for key, prove, step in (("fast", False, 1), ("proven", True, a.table_step)):
+        t = time.perf_counter()
+        tab = seek_table(
+            loop, np.arange(1, 1001, step, dtype=float), 0.1, u_max=u_max, prove=prove, energy=False
+        )
+        tabs[key] = (tab, time.perf_counter() - t, step)
+
+    def at(tab: Any, v: float) -> int | None:
+        i = np.flatnonzero(tab.lengths == v)
+        return int(tab.k_star[i[0]]) if i.size else None
+
+    for key, (tab, secs, step) in tabs.items():
+        res[f"table_{key}"] = {
+            "lengths": int(tab.lengths.size),
+            "step": step,
+            "seconds": secs,
+            "feasible": tab.feasible_count,
+            "kstar_10_100_1000": [
+                at(tab, 10.0),
+                at(tab, 100.0),
+                at(tab, 1000.0 if step == 1 else 991.0),
+            ],
+            "certified": int(np.sum(tab.minimal)),
+            "proofs": tab.proofs,
+            "solves": tab.lp_count,
+            "rebuilds": tab.rebuilds,
+            "M_max": tab.control_horizon,
+            "N_max": tab.horizon,
+        }
     zhou = zhou_bound()
     res["zhou2005"] = zhou
     from _results import update_section
@@ -173,16 +192,26 @@ def main(argv: list[str] | None = None) -> int:
             f"k*={res['k_star']} (cvxpy {res['k_star_cvxpy']}), energy rel diff "
             f"{res['energy_rel_diff']:.1e}",
         ],
-        [
-            "seek table 1..1000 tracks, warm-started",
-            "M=120, N=300",
-            f"{table_s:.1f} s",
-            "target",
-            "20 s",
-            f"{20.0 / table_s:.2f}x",
-            f"k*(10/100/1000)={res['table_kstar_10_100_1000']}, all feasible ones minimal "
-            f"{res['table_all_minimal']}, {res['table_feasible']}/1000 feasible within M, "
-            f"{tab.lp_count} solves",
+        *[
+            [
+                f"seek table 1..1000 tracks step {d['step']} ({d['lengths']} lengths), "
+                f"prove={key == 'proven'}, warm-started, no QP",
+                f"M <= {d['M_max']}, N <= {d['N_max']} ({d['rebuilds']} builds)",
+                f"{d['seconds']:.1f} s"
+                + (
+                    f" (x{d['step']} -> ~{d['seconds'] * d['step']:.0f} s for 1000 lengths, "
+                    "extrapolated)"
+                    if d["step"] > 1
+                    else ""
+                ),
+                "target",
+                "20 s",
+                f"{20.0 / (d['seconds'] * d['step']):.2f}x",
+                f"{d['feasible']}/{d['lengths']} feasible, k*(10/100/"
+                f"{'1000' if d['step'] == 1 else '991'})={d['kstar_10_100_1000']}, "
+                f"{d['certified']} certified minimal, {d['proofs']} proofs, {d['solves']} solves",
+            ]
+            for key, d in ((k, res[f"table_{k}"]) for k in ("fast", "proven"))
         ],
         [
             "zhou2005 open-loop LP bound through seek (2e4 tracks, abs(v) <= 100)",
@@ -200,7 +229,9 @@ def main(argv: list[str] | None = None) -> int:
         "Closed-loop seek (Boettcher 2012)",
         rows,
         "python benchmarks/seek.py",
-        notes=f"Loop: {which}.  Machine shared with other jobs: times are noisy.",
+        notes=f"Loop: {which}.  Machine shared with other jobs: times are noisy.  Table k* "
+        "is the minimum for the (N, M) the horizon policy chose per length (M grows from 60 "
+        "to cover 1.3 k*_prev + 20); a longer M can only lower it.",
     )
     print(json.dumps(res, default=float) if a.json else res)
     return 0

@@ -1327,15 +1327,29 @@ class SeekTable:
     energy : ndarray, shape (L,)
         QP cost per length (NaN without QP or infeasible).
     r : list of ndarray
-        Reference per length, shape (M, n_r).
-    minimal : ndarray of bool
+        Reference per length, shape (M_i, n_r) with ``M_i = control_horizons[i]``.
+    minimal : ndarray of bool, shape (L,)
         ``k*`` feasible and ``k* - 1`` proven infeasible.
     lp_count : int
-        Feasibility LPs solved.
+        Feasibility solves (claims and proofs) made.
     solve_ms : float
         Wall time in ms.
     horizon, control_horizon : int
-        ``N`` and ``M``.
+        The largest ``N`` and ``M`` used.
+    horizons, control_horizons : ndarray of int, shape (L,)
+        ``N`` and ``M`` of each length (``k*`` is minimal for these).
+    k_star_minimal : tuple of bool or None
+        Per length: ``True`` (``k* - 1`` proven infeasible), ``None`` (not
+        certified: DAQP rejected ``k* - 1``, ``prove=False``), ``False`` (a
+        proof was tried and was inconclusive), ``None`` also when infeasible.
+    evidence : tuple of str
+        Per length, what decided ``k* - 1``: ``"proof"``, ``"rejected"``
+        (DAQP claim), ``"bottom"`` (``k* = 0``), ``"unknown"`` or
+        ``"infeasible"`` (no ``k*`` within the largest horizon).
+    proofs : int
+        Proofs made (phase-1 LP / HiGHS), the expensive solves.
+    rebuilds : int
+        Problems built (1 + horizon growths).
     """
 
     lengths: Array
@@ -1347,6 +1361,155 @@ class SeekTable:
     solve_ms: float
     horizon: int
     control_horizon: int
+    horizons: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    control_horizons: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    k_star_minimal: tuple[bool | None, ...] = ()
+    evidence: tuple[str, ...] = ()
+    proofs: int = 0
+    rebuilds: int = 1
+
+    @property
+    def feasible_count(self) -> int:
+        """Number of lengths with a feasible reference."""
+        return int(np.sum(self.k_star >= 0))
+
+
+def _warm_claim(pb: _Problem, k: int, x_start: Array | None) -> tuple[str, Array | None]:
+    """DAQP claim for ``k*`` warm-started at ``x_start`` (its nearly active rows).
+
+    Same answers as :meth:`_Problem.claim` (a returned point is checked against
+    every row); without ``x_start`` it is that claim.
+    """
+    if x_start is None:
+        return pb.claim(k)
+    import daqp
+
+    from .solvers import BIG, _crossed
+
+    lo, hi, clo, chi, ok = pb.stack.bounds(k)
+    pb.n_claims += 1
+    fa = pb.fast
+    fa.n_claims += 1
+    state: str = "rejected"
+    xx: Array | None = None
+    if ok:
+        blo, bhi = fa._merged(lo, hi, clo, chi)
+        if not np.any(_crossed(blo, bhi, 1e-12)):
+            Gr, lor, hir = fa._rows(lo, hi)
+            bu = np.concatenate([np.where(np.isfinite(bhi), bhi, BIG), np.minimum(hir, BIG)])
+            bl = np.concatenate([np.where(np.isfinite(blo), blo, -BIG), np.maximum(lor, -BIG)])
+            if Gr.shape[0] == 0:
+                Gr = np.zeros((1, fa.n_cols))
+                bu, bl = np.append(bu, BIG), np.append(bl, -BIG)
+            x, _f, flag, _info = daqp.solve(
+                fa._eye,
+                fa._zero,
+                Gr,
+                bu,
+                bl,
+                np.zeros(bu.size, dtype=np.int32),
+                primal_tol=1e-9,
+                iter_limit=20000,
+                primal_start=np.ascontiguousarray(np.clip(x_start, blo, bhi)),
+            )
+            if flag in (1, 2):
+                xx = np.asarray(x, dtype=float)
+                state = "feasible" if fa.check(xx, lo, hi, clo, chi) else "unknown"
+                if state != "feasible":
+                    xx = None
+            else:
+                state = "rejected" if flag == -1 else "unknown"
+    else:
+        state = "infeasible"
+    pb.trace.append((k, state))
+    return state, xx
+
+
+def _point_ok(pb: _Problem, k: int, x: Array | None) -> bool:
+    """``x`` (a candidate warm start) meets every row of ``k*`` (checked, 1e-7 scaled)."""
+    if x is None or x.shape != (pb.nv,):
+        return False
+    lo, hi, clo, chi, ok = pb.stack.bounds(k)
+    return bool(ok) and pb.fast.check(x, lo, hi, clo, chi)
+
+
+def _table_search(
+    pb: _Problem,
+    hint: int | None,
+    cands: list[Array],
+    prove: bool,
+) -> tuple[int | None, Array | None, bool | None, str]:
+    """Minimum ``k*`` of one table entry: candidates, warm claims, then evidence at ``k* - 1``.
+
+    ``cands`` are points (the previous references extrapolated / scaled) checked
+    against every row at ``hint`` -- a feasible one replaces a claim.  The search
+    gallops from ``hint`` with DAQP claims warm-started at the best point so far.
+    ``prove=True``: ``k* - 1`` is proven (:meth:`_Problem.prove`); should the
+    proof find it feasible, :func:`_search` takes over from there.
+    ``prove=False``: DAQP's rejection of ``k* - 1`` is the (uncertified)
+    evidence.  Returns ``(k, x, minimal, evidence)``.
+    """
+    hi = min(pb.M, pb.N - 1)
+    best: int | None = None
+    best_x: Array | None = None
+    h = hi if hint is None else min(max(int(hint), 0), hi)
+    for c in cands:
+        if _point_ok(pb, h, c):
+            best, best_x = h, c
+            break
+    warm = cands[0] if cands else None
+    lo = -1
+    seen: dict[int, str] = {}
+    if best is None:
+        # gallop up from the hint (claims warm-started at the candidate)
+        k, step = h, 1
+        while True:
+            state, x = _warm_claim(pb, k, warm)
+            seen[k] = state
+            if state == "feasible":
+                best, best_x = k, x
+                break
+            if k >= hi:
+                state, x = pb.feasible(hi)  # a proven answer for the top
+                if state == "feasible":
+                    best, best_x = hi, x
+                    break
+                return None, None, None, "infeasible"
+            lo, k, step = k, min(k + step, hi), 2 * step
+    assert best_x is not None
+    # down from best: the neighbour first (k* unchanged is the common case), then
+    # galloping, then bisection; claims warm-started at the best point so far
+    step = 1
+    while best > 0 and best - 1 > lo:
+        k = max(best - step, lo + 1)
+        state, x = _warm_claim(pb, k, best_x)
+        seen[k] = state
+        if state == "feasible":
+            best, best_x, step = k, x, 2 * step
+        else:
+            lo = k
+            break
+    while best - lo > 1:
+        mid = (best + lo) // 2
+        state, x = _warm_claim(pb, mid, best_x)
+        seen[mid] = state
+        if state == "feasible":
+            best, best_x = mid, x
+        else:
+            lo = mid
+    if best == 0:
+        return best, best_x, True, "bottom"
+    if not prove:
+        return best, best_x, None, "rejected" if seen.get(best - 1) == "rejected" else "unknown"
+    state, x = pb.prove(best - 1, best_x)
+    if state == "infeasible":
+        return best, best_x, True, "proof"
+    if state == "feasible":  # a wrong rejection: the proven search takes over below
+        k2, x2, minimal = _search(pb, -1, best - 1, "daqp", max(best - 2, 0))
+        if k2 is None or x2 is None:  # pragma: no cover - the proof found a point
+            return best - 1, x, False, "unknown"
+        return k2, x2, minimal, "proof" if minimal else "unknown"
+    return best, best_x, False, "unknown"
 
 
 def seek_table(
@@ -1354,48 +1517,82 @@ def seek_table(
     lengths: Any,
     settle_band: float,
     *,
-    horizon: int,
-    control_horizon: int,
+    horizon: int | None = None,
+    control_horizon: int | None = None,
     energy: bool = True,
     solver: str = "auto",
+    prove: bool = True,
+    grow: bool | None = None,
+    margin: int = 20,
     **limits: Any,
 ) -> SeekTable:
     """Minimum-time seeks for every length, warm-started from the previous one.
 
-    One problem serves all lengths (only bounds change with the target); each
-    search claims the previous ``k*`` with DAQP, gallops down or up from it
-    (``k*`` is only roughly monotone in the length, so both directions) and
-    proves ``k* - 1`` infeasible (phase-1 LP + checked Farkas certificate, or
-    HiGHS): usually two or three small solves per length.
+    One problem serves all lengths of one horizon (only bounds change with the
+    target).  Horizon policy (``grow``): before each length the control
+    horizon must cover ``ceil(1.3 k*_prev) + margin``; when it does not (or no
+    ``k* <= M`` is found) the problem is rebuilt with ``M`` grown by at least
+    x1.5 (so a table needs few rebuilds) and ``N`` with it (``N - M`` kept
+    when ``horizon`` is given, else the default tail of :func:`seek`).  ``k*``
+    is the minimum for the ``(N, M)`` recorded per length: a longer control
+    horizon can only lower it.
+
+    Warm starts between lengths: the previous references extrapolated to the
+    new length (exact while the active set of the minimum-norm point stays
+    the same) and scaled are checked against every row at the previous
+    ``k*`` -- a match costs one product with the rows instead of a solve --
+    and they warm-start DAQP's active set for the claims.  The search
+    gallops from the previous ``k*`` in both directions.
 
     Parameters
     ----------
     loop : ClosedLoop
         The closed loop (``x0 = 0``).
     lengths : array_like, shape (L,)
-        Seek lengths in output units, increasing.
+        Seek lengths in output units (increasing is fastest).
     settle_band : float
         Settle half-width.
-    horizon, control_horizon : int
-        ``N`` and ``M`` for every length (``M`` must cover the longest seek).
+    horizon, control_horizon : int, optional
+        ``N`` and ``M`` (the first ones when the policy grows them).  Default:
+        ``M = 60`` and ``N`` as in :func:`seek`.
     energy : bool
         Also solve the minimum-energy QP per length.
     solver : str
         QP back end (see :func:`seek`).
+    prove : bool
+        Certify every ``k*`` (``k* - 1`` proven infeasible: phase-1 LP with a
+        checked Farkas certificate, or HiGHS).  ``False``: DAQP's rejection of
+        ``k* - 1`` is kept as evidence (``k_star_minimal`` is ``None``) -- fast,
+        for firmware tables; the references are still checked points.
+    grow : bool, optional
+        Apply the horizon policy; default: only when ``control_horizon`` is
+        not given.
+    margin : int
+        Samples added to ``1.3 k*_prev`` by the horizon policy.
     **limits
-        ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights`` as in :func:`seek`.
+        ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights``, ``y_bounds``
+        as in :func:`seek`.
 
     Returns
     -------
     SeekTable
+
+    Raises
+    ------
+    ParameterError
+        For unknown options, bad horizons or solver names.
 
     Examples
     --------
     >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
     >>> tab = seek_table(ClosedLoop.from_plant(G), [1.0, 4.0, 9.0], 0.05, u_max=1.0,
     ...                  horizon=30, control_horizon=10)
-    >>> tab.k_star.tolist()
-    [2, 4, 6]
+    >>> tab.k_star.tolist(), tab.k_star_minimal
+    ([2, 4, 6], (True, True, True))
+    >>> fast = seek_table(ClosedLoop.from_plant(G), [1.0, 4.0, 9.0, 30.0], 0.05, u_max=1.0,
+    ...                   prove=False)
+    >>> fast.k_star.tolist(), fast.evidence[-1], fast.k_star_minimal[-1] is None
+    ([2, 4, 6, 11], 'rejected', True)
     """
     t0 = time.perf_counter()
     _check_solver(solver)
@@ -1405,53 +1602,121 @@ def seek_table(
     if bad:
         msg = f"seek_table: unknown options {sorted(bad)}; allowed {sorted(allowed)}"
         raise ParameterError(msg)
-    M, N = int(control_horizon), int(horizon)
-    base = _make_spec(
-        [loop],
-        1.0,
-        settle_band,
-        limits.get("u_max"),
-        limits.get("du_max"),
-        limits.get("r_max"),
-        limits.get("dr_max"),
-        limits.get("y_bounds"),
-        None,
-        limits.get("weights"),
-        None,
-        None,
-        None,
-    )
-    pb = _Problem([loop], base, N, M)
-    eps = float(base.eps[0])
+    if grow is None:
+        grow = control_horizon is None
+    M = _DEFAULT_M if control_horizon is None else int(control_horizon)
+    if M < 1:
+        msg = f"control_horizon must be >= 1 sample; got {control_horizon}"
+        raise ParameterError(msg)
+    if horizon is not None and int(horizon) < M:
+        msg = f"horizon N={horizon} must be >= control_horizon M={M}; pass a longer horizon"
+        raise ParameterError(msg)
+    if int(margin) != margin or margin < 0:
+        msg = f"margin must be an integer >= 0 (samples); got {margin!r}"
+        raise ParameterError(msg)
+    tail = None if horizon is None else int(horizon) - M
+
+    def spec() -> _Spec:
+        return _make_spec(
+            [loop],
+            1.0,
+            settle_band,
+            limits.get("u_max"),
+            limits.get("du_max"),
+            limits.get("r_max"),
+            limits.get("dr_max"),
+            limits.get("y_bounds"),
+            None,
+            limits.get("weights"),
+            None,
+            None,
+            None,
+        )
+
+    def build(m: int) -> _Problem:
+        n = m + tail if tail is not None else _default_N([loop], m, m)
+        return _Problem([loop], spec(), n, m)
+
+    pb = build(M)
+    eps = float(pb.spec.eps[0])
+    lp_solver = "highs" if solver in ("highs", "cvxpy") else "daqp"
     ks = np.full(L.size, -1)
     en = np.full(L.size, np.nan)
-    mins = np.zeros(L.size, dtype=bool)
+    mins: list[bool | None] = []
+    ev: list[str] = []
+    Ms = np.zeros(L.size, dtype=int)
+    Ns = np.zeros(L.size, dtype=int)
     rs: list[Array] = []
-    lp_solver = "highs" if solver in ("highs", "cvxpy") else "daqp"
+    n_solves = proofs = 0
+    rebuilds = 1
     k_prev: int | None = None
+    hist: list[tuple[float, int, Array]] = []  # (length, k*, LP point) at this horizon
+
+    def grow_to(m: int) -> None:
+        nonlocal pb, M, n_solves, proofs, rebuilds
+        n_solves += len(pb.trace)
+        proofs += pb.fast.n_proofs
+        M = min(max(m, math.ceil(1.5 * M)), _MAX_M)
+        pb = build(M)
+        rebuilds += 1
+        hist.clear()
+
     for i, t in enumerate(L):
-        pb.retarget(float(t), eps)
-        # warm start: claim the previous k*, gallop down/up from it, prove k* - 1
-        k, x, minimal = _search(pb, -1, min(M, N - 1), lp_solver, k_prev)
+        if grow and k_prev is not None and math.ceil(1.3 * k_prev) + margin > M < _MAX_M:
+            grow_to(math.ceil(1.3 * k_prev) + margin)
+        while True:
+            pb.retarget(float(t), eps)
+            if lp_solver == "highs":
+                k, x, mb = _search(pb, -1, min(pb.M, pb.N - 1), lp_solver, k_prev)
+                minimal: bool | None = mb
+                why = "proof" if mb else "unknown"
+                if k is None:
+                    why = "infeasible"
+            else:
+                cands: list[Array] = []
+                if len(hist) >= 2 and hist[-1][1] == hist[-2][1] and hist[-1][0] != hist[-2][0]:
+                    (t1, _k1, x1), (t2, _k2, x2) = hist[-2], hist[-1]
+                    cands.append(x2 + (x2 - x1) * ((t - t2) / (t2 - t1)))
+                if hist and hist[-1][0] != 0.0:
+                    cands.append(hist[-1][2] * (t / hist[-1][0]))
+                k, x, minimal, why = _table_search(pb, k_prev, cands, prove)
+            if k is None and grow and M < _MAX_M:
+                grow_to(math.ceil(1.5 * M))
+                continue
+            break
+        Ms[i], Ns[i] = pb.M, pb.N
+        ev.append(why)
         if k is None or x is None:
+            mins.append(None)
             rs.append(np.zeros((0, pb.n_r)))
             continue
-        ks[i], mins[i] = k, minimal
+        ks[i] = k
+        mins.append(minimal)
         k_prev = k
+        hist.append((float(t), k, x))
+        del hist[:-2]
         if energy:
             res = pb.qp(k, solver, x)
             if res.status == "optimal" and res.x is not None:
                 x = res.x
                 en[i] = pb.energy(x)
-        rs.append(x.reshape(M, pb.n_r))
+        rs.append(x.reshape(pb.M, pb.n_r))
+    n_solves += len(pb.trace)
+    proofs += pb.fast.n_proofs if lp_solver == "daqp" else 0
     return SeekTable(
         lengths=L,
         k_star=ks,
         energy=en,
         r=rs,
-        minimal=mins,
-        lp_count=len(pb.trace),
+        minimal=np.array([m is True for m in mins], dtype=bool),
+        lp_count=n_solves,
         solve_ms=(time.perf_counter() - t0) * 1e3,
-        horizon=N,
-        control_horizon=M,
+        horizon=int(Ns.max()) if L.size else pb.N,
+        control_horizon=int(Ms.max()) if L.size else pb.M,
+        horizons=Ns,
+        control_horizons=Ms,
+        k_star_minimal=tuple(mins),
+        evidence=tuple(ev),
+        proofs=proofs,
+        rebuilds=rebuilds,
     )
