@@ -1223,8 +1223,32 @@ def _limit_text(name: str, spec: _Spec) -> tuple[str, float] | None:
     return None
 
 
+def _widen_factor(pb: _Problem, k: int, group: str) -> float | None:
+    """Smallest scale factor on ``group``'s limits that makes ``k`` feasible (bisection)."""
+    lo, hi = 1.0, 2.0
+    while pb.feasible(k, widen={group: hi}, log=False)[0] != "feasible":
+        if hi >= 2**30:
+            return None
+        lo, hi = hi, hi * 2
+    for _ in range(30):
+        if hi / lo - 1 < 1e-4:
+            break
+        mid = math.sqrt(lo * hi)
+        if pb.feasible(k, widen={group: mid}, log=False)[0] == "feasible":
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def _diagnose(pb: _Problem, k: int) -> tuple[str, str | None, str | None]:
-    """Relax each group alone; for a blocking one bisect its limit scale factor."""
+    """Relax each group alone; the blocking group is the one needing the least widening.
+
+    Every group whose relaxation alone makes ``k`` feasible is a candidate;
+    for those with a numeric limit the smallest sufficient scale factor is
+    found by bisection, and the group with the smallest factor is reported
+    (the limit the user can most easily change), the others listed.
+    """
     st = pb.stack
     groups = [g for g in st.names if g != "targeting" or st.has_targeting]
     const_bad = st.blocking_constant_groups(k)
@@ -1233,40 +1257,39 @@ def _diagnose(pb: _Problem, k: int) -> tuple[str, str | None, str | None]:
         state, _ = pb.feasible(k, relax=(g,), log=False)
         if state == "feasible":
             alone.append(g)
-    if const_bad:
-        blocking = const_bad[0]
-    elif alone:
-        blocking = alone[0]
-    else:
-        blocking = None
     parts = [f"no reference meets every constraint with k*={k}, M={pb.M}, N={pb.N}"]
-    suggestion = None
-    if blocking is None:
+    if not const_bad and not alone:
         parts.append(
             f"no single constraint group ({', '.join(groups)}) blocks alone; several "
             "limits together are too tight"
         )
         suggestion = "relax several limits or lengthen the seek (k_star / control_horizon)"
         return "; ".join(parts), "+".join(groups), suggestion
+    factors: dict[str, tuple[str, float, float]] = {}
+    if not const_bad:
+        for g in alone:
+            info = _limit_text(g, pb.spec)
+            if info is None:
+                continue
+            f = _widen_factor(pb, k, g)
+            if f is not None:
+                factors[g] = (info[0], info[1], f)
+    if const_bad:
+        blocking = const_bad[0]
+    elif factors:
+        blocking = min(factors, key=lambda g: factors[g][2])
+    else:
+        blocking = alone[0]
     parts.append(
         f"the {blocking!r} constraints block it (relaxing "
         f"{'it' if len(alone) <= 1 else 'any of ' + ', '.join(alone)} alone makes it feasible)"
     )
-    info = _limit_text(blocking, pb.spec)
-    if info is not None and blocking not in const_bad:
-        pname, val = info
-        lo, hi = 1.0, 2.0
-        while pb.feasible(k, widen={blocking: hi}, log=False)[0] != "feasible" and hi < 2**30:
-            lo, hi = hi, hi * 2
-        for _ in range(30):
-            if hi / lo - 1 < 1e-4:
-                break
-            mid = math.sqrt(lo * hi)
-            if pb.feasible(k, widen={blocking: mid}, log=False)[0] == "feasible":
-                hi = mid
-            else:
-                lo = mid
-        suggestion = f"widen {pname} by x{hi:.4g} (to about {val * hi:.6g})"
+    if blocking in factors:
+        pname, val, f = factors[blocking]
+        suggestion = f"widen {pname} by x{f:.4g} (to about {val * f:.6g})"
+        others = [f"{factors[g][0]} by x{factors[g][2]:.4g}" for g in factors if g != blocking]
+        if others:
+            suggestion += f" (or widen {', '.join(others)})"
     else:
         suggestion = f"relax the {blocking} constraints"
     # a longer seek: the smallest feasible k* within this horizon
