@@ -74,3 +74,33 @@ def test_seek_cli_uses_the_plants_recommended_horizons(capsys):
     assert rc == 0
     assert out["feasible"] is True
     assert out["k_star"] == 10  # the paper's headline figure
+
+
+def test_loopshape_exports_q_filter_coefficients(tmp_path, capsys):
+    import json
+
+    import numpy as np
+
+    args = [
+        "loopshape",
+        "--band",
+        "880",
+        "--band",
+        "1600",
+        "--alpha",
+        "0.945",
+        "--delay",
+        "3",
+        "--gain",
+        "0.8",
+        "--json",
+    ]
+    assert main([*args, "--out", str(tmp_path / "q.npz")]) == 0
+    data = json.loads(capsys.readouterr().out)
+    saved = np.load(tmp_path / "q.npz")
+    np.testing.assert_allclose(saved["q_num"], data["q_num"], rtol=0, atol=0)
+    np.testing.assert_allclose(saved["q_den"], data["q_den"], rtol=0, atol=0)
+    assert main([*args, "--out", str(tmp_path / "q.h")]) == 0
+    header = (tmp_path / "q.h").read_text()
+    assert "int16_t q_num_q" in header
+    assert "max quantisation error" in header

@@ -9,6 +9,7 @@ import numpy as np
 import typer
 
 from ..errors import ParameterError
+from ..export import export_arrays
 from ..loopshape import QDesign, design_q, robust_stability
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
@@ -92,6 +93,10 @@ def loopshape(
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Directory for Q, 1 - z^-mQ and S PNGs.")
     ] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("--out", help="Write Q and K coefficients (.csv, .npz, .json or .h)."),
+    ] = None,
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> None:
@@ -127,6 +132,22 @@ def loopshape(
     }
     if opts["plot"] is not None:
         data["plots"] = _plots(Path(opts["plot"]), q, loop)
+    if opts["out"] is not None:
+        # firmware form: coefficients in ascending powers of z^-1, int16 scaling in the header
+        meta = {
+            "bands_hz": list(q.bands_hz),
+            "alpha": q.alpha,
+            "delay": q.delay,
+            "fs": q.fs,
+            "b0": opts["b0"],
+            "gain": opts["gain"],
+        }
+        res = export_arrays(
+            Path(opts["out"]),
+            {"q_num": q.q_num, "q_den": q.q_den, "k_poly": q.k_poly},
+            metadata=meta,
+        )
+        data["out"] = str(res.path)
 
     def human() -> None:
         from rich.console import Console
