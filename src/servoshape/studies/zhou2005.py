@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 
 from .._io import atomic_open
+from ..export import export_arrays
 from ..lti import DiscreteModel
 from ..plants import get_plant
 from ..profiles import Method, Profile, time_optimal_profile
@@ -139,15 +140,6 @@ def _filters(dt: float, f1: float, z1: float, f2: float, z2: float) -> dict[str,
         "si": convolve(si(f1, z1, 0.05, 0.2, dt=dt), si(f2, z2, 0.05, 0.2, dt=dt)),
         "rect": convolve(rect(f1, z1, dt=dt), rect(f2, z2, dt=dt)),
     }
-
-
-def _write_csv(path: Path, columns: dict[str, Array]) -> None:
-    n = max(len(v) for v in columns.values())
-    with atomic_open(path, "w") as fh:
-        w = csv.writer(fh, lineterminator="\n")
-        w.writerow(list(columns))
-        for i in range(n):
-            w.writerow([f"{float(v[i]):.10g}" if i < len(v) else "" for v in columns.values()])
 
 
 def _plot_series(
@@ -294,7 +286,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
 
     # ---- data
     t_ms = np.arange(u_to.size + TAIL) * dt * 1e3
-    _write_csv(
+    export_arrays(
         out / "time_optimal.csv",
         {
             "t_ms": t_ms,
@@ -305,11 +297,11 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     )
     for name, u in (("shaped_mode1", u_1), ("shaped_modes12", u_12)):
         tt = np.arange(u.size + TAIL) * dt * 1e3
-        _write_csv(
+        export_arrays(
             out / f"{name}.csv",
             {"t_ms": tt, "u": u, "velocity": sims[name][:, 1], "position": sims[name][:, 0]},
         )
-    _write_csv(
+    export_arrays(
         out / "filters.csv",
         {
             "k": np.arange(r12.samples),
