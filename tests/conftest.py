@@ -14,3 +14,13 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 def rng() -> np.random.Generator:
     """A seeded generator so every test is reproducible."""
     return np.random.default_rng(20261212)
+
+
+# Property tests draw the same examples on every run (CI included): reproducible, not flaky.
+try:
+    from hypothesis import settings
+
+    settings.register_profile("servoshape", derandomize=True, deadline=None)
+    settings.load_profile("servoshape")
+except ImportError:  # pragma: no cover - hypothesis is a test dependency
+    pass
