@@ -240,7 +240,9 @@ def test_state_space_errors(tmp_path: Path, change: dict[str, Any], match: str) 
 modes_strategy = st.lists(
     st.tuples(
         st.floats(10.0, 2e4),
-        st.floats(0.0, 1.5),
+        # zeta >= 1e-4: an undamped mode evaluated exactly at its own frequency is a pole,
+        # not a test of the file format (HDD tables have zeta >= 1e-3)
+        st.floats(1e-4, 1.5),
         st.floats(-10.0, 10.0).filter(lambda x: abs(x) > 1e-3),
         st.floats(-1e-3, 1e-3),
     ),
