@@ -338,11 +338,12 @@ class _Problem:
         """The proof is cheap (DAQP phase-1): skip the claim at ``k* - 1``."""
         return self.nv <= DaqpFeasibility.MAX_PHASE1
 
-    def claim(self, k: int) -> tuple[str, Array | None]:
+    def claim(self, k: int, x_start: Array | None = None) -> tuple[str, Array | None]:
         """Fast DAQP claim for ``k*`` (a search step): ``"feasible"`` (checked point),
-        ``"rejected"`` (DAQP's infeasible exit -- not a proof) or ``"unknown"``."""
+        ``"rejected"`` (DAQP's infeasible exit -- not a proof) or ``"unknown"``;
+        ``x_start`` warm-starts DAQP."""
         lo, hi, clo, chi, ok = self.stack.bounds(k)
-        state, x = ("infeasible", None) if not ok else self.fast.claim(lo, hi, clo, chi)
+        state, x = ("infeasible", None) if not ok else self.fast.claim(lo, hi, clo, chi, x_start)
         self.trace.append((k, state))
         self.n_claims += 1
         return state, x
@@ -1397,57 +1398,6 @@ class SeekTable:
         return int(np.sum(self.k_star >= 0))
 
 
-def _warm_claim(pb: _Problem, k: int, x_start: Array | None) -> tuple[str, Array | None]:
-    """DAQP claim for ``k*`` warm-started at ``x_start`` (its nearly active rows).
-
-    Same answers as :meth:`_Problem.claim` (a returned point is checked against
-    every row); without ``x_start`` it is that claim.
-    """
-    if x_start is None:
-        return pb.claim(k)
-    import daqp
-
-    from .solvers import BIG, _crossed
-
-    lo, hi, clo, chi, ok = pb.stack.bounds(k)
-    pb.n_claims += 1
-    fa = pb.fast
-    fa.n_claims += 1
-    state: str = "rejected"
-    xx: Array | None = None
-    if ok:
-        blo, bhi = fa._merged(lo, hi, clo, chi)
-        if not np.any(_crossed(blo, bhi, 1e-12)):
-            Gr, lor, hir = fa._rows(lo, hi)
-            bu = np.concatenate([np.where(np.isfinite(bhi), bhi, BIG), np.minimum(hir, BIG)])
-            bl = np.concatenate([np.where(np.isfinite(blo), blo, -BIG), np.maximum(lor, -BIG)])
-            if Gr.shape[0] == 0:
-                Gr = np.zeros((1, fa.n_cols))
-                bu, bl = np.append(bu, BIG), np.append(bl, -BIG)
-            x, _f, flag, _info = daqp.solve(
-                fa._eye,
-                fa._zero,
-                Gr,
-                bu,
-                bl,
-                np.zeros(bu.size, dtype=np.int32),
-                primal_tol=1e-9,
-                iter_limit=20000,
-                primal_start=np.ascontiguousarray(np.clip(x_start, blo, bhi)),
-            )
-            if flag in (1, 2):
-                xx = np.asarray(x, dtype=float)
-                state = "feasible" if fa.check(xx, lo, hi, clo, chi) else "unknown"
-                if state != "feasible":
-                    xx = None
-            else:
-                state = "rejected" if flag == -1 else "unknown"
-    else:
-        state = "infeasible"
-    pb.trace.append((k, state))
-    return state, xx
-
-
 def _point_ok(pb: _Problem, k: int, x: Array | None) -> bool:
     """``x`` (a candidate warm start) meets every row of ``k*`` (checked, 1e-7 scaled)."""
     if x is None or x.shape != (pb.nv,):
@@ -1487,7 +1437,7 @@ def _table_search(
         # gallop up from the hint (claims warm-started at the candidate)
         k, step = h, 1
         while True:
-            state, x = _warm_claim(pb, k, warm)
+            state, x = pb.claim(k, warm)
             seen[k] = state
             if state == "feasible":
                 best, best_x = k, x
@@ -1505,7 +1455,7 @@ def _table_search(
     step = 1
     while best > 0 and best - 1 > lo:
         k = max(best - step, lo + 1)
-        state, x = _warm_claim(pb, k, best_x)
+        state, x = pb.claim(k, best_x)
         seen[k] = state
         if state == "feasible":
             best, best_x, step = k, x, 2 * step
@@ -1514,7 +1464,7 @@ def _table_search(
             break
     while best - lo > 1:
         mid = (best + lo) // 2
-        state, x = _warm_claim(pb, mid, best_x)
+        state, x = pb.claim(mid, best_x)
         seen[mid] = state
         if state == "feasible":
             best, best_x = mid, x

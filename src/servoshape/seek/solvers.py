@@ -577,11 +577,14 @@ class DaqpFeasibility:
             and np.all(x <= chi + tol * np.maximum(1, np.abs(chi)))
         )
 
-    def claim(self, lo: Array, hi: Array, clo: Array, chi: Array) -> tuple[str, Array | None]:
+    def claim(
+        self, lo: Array, hi: Array, clo: Array, chi: Array, x_start: Array | None = None
+    ) -> tuple[str, Array | None]:
         """Minimum-norm point: ``("feasible", x)``, ``("rejected", None)`` or ``("unknown", None)``.
 
         ``"rejected"`` is DAQP's infeasible exit: a claim that steers a search,
-        never a proof.
+        never a proof.  ``x_start`` (clipped to the column bounds) warm-starts
+        DAQP's active set; the answer is checked against every row either way.
         """
         import daqp
 
@@ -595,6 +598,9 @@ class DaqpFeasibility:
         if Gr.shape[0] == 0:
             Gr = np.zeros((1, self.n_cols))
             bu, bl = np.append(bu, BIG), np.append(bl, -BIG)
+        start: dict[str, Array] = {}
+        if x_start is not None:
+            start["primal_start"] = np.ascontiguousarray(np.clip(x_start, blo, bhi))
         x, _f, flag, _info = daqp.solve(
             self._eye,
             self._zero,
@@ -604,6 +610,7 @@ class DaqpFeasibility:
             np.zeros(bu.size, dtype=np.int32),
             primal_tol=1e-9,
             iter_limit=20000,
+            **start,
         )
         if flag in (1, 2):
             xx = np.asarray(x, dtype=float)
