@@ -255,8 +255,9 @@ def test_sigkill_then_resume_loses_and_redoes_nothing(tmp_path: Path) -> None:
     assert set(starts) == set(ids)
     assert all(starts[t] == 1 for t in done_before)
     assert {p.name: p.stat().st_mtime_ns for p in _parts(store) if p.name in before} == before
-    # only tasks that were running at the kill ran twice (at most one per worker)
-    assert sum(c - 1 for c in starts.values()) <= 2
+    # only tasks not yet stored at the kill ran twice: one running per worker, plus one
+    # finished result per worker still in flight to the client (never a stored one)
+    assert sum(c - 1 for c in starts.values()) <= 2 * 2
     assert not (store / ".lock").exists()
 
 
