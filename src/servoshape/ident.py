@@ -317,6 +317,31 @@ def _hankel(Y: Array, p: int, q: int, start: int) -> Array:
     return np.transpose(Y[idx], (0, 2, 1)).reshape(p * ny, q)
 
 
+def _shift_realize(
+    H0: Array,
+    H1: Array,
+    ny: int,
+    order: int | None,
+    max_order: int,
+    rule: str,
+    noise_factor: float,
+) -> tuple[Array, Array, Array, Array, int, float]:
+    """Balanced ``A, C`` from a Hankel matrix ``H0`` and its one-step shift ``H1``.
+
+    Returns ``A, C, s, Vt_n (n rows, scaled by sqrt(s)), n, noise floor``.
+    """
+    U, s, Vt = np.linalg.svd(H0, full_matrices=False)
+    if order is None:
+        n, floor = _select_order(s, max_order, rule, noise_factor)
+    else:
+        n, floor = order, _select_order(s, max_order, rule, noise_factor)[1]
+    _check_rank(s, n)
+    sq = np.sqrt(s[:n])
+    A = (U[:, :n].T @ H1 @ Vt[:n].T) / sq[:, None] / sq[None, :]
+    C = U[:ny, :n] * sq
+    return A, C, s, sq[:, None] * Vt[:n], n, floor
+
+
 def _gra_ac(
     Y: Array, p: int, order: int | None, max_order: int, rule: str, noise_factor: float
 ) -> tuple[Array, Array, Array, int, float]:
@@ -327,15 +352,7 @@ def _gra_ac(
     # right-multiplication by Pi = I - 1 1^T / q: remove the row means
     Y0p = Y0 - Y0.mean(axis=1, keepdims=True)
     Y1p = Y1 - Y1.mean(axis=1, keepdims=True)
-    U, s, Vt = np.linalg.svd(Y0p, full_matrices=False)
-    if order is None:
-        n, floor = _select_order(s, max_order, rule, noise_factor)
-    else:
-        n, floor = order, _select_order(s, max_order, rule, noise_factor)[1]
-    _check_rank(s, n)
-    sq = np.sqrt(s[:n])
-    A = (U[:, :n].T @ Y1p @ Vt[:n].T) / sq[:, None] / sq[None, :]
-    C = U[:ny, :n] * sq
+    A, C, s, _, n, floor = _shift_realize(Y0p, Y1p, ny, order, max_order, rule, noise_factor)
     return A, C, s, n, floor
 
 
@@ -350,16 +367,8 @@ def _era_abcd(
     q = L - 1 - p
     H0 = _hankel(h, p, q, 1)
     H1 = _hankel(h, p, q, 2)
-    U, s, Vt = np.linalg.svd(H0, full_matrices=False)
-    if order is None:
-        n, floor = _select_order(s, max_order, rule, noise_factor)
-    else:
-        n, floor = order, _select_order(s, max_order, rule, noise_factor)[1]
-    _check_rank(s, n)
-    sq = np.sqrt(s[:n])
-    A = (U[:, :n].T @ H1 @ Vt[:n].T) / sq[:, None] / sq[None, :]
-    C = U[:ny, :n] * sq
-    B = sq[:, None] * Vt[:n, :1]
+    A, C, s, V, n, floor = _shift_realize(H0, H1, ny, order, max_order, rule, noise_factor)
+    B = V[:, :1]
     D = h[0][:, None]
     return A, B, C, D, s, n, floor
 
