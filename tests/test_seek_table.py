@@ -1,13 +1,17 @@
-"""Tests of servoshape.seek.seek_table: horizon policy, prove=False, warm starts."""
+"""Tests of servoshape.seek.seek_table: the reach LPs, certificates, horizon policy."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from servoshape.errors import ParameterError
 from servoshape.lti import DiscreteModel
 from servoshape.seek import ClosedLoop, seek, seek_table
+from servoshape.seek.problem import _make_spec, _Problem
+from servoshape.seek.table import _ReachLP
 
 
 def _loop() -> ClosedLoop:
@@ -23,12 +27,13 @@ OPTS = {"u_max": 1.0}
 
 
 @pytest.fixture(scope="module")
-def proven() -> object:
-    return seek_table(_loop(), LENGTHS, 0.1, control_horizon=10, grow=True, **OPTS)
+def table() -> object:
+    return seek_table(_loop(), LENGTHS, 0.1, control_horizon=25, grow=True, energy=False, **OPTS)
 
 
-def test_proven_table_equals_independent_seeks(proven: object) -> None:
-    tab = proven
+def test_table_equals_independent_seeks(table: object) -> None:
+    """k* per length = the bisection of seek() at the same (N, M), both certified."""
+    tab = table
     loop = _loop()
     for i, t in enumerate(LENGTHS):
         ref = seek(
@@ -38,6 +43,7 @@ def test_proven_table_equals_independent_seeks(proven: object) -> None:
             horizon=int(tab.horizons[i]),  # type: ignore[attr-defined]
             control_horizon=int(tab.control_horizons[i]),  # type: ignore[attr-defined]
             objective="feasible",
+            solver="highs",
             **OPTS,  # type: ignore[arg-type]
         )
         assert tab.k_star[i] == ref.k_star, t  # type: ignore[attr-defined]
@@ -47,51 +53,111 @@ def test_proven_table_equals_independent_seeks(proven: object) -> None:
     assert bool(np.all(tab.minimal))  # type: ignore[attr-defined]
 
 
-def test_horizon_policy_grows_so_every_length_is_feasible(proven: object) -> None:
-    tab = proven
-    assert tab.feasible_count == len(LENGTHS)  # type: ignore[attr-defined]
-    M = tab.control_horizons  # type: ignore[attr-defined]
-    assert M[0] == 10
-    assert M[-1] > 10  # the longest seeks need more than the first horizon
-    assert bool(np.all(np.diff(M) >= 0))
-    # grown in steps (x1.5 at least): few rebuilds, and the horizon covers k*
-    assert tab.rebuilds == len(np.unique(M))  # type: ignore[attr-defined]
-    assert tab.rebuilds <= 5  # type: ignore[attr-defined]
-    assert bool(np.all(tab.k_star <= M))  # type: ignore[attr-defined]
-    # the same lengths with the first horizon fixed: the long ones do not fit
-    fixed = seek_table(_loop(), LENGTHS, 0.1, control_horizon=10, horizon=30, **OPTS)
-    assert fixed.feasible_count < len(LENGTHS)
-    assert bool(np.all(fixed.control_horizons == 10))
-
-
-def test_unproven_table_gives_feasible_references(proven: object) -> None:
-    fast = seek_table(_loop(), LENGTHS, 0.1, control_horizon=10, grow=True, prove=False, **OPTS)
-    tab = proven
+def test_one_sample_less_is_infeasible_by_an_independent_lp(table: object) -> None:
+    tab = table
     loop = _loop()
-    assert fast.proofs == 0
-    assert fast.feasible_count == len(LENGTHS)
-    assert bool(np.all(fast.control_horizons == tab.control_horizons))  # type: ignore[attr-defined]
     for i, t in enumerate(LENGTHS):
-        assert fast.k_star[i] >= tab.k_star[i]  # type: ignore[attr-defined]
-        assert fast.evidence[i] in ("rejected", "bottom")
-        assert fast.k_star_minimal[i] is (True if fast.evidence[i] == "bottom" else None)
-        # re-simulated: r, then the residual r_s, stays in the band from k* on, |u| <= 1
-        R = fast.r[i]
-        tail = np.tile(loop.residual(t), (200, 1))
-        sim = loop.simulate(np.vstack([R, tail]))
-        k = int(fast.k_star[i])
+        k = int(tab.k_star[i])  # type: ignore[attr-defined]
+        kw = {
+            "horizon": int(tab.horizons[i]),  # type: ignore[attr-defined]
+            "control_horizon": int(tab.control_horizons[i]),  # type: ignore[attr-defined]
+            "objective": "feasible",
+            "solver": "cvxpy",
+        }
+        at = seek(loop, t, 0.1, k_star=k, **kw, **OPTS)  # type: ignore[arg-type]
+        below = seek(loop, t, 0.1, k_star=k - 1, **kw, **OPTS)  # type: ignore[arg-type]
+        assert at.feasible, t
+        assert not below.feasible, t
+
+
+def test_references_hold_the_band_and_the_limit(table: object) -> None:
+    """Re-simulated: r, then the residual r_s, stays in the band from k* on, |u| <= 1."""
+    tab = table
+    loop = _loop()
+    for i, t in enumerate(LENGTHS):
+        R = tab.r[i]  # type: ignore[attr-defined]
+        assert R.shape == (tab.control_horizons[i], 1)  # type: ignore[attr-defined]
+        sim = loop.simulate(np.vstack([R, np.tile(loop.residual(t), (300, 1))]))
+        k = int(tab.k_star[i])  # type: ignore[attr-defined]
         assert np.max(np.abs(sim["y"][k:, 0] - t)) <= 0.1 + 1e-6
         assert np.max(np.abs(sim["u"][:, 0])) <= 1.0 + 1e-6
 
 
-def test_energy_and_unsorted_lengths() -> None:
+def test_horizon_policy_grows_one_horizon_to_cover_the_longest_seek(table: object) -> None:
+    tab = table
+    M = tab.control_horizons  # type: ignore[attr-defined]
+    k = tab.k_star  # type: ignore[attr-defined]
+    assert bool(np.all(M == tab.control_horizon))  # type: ignore[attr-defined]
+    assert tab.control_horizon > 25  # type: ignore[attr-defined]  # grown from the first
+    assert 1.3 * k.max() + 20 <= tab.control_horizon  # type: ignore[attr-defined]
+    assert 2 <= tab.rebuilds <= 5  # type: ignore[attr-defined]
+    assert bool(np.all(np.diff(k) >= 0))  # one horizon: longer seeks never take less time
+    # the same lengths with the first horizon fixed: the long ones do not fit
+    fixed = seek_table(_loop(), LENGTHS, 0.1, control_horizon=10, horizon=30, energy=False, **OPTS)
+    assert 0 < fixed.feasible_count < len(LENGTHS)
+    assert fixed.evidence[-1] == "infeasible"
+    assert bool(np.all(fixed.control_horizons == 10))
+
+
+def test_reach_curve_is_monotone_and_brackets_every_k_star(table: object) -> None:
+    tab = table
+    reach, kk = tab.reach, tab.reach_k  # type: ignore[attr-defined]
+    assert reach.shape == (kk.size, 2)
+    assert bool(np.all(np.diff(kk) > 0))
+    ok = np.isfinite(reach[:, 1])
+    assert bool(np.all(np.diff(reach[ok, 1]) >= -1e-9))  # longer k*: longer reach
+    # from the block of each length: its reach at k* holds it (checked via seek above)
+    assert float(np.nanmax(reach[:, 1])) >= max(LENGTHS)
+
+
+def test_unsorted_signed_lengths_and_energy() -> None:
     loop = _loop()
-    lengths = [12.0, 3.0, 8.0]
+    lengths = [12.0, -3.0, 8.0, 3.0, 0.0]
     tab = seek_table(loop, lengths, 0.1, control_horizon=20, horizon=60, **OPTS)
     for i, t in enumerate(lengths):
         ref = seek(loop, t, 0.1, control_horizon=20, horizon=60, **OPTS)  # type: ignore[arg-type]
-        assert tab.k_star[i] == ref.k_star
-        np.testing.assert_allclose(tab.energy[i], ref.energy, rtol=1e-6)
+        assert tab.k_star[i] == ref.k_star, t
+        np.testing.assert_allclose(tab.energy[i], ref.energy, rtol=1e-6, atol=1e-9)
+    # the loop is symmetric: -3 and 3 take as long
+    assert tab.k_star[1] == tab.k_star[3]
+    assert tab.evidence[4] == "bottom"
+
+
+def test_tight_targeting_bounds_take_the_full_scan() -> None:
+    """Targeting bounds inside the band of a length: reaches are not nested."""
+    loop = _loop()
+    lengths = [2.0, 4.0]
+    kw = {"control_horizon": 20, "horizon": 60, "y_bounds": (-0.05, 3.0), **OPTS}
+    tab = seek_table(loop, lengths, 0.1, energy=False, **kw)  # type: ignore[arg-type]
+    for i, t in enumerate(lengths):
+        ref = seek(loop, t, 0.1, objective="feasible", solver="highs", **kw)  # type: ignore[arg-type]
+        assert tab.k_star[i] == (ref.k_star if ref.feasible else -1), t
+        if ref.feasible:
+            assert tab.k_star_minimal[i] is True
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    gain=st.floats(0.5, 2.0),
+    u_max=st.floats(0.5, 3.0),
+    eps=st.floats(0.02, 0.5),
+    t=st.floats(0.5, 40.0),
+)
+def test_certificate_bounds_the_lp_optimum(gain: float, u_max: float, eps: float, t: float) -> None:
+    """The checked dual bound is >= the LP maximum and tight to 1e-6 (relative)."""
+    A = np.array([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    G = DiscreteModel(A, [[0.0], [0.0], [gain]], [[1.0, 0.0, 0.0]], [[0.0]], 1.0)
+    C = DiscreteModel([[0.0]], [[1.0]], [[-0.2]], [[0.22]], 1.0)
+    loop = ClosedLoop.from_plant(G, C, references="r1")
+    args = (1.0, eps, u_max, None, None, None, None, None, None, None, None, None)
+    pb = _Problem([loop], _make_spec([loop], *args), 80, 30)
+    lp = _ReachLP(pb, t, -64.0, 64.0, 1e6 * t)
+    for k in (25, 12, 6):
+        status, tau, _x, dual = lp.extreme(k, 1.0)
+        assert status == "optimal"
+        assert dual is not None
+        bound = lp.certify(dual, refine=True)
+        assert tau <= bound <= tau + 1e-6 * max(1.0, abs(tau))
 
 
 @pytest.mark.parametrize(
@@ -101,8 +167,17 @@ def test_energy_and_unsorted_lengths() -> None:
         ({"control_horizon": 20, "horizon": 10}, "horizon N=10 must be >= control_horizon"),
         ({"margin": -1}, "margin must be an integer >= 0"),
         ({"bogus": 1.0}, "unknown options"),
+        ({"solver": "nope"}, "solver"),
     ],
 )
 def test_bad_options(kw: dict[str, object], match: str) -> None:
     with pytest.raises(ParameterError, match=match):
         seek_table(_loop(), [1.0], 0.1, u_max=1.0, **kw)  # type: ignore[arg-type]
+
+
+def test_bad_lengths_and_mimo_loops() -> None:
+    with pytest.raises(ParameterError, match="lengths must be finite"):
+        seek_table(_loop(), [1.0, np.nan], 0.1, u_max=1.0)
+    G = DiscreteModel(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), 1.0)
+    with pytest.raises(ParameterError, match="one reference and one output"):
+        seek_table(ClosedLoop.from_plant(G), [1.0], 0.1)

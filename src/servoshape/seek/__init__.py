@@ -4,7 +4,8 @@
 * :func:`prediction` -- Psi, Omega, Delta of eq. (10)-(13);
 * :func:`seek` -- LP (31) + bisection (Table I) for minimum time, QP (32) /
   SDP (39) for minimum energy, robust multi-model designs, diagnostics;
-* :func:`seek_table` -- minimum-time seeks for many lengths, warm-started;
+* :func:`seek_table` -- minimum-time seeks for every length from the reach LPs
+  (the length as an LP variable; one warm-started scan over ``k*``);
 * :func:`robust_seek` -- one reference for several models.
 """
 
@@ -13,8 +14,9 @@ from __future__ import annotations
 from .closedloop import ClosedLoop
 from .constraints import ConstraintStack, reference_rate_matrix
 from .prediction import Prediction, prediction
-from .problem import SeekResult, SeekTable, seek, seek_table
+from .problem import SeekResult, seek
 from .robust import robust_seek
+from .table import SeekTable, seek_table
 
 __all__ = [
     "ClosedLoop",

@@ -116,6 +116,8 @@ class HighsLP:
     'infeasible'
     """
 
+    TIME_LIMIT = 60.0  # seconds per run; a stall ends as "unknown"
+
     def __init__(self, G: Array, cost: Array | None = None) -> None:
         import highspy
 
@@ -126,7 +128,6 @@ class HighsLP:
         self.h = quiet_highs()
         self.h.setOptionValue("primal_feasibility_tolerance", 1e-9)
         self.h.setOptionValue("dual_feasibility_tolerance", 1e-9)
-        self.h.setOptionValue("time_limit", 60.0)  # per run; a stall ends as "unknown"
         lp = highspy.HighsLp()
         lp.num_col_ = nv
         lp.num_row_ = R
@@ -174,6 +175,9 @@ class HighsLP:
                 self.h.clearSolver()
             if attempt == 2:
                 self.h.setOptionValue("solver", "ipm")
+            # HiGHS's time limit is on the model's cumulative run clock: re-arm it
+            # per run (60 s), or one stall would leave every later run "unknown"
+            self.h.setOptionValue("time_limit", self.h.getRunTime() + self.TIME_LIMIT)
             self.h.run()
             self.n_solves += 1
             self.iterations += int(self.h.getInfo().simplex_iteration_count)

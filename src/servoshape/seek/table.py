@@ -1,0 +1,840 @@
+"""Seek tables: the minimum settle time of every seek length from one parametric LP.
+
+A seek of length ``t`` (SISO, ``x0 = 0``) has rows that are affine in ``t``:
+the free response and the residual reference scale with ``t`` and the settle
+band is ``t +- eps``.  So with the length as one more LP variable the set
+``{(r, t)}`` feasible at ``k*`` is one polyhedron, and its projection on
+``t`` is an interval: the *reach* ``[t_min(k*), t_max(k*)]``.  Two LPs per
+``k*`` (max and min of ``t``) replace a bisection per length, and
+
+* every length in the reach is feasible at ``k*``, with a reference
+  interpolated between the two end points (or the origin, which is always
+  feasible when ``0`` meets every bound) -- checked against every row;
+* a length outside the reach of ``k* - 1`` is infeasible there.  The dual of
+  the max/min LP, refined by least squares on its support and re-checked in
+  numpy, is a certificate that bounds ``t`` for every reference with
+  ``|r|_inf <= x_bound`` (the Farkas argument of :mod:`.solvers`).
+
+When the settle band of every length lies inside the targeting bounds (or
+there are none), raising ``k*`` only loosens rows, the reaches are nested and
+one descending scan from the longest length's ``k*`` decides every length.
+Otherwise every ``k*`` of the horizon is scanned and the smallest feasible one
+is kept.
+
+The LP is one persistent HiGHS model; between ``k*`` values only the bounds of
+the settle rows at one sample change, so each solve is a warm dual simplex.
+With ``M`` far beyond ``k*`` (a long hold of a tight band while the PID
+integrator discharges) the dual simplex can stall on degenerate vertices; the
+solve then restarts from the same basis with the primal simplex, and an
+interior point run is the last resort (each attempt time-limited).
+Rows after the control horizon depend on ``r`` only through the state
+``x(M)``: they are posed on ``z = x(M)`` (``n`` columns instead of ``M``) with
+the equality ``Gamma r = z``, which cuts the non-zeros about three-fold.
+"""
+
+from __future__ import annotations
+
+__all__ = ["SeekTable", "seek_table"]
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..errors import ParameterError
+from .closedloop import ClosedLoop
+from .problem import _MAX_M, _check_solver, _default_N, _make_spec, _Problem
+from .solvers import quiet_highs
+
+Array = np.ndarray
+_TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
+# first control horizon of a table: short seeks on HDD loops need ~100 samples of
+# reference after the move to hold a tight band while the PID integrator discharges
+# (boettcher2012: the 10-track minimum of 10 samples needs M >= 90)
+_TABLE_M0 = 100
+
+
+@dataclass(frozen=True)
+class SeekTable:
+    """Minimum-time (+ minimum-energy) seeks for many lengths at one horizon.
+
+    Attributes
+    ----------
+    lengths : ndarray, shape (L,)
+        Seek lengths (targets, output units).
+    k_star : ndarray of int, shape (L,)
+        Minimum settle sample per length (-1 if infeasible within the horizon).
+    energy : ndarray, shape (L,)
+        QP cost per length (NaN without QP or infeasible).
+    r : list of ndarray
+        Reference per length, shape (M, n_r) (empty when infeasible).
+    minimal : ndarray of bool, shape (L,)
+        ``k*`` feasible and ``k* - 1`` proven infeasible.
+    lp_count : int
+        LP solves made (reach LPs, QPs not counted).
+    solve_ms : float
+        Wall time in ms.
+    horizon, control_horizon : int
+        ``N`` and ``M`` of the table (``k*`` is the minimum for these).
+    horizons, control_horizons : ndarray of int, shape (L,)
+        ``N`` and ``M`` per length (all equal: one problem serves the table).
+    k_star_minimal : tuple of bool or None
+        Per length: ``True`` (``k* - 1`` proven infeasible or ``k* = 0``),
+        ``False`` (the proof was inconclusive), ``None`` (infeasible).
+    evidence : tuple of str
+        Per length, what decided ``k* - 1``: ``"proof"`` (checked dual
+        certificate, or HiGHS found no length at all feasible there),
+        ``"bottom"`` (``k* = 0``), ``"unknown"``, ``"infeasible"``.
+    proofs : int
+        Certificates checked.
+    rebuilds : int
+        Problems built (1 + horizon growths).
+    reach : ndarray, shape (K, 2)
+        ``[t_min, t_max]`` per ``k*`` in :attr:`reach_k` (NaN where not
+        solved; clipped to the table's length range).
+    reach_k : ndarray of int, shape (K,)
+        The ``k*`` values whose reach was solved, increasing.
+    x_bound : float
+        ``|r|_inf`` range the certificates cover.
+    """
+
+    lengths: Array
+    k_star: Array
+    energy: Array
+    r: list[Array]
+    minimal: Array
+    lp_count: int
+    solve_ms: float
+    horizon: int
+    control_horizon: int
+    horizons: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    control_horizons: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    k_star_minimal: tuple[bool | None, ...] = ()
+    evidence: tuple[str, ...] = ()
+    proofs: int = 0
+    rebuilds: int = 1
+    reach: Array = field(default_factory=lambda: np.zeros((0, 2)))
+    reach_k: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    x_bound: float = 0.0
+
+    @property
+    def feasible_count(self) -> int:
+        """Number of lengths with a feasible reference."""
+        return int(np.sum(self.k_star >= 0))
+
+
+# ---------------------------------------------------------------------- the reach LP
+
+
+@dataclass
+class _Dual:
+    """HiGHS's row duals of one max/min LP and the row bounds they were solved with."""
+
+    y: Array
+    lo: Array
+    hi: Array
+    sense: float
+    z: Array  # the LP point (r, tau): its active rows widen the refinement's support
+    raw: float | None = None  # bound from ``y`` as it is
+    refined: float | None = None  # bound after least-squares refinement
+
+
+@dataclass
+class _Reach:
+    """Solved reach of one ``k*``: status, end points (``tau``) and their duals."""
+
+    status: str  # "optimal" / "infeasible" / "unknown"
+    hi: float = math.nan  # max tau (LP)
+    lo: float = math.nan  # min tau (LP)
+    x_hi: Array | None = None
+    x_lo: Array | None = None
+    dual_hi: _Dual | None = None  # None: the end is the origin or the cap (nothing proven)
+    dual_lo: _Dual | None = None
+
+
+class _ReachLP:
+    """Rows of a unit-target problem with ``tau = t / T`` as a variable, in HiGHS.
+
+    Dense form (for checks and certificates): ``A [r; tau]`` within
+    ``[lo, hi]`` of the active rows.  Row kinds: 0 fixed, 1 settle (active for
+    ``k >= k*``), 2 targeting (active for ``k < k*``).
+    """
+
+    def __init__(self, pb: _Problem, T: float, tau_lo: float, tau_hi: float, x_bound: float):
+        import highspy
+
+        self._hs = highspy
+        st = pb.stack
+        self.pb, self.T = pb, T
+        self.nv = pb.nv
+        self.tau_lo, self.tau_hi, self.x_bound = tau_lo, tau_hi, x_bound
+        s = st.scale
+        centre = 0.5 * (st.settle_lo + st.settle_hi)  # the unit target (1) on y rows
+        half = 0.5 * (st.settle_hi - st.settle_lo)
+        blocks_G, blocks_c, blocks_lo, blocks_hi, kinds, ks, tails = [], [], [], [], [], [], []
+
+        def add(G: Array, c: Array, lo: Array, hi: Array, kind: Array, k: Array, tail: Array):
+            blocks_G.append(G)
+            blocks_c.append(c)
+            blocks_lo.append(lo)
+            blocks_hi.append(hi)
+            kinds.append(kind)
+            ks.append(k)
+            tails.append(tail)
+
+        y = st.is_y
+        tail = (st.k >= pb.M) & (st.row_sig >= 0) & (st.row_model == 0)
+        c = np.where(y, (st.q - centre) / s, st.q / s) * T
+        lo = np.where(y, -half / s, st.lo / s)
+        hi = np.where(y, half / s, st.hi / s)
+        add(st.G, c, lo, hi, np.where(y, 1, 0), st.k, tail)
+        if st.has_targeting and np.any(y):
+            add(
+                st.G[y],
+                st.q[y] / s[y] * T,
+                st.targ_lo[y] / s[y],
+                st.targ_hi[y] / s[y],
+                np.full(int(y.sum()), 2),
+                st.k[y],
+                tail[y],
+            )
+        if st.const_q.size:  # rows without r: bounds on the length alone
+            cy = st.const_is_y
+            cc = 0.5 * (st.const_settle[0] + st.const_settle[1])
+            ch = 0.5 * (st.const_settle[1] - st.const_settle[0])
+            cf = np.where(cy, st.const_q - cc, st.const_q) * T
+            cs = np.maximum(np.abs(cf), 1.0)
+            n0 = st.const_q.size
+            add(
+                np.zeros((n0, self.nv)),
+                cf / cs,
+                np.where(cy, -ch, st.const_lo) / cs,
+                np.where(cy, ch, st.const_hi) / cs,
+                np.where(cy, 1, 0),
+                st.const_k,
+                np.zeros(n0, dtype=bool),
+            )
+            if st.has_targeting and np.any(cy):
+                ct = st.const_q[cy] * T
+                cts = np.maximum(np.abs(ct), 1.0)
+                add(
+                    np.zeros((int(cy.sum()), self.nv)),
+                    ct / cts,
+                    st.const_targ[0][cy] / cts,
+                    st.const_targ[1][cy] / cts,
+                    np.full(int(cy.sum()), 2),
+                    st.const_k[cy],
+                    np.zeros(int(cy.sum()), dtype=bool),
+                )
+        A = np.hstack([np.vstack(blocks_G), np.concatenate(blocks_c)[:, None]])
+        # rows to unit infinity-norm with the length column included: a row the
+        # reference hardly moves (y(1) behind the delay) has a large length
+        # coefficient and bound, which HiGHS's dual simplex does not survive
+        rs = np.max(np.abs(A), axis=1)
+        rs = np.where(rs > 0, rs, 1.0)
+        self.A = A / rs[:, None]
+        self.row_scale = rs
+        self.lo_b = np.concatenate(blocks_lo) / rs
+        self.hi_b = np.concatenate(blocks_hi) / rs
+        self.kind = np.concatenate(kinds)
+        self.k = np.concatenate(ks)
+        self.tail = np.concatenate(tails)
+        self.col_lo = np.append(st.col_lo, tau_lo)
+        self.col_hi = np.append(st.col_hi, tau_hi)
+        self.n_rows = self.A.shape[0]
+        self.cur_k: int | None = None
+        self.n_solves = 0
+        self.n_certs = 0
+        self._build_highs(pb)
+
+    # -- HiGHS model
+    def _state_rows(self, pb: _Problem) -> tuple[Array, Array] | None:
+        """``(Z, Gamma)``: tail rows as ``Z[i] @ x(M)`` and ``x(M) = Gamma r``, or None."""
+        sel = np.flatnonzero(self.tail)
+        if sel.size < 4 * pb.models[0].n_states or pb.n_r != 1:
+            return None
+        m = pb.models[0]
+        n, M, N = m.n_states, pb.M, pb.N
+        Gam = np.empty((n, M))
+        X = m.B[:, 0].copy()
+        for i in range(M - 1, -1, -1):  # column i is A^(M-1-i) B
+            Gam[:, i] = X
+            X = m.A @ X
+        CA = np.empty((N - M, m.n_outputs, n))
+        P = m.C.copy()
+        for j in range(N - M):
+            CA[j] = P
+            P = P @ m.A
+        st = self.pb.stack
+        ks, sig = self.k[sel], np.concatenate([st.row_sig, st.row_sig[st.is_y]])[sel]
+        scale = np.concatenate([st.scale, st.scale[st.is_y]])[sel]
+        Z = CA[ks - M, sig] / (scale * self.row_scale[sel])[:, None]
+        err = np.max(np.abs(Z @ Gam - self.A[sel, : self.nv]))
+        if not np.isfinite(err) or err > 1e-9:  # not the structure assumed: stay dense
+            return None
+        return Z, Gam
+
+    def _build_highs(self, pb: _Problem) -> None:
+        import scipy.sparse as sp
+
+        hs = self._hs
+        inf = float(hs.kHighsInf)
+        nv = self.nv
+        Ax = self.A[:, :nv]
+        tau = self.A[:, nv]
+        zr = self._state_rows(pb)
+        if zr is None:
+            Afull = sp.csr_matrix(self.A)
+            n_z = 0
+        else:
+            Z, Gam = zr
+            n_z = Z.shape[1]
+            # z_j in units of its own reach: Gamma_j r / sigma_j, so that both the
+            # equality rows and the state rows have O(1) coefficients
+            sig = np.max(np.abs(Gam), axis=1)
+            sig = np.where(sig > 0, sig, 1.0)
+            dense = Ax.copy()
+            dense[self.tail] = 0.0
+            zpart = np.zeros((self.n_rows, n_z))
+            zpart[self.tail] = Z * sig[None, :]
+            top = sp.hstack(
+                [sp.csr_matrix(dense), sp.csr_matrix(zpart), sp.csr_matrix(tau[:, None])]
+            )
+            eq = sp.hstack(
+                [sp.csr_matrix(Gam / sig[:, None]), -sp.identity(n_z), sp.csr_matrix((n_z, 1))]
+            )
+            Afull = sp.vstack([top, eq])
+        self.n_z = n_z
+        A = sp.csc_matrix(Afull)
+        A.eliminate_zeros()
+        h = quiet_highs()
+        h.setOptionValue("primal_feasibility_tolerance", 1e-9)
+        h.setOptionValue("dual_feasibility_tolerance", 1e-9)
+        lp = hs.HighsLp()
+        ncol = nv + n_z + 1
+        nrow = A.shape[0]
+        lp.num_col_, lp.num_row_ = ncol, nrow
+        lp.col_cost_ = np.zeros(ncol)
+        cl = np.concatenate([self.col_lo[:nv], np.full(n_z, -inf), [self.tau_lo]])
+        cu = np.concatenate([self.col_hi[:nv], np.full(n_z, inf), [self.tau_hi]])
+        lp.col_lower_ = np.clip(cl, -inf, inf)
+        lp.col_upper_ = np.clip(cu, -inf, inf)
+        lp.row_lower_ = np.concatenate([np.full(self.n_rows, -inf), np.zeros(n_z)])
+        lp.row_upper_ = np.concatenate([np.full(self.n_rows, inf), np.zeros(n_z)])
+        lp.a_matrix_.format_ = hs.MatrixFormat.kColwise
+        lp.a_matrix_.start_ = A.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = A.indices.astype(np.int32)
+        lp.a_matrix_.value_ = A.data.astype(float)
+        lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = ncol, nrow
+        h.passModel(lp)
+        self.h = h
+        self.ncol = ncol
+        self._first = 0
+        self._lo_cur = np.full(self.n_rows, -np.inf)
+        self._hi_cur = np.full(self.n_rows, np.inf)
+
+    # -- bounds of k*
+    def bounds(self, k: int) -> tuple[Array, Array]:
+        """Row bounds of ``k*`` (``-inf``/``inf`` on inactive rows)."""
+        kd = self.kind
+        on = (kd == 0) | ((kd == 1) & (self.k >= k)) | ((kd == 2) & (self.k < k))
+        return np.where(on, self.lo_b, -np.inf), np.where(on, self.hi_b, np.inf)
+
+    def set_k(self, k: int) -> None:
+        if k == self.cur_k:
+            return
+        lo, hi = self.bounds(k)
+        diff = np.flatnonzero((lo != self._lo_cur) | (hi != self._hi_cur))
+        if diff.size:
+            inf = float(self._hs.kHighsInf)
+            self.h.changeRowsBounds(
+                int(diff.size),
+                diff.astype(np.int32),
+                np.clip(lo[diff], -inf, inf),
+                np.clip(hi[diff], -inf, inf),
+            )
+        self._lo_cur, self._hi_cur = lo, hi
+        self.cur_k = k
+
+    def origin_ok(self, k: int) -> bool:
+        """``r = 0, t = 0`` meets every row of ``k*`` (then the reach contains 0)."""
+        lo, hi = self.bounds(k)
+        inside = (self.col_lo[: self.nv] <= 0) & (self.col_hi[: self.nv] >= 0)
+        return bool(np.all(lo <= 1e-12) and np.all(hi >= -1e-12) and np.all(inside))
+
+    # -- solves
+    def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, _Dual | None]:
+        """Max (``sense=1``) or min (``-1``) of ``tau`` at ``k*``: status, tau, r, duals."""
+        hs = self._hs
+        self.set_k(k)
+        self.h.changeColCost(self.ncol - 1, -sense)
+        ms = self._run()
+        if ms == hs.HighsModelStatus.kInfeasible:
+            return "infeasible", math.nan, None, None
+        if ms != hs.HighsModelStatus.kOptimal:
+            return "unknown", math.nan, None, None
+        sol = self.h.getSolution()
+        col = np.asarray(sol.col_value)
+        x, tau = col[: self.nv], float(col[-1])
+        if sense * tau >= (self.tau_hi if sense > 0 else -self.tau_lo) - 1e-12:
+            return "optimal", tau, x, None  # at the cap: nothing to certify
+        ydual = np.array(sol.row_dual)[: self.n_rows]
+        return "optimal", tau, x, _Dual(ydual, self._lo_cur, self._hi_cur, sense, np.append(x, tau))
+
+    # simplex strategies: dual (HiGHS 1) is fast while k* only tightens rows, but on
+    # this loop it can stall for seconds on short k* (degenerate vertices) where
+    # the primal simplex (4) from the same basis takes ~0.1 s; the one that last
+    # worked goes first, and an interior point run (cold) is the last resort
+    _STRATEGIES = (("simplex_strategy", 1), ("simplex_strategy", 4))
+    BUDGET = 0.5  # seconds per attempt, relative to HiGHS's run clock (it is cumulative)
+
+    def _run(self) -> Any:
+        hs = self._hs
+        done = (hs.HighsModelStatus.kOptimal, hs.HighsModelStatus.kInfeasible)
+        basis = self.h.getBasis()  # the previous k*'s optimum: each attempt starts there
+        for n, i in enumerate((self._first, 1 - self._first)):
+            if n:
+                self.h.setBasis(basis)
+            key, val = self._STRATEGIES[i]
+            self.h.setOptionValue(key, val)
+            self.h.setOptionValue("time_limit", self.h.getRunTime() + self.BUDGET)
+            self.h.run()
+            self.n_solves += 1
+            ms = self.h.getModelStatus()
+            if ms in done:
+                self._first = i
+                return ms
+        self.h.clearSolver()
+        self.h.setOptionValue("solver", "ipm")
+        self.h.setOptionValue("time_limit", self.h.getRunTime() + 10 * self.BUDGET)
+        self.h.run()
+        self.n_solves += 1
+        self.h.setOptionValue("solver", "simplex")
+        return self.h.getModelStatus()
+
+    def certify(self, d: _Dual, *, refine: bool) -> float:
+        """Certified bound on ``sense * tau`` from the LP duals ``d`` (``inf`` if none).
+
+        For any multipliers ``y``: ``y' A z <= sum_i max(y_i lo_i, y_i hi_i)``
+        on the active rows, so with ``res = sense e_tau - A' y``:
+        ``sense tau <= h(y) + max over the column box of res' z`` (free columns
+        within ``|r| <= x_bound``).  ``refine=True``: ``y`` is first corrected by
+        least squares on its support so that ``res`` is zero to rounding.
+        Cached on ``d``; the raw bound is tried first by the callers.
+        """
+        cached = d.refined if refine else d.raw
+        if cached is not None:
+            return cached
+        import scipy.linalg as sla
+
+        self.n_certs += 1
+        ydual = d.y
+        big = max(float(np.max(np.abs(ydual))), 1e-300)
+        sup = np.abs(ydual) > 1e-14 * big
+        if refine:  # rows active at the point may carry multipliers HiGHS left at 0
+            g = self.A @ d.z
+            sup |= (np.abs(g - d.lo) <= 1e-9) | (np.abs(g - d.hi) <= 1e-9)
+        sup = np.flatnonzero(sup)
+        best = math.inf
+        if sup.size:
+            e = np.zeros(self.nv + 1)
+            e[-1] = d.sense
+            As = self.A[sup]
+            for sgn in (1.0, -1.0):
+                y = sgn * ydual[sup]
+                if (As[:, -1] @ y) * d.sense <= 0:
+                    continue
+                if refine:
+                    for _ in range(2):  # A_S' y = e on the support
+                        dy = sla.lstsq(As.T, e - As.T @ y, lapack_driver="gelsy")[0]
+                        y = y + dy
+                best = min(best, self._bound(y, As, d.lo[sup], d.hi[sup], e))
+        if refine:
+            d.refined = best
+        else:
+            d.raw = best
+        return best
+
+    def _bound(self, y: Array, As: Array, lo: Array, hi: Array, e: Array) -> float:
+        side = np.where(y > 0, hi, lo)
+        nz = y != 0
+        if not np.all(np.isfinite(side[nz])):
+            return math.inf
+        h = float(np.sum(y[nz] * side[nz]))
+        d = e - As.T @ y
+        X = self.x_bound
+        clo = np.where(np.isfinite(self.col_lo), self.col_lo, -X)
+        chi = np.where(np.isfinite(self.col_hi), self.col_hi, X)
+        return h + float(np.sum(np.maximum(d * clo, d * chi)))
+
+    def reach(self, k: int, up: bool, down: bool) -> _Reach:
+        """The reach of ``k*``: the ends asked for (both when the origin is not feasible).
+
+        With the origin feasible an end not asked for is the origin itself
+        (``t = 0``, ``r = 0``) and carries no certificate.
+        """
+        origin = self.origin_ok(k)
+        if not origin:
+            up = down = True
+        zero = np.zeros(self.nv)
+        out = _Reach("optimal", 0.0, 0.0, zero, zero)
+        for sense, want in ((1.0, up), (-1.0, down)):
+            if not want:
+                continue
+            status, tau, x, dual = self.extreme(k, sense)
+            if status == "infeasible" and origin:  # the origin is a point: tolerance trouble
+                status = "unknown"
+            if status != "optimal":
+                out.status = status
+                return out
+            if sense > 0:
+                out.hi, out.x_hi, out.dual_hi = tau, x, dual
+            else:
+                out.lo, out.x_lo, out.dual_lo = tau, x, dual
+        return out
+
+
+# ---------------------------------------------------------------------- the table
+
+
+def _point(rc: _Reach, tau: float) -> Array | None:
+    """The reference for ``tau`` inside the reach: interpolation of its ends."""
+    if rc.x_hi is None or rc.x_lo is None:
+        return None
+    if rc.hi - rc.lo <= 0:
+        return rc.x_hi.copy()
+    w = min(max((tau - rc.lo) / (rc.hi - rc.lo), 0.0), 1.0)
+    return np.asarray(rc.x_lo + w * (rc.x_hi - rc.x_lo))
+
+
+def _inside(rc: _Reach | None, tau: float) -> bool:
+    return rc is not None and rc.status == "optimal" and rc.lo <= tau <= rc.hi
+
+
+def _excluded(lp: _ReachLP, rc: _Reach | None, tau: float) -> bool:
+    """``tau`` proven outside the reach ``rc``: HiGHS found no point at all, or a
+    checked dual bound (raw first, refined when the raw one is too loose)."""
+    if rc is None or rc.status == "unknown":
+        return False
+    if rc.status == "infeasible":
+        return True
+    if tau > rc.hi:
+        d, sense = rc.dual_hi, 1.0
+    elif tau < rc.lo:
+        d, sense = rc.dual_lo, -1.0
+    else:
+        return False
+    if d is None:
+        return False
+    return any(sense * tau > lp.certify(d, refine=refine) for refine in (False, True))
+
+
+def seek_table(
+    loop: ClosedLoop,
+    lengths: Any,
+    settle_band: float,
+    *,
+    horizon: int | None = None,
+    control_horizon: int | None = None,
+    energy: bool = True,
+    solver: str = "auto",
+    grow: bool | None = None,
+    margin: int = 20,
+    **limits: Any,
+) -> SeekTable:
+    """Minimum-time seeks for every length from the reach LPs of one problem.
+
+    The minimum ``k*`` of every length, with ``k* - 1`` certified infeasible,
+    from two LPs per ``k*`` (see the module docstring); the references come
+    from the reach end points and are checked against every row of their
+    length.  ``energy=True`` then solves the minimum-energy QP (32) per
+    length, warm-started at that point.
+
+    Horizon policy (``grow``): one ``(N, M)`` serves the table, and ``M`` must
+    cover ``ceil(1.3 k*_max) + margin`` of the longest seek.  While the longest
+    seek does not fit, ``M`` grows x1.5; once it fits, ``M`` is set to that
+    cover (``k*`` only drops as ``M`` grows, so one step suffices).  ``N``
+    follows ``M`` (``N - M`` kept when ``horizon`` is given, else the default
+    tail of :func:`seek`).  One horizon keeps the table monotone: a longer seek
+    never settles sooner.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The closed loop (one reference, one output; ``x0 = 0``).
+    lengths : array_like, shape (L,)
+        Seek lengths in output units (any order and sign).
+    settle_band : float
+        Settle half-width (output units).
+    horizon, control_horizon : int, optional
+        ``N`` and ``M`` (the first ones when the policy grows them).  Default:
+        ``M = 100`` and ``N`` as in :func:`seek`.
+    energy : bool
+        Also solve the minimum-energy QP per length.
+    solver : str
+        QP back end (see :func:`seek`).
+    grow : bool, optional
+        Apply the horizon policy; default: only when ``control_horizon`` is
+        not given.
+    margin : int
+        Samples added to ``1.3 k*_max`` by the horizon policy.
+    **limits
+        ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights``, ``y_bounds``
+        as in :func:`seek`.
+
+    Returns
+    -------
+    SeekTable
+
+    Raises
+    ------
+    ParameterError
+        For unknown options, bad horizons or solver names, or a loop with
+        more than one reference or output.
+
+    Examples
+    --------
+    >>> from servoshape.lti import DiscreteModel
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> tab = seek_table(ClosedLoop.from_plant(G), [1.0, 4.0, 9.0, 30.0], 0.05, u_max=1.0,
+    ...                  horizon=40, control_horizon=20, energy=False)
+    >>> tab.k_star.tolist(), tab.k_star_minimal
+    ([2, 4, 6, 11], (True, True, True, True))
+    """
+    t0 = time.perf_counter()
+    _check_solver(solver)
+    L = np.asarray(lengths, dtype=float).reshape(-1)
+    if not np.all(np.isfinite(L)):
+        msg = f"lengths must be finite; got {L[~np.isfinite(L)][:3].tolist()}"
+        raise ParameterError(msg)
+    allowed = {"u_max", "du_max", "r_max", "dr_max", "weights", "y_bounds"}
+    bad = set(limits) - allowed
+    if bad:
+        msg = f"seek_table: unknown options {sorted(bad)}; allowed {sorted(allowed)}"
+        raise ParameterError(msg)
+    if loop.n_r != 1 or loop.n_y != 1:
+        msg = (
+            f"seek_table needs one reference and one output; the loop has n_r={loop.n_r}, "
+            f"n_y={loop.n_y} -- use seek() per target for MIMO loops"
+        )
+        raise ParameterError(msg)
+    if grow is None:
+        grow = control_horizon is None
+    M = _TABLE_M0 if control_horizon is None else int(control_horizon)
+    if M < 1:
+        msg = f"control_horizon must be >= 1 sample; got {control_horizon}"
+        raise ParameterError(msg)
+    if horizon is not None and int(horizon) < M:
+        msg = f"horizon N={horizon} must be >= control_horizon M={M}; pass a longer horizon"
+        raise ParameterError(msg)
+    if int(margin) != margin or margin < 0:
+        msg = f"margin must be an integer >= 0 (samples); got {margin!r}"
+        raise ParameterError(msg)
+    tail = None if horizon is None else int(horizon) - M
+    get = limits.get
+
+    def build(m: int) -> _Problem:
+        spec = _make_spec(
+            [loop], 1.0, settle_band, get("u_max"), get("du_max"), get("r_max"),
+            get("dr_max"), get("y_bounds"), None, get("weights"), None, None, None,
+        )  # fmt: skip
+        n = m + tail if tail is not None else _default_N([loop], m, m)
+        return _Problem([loop], spec, n, m)
+
+    T = float(np.max(np.abs(L))) if L.size and np.any(L != 0) else 1.0
+    taus = [float(t) for t in np.unique(L / T)]
+    up, down = any(t > 0 for t in taus), any(t < 0 for t in taus)
+    ext = sorted({max(taus), min(taus)})  # in the reach => (convex) every length is
+    rebuilds = 0
+    lps: list[_ReachLP] = []
+    guess: int | None = None  # k* of the extremes at the last horizon (an upper bound)
+    while True:
+        pb = build(M)
+        rebuilds += 1
+        if rebuilds == 1:
+            eps = float(pb.spec.eps[0])
+            ylim = pb.spec.y_bounds
+            # settle band inside the targeting bounds: reaches only grow with k*
+            nested = ylim is None or bool(np.all(ylim[0] <= L - eps) and np.all(L + eps <= ylim[1]))
+            rsmax = float(np.max(np.abs(pb.r_s))) if pb.r_s.size else 0.0
+            x_bound = 1e6 * max(1.0, T, T * rsmax)
+        K = min(pb.M, pb.N - 1)
+        blk = _Block(pb, _ReachLP(pb, T, -_TAU_CAP, _TAU_CAP, x_bound), K, up, down)
+        lps.append(blk.lp)
+        if not grow or pb.M >= _MAX_M:
+            break
+        if not all(_inside(blk.get(K), t) for t in ext):
+            M = min(math.ceil(1.5 * pb.M), _MAX_M)  # the longest seek does not fit
+            continue
+        if not nested:
+            break
+        k_ext = blk.first_k(ext, K if guess is None else min(guess, K))
+        need = math.ceil(1.3 * k_ext) + margin
+        if need <= pb.M:
+            break
+        M, guess = min(need, _MAX_M), k_ext  # k* only drops with M: this covers it
+    if nested:
+        blk.scan_nested(taus, K if guess is None else min(guess, K))
+    else:
+        blk.scan_all(taus)
+    n = L.size
+    ks = np.full(n, -1)
+    en = np.full(n, np.nan)
+    Ms = np.zeros(n, dtype=int)
+    Ns = np.zeros(n, dtype=int)
+    mins: list[bool | None] = []
+    ev: list[str] = []
+    rs: list[Array] = []
+    for i, t in enumerate(L):
+        tau = t / T
+        Ms[i], Ns[i] = pb.M, pb.N
+        if float(tau) not in blk.kstar:  # beyond the reach of the longest k* of the horizon
+            mins.append(None)
+            ev.append("infeasible" if _excluded(blk.lp, blk.reach.get(blk.K), tau) else "unknown")
+            rs.append(np.zeros((0, pb.n_r)))
+            continue
+        k = blk.kstar[float(tau)]
+        pb.retarget(float(t), eps)
+        x = _checked(pb, k, _point(blk.reach[k], tau))
+        if x is None:  # the interpolated point missed a row by more than 1e-7: solve it
+            state, x = pb.feasible(k, log=False)
+            if state != "feasible" or x is None:
+                mins.append(None)
+                ev.append("unknown")
+                rs.append(np.zeros((0, pb.n_r)))
+                continue
+        ks[i] = k
+        if k == 0:
+            mins.append(True)
+            ev.append("bottom")
+        else:
+            proven = _excluded(blk.lp, blk.reach.get(k - 1), tau)
+            mins.append(bool(proven))
+            ev.append("proof" if proven else "unknown")
+        if energy:
+            res = pb.qp(k, solver, x)
+            if res.status == "optimal" and res.x is not None:
+                x = res.x
+                en[i] = pb.energy(x)
+        rs.append(x.reshape(pb.M, pb.n_r))
+    kk = np.array(sorted(blk.reach), dtype=int)
+    nan2 = [math.nan, math.nan]
+    rv = np.array(
+        [
+            [c.lo * T, c.hi * T] if c.status == "optimal" else nan2
+            for c in (blk.reach[k] for k in kk)
+        ]
+    ).reshape(-1, 2)
+    return SeekTable(
+        lengths=L,
+        k_star=ks,
+        energy=en,
+        r=rs,
+        minimal=np.array([m is True for m in mins], dtype=bool),
+        lp_count=sum(lp.n_solves for lp in lps),
+        solve_ms=(time.perf_counter() - t0) * 1e3,
+        horizon=pb.N,
+        control_horizon=pb.M,
+        horizons=Ns,
+        control_horizons=Ms,
+        k_star_minimal=tuple(mins),
+        evidence=tuple(ev),
+        proofs=sum(lp.n_certs for lp in lps),
+        rebuilds=rebuilds,
+        reach=rv,
+        reach_k=kk,
+        x_bound=x_bound,
+    )
+
+
+def _smallest(pred: Any, lo: int, hi: int, guess: int) -> int:
+    """Smallest ``k`` in ``(lo, hi]`` with ``pred(k)`` (monotone, ``pred(hi)`` true).
+
+    Gallops from ``guess`` (steps 1, 2, 4, ...) before bisecting: the warm-started
+    LP pays for each jump in pivots, so short steps near the answer are cheap.
+    """
+    g = min(max(guess, lo + 1), hi)
+    step = 1
+    if pred(g):
+        hi = g
+        while hi - lo > 1:
+            k = max(hi - step, lo + 1)
+            if not pred(k):
+                lo = k
+                break
+            hi, step = k, 2 * step
+    else:
+        lo = g
+        while lo + step < hi:
+            k = lo + step
+            if pred(k):
+                hi = k
+                break
+            lo, step = k, 2 * step
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if pred(mid):
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+class _Block:
+    """One horizon ``(N, M)`` of a table: its reach LP, solved reaches and ``k*`` per length."""
+
+    def __init__(self, pb: _Problem, lp: _ReachLP, K: int, up: bool, down: bool) -> None:
+        self.pb, self.lp, self.K, self.up, self.down = pb, lp, K, up, down
+        self.reach: dict[int, _Reach] = {}
+        self.kstar: dict[float, int] = {}
+
+    def get(self, k: int) -> _Reach:
+        if k not in self.reach:
+            self.reach[k] = self.lp.reach(k, self.up, self.down)
+        return self.reach[k]
+
+    def first_k(self, taus: list[float], guess: int) -> int:
+        """Smallest ``k*`` whose reach holds every ``tau`` (nested; searched from ``guess``)."""
+        return _smallest(lambda k: all(_inside(self.get(k), t) for t in taus), -1, self.K, guess)
+
+    def scan_nested(self, taus: list[float], guess: int) -> None:
+        """``k*`` of every length: the extremes' ``k*``, then a walk down.
+
+        Nested reaches: a length feasible at ``k`` is feasible at every larger
+        ``k``, so each length's ``k*`` is where it drops out of the reach.
+        """
+        top = self.get(self.K)
+        taus = [t for t in taus if _inside(top, t)]  # the others do not fit this horizon
+        if not taus:
+            return
+        hi = self.first_k([max(taus), min(taus)], guess)
+        pending, k = list(taus), hi
+        while pending:
+            if k == 0:
+                for t in pending:
+                    self.kstar[t] = 0
+                return
+            rc = self.get(k - 1)
+            for t in pending:
+                if not _inside(rc, t):
+                    self.kstar[t] = k
+            pending = [t for t in pending if t not in self.kstar]
+            k -= 1
+
+    def scan_all(self, taus: list[float]) -> None:
+        """``k*`` as the smallest feasible ``k`` over the whole horizon (reaches not nested)."""
+        for k in range(self.K, -1, -1):
+            rc = self.get(k)
+            for t in taus:
+                if _inside(rc, t):
+                    self.kstar[t] = k
+
+
+def _checked(pb: _Problem, k: int, x: Array | None) -> Array | None:
+    """``x`` if it meets every row of the (retargeted) problem at ``k*`` within 1e-7."""
+    if x is None or x.shape != (pb.nv,):
+        return None
+    lo, hi, clo, chi, ok = pb.stack.bounds(k)
+    return x if ok and pb.fast.check(x, lo, hi, clo, chi) else None
