@@ -3,12 +3,13 @@
 Case: the minimum-time + minimum-energy 10-track seek, M = 60, N = 200,
 eps = 0.1 track, |u| <= 3000 DAC units: bisection over k* with LPs, then the
 QP -- ours (persistent HiGHS LP + DAQP) and the same rows posed in cvxpy with
-its default solvers (as the paper did with CVX), in the same run.  Then a
-seek table for every length 1..1000 tracks (warm-started, horizon policy
-M >= ceil(1.3 k*_prev) + 20 grown x1.5 in steps, no QP): once with
-``prove=False`` (DAQP rejections of k*-1 as evidence) over every length, once
-with ``prove=True`` (every k* certified) over 1..1000 step 10 (``--table-step``),
-extrapolated x10 to 1000 lengths (stated in the row).
+its default solvers (as the paper did with CVX), in the same run.  Then the
+seek table for every length 1..1000 tracks (``seek_table``: the reach LPs with
+the length as a variable, one warm-started scan over k*, every k* certified
+minimal by a checked dual bound; one horizon M >= ceil(1.3 k*_max) + 20 grown
+from 100; no QP) against the issue's 20 s target, and -- as a second anchor --
+per-length ``seek()`` bisections on every 50th length at the table's (N, M),
+extrapolated to 1000 lengths.
 
 Loop: the ``boettcher2012`` plant when it exists, else a stand-in built here:
 21.6 kHz, VCM double integrator with the NSS v2 seek-mode modes (mode 1 ->
@@ -136,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--table-step", type=int, default=10, help="length step of the proven table")
+    ap.add_argument("--sample-step", type=int, default=50, help="seek() on every n-th length")
     a = ap.parse_args(argv)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
@@ -146,37 +147,41 @@ def main(argv: list[str] | None = None) -> int:
         out = {k: res[k] for k in ("speedup", "median_ms", "cvxpy_median_ms", "same_kstar")}
         print(json.dumps(out) if a.json else out)
         return 0
-    # seek tables 1..1000 tracks: every length unproven, every table_step-th proven
-    tabs = {}
-    for key, prove, step in (("fast", False, 1), ("proven", True, a.table_step)):
-        t = time.perf_counter()
-        tab = seek_table(
-            loop, np.arange(1, 1001, step, dtype=float), 0.1, u_max=u_max, prove=prove, energy=False
+    # the seek table 1..1000 tracks, and per-length seek() on a sample at its (N, M)
+    t = time.perf_counter()
+    lengths = np.arange(1, 1001, dtype=float)
+    tab = seek_table(loop, lengths, 0.1, u_max=u_max, energy=False)
+    secs = time.perf_counter() - t
+    sample = lengths[:: a.sample_step]
+    t = time.perf_counter()
+    agree = 0
+    for v in sample:
+        one = seek(
+            loop,
+            float(v),
+            0.1,
+            u_max=u_max,
+            horizon=tab.horizon,
+            control_horizon=tab.control_horizon,
+            objective="feasible",
         )
-        tabs[key] = (tab, time.perf_counter() - t, step)
-
-    def at(tab: Any, v: float) -> int | None:
-        i = np.flatnonzero(tab.lengths == v)
-        return int(tab.k_star[i[0]]) if i.size else None
-
-    for key, (tab, secs, step) in tabs.items():
-        res[f"table_{key}"] = {
-            "lengths": int(tab.lengths.size),
-            "step": step,
-            "seconds": secs,
-            "feasible": tab.feasible_count,
-            "kstar_10_100_1000": [
-                at(tab, 10.0),
-                at(tab, 100.0),
-                at(tab, 1000.0 if step == 1 else 991.0),
-            ],
-            "certified": int(np.sum(tab.minimal)),
-            "proofs": tab.proofs,
-            "solves": tab.lp_count,
-            "rebuilds": tab.rebuilds,
-            "M_max": tab.control_horizon,
-            "N_max": tab.horizon,
-        }
+        agree += int(one.k_star == tab.k_star[int(v) - 1] and one.k_star_minimal is True)
+    per_seek = (time.perf_counter() - t) / sample.size
+    res["table"] = {
+        "lengths": int(lengths.size),
+        "seconds": secs,
+        "feasible": tab.feasible_count,
+        "certified": int(np.sum(tab.minimal)),
+        "kstar_1_10_100_1000": [int(tab.k_star[i]) for i in (0, 9, 99, 999)],
+        "lps": tab.lp_count,
+        "certificates": tab.proofs,
+        "builds": tab.rebuilds,
+        "M": tab.control_horizon,
+        "N": tab.horizon,
+        "seek_sample": int(sample.size),
+        "seek_agree": agree,
+        "seek_seconds_each": per_seek,
+    }
     zhou = zhou_bound()
     res["zhou2005"] = zhou
     from _results import update_section
@@ -192,26 +197,26 @@ def main(argv: list[str] | None = None) -> int:
             f"k*={res['k_star']} (cvxpy {res['k_star_cvxpy']}), energy rel diff "
             f"{res['energy_rel_diff']:.1e}",
         ],
-        *[
-            [
-                f"seek table 1..1000 tracks step {d['step']} ({d['lengths']} lengths), "
-                f"prove={key == 'proven'}, warm-started, no QP",
-                f"M <= {d['M_max']}, N <= {d['N_max']} ({d['rebuilds']} builds)",
-                f"{d['seconds']:.1f} s"
-                + (
-                    f" (x{d['step']} -> ~{d['seconds'] * d['step']:.0f} s for 1000 lengths, "
-                    "extrapolated)"
-                    if d["step"] > 1
-                    else ""
-                ),
-                "target",
-                "20 s",
-                f"{20.0 / (d['seconds'] * d['step']):.2f}x",
-                f"{d['feasible']}/{d['lengths']} feasible, k*(10/100/"
-                f"{'1000' if d['step'] == 1 else '991'})={d['kstar_10_100_1000']}, "
-                f"{d['certified']} certified minimal, {d['proofs']} proofs, {d['solves']} solves",
-            ]
-            for key, d in ((k, res[f"table_{k}"]) for k in ("fast", "proven"))
+        [
+            "seek table 1..1000 tracks (1000 lengths), every k* certified, no QP",
+            f"M={res['table']['M']}, N={res['table']['N']} ({res['table']['builds']} builds)",
+            f"{res['table']['seconds']:.1f} s",
+            "target",
+            "20 s",
+            f"{20.0 / res['table']['seconds']:.2f}x",
+            f"{res['table']['feasible']}/1000 feasible, {res['table']['certified']} certified "
+            f"minimal, k*(1/10/100/1000)={res['table']['kstar_1_10_100_1000']}, "
+            f"{res['table']['lps']} LPs",
+        ],
+        [
+            "the same table (as above)",
+            "same",
+            f"{res['table']['seconds']:.1f} s",
+            f"seek() per length at the table's (N, M), every {a.sample_step}th length, x1000",
+            f"{res['table']['seek_seconds_each'] * 1000:.0f} s",
+            f"{res['table']['seek_seconds_each'] * 1000 / res['table']['seconds']:.1f}x",
+            f"k* and certificate agree on {res['table']['seek_agree']}/"
+            f"{res['table']['seek_sample']} sampled lengths",
         ],
         [
             "zhou2005 open-loop LP bound through seek (2e4 tracks, abs(v) <= 100)",
@@ -230,8 +235,9 @@ def main(argv: list[str] | None = None) -> int:
         rows,
         "python benchmarks/seek.py",
         notes=f"Loop: {which}.  Machine shared with other jobs: times are noisy.  Table k* "
-        "is the minimum for the (N, M) the horizon policy chose per length (M grows from 60 "
-        "to cover 1.3 k*_prev + 20); a longer M can only lower it.",
+        "is the minimum for the table's one (N, M) (M grown from 100 until it covers "
+        "1.3 k*_max + 20); a longer M can only lower it.  Certified: k*-1 excluded by a "
+        "numpy-checked dual bound of the reach LP (for |r| <= 1e6 x the longest length).",
     )
     print(json.dumps(res, default=float) if a.json else res)
     return 0

@@ -20,6 +20,7 @@ from . import (
     _profile,
     _reproduce,
     _seek,
+    _seek_table,
     _simulate,
     _sweep,
 )
@@ -41,6 +42,7 @@ for _mod in (
     _simulate,
     _profile,
     _seek,
+    _seek_table,
     _identify,
     _loopshape,
     _reproduce,

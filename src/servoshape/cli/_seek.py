@@ -100,7 +100,7 @@ def seek_command(
     ],
     plant: Annotated[str | None, typer.Option("--plant", help="Built-in plant name.")] = None,
     model: Annotated[
-        Path | None, typer.Option("--model", help="Closed-loop model JSON (r -> [y, u]).")
+        Path | None, typer.Option("--model", help="Closed-loop model JSON (r -> y, u).")
     ] = None,
     u_max: Annotated[float | None, typer.Option("--u-max", help="Plant-input limit.")] = None,
     du_max: Annotated[
