@@ -8,8 +8,8 @@ seek table for every length 1..1000 tracks (``seek_table``: the reach LPs with
 the length as a variable, one warm-started scan over k*, every k* certified
 minimal by a checked dual bound; one horizon M >= ceil(1.3 k*_max) + 20 grown
 from 100; no QP) against the issue's 20 s target, and -- as a second anchor --
-per-length ``seek()`` bisections on every 50th length at the table's (N, M),
-extrapolated to 1000 lengths.
+per-length ``seek()`` bisections (Table I with the persistent HiGHS LP) on
+every 250th length at the table's (N, M), extrapolated to 1000 lengths.
 
 Loop: the ``boettcher2012`` plant when it exists, else a stand-in built here:
 21.6 kHz, VCM double integrator with the NSS v2 seek-mode modes (mode 1 ->
@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--sample-step", type=int, default=50, help="seek() on every n-th length")
+    ap.add_argument("--sample-step", type=int, default=250, help="seek() on every n-th length")
     a = ap.parse_args(argv)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
@@ -164,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
             horizon=tab.horizon,
             control_horizon=tab.control_horizon,
             objective="feasible",
+            solver="highs",
         )
         agree += int(one.k_star == tab.k_star[int(v) - 1] and one.k_star_minimal is True)
     per_seek = (time.perf_counter() - t) / sample.size
