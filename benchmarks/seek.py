@@ -7,9 +7,9 @@ its default solvers (as the paper did with CVX), in the same run.  Then the
 seek table for every length 1..1000 tracks (``seek_table``: the reach LPs with
 the length as a variable, one warm-started scan over k*, every k* certified
 minimal by a checked dual bound; one horizon M >= ceil(1.3 k*_max) + 20 grown
-from 100; no QP) against the issue's 20 s target, and -- as a second anchor --
-per-length ``seek()`` bisections (Table I with the persistent HiGHS LP) on
-every 250th length at the table's (N, M), extrapolated to 1000 lengths.
+from 100; no QP) against the issue's 20 s target.  ``--sample-step S`` adds
+per-length ``seek()`` bisections (Table I, persistent HiGHS LP) on every S-th
+length at the table's (N, M) as a second anchor (minutes per length there).
 
 Loop: the ``boettcher2012`` plant when it exists, else a stand-in built here:
 21.6 kHz, VCM double integrator with the NSS v2 seek-mode modes (mode 1 ->
@@ -137,7 +137,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
-    ap.add_argument("--sample-step", type=int, default=250, help="seek() on every n-th length")
+    ap.add_argument(
+        "--sample-step", type=int, default=0, help="also seek() every n-th length (minutes each)"
+    )
     a = ap.parse_args(argv)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
@@ -152,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     lengths = np.arange(1, 1001, dtype=float)
     tab = seek_table(loop, lengths, 0.1, u_max=u_max, energy=False)
     secs = time.perf_counter() - t
-    sample = lengths[:: a.sample_step]
+    sample = lengths[:: a.sample_step] if a.sample_step > 0 else lengths[:0]
     t = time.perf_counter()
     agree = 0
     for v in sample:
@@ -167,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
             solver="highs",
         )
         agree += int(one.k_star == tab.k_star[int(v) - 1] and one.k_star_minimal is True)
-    per_seek = (time.perf_counter() - t) / sample.size
+    per_seek = (time.perf_counter() - t) / max(sample.size, 1)
     res["table"] = {
         "lengths": int(lengths.size),
         "seconds": secs,
@@ -209,16 +211,22 @@ def main(argv: list[str] | None = None) -> int:
             f"minimal, k*(1/10/100/1000)={res['table']['kstar_1_10_100_1000']}, "
             f"{res['table']['lps']} LPs",
         ],
-        [
-            "the same table (as above)",
-            "same",
-            f"{res['table']['seconds']:.1f} s",
-            f"seek() per length at the table's (N, M), every {a.sample_step}th length, x1000",
-            f"{res['table']['seek_seconds_each'] * 1000:.0f} s",
-            f"{res['table']['seek_seconds_each'] * 1000 / res['table']['seconds']:.1f}x",
-            f"k* and certificate agree on {res['table']['seek_agree']}/"
-            f"{res['table']['seek_sample']} sampled lengths",
-        ],
+        *(
+            [
+                [
+                    "the same table (as above)",
+                    "same",
+                    f"{res['table']['seconds']:.1f} s",
+                    f"seek() per length at the table's (N, M), every {a.sample_step}th, x1000",
+                    f"{res['table']['seek_seconds_each'] * 1000:.0f} s",
+                    f"{res['table']['seek_seconds_each'] * 1000 / res['table']['seconds']:.1f}x",
+                    f"k* and certificate agree on {res['table']['seek_agree']}/"
+                    f"{res['table']['seek_sample']} sampled lengths",
+                ]
+            ]
+            if a.sample_step > 0
+            else []
+        ),
         [
             "zhou2005 open-loop LP bound through seek (2e4 tracks, abs(v) <= 100)",
             f"M={zhou['M']}, N={zhou['N']}",
@@ -238,7 +246,9 @@ def main(argv: list[str] | None = None) -> int:
         notes=f"Loop: {which}.  Machine shared with other jobs: times are noisy.  Table k* "
         "is the minimum for the table's one (N, M) (M grown from 100 until it covers "
         "1.3 k*_max + 20); a longer M can only lower it.  Certified: k*-1 excluded by a "
-        "numpy-checked dual bound of the reach LP (for |r| <= 1e6 x the longest length).",
+        "numpy-checked dual bound of the reach LP (for |r| <= 1e6 x the longest length).  "
+        "Before this change the same table took 377 s with no length certified "
+        "(per-length DAQP searches, horizons grown per length).",
     )
     print(json.dumps(res, default=float) if a.json else res)
     return 0

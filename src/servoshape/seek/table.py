@@ -603,6 +603,29 @@ def seek_table(
     >>> tab.k_star.tolist(), tab.k_star_minimal
     ([2, 4, 6, 11], (True, True, True, True))
     """
+    # the products here are small and dense: a BLAS thread pool on a shared 2-core
+    # machine doubled the wall time (20 s vs 10 s for 1..1000 tracks)
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _seek_table(
+            loop, lengths, settle_band, horizon, control_horizon, energy, solver, grow, margin,
+            limits,
+        )  # fmt: skip
+
+
+def _seek_table(
+    loop: ClosedLoop,
+    lengths: Any,
+    settle_band: float,
+    horizon: int | None,
+    control_horizon: int | None,
+    energy: bool,
+    solver: str,
+    grow: bool | None,
+    margin: int,
+    limits: dict[str, Any],
+) -> SeekTable:
     t0 = time.perf_counter()
     _check_solver(solver)
     L = np.asarray(lengths, dtype=float).reshape(-1)
