@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from servoshape.cli import main
@@ -13,21 +12,10 @@ from servoshape.lti import DiscreteModel
 from servoshape.seek import ClosedLoop, seek
 
 
-def _model_file(tmp_path: Path) -> Path:
-    A = np.array([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
-    G = DiscreteModel(A, [[0.0], [0.0], [1.0]], [[1.0, 0.0, 0.0]], [[0.0]], 1.0)
-    C = DiscreteModel([[0.0]], [[1.0]], [[-0.2]], [[0.22]], 1.0)
-    loop = ClosedLoop.from_plant(G, C, references="r1")
-    T = loop.model.select(outputs=[0, 1])  # r -> [y, u]
-    data = T.to_dict()
-    data["inputs"], data["outputs"] = ["r"], ["y", "u"]
-    path = tmp_path / "loop.json"
-    path.write_text(json.dumps(data))
-    return path
-
-
-def test_model_min_time_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = _model_file(tmp_path)
+def test_model_min_time_json(
+    tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = loop_model_file
     rc = main(
         [
             "seek",
@@ -73,9 +61,9 @@ def test_model_min_time_json(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 
 
 def test_infeasible_json_exit0_and_plain_exit2(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    path = _model_file(tmp_path)
+    path = loop_model_file
     args = [
         "seek",
         "--model",
@@ -143,8 +131,10 @@ def test_bad_input(args: list[str], match: str, capsys: pytest.CaptureFixture[st
     assert match in capsys.readouterr().err
 
 
-def test_config_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = _model_file(tmp_path)
+def test_config_file(
+    tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = loop_model_file
     cfg = tmp_path / "seek.toml"
     cfg.write_text("u_max = 1.0\nhorizon = 80\ncontrol_horizon = 25\n")
     rc = main(

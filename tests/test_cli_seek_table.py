@@ -30,19 +30,6 @@ PLANT = [
 ]
 
 
-def _model_file(tmp_path: Path) -> Path:
-    A = np.array([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
-    G = DiscreteModel(A, [[0.0], [0.0], [1.0]], [[1.0, 0.0, 0.0]], [[0.0]], 1.0)
-    C = DiscreteModel([[0.0]], [[1.0]], [[-0.2]], [[0.22]], 1.0)
-    loop = ClosedLoop.from_plant(G, C, references="r1")
-    T = loop.model.select(outputs=[0, 1])  # r -> [y, u]
-    data = T.to_dict()
-    data["inputs"], data["outputs"] = ["r"], ["y", "u"]
-    path = tmp_path / "loop.json"
-    path.write_text(json.dumps(data))
-    return path
-
-
 def _json(args: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, object]:
     assert main(["seek-table", *args, "--json"]) == 0
     out: dict[str, object] = json.loads(capsys.readouterr().out)
@@ -71,8 +58,10 @@ def test_plant_matches_api(capsys: pytest.CaptureFixture[str]) -> None:
     assert {"solve_ms", "lp_count"} <= set(out)
 
 
-def test_model_matches_api(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = _model_file(tmp_path)
+def test_model_matches_api(
+    tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = loop_model_file
     args = ["--model", str(path), "--lengths", "2,5,10", "--settle-band", "0.2", "--u-max", "1"]
     out = _json([*args, "--horizon", "80", "--control-horizon", "25"], capsys)
     loop = ClosedLoop.from_model(DiscreteModel.from_dict(json.loads(path.read_text())))
@@ -165,8 +154,10 @@ def test_exactly_one_of_plant_model(args: list[str], capsys: pytest.CaptureFixtu
     assert "exactly one of --plant NAME or --model" in capsys.readouterr().err
 
 
-def test_none_feasible(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    path = _model_file(tmp_path)
+def test_none_feasible(
+    tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = loop_model_file
     args = [
         "--model",
         str(path),

@@ -167,7 +167,7 @@ class _ReachLP:
 
         self._hs = highspy
         st = pb.stack
-        self.pb, self.T = pb, T
+        self.pb = pb
         self.nv = pb.nv
         self.tau_lo, self.tau_hi, self.x_bound = tau_lo, tau_hi, x_bound
         s = st.scale
@@ -267,7 +267,7 @@ class _ReachLP:
         for j in range(N - M):
             CA[j] = P
             P = P @ m.A
-        st = self.pb.stack
+        st = pb.stack
         ks, sig = self.k[sel], np.concatenate([st.row_sig, st.row_sig[st.is_y]])[sel]
         scale = np.concatenate([st.scale, st.scale[st.is_y]])[sel]
         Z = CA[ks - M, sig] / (scale * self.row_scale[sel])[:, None]
