@@ -176,6 +176,8 @@ def test_bad_options(kw: dict[str, object], match: str) -> None:
 
 
 def test_bad_lengths_and_mimo_loops() -> None:
+    with pytest.raises(ParameterError, match="at least one seek length"):
+        seek_table(_loop(), [], 0.1, u_max=1.0)
     with pytest.raises(ParameterError, match="lengths must be finite"):
         seek_table(_loop(), [1.0, np.nan], 0.1, u_max=1.0)
     G = DiscreteModel(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), 1.0)

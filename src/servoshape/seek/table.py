@@ -629,6 +629,9 @@ def _seek_table(
     t0 = time.perf_counter()
     _check_solver(solver)
     L = np.asarray(lengths, dtype=float).reshape(-1)
+    if not L.size:
+        msg = "lengths must hold at least one seek length; got an empty list"
+        raise ParameterError(msg)
     if not np.all(np.isfinite(L)):
         msg = f"lengths must be finite; got {L[~np.isfinite(L)][:3].tolist()}"
         raise ParameterError(msg)
@@ -666,7 +669,7 @@ def _seek_table(
         n = m + tail if tail is not None else _default_N([loop], m, m)
         return _Problem([loop], spec, n, m)
 
-    T = float(np.max(np.abs(L))) if L.size and np.any(L != 0) else 1.0
+    T = float(np.max(np.abs(L))) if np.any(L != 0) else 1.0
     taus = [float(t) for t in np.unique(L / T)]
     up, down = any(t > 0 for t in taus), any(t < 0 for t in taus)
     ext = sorted({max(taus), min(taus)})  # in the reach => (convex) every length is
