@@ -183,3 +183,26 @@ def test_bad_lengths_and_mimo_loops() -> None:
     G = DiscreteModel(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), 1.0)
     with pytest.raises(ParameterError, match="one reference and one output"):
         seek_table(ClosedLoop.from_plant(G), [1.0], 0.1)
+
+
+@pytest.mark.parametrize(
+    "limits",
+    [
+        {"du_max": 0.4},  # each set moves some k* (unconstrained: 3, 5, 14, 19)
+        {"r_max": 12.0},  # 20 tracks cannot be reached: infeasible
+        {"r_max": 21.0},
+        {"dr_max": 2.0},
+        {"du_max": 0.5, "dr_max": 3.0, "r_max": 22.0},
+    ],
+)
+def test_every_constraint_group_matches_seek(limits: dict[str, float]) -> None:
+    """Rate, reference and reference-rate rows scale with the length like the others."""
+    loop = _loop()
+    lengths = [1.0, 4.0, 10.0, 20.0]
+    kw = {"control_horizon": 30, "horizon": 80, **OPTS, **limits}
+    tab = seek_table(loop, lengths, 0.1, energy=False, **kw)  # type: ignore[arg-type]
+    for i, t in enumerate(lengths):
+        ref = seek(loop, t, 0.1, objective="feasible", solver="highs", **kw)  # type: ignore[arg-type]
+        assert tab.k_star[i] == (ref.k_star if ref.feasible else -1), (t, limits)
+        if ref.feasible:
+            assert tab.k_star_minimal[i] is True
