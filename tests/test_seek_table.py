@@ -206,3 +206,22 @@ def test_every_constraint_group_matches_seek(limits: dict[str, float]) -> None:
         assert tab.k_star[i] == (ref.k_star if ref.feasible else -1), (t, limits)
         if ref.feasible:
             assert tab.k_star_minimal[i] is True
+
+
+def test_a_failed_reach_lp_does_not_stop_the_walk(monkeypatch: pytest.MonkeyPatch) -> None:
+    """An "unknown" LP decides nothing: lengths below it still get their k*, unproven at it."""
+    ref = seek_table(_loop(), LENGTHS, 0.1, control_horizon=25, energy=False, **OPTS)
+    k_fail = int(ref.k_star[LENGTHS.index(12.0)]) - 1  # the certificate of 12 tracks
+    real = _ReachLP.extreme
+
+    def flaky(self: _ReachLP, k: int, sense: float) -> tuple[str, float, None, None]:
+        if k == k_fail:
+            return "unknown", float("nan"), None, None
+        return real(self, k, sense)  # type: ignore[return-value]
+
+    monkeypatch.setattr(_ReachLP, "extreme", flaky)
+    tab = seek_table(_loop(), LENGTHS, 0.1, control_horizon=25, energy=False, **OPTS)
+    np.testing.assert_array_equal(tab.k_star, ref.k_star)
+    for i, k in enumerate(tab.k_star):
+        expected = "unknown" if k - 1 == k_fail else ref.evidence[i]
+        assert tab.evidence[i] == expected, LENGTHS[i]

@@ -54,6 +54,7 @@ _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
 # reference after the move to hold a tight band while the PID integrator discharges
 # (boettcher2012: the 10-track minimum of 10 samples needs M >= 90)
 _TABLE_M0 = 100
+_MAX_UNKNOWN = 3  # failed reach LPs in a row before a table walk stops looking lower
 
 
 @dataclass(frozen=True)
@@ -558,7 +559,10 @@ def seek_table(
     cover (``k*`` only drops as ``M`` grows, so one step suffices).  ``N``
     follows ``M`` (``N - M`` kept when ``horizon`` is given, else the default
     tail of :func:`seek`).  One horizon keeps the table monotone: a longer seek
-    never settles sooner.
+    never settles sooner.  ``k*`` is minimal for that ``(N, M)`` only: on HDD
+    loops with an integrator a longer ``M`` (a longer shaped hold after the
+    move) can settle much sooner, so firmware tables should fix
+    ``control_horizon`` (the stored reference length) explicitly.
 
     Parameters
     ----------
@@ -836,18 +840,24 @@ class _Block:
         if not taus:
             return
         hi = self.first_k([max(taus), min(taus)], guess)
-        pending, k = list(taus), hi
-        while pending:
-            if k == 0:
-                for t in pending:
-                    self.kstar[t] = 0
-                return
+        # smallest k* each pending length is known feasible at; an LP that fails
+        # ("unknown") decides nothing, so the walk looks further down (a length in a
+        # smaller k*'s reach is in every larger one) -- at most _MAX_UNKNOWN in a row
+        feas = dict.fromkeys(taus, hi)
+        k, misses = hi, 0
+        while feas and k > 0 and misses < _MAX_UNKNOWN:
             rc = self.get(k - 1)
-            for t in pending:
-                if not _inside(rc, t):
-                    self.kstar[t] = k
-            pending = [t for t in pending if t not in self.kstar]
             k -= 1
+            if rc.status == "unknown":
+                misses += 1
+                continue
+            misses = 0
+            for t in list(feas):
+                if _inside(rc, t):
+                    feas[t] = k
+                else:
+                    self.kstar[t] = feas.pop(t)
+        self.kstar.update(feas)  # k = 0 reached, or too many failed LPs in a row
 
     def scan_all(self, taus: list[float]) -> None:
         """``k*`` as the smallest feasible ``k`` over the whole horizon (reaches not nested)."""
