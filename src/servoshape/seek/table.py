@@ -168,29 +168,28 @@ class _ReachLP:
 
         self._hs = highspy
         st = pb.stack
-        self.pb = pb
         self.nv = pb.nv
         self.tau_lo, self.tau_hi, self.x_bound = tau_lo, tau_hi, x_bound
         s = st.scale
         centre = 0.5 * (st.settle_lo + st.settle_hi)  # the unit target (1) on y rows
         half = 0.5 * (st.settle_hi - st.settle_lo)
-        blocks_G, blocks_c, blocks_lo, blocks_hi, kinds, ks, tails = [], [], [], [], [], [], []
+        blocks_G, blocks_c, blocks_lo, blocks_hi, kinds, ks, srcs = [], [], [], [], [], [], []
 
-        def add(G: Array, c: Array, lo: Array, hi: Array, kind: Array, k: Array, tail: Array):
+        # src: the stack row each row comes from (-1: a row without r)
+        def add(G: Array, c: Array, lo: Array, hi: Array, kind: Array, k: Array, src: Array):
             blocks_G.append(G)
             blocks_c.append(c)
             blocks_lo.append(lo)
             blocks_hi.append(hi)
             kinds.append(kind)
             ks.append(k)
-            tails.append(tail)
+            srcs.append(src)
 
         y = st.is_y
-        tail = (st.k >= pb.M) & (st.row_sig >= 0) & (st.row_model == 0)
         c = np.where(y, (st.q - centre) / s, st.q / s) * T
         lo = np.where(y, -half / s, st.lo / s)
         hi = np.where(y, half / s, st.hi / s)
-        add(st.G, c, lo, hi, np.where(y, 1, 0), st.k, tail)
+        add(st.G, c, lo, hi, np.where(y, 1, 0), st.k, np.arange(y.size))
         if st.has_targeting and np.any(y):
             add(
                 st.G[y],
@@ -199,7 +198,7 @@ class _ReachLP:
                 st.targ_hi[y] / s[y],
                 np.full(int(y.sum()), 2),
                 st.k[y],
-                tail[y],
+                np.flatnonzero(y),
             )
         if st.const_q.size:  # rows without r: bounds on the length alone
             cy = st.const_is_y
@@ -215,7 +214,7 @@ class _ReachLP:
                 np.where(cy, ch, st.const_hi) / cs,
                 np.where(cy, 1, 0),
                 st.const_k,
-                np.zeros(n0, dtype=bool),
+                np.full(n0, -1),
             )
             if st.has_targeting and np.any(cy):
                 ct = st.const_q[cy] * T
@@ -227,7 +226,7 @@ class _ReachLP:
                     st.const_targ[1][cy] / cts,
                     np.full(int(cy.sum()), 2),
                     st.const_k[cy],
-                    np.zeros(int(cy.sum()), dtype=bool),
+                    np.full(int(cy.sum()), -1),
                 )
         A = np.hstack([np.vstack(blocks_G), np.concatenate(blocks_c)[:, None]])
         # rows to unit infinity-norm with the length column included: a row the
@@ -241,7 +240,11 @@ class _ReachLP:
         self.hi_b = np.concatenate(blocks_hi) / rs
         self.kind = np.concatenate(kinds)
         self.k = np.concatenate(ks)
-        self.tail = np.concatenate(tails)
+        self.src = np.concatenate(srcs)
+        on = self.src >= 0
+        srow = np.where(on, self.src, 0)
+        # rows after the control horizon on model outputs: posed on x(M) in HiGHS
+        self.tail = on & (st.k[srow] >= pb.M) & (st.row_sig[srow] >= 0) & (st.row_model[srow] == 0)
         self.col_lo = np.append(st.col_lo, tau_lo)
         self.col_hi = np.append(st.col_hi, tau_hi)
         self.n_rows = self.A.shape[0]
@@ -268,10 +271,8 @@ class _ReachLP:
         for j in range(N - M):
             CA[j] = P
             P = P @ m.A
-        st = pb.stack
-        ks, sig = self.k[sel], np.concatenate([st.row_sig, st.row_sig[st.is_y]])[sel]
-        scale = np.concatenate([st.scale, st.scale[st.is_y]])[sel]
-        Z = CA[ks - M, sig] / (scale * self.row_scale[sel])[:, None]
+        st, src = pb.stack, self.src[sel]
+        Z = CA[self.k[sel] - M, st.row_sig[src]] / (st.scale[src] * self.row_scale[sel])[:, None]
         err = np.max(np.abs(Z @ Gam - self.A[sel, : self.nv]))
         if not np.isfinite(err) or err > 1e-9:  # not the structure assumed: stay dense
             return None
