@@ -10,6 +10,7 @@ the value received and the fix; the command line prints them in one line.
 from __future__ import annotations
 
 __all__ = [
+    "BudgetError",
     "ConfigError",
     "ConvergenceError",
     "DimensionError",
@@ -34,6 +35,10 @@ class ServoshapeError(Exception):
 
 class ParameterError(ServoshapeError, ValueError):
     """A parameter breaks a rule (range, sign, finiteness, type)."""
+
+
+class BudgetError(ParameterError):
+    """What an input asks to build exceeds a size budget (see :mod:`servoshape.budget`)."""
 
 
 class DimensionError(ParameterError):
