@@ -95,10 +95,28 @@ def test_spectrum_sine_and_parseval(rng):
 
 
 def test_settle_time_band_edge_met_to_rounding_counts_inside():
-    from servoshape.metrics import settle_time
+    from servoshape.metrics import SETTLE_RTOL, settle_index, settle_time
 
     y = [0.0, 0.5, 0.9 - 1e-13, 1.1 + 1e-13, 1.0]
     assert settle_time(y, 1.0, 0.1) == (2, 2.0)
-    # the NSS rule: exactly |e| >= eps beyond rounding is outside
+    # beyond the edge tolerance a sample is outside
     assert settle_time([0.0, 0.5, 0.89, 1.0], 1.0, 0.1) == (3, 3.0)
-    assert settle_time(y, 1.0, 0.1, rtol=0.0)[0] == 4
+    over = 1.0 + 0.1 * (1.0 + 3 * SETTLE_RTOL)
+    assert settle_time([0.0, 0.5, over, 1.0], 1.0, 0.1) == (3, 3.0)
+    # never settles: the last sample is outside
+    assert settle_index([0.0, 1.0, 2.0], 1.0, 0.1) is None
+    assert settle_time([0.0, 1.0, 2.0], 1.0, 0.1) == (3, 3.0)
+
+
+@pytest.mark.parametrize(
+    ("y", "target", "eps", "expected"),
+    [
+        ([[0.0, 0.0], [1.0, 2.0], [1.0, 2.05]], [1.0, 2.0], [0.1, 0.1], 1),
+        ([[0.0, 0.0], [1.0, 2.0], [1.0, 2.2]], [1.0, 2.0], [0.1, 0.1], None),
+        ([1.0, 1.0, 1.0], 1.0, 0.1, 0),
+    ],
+)
+def test_settle_index_multi_output_and_edge_cases(y, target, eps, expected):
+    from servoshape.metrics import settle_index
+
+    assert settle_index(np.asarray(y), target, eps) == expected

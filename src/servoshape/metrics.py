@@ -13,10 +13,13 @@ as MATLAB ``std(.,0,2)``) and ``RPE p-p = max(RPE) - min(RPE)``.
 from __future__ import annotations
 
 __all__ = [
+    "SETTLE_RTOL",
     "PESMetrics",
+    "in_band",
     "overshoot",
     "pes_metrics",
     "residual_pp",
+    "settle_index",
     "settle_time",
     "sigma3",
     "spectrum",
@@ -44,15 +47,70 @@ def _vector(name: str, y: Any) -> Array:
     return arr
 
 
-def settle_time(
-    y: Any, target: float, eps: float, *, dt: float = 1.0, start: int = 0, rtol: float = 1e-9
-) -> tuple[int, float]:
-    """Settle time into the band ``|y - target| < eps``: after the last sample outside it.
+SETTLE_RTOL = 1e-6
+"""Edge tolerance of the settle band, relative to its half-width ``eps``.
 
-    A sample is outside when ``|y - target| >= eps`` (the NSS seek-time rule).
-    Optimised seeks put samples exactly on the band edge, where rounding
-    decides the side; ``rtol`` widens the edge by ``eps * rtol`` so a band
-    constraint ``|y - target| <= eps`` met to rounding counts as inside.
+A sample is *inside* the band when ``|y - target| <= eps * (1 + SETTLE_RTOL)``.
+Optimised seeks put samples exactly on the edge (the LP's band constraint is
+active there), where solver round-off (feasibility tolerance 1e-9 on rows
+scaled to unit norm) decides the side; one part per million of the band
+absorbs it and is far below any physical resolution.  This is the only
+definition of "settled" in servoshape: the seek LP's verification, the
+sweep, the studies, compare and the CLI all call :func:`settle_index`.
+"""
+
+
+def in_band(y: Any, target: Any, eps: Any) -> Array:
+    """Boolean mask of the samples inside the settle band (the one rule, see ``SETTLE_RTOL``).
+
+    Parameters
+    ----------
+    y : array_like, shape (N,) or (N, n_y)
+        Response samples.
+    target, eps : float or array_like, shape (n_y,)
+        Final value and half-width of the band (``eps > 0``), units of ``y``.
+
+    Examples
+    --------
+    >>> in_band([0.0, 0.9, 1.1, 1.1 + 1e-12], 1.0, 0.1).tolist()
+    [False, True, True, True]
+    """
+    v = np.asarray(y, dtype=float)
+    e = np.asarray(eps, dtype=float)
+    return np.asarray(np.abs(v - np.asarray(target, dtype=float)) <= e * (1.0 + SETTLE_RTOL))
+
+
+def settle_index(y: Any, target: Any, eps: Any, *, start: int = 0) -> int | None:
+    """First sample from which ``y`` stays inside the band to its end (``None`` if never).
+
+    Counted from ``start`` (the command's first sample).  ``y`` of shape
+    ``(N, n_y)`` settles when every output is inside.  The last sample
+    outside decides, so a response must be simulated well past its settle.
+
+    Examples
+    --------
+    >>> settle_index([0.0, 0.5, 0.95, 1.02, 0.99, 1.0], 1.0, 0.1)
+    2
+    >>> settle_index([0.0, 0.5, 2.0], 1.0, 0.1) is None
+    True
+    """
+    v = np.asarray(y, dtype=float)
+    inside = in_band(v, target, eps)
+    if inside.ndim > 1:
+        inside = np.all(inside.reshape(inside.shape[0], -1), axis=1)
+    if inside.size == 0 or not inside[-1]:
+        return None
+    outside = np.flatnonzero(~inside)
+    last = int(outside[-1]) + 1 if outside.size else 0
+    return max(last - int(start), 0)
+
+
+def settle_time(
+    y: Any, target: float, eps: float, *, dt: float = 1.0, start: int = 0
+) -> tuple[int, float]:
+    """Settle time into the band ``|y - target| <= eps``: after the last sample outside it.
+
+    The band rule is :func:`in_band` (edge tolerance ``SETTLE_RTOL``).
 
     Parameters
     ----------
@@ -66,14 +124,12 @@ def settle_time(
         Sample period in s (for the time in s).
     start : int
         Sample index the command started at (the count starts there).
-    rtol : float
-        Relative tolerance on the band edge (default 1e-9).
 
     Returns
     -------
     samples : int
-        ``k_last + 1 - start`` with ``k_last`` the last index with
-        ``|y - target| >= eps`` (0 if never outside; ``N - start`` if it never settles).
+        First sample (counted from ``start``) from which ``y`` stays inside;
+        ``N - start`` if the last sample is outside (never settles).
     seconds : float
         ``samples * dt``.
 
@@ -85,9 +141,8 @@ def settle_time(
     v = _vector("y", y)
     e = check_positive("eps", eps)
     dt = check_positive("dt", dt, unit="s")
-    outside = np.flatnonzero(np.abs(v - float(target)) >= e * (1.0 + float(rtol)))
-    last = int(outside[-1]) + 1 if outside.size else 0
-    n = max(last - int(start), 0)
+    k = settle_index(v, float(target), e, start=start)
+    n = max(v.size - int(start), 0) if k is None else k
     return n, n * dt
 
 

@@ -8,9 +8,25 @@ from __future__ import annotations
 
 import importlib
 
-from ._base import Plant, get_plant, list_plants, register_plant
+from ._base import (
+    Plant,
+    References,
+    SeekDefaults,
+    get_plant,
+    list_plants,
+    register_plant,
+    resolve_plant,
+)
 
-__all__ = ["Plant", "get_plant", "list_plants", "register_plant"]
+__all__ = [
+    "Plant",
+    "References",
+    "SeekDefaults",
+    "get_plant",
+    "list_plants",
+    "register_plant",
+    "resolve_plant",
+]
 
 # Modules that define plants, in listing order.
 _PLANT_MODULES = ("nss", "atsumi", "diskdemo", "zhou2005", "boettcher2012")

@@ -2,14 +2,95 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, Literal
 
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, c2d
 
-__all__ = ["Plant", "get_plant", "list_plants", "register_plant"]
+__all__ = [
+    "Plant",
+    "References",
+    "SeekDefaults",
+    "get_plant",
+    "list_plants",
+    "register_plant",
+    "resolve_plant",
+]
+
+References = Literal["r1", "r2", "both"]
+"""Free references of a closed-loop seek: set point ``r1``, feedforward ``r2``, or both."""
+
+
+@dataclass(frozen=True)
+class SeekDefaults:
+    """A plant's seek set-up: what every front end uses unless an argument overrides it.
+
+    One record per plant, read by :func:`servoshape.seek.plant_seek_setup`,
+    which the ``seek`` / ``seek-table`` / ``compare`` commands, the sweep's
+    ``seek`` task kind, the studies and the report all call.  ``None`` means
+    "no limit" (limits) or "the optimiser's automatic choice" (horizons).
+
+    Parameters
+    ----------
+    u_max, du_max : float, optional
+        Plant-input limit and its rate limit per sample (input units, e.g. A, DAC).
+    r_max, dr_max : float, optional
+        Reference limit and reference rate limit per sample (output units).
+    v_max : float, optional
+        Velocity limit in output units per sample (open-loop seeks and profiles).
+    accel_gain : float, optional
+        Rigid-body gain in output units per sample^2 per input unit at the
+        seek's sample period (Zhou's ``Kc``); ``None``: from the modal table.
+    settle_band : float, optional
+        Default half-width of the settle band (output units).
+    horizon, control_horizon : int, optional
+        Optimisation horizon ``N`` and control horizon ``M`` (samples).
+    references : {"r1", "r2", "both"}
+        Free references of a closed-loop seek (open-loop seeks shape the plant input).
+
+    Examples
+    --------
+    >>> SeekDefaults(u_max=1.0, settle_band=0.1).control_horizon is None
+    True
+    """
+
+    u_max: float | None = None
+    du_max: float | None = None
+    r_max: float | None = None
+    dr_max: float | None = None
+    v_max: float | None = None
+    accel_gain: float | None = None
+    settle_band: float | None = None
+    horizon: int | None = None
+    control_horizon: int | None = None
+    references: References = "r1"
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "references":
+                if v not in ("r1", "r2", "both"):
+                    msg = f"seek references must be 'r1', 'r2' or 'both'; got {v!r}"
+                    raise ParameterError(msg)
+                continue
+            if v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                msg = f"seek {f.name} must be a finite number or None; got {v!r}"
+                raise ParameterError(msg)
+            if v <= 0:
+                msg = f"seek {f.name} must be > 0 (or absent for no limit); got {v!r}"
+                raise ParameterError(msg)
+            if f.name in ("horizon", "control_horizon") and int(v) != v:
+                msg = f"seek {f.name} must be a whole number of samples; got {v!r}"
+                raise ParameterError(msg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain dict of the set-up (JSON-ready)."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)
@@ -46,6 +127,9 @@ class Plant:
         Filter at ``input_dt`` between controller and plant (e.g. notches).
     extras : dict
         Anything else a study needs (disturbance parameters, track pitch).
+    seek : SeekDefaults
+        The plant's seek set-up (limits, settle band, horizons, references);
+        by default the ``u_max`` / ``v_max`` / ``du_max`` of ``limits``.
 
     Examples
     --------
@@ -67,6 +151,27 @@ class Plant:
     controller: DiscreteModel | None = None
     input_filter: DiscreteModel | None = None
     extras: dict[str, Any] = field(default_factory=dict)
+    seek: SeekDefaults | None = None
+
+    def __post_init__(self) -> None:
+        if self.seek is None:
+            lim = self.limits
+            object.__setattr__(
+                self,
+                "seek",
+                SeekDefaults(
+                    u_max=lim.get("u_max"),
+                    du_max=lim.get("du_max"),
+                    v_max=lim.get("v_max"),
+                    accel_gain=lim.get("accel_gain"),
+                ),
+            )
+
+    @property
+    def seek_defaults(self) -> SeekDefaults:
+        """The seek set-up (never ``None``; see :class:`SeekDefaults`)."""
+        assert self.seek is not None  # filled in __post_init__
+        return self.seek
 
     @property
     def nominal(self) -> ContinuousModel:
@@ -140,3 +245,67 @@ def get_plant(name: str) -> Plant:
     if name not in _CACHE:
         _CACHE[name] = _REGISTRY[name]()
     return _CACHE[name]
+
+
+_FILE_CACHE: dict[tuple[str, int, int], Plant] = {}
+_PLANT_SUFFIXES = (".toml", ".json")
+
+
+def resolve_plant(spec: Any) -> Plant:
+    """A plant from a built-in name, a plant file path, or a :class:`Plant` itself.
+
+    Every front end that takes ``--plant`` calls this, so a plant file
+    (``.toml`` / ``.json``, see :mod:`servoshape.plants.files`) is accepted
+    wherever a built-in name is.  Files are cached by path, size and mtime.
+
+    Raises
+    ------
+    ParameterError
+        For an unknown name (the message lists the built-in plants) or a
+        measured FRF table (fit it first with ``servoshape plant fit``).
+    ConfigError
+        For an invalid plant file (names the file and the key).
+
+    Examples
+    --------
+    >>> resolve_plant("zhou2005").name
+    'zhou2005'
+    """
+    import os
+    from pathlib import Path
+
+    if isinstance(spec, Plant):
+        return spec
+    text = os.fspath(spec) if isinstance(spec, str | os.PathLike) else None
+    if text is None:
+        msg = f"plant must be a built-in plant name or a plant file path; got {spec!r}"
+        raise ParameterError(msg)
+    from . import _load_all
+
+    _load_all()
+    if text in _REGISTRY:
+        return get_plant(text)
+    path = Path(text)
+    suffix = path.suffix.lower()
+    if suffix in (".csv", ".txt", ".tsv"):
+        msg = (
+            f"plant {text!r} is a table, not a plant file; fit a measured FRF first: "
+            f"servoshape plant fit {text} --dt DT --out plant.toml"
+        )
+        raise ParameterError(msg)
+    if suffix not in _PLANT_SUFFIXES and not path.is_file():
+        msg = (
+            f"unknown plant {text!r}; give a built-in plant {list(_REGISTRY)} or a plant "
+            "file (.toml or .json)"
+        )
+        raise ParameterError(msg)
+    from .files import load_plant_file
+
+    try:
+        st = path.stat()
+    except OSError:
+        return load_plant_file(path)  # raises the file's own clear error
+    key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
+    if key not in _FILE_CACHE:
+        _FILE_CACHE[key] = load_plant_file(path)
+    return _FILE_CACHE[key]

@@ -38,8 +38,7 @@ seek decay with a ~115-sample time constant, so minimum-time designs need a
 control horizon of about 100 samples (the reference keeps discharging it
 while ``y_G`` stays in the band): the 10-track minimum is 10 samples with
 ``M = 100`` (and ``M = 150``) but 18 with ``M = 80`` and ~33 with
-``M = k* + 20``.  Use ``extras["seek_horizon"]`` (``N = 300``) and
-``extras["seek_control_horizon"]`` (``M = 100``).
+``M = k* + 20``.  Use ``Plant.seek_defaults`` (``N = 300``, ``M = 100``).
 
 Calibration of the DAC-to-acceleration gain ``K_dac`` (tracks/s^2 per DAC
 unit) against the paper's two headline figures: minimum time
@@ -86,7 +85,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, Mode, c2d, modal_sum
-from ._base import Plant, register_plant
+from ._base import Plant, SeekDefaults, register_plant
 from ._tables import NSS_V2_MODES, V2_DFN_ROWS, V2_DGAIN_ROWS, V2_DZETA_ROWS, V2_PERT_IDX
 
 SECTORS = 180
@@ -269,6 +268,13 @@ def _boettcher2012() -> Plant:
         units={"input": "DAC", "output": "track"},
         limits={"u_max": U_MAX},
         controller=boettcher_controller(),
+        seek=SeekDefaults(
+            u_max=U_MAX,
+            settle_band=0.1,
+            horizon=SEEK_HORIZON,
+            control_horizon=SEEK_CONTROL_HORIZON,
+            references="r1",
+        ),
         extras={
             "dac_gain": DAC_GAIN,
             "delay_samples": DELAY_SAMPLES,
@@ -281,8 +287,6 @@ def _boettcher2012() -> Plant:
                 "integral_ratio": PID_INTEGRAL_RATIO,
             },
             "settle_band_tight": 0.1,
-            "seek_horizon": SEEK_HORIZON,
-            "seek_control_horizon": SEEK_CONTROL_HORIZON,
             "calibration": CALIBRATION,
         },
     )

@@ -39,7 +39,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum
-from ._base import Plant, register_plant
+from ._base import Plant, SeekDefaults, register_plant
 from ._tables import (
     KP_V1,
     KP_V2,
@@ -253,6 +253,9 @@ def _nss_v2_seek() -> Plant:
         variant_labels=tuple(_label_v2(i) for i in range(n)),
         loop_gains=(1.0, 1.05, 0.95),
         units={"input": "A", "output": "track"},
+        # no input limit in the benchmark: 0.03 A is the peak current of its own FSC seeks
+        # (0.027-0.028 A for 10 tracks), rounded up; see studies/compare.py
+        seek=SeekDefaults(u_max=0.03, settle_band=0.1),
         extras={
             "track_pitch": TRACK_PITCH,
             "kp": KP_V2,

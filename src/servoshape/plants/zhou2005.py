@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from ..lti import ContinuousModel, Mode, modal_sum, series
-from ._base import Plant, register_plant
+from ._base import Plant, SeekDefaults, register_plant
 
 TS = 2e-5
 KC = 1.3  # tracks/sample^2/A
@@ -77,5 +77,6 @@ def _zhou2005() -> Plant:
         variant_labels=tuple(f"freq x{s:g}" for s in FREQ_SCALES),
         units={"input": "A", "output": "track"},
         limits={"u_max": 1.0, "v_max": 100.0, "accel_gain": KC},
+        seek=SeekDefaults(u_max=1.0, v_max=100.0, accel_gain=KC, settle_band=0.1),
         extras={"mode_omegas": [w for w, _ in R_MODES], "mode_zetas": [z for _, z in R_MODES]},
     )

@@ -6,7 +6,9 @@
   SDP (39) for minimum energy, robust multi-model designs, diagnostics;
 * :func:`seek_table` -- minimum-time seeks for every length from the reach LPs
   (the length as an LP variable; one warm-started scan over ``k*``);
-* :func:`robust_seek` -- one reference for several models.
+* :func:`robust_seek` -- one reference for several models;
+* :func:`plant_seek_setup` -- a plant's loops and seek options, one set-up for every
+  front end.
 """
 
 from __future__ import annotations
@@ -16,14 +18,17 @@ from .constraints import ConstraintStack, reference_rate_matrix
 from .prediction import Prediction, prediction
 from .problem import SeekResult, seek
 from .robust import robust_seek
+from .setup import PlantSeek, plant_seek_setup
 from .table import SeekTable, seek_table
 
 __all__ = [
     "ClosedLoop",
     "ConstraintStack",
+    "PlantSeek",
     "Prediction",
     "SeekResult",
     "SeekTable",
+    "plant_seek_setup",
     "prediction",
     "reference_rate_matrix",
     "robust_seek",

@@ -45,6 +45,7 @@ import numpy as np
 from .._io import atomic_open
 from ..ident import IdentResult, identify_step, step_response
 from ..lti import DiscreteModel
+from ..metrics import settle_index
 from ..plants import get_plant
 from ..plants.boettcher2012 import boettcher_closed_loop
 from ..report.figures import save_figure
@@ -63,12 +64,8 @@ SIM_SAMPLES = 300
 
 
 def _settle(y: Array, target: float, eps: float) -> int | None:
-    """First sample from which ``|y - target| <= eps`` holds to the end (None if never)."""
-    bad = np.nonzero(np.abs(y - target) > eps * (1 + 1e-9))[0]
-    if bad.size == 0:
-        return 0
-    last = int(bad[-1]) + 1
-    return last if last < y.size else None
+    """First sample from which ``y`` stays in the band (the one rule: metrics.settle_index)."""
+    return settle_index(y, target, eps)
 
 
 def _reference(r: Array, target: float, n: int) -> Array:

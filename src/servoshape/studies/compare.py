@@ -44,10 +44,10 @@ both cases every row's input lies in the bound's feasible set, so no row can
 settle before the bound (up to rounding).
 
 Settle time: the first sample from which ``|y - distance| <= settle_band``
-for good (the last sample outside plus one; 10 ppm of the band tolerated for
-solver round-off; not before the command end on plants without feedback, see
-above), simulated on the exact discrete plant well past the
-command end (:func:`servoshape.sim.simulate`, :func:`servoshape.metrics.settle_time`).
+for good (the last sample outside plus one; the band rule of
+:func:`servoshape.metrics.in_band`, edge tolerance ``SETTLE_RTOL``; not before
+the command end on plants without feedback, see above), simulated on the exact
+discrete plant well past the command end (:func:`servoshape.sim.simulate`, :func:`servoshape.metrics.settle_time`).
 
 Plant choices (documented here, used everywhere in this module):
 
@@ -96,7 +96,7 @@ import numpy as np
 from .._io import atomic_open
 from ..errors import ParameterError, SolverError, check_finite, check_positive
 from ..lti import DiscreteModel, c2d
-from ..metrics import settle_time
+from ..metrics import in_band, settle_time
 from ..plants import Plant, get_plant
 from ..profiles import Profile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, convolve, ei, rect, si, zv, zvd
@@ -108,7 +108,6 @@ Array = np.ndarray
 PLANTS: dict[str, float] = {"zhou2005": 2e4, "nss-v2-seek": 10.0, "boettcher2012": 10.0}
 
 NSS_U_MAX = 0.03  # A, see the module docstring
-SETTLE_TOL = 1e-5  # relative tolerance on the band (solver round-off)
 TAIL = 3000  # samples simulated after the command
 _FAMILIES = ("zv", "zvd", "ei", "si", "rect")
 _KEYS = (
@@ -448,7 +447,7 @@ def _quick_variants(plant: Plant) -> list[int]:
 
 # --------------------------------------------------------------------------- measurement
 def _settle(y: Array, target: float, eps: float) -> int:
-    n, _ = settle_time(y, target, eps * (1.0 + SETTLE_TOL))
+    n, _ = settle_time(y, target, eps)
     return int(n)
 
 
@@ -482,7 +481,7 @@ def _measure(bench: _Bench, method: str, run: _Run, distance: float, eps: float)
         settles.append(s)
     nom = settles[0]
     y0 = run.y[0]
-    inside = np.flatnonzero(np.abs(y0 - distance) <= eps)
+    inside = np.flatnonzero(in_band(y0, distance, eps))
     arrival = int(inside[0]) if inside.size else y0.size - 1
     start = min(max(run.command, arrival), y0.size - 1)
     seg = y0[start:]
@@ -689,7 +688,10 @@ def _min_time(
     for _attempt in range(4):
         M = k_hi + margin
         N = M + tail
-        pb = _OpenLoopLP(models, distance, eps, bench.u_max, v_cap, M, N, k_lo, ended)
+        # the LP band sits inside the metric's: HiGHS meets rows scaled to unit norm to
+        # 1e-9, i.e. ~4e-6 of a 0.1-track band on zhou2005's rows
+        lp_eps = eps * (1.0 - 1e-5)
+        pb = _OpenLoopLP(models, distance, lp_eps, bench.u_max, v_cap, M, N, k_lo, ended)
         state, x = pb.feasible(k_hi)
         if state != "feasible":
             k_lo, k_hi = k_hi, math.ceil(k_hi * 1.25) + 2

@@ -32,6 +32,7 @@ import numpy as np
 from .._io import atomic_open
 from ..export import export_arrays
 from ..lti import DiscreteModel
+from ..metrics import settle_time
 from ..plants import get_plant
 from ..profiles import Method, Profile, time_optimal_profile
 from ..report.figures import save_figure
@@ -73,9 +74,7 @@ def _metrics(
     y: Array, n_cmd: int, target: float, dt: float, band: float = BAND
 ) -> dict[str, float]:
     pos = y[:, 0]
-    err = np.abs(pos - target)
-    outside = np.nonzero(err > band)[0]
-    last = int(outside[-1]) + 1 if outside.size else 0
+    last, _ = settle_time(pos, target, band)
     after = pos[n_cmd:]
     return {
         "settle_samples": last,

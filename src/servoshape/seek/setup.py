@@ -1,0 +1,292 @@
+"""One seek set-up per plant: the loops and options every front end uses.
+
+:func:`plant_seek_setup` turns a :class:`~servoshape.plants.Plant` (built in or
+from a plant file) into the closed loops and the keyword arguments of
+:func:`servoshape.seek.seek`.  The ``seek`` and ``seek-table`` commands, the
+sweep's ``seek`` task kind, ``compare``, the studies and the report all call
+it, so one question asked through any of them gets one answer.
+
+Rules (stated once, here):
+
+* **Loop.**  A plant with a baseline controller is seeked in closed loop at
+  the controller period ``dt``: the plant input filter (notches) in series
+  with the plant, lifted to ``dt`` with the controller output held when the
+  plant input runs faster (the NSS 2x multirate), and the loop closed by the
+  controller (eq. 1-9).  The free references are the plant's
+  ``seek_defaults.references``.  A plant without a controller is seeked in
+  open loop at the plant-input period ``input_dt``: the reference *is* the
+  plant input.
+* **Options.**  Each option comes from the explicit argument when one is
+  given, else from the plant's :class:`~servoshape.plants.SeekDefaults`,
+  else the optimiser's default; :attr:`PlantSeek.sources` records which.
+* **Velocity limit** (open loop only, where the plant has a rigid body): the
+  rigid-body velocity ``v[k] = Ka sum_{i<k} u_i`` (output units per sample)
+  is an extra output bounded by ``v_max``.
+* **Variants.**  ``variant`` selects the nominal model; ``robust=True`` adds
+  every other variant as a constraint model (one reference for all).
+"""
+
+from __future__ import annotations
+
+__all__ = ["PlantSeek", "plant_seek_setup"]
+
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from ..errors import ParameterError
+from ..lti import DiscreteModel, lift
+from .closedloop import ClosedLoop
+
+Array = np.ndarray
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..plants import Plant
+    from .problem import SeekResult
+
+_OPTIONS = (
+    "u_max",
+    "du_max",
+    "r_max",
+    "dr_max",
+    "v_max",
+    "settle_band",
+    "horizon",
+    "control_horizon",
+    "references",
+)
+
+
+@dataclass(frozen=True)
+class PlantSeek:
+    """The resolved seek set-up of one plant (see the module docstring for the rules).
+
+    Attributes
+    ----------
+    plant : str
+        Plant name.
+    loops : tuple of ClosedLoop
+        Nominal loop first, then the other variants' loops (robust only).
+    variants : tuple of int
+        Plant variant of each loop.
+    dt : float
+        Sample period of the seek in s (``plant.dt`` closed loop, ``input_dt`` open loop).
+    closed_loop : bool
+        The plant's baseline controller closes the loop.
+    options : dict
+        Resolved options (``None``: no limit / automatic).
+    sources : dict
+        Option -> ``"argument"``, ``"plant"`` or ``"default"``.
+    units : dict
+        ``{"input": ..., "output": ...}`` of the plant.
+    output_bounds : dict
+        Extra bounded outputs passed to :func:`seek` (the velocity limit).
+    """
+
+    plant: str
+    loops: tuple[ClosedLoop, ...]
+    variants: tuple[int, ...]
+    dt: float
+    closed_loop: bool
+    options: dict[str, Any]
+    sources: dict[str, str]
+    units: dict[str, str] = field(default_factory=dict)
+    output_bounds: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def settle_band(self) -> float | None:
+        """The settle band in force (output units), or ``None`` if none was given."""
+        v = self.options.get("settle_band")
+        return None if v is None else float(v)
+
+    def seek_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments for :func:`servoshape.seek.seek` (limits, horizons, models)."""
+        kw: dict[str, Any] = {
+            k: self.options[k]
+            for k in ("u_max", "du_max", "r_max", "dr_max", "horizon", "control_horizon")
+        }
+        if self.output_bounds:
+            kw["output_bounds"] = dict(self.output_bounds)
+        if len(self.loops) > 1:
+            kw["models"] = list(self.loops[1:])
+        return kw
+
+    def run(self, target: Any, settle_band: Any = None, **kwargs: Any) -> SeekResult:
+        """Run :func:`servoshape.seek.seek` with this set-up (``kwargs`` win).
+
+        Examples
+        --------
+        >>> s = plant_seek_setup("boettcher2012")
+        >>> s.run(10.0).k_star
+        10
+        """
+        from .problem import seek
+
+        eps = self.settle_band if settle_band is None else settle_band
+        if eps is None:
+            msg = (
+                f"settle_band: plant {self.plant!r} has no default settle band; pass "
+                "settle_band (output units, > 0)"
+            )
+            raise ParameterError(msg)
+        kw = self.seek_kwargs()
+        kw.update(kwargs)
+        return seek(self.loops[0], target, eps, **kw)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record of the set-up (what a result reports it was designed with)."""
+        return {
+            "plant": self.plant,
+            "variants": list(self.variants),
+            "dt": self.dt,
+            "closed_loop": self.closed_loop,
+            "options": dict(self.options),
+            "sources": dict(self.sources),
+            "units": dict(self.units),
+        }
+
+
+def _rigid_accel_gain(plant: Plant, dt: float) -> float | None:
+    """Rigid-body gain per sample^2 at ``dt`` (output units / input unit), if any."""
+    sd = plant.seek_defaults
+    if sd.accel_gain is not None:
+        return float(sd.accel_gain)
+    nom = plant.nominal
+    rigid = [m for m in nom.modes if m.freq == 0.0]
+    if not rigid:
+        return None
+    return float(nom.gain * sum(m.residue for m in rigid)) * dt**2
+
+
+def _plant_model(plant: Plant, variant: int, closed_loop: bool) -> DiscreteModel:
+    """The plant the seek sees: input filter + plant, at the seek's period."""
+    G = plant.discrete(variant)  # at input_dt, input delay included
+    if plant.input_filter is not None:
+        G = plant.input_filter.series(G)
+    r = plant.multirate
+    if closed_loop and r > 1:
+        G = lift(G, r, held=[0], outputs="first")
+    return G.select(outputs=[0]) if G.n_outputs > 1 else G
+
+
+def _with_velocity(G: DiscreteModel, ka: float) -> tuple[DiscreteModel, Array]:
+    """Append the rigid-body velocity state ``v(k+1) = v(k) + ka u(k)``; return its C row."""
+    n = G.n_states
+    A = np.block([[G.A, np.zeros((n, 1))], [np.zeros((1, n)), np.ones((1, 1))]])
+    B = np.vstack([G.B, np.full((1, G.n_inputs), ka)])
+    C = np.hstack([G.C, np.zeros((G.n_outputs, 1))])
+    row = np.zeros(n + 1)
+    row[-1] = 1.0
+    return DiscreteModel(A, B, C, G.D, G.dt, G.inputs, G.outputs), row
+
+
+def plant_seek_setup(
+    plant: str | Plant,
+    *,
+    variant: int = 0,
+    robust: bool = False,
+    u_max: float | None = None,
+    du_max: float | None = None,
+    r_max: float | None = None,
+    dr_max: float | None = None,
+    v_max: float | None = None,
+    settle_band: float | None = None,
+    horizon: int | None = None,
+    control_horizon: int | None = None,
+    references: str | None = None,
+) -> PlantSeek:
+    """Build the seek set-up of ``plant``: its loops and options (arguments win).
+
+    Parameters
+    ----------
+    plant : str or Plant
+        A built-in plant name, a plant file path, or a :class:`Plant`.
+    variant : int
+        Nominal variant (``0``: the plant's nominal model).
+    robust : bool
+        Add every other variant as a constraint model.
+    u_max, du_max, r_max, dr_max, v_max, settle_band, horizon, control_horizon
+        Override the plant's :class:`~servoshape.plants.SeekDefaults`.
+    references : {"r1", "r2", "both"}, optional
+        Free references of a closed-loop seek (default: the plant's).
+
+    Returns
+    -------
+    PlantSeek
+
+    Examples
+    --------
+    >>> s = plant_seek_setup("boettcher2012", control_horizon=60)
+    >>> s.options["control_horizon"], s.sources["control_horizon"], s.sources["horizon"]
+    (60, 'argument', 'plant')
+    """
+    from ..plants import resolve_plant
+
+    p = resolve_plant(plant) if isinstance(plant, str) else plant
+    p.variant(variant)  # range check with a clear message
+    sd = p.seek_defaults
+    given = {
+        "u_max": u_max,
+        "du_max": du_max,
+        "r_max": r_max,
+        "dr_max": dr_max,
+        "v_max": v_max,
+        "settle_band": settle_band,
+        "horizon": horizon,
+        "control_horizon": control_horizon,
+        "references": references,
+    }
+    options: dict[str, Any] = {}
+    sources: dict[str, str] = {}
+    for key in _OPTIONS:
+        if given[key] is not None:
+            options[key], sources[key] = given[key], "argument"
+        elif getattr(sd, key) is not None:
+            options[key], sources[key] = getattr(sd, key), "plant"
+        else:
+            options[key], sources[key] = None, "default"
+    refs = options["references"]
+    if refs not in ("r1", "r2", "both"):
+        msg = f"references must be 'r1', 'r2' or 'both'; got {refs!r}"
+        raise ParameterError(msg)
+    closed = p.controller is not None
+    order = [int(variant)]
+    if robust:
+        order += [i for i in range(p.n_variants) if i != int(variant)]
+    dt = p.dt if closed else p.input_dt
+    loops: list[ClosedLoop] = []
+    bounds: dict[str, Any] = {}
+    ka = None if closed else _rigid_accel_gain(p, dt)
+    if not closed and options["v_max"] is not None and ka is None:
+        msg = (
+            f"v_max: plant {p.name!r} has no rigid-body mode, so its velocity cannot be "
+            "bounded; drop v_max"
+        )
+        raise ParameterError(msg)
+    for i in order:
+        G = _plant_model(p, i, closed)
+        label = f"{p.name} variant {i}"
+        if closed:
+            loops.append(ClosedLoop.from_plant(G, p.controller, references=refs, label=label))
+            continue
+        if options["v_max"] is not None and ka is not None:
+            G, row = _with_velocity(G, ka)
+            vm = float(options["v_max"])
+            if i == order[0]:
+                bounds["velocity"] = (row, -vm, vm)
+        loops.append(ClosedLoop.from_plant(G, label=label))
+    if not closed:
+        sources["references"] = "open loop"
+        options["references"] = "r2"
+    return PlantSeek(
+        plant=p.name,
+        loops=tuple(loops),
+        variants=tuple(order),
+        dt=float(dt),
+        closed_loop=closed,
+        options=options,
+        sources=sources,
+        units=dict(p.units),
+        output_bounds=bounds,
+    )
