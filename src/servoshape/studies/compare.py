@@ -47,7 +47,8 @@ Settle time: the first sample from which ``|y - distance| <= settle_band``
 for good (the last sample outside plus one; the band rule of
 :func:`servoshape.metrics.in_band`, edge tolerance ``SETTLE_RTOL``; not before
 the command end on plants without feedback, see above), simulated on the exact
-discrete plant well past the command end (:func:`servoshape.sim.simulate`, :func:`servoshape.metrics.settle_time`).
+discrete plant well past the command end (:func:`servoshape.sim.simulate`,
+:func:`servoshape.metrics.settle_time`).
 
 Plant choices (documented here, used everywhere in this module):
 
