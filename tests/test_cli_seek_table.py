@@ -9,11 +9,10 @@ import numpy as np
 import pytest
 
 from servoshape.cli import main
-from servoshape.cli._seek import _loops_from_plant
 from servoshape.cli._seek_table import parse_lengths
 from servoshape.errors import ParameterError
 from servoshape.lti import DiscreteModel
-from servoshape.seek import ClosedLoop, seek_table
+from servoshape.seek import ClosedLoop, plant_seek_setup, seek_table
 
 # boettcher2012 with a short horizon: five lengths in about 0.1 s
 PLANT = [
@@ -38,15 +37,15 @@ def _json(args: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, obje
 
 def test_plant_matches_api(capsys: pytest.CaptureFixture[str]) -> None:
     out = _json(PLANT, capsys)
-    loops, limits, _ = _loops_from_plant("boettcher2012", 0, False)
+    ps = plant_seek_setup("boettcher2012")
     api = seek_table(
-        loops[0],
+        ps.loops[0],
         np.arange(1.0, 6.0),
         0.5,
         horizon=120,
         control_horizon=40,
         energy=False,
-        u_max=limits["u_max"],
+        u_max=ps.options["u_max"],
     )
     assert out["k_star"] == api.k_star.tolist()
     assert out["lengths"] == [1.0, 2.0, 3.0, 4.0, 5.0]

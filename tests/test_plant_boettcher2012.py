@@ -121,8 +121,8 @@ def test_calibration_headline_figures() -> None:
     loop = ClosedLoop.from_plant(p.discrete(0), p.controller, references="r1")
     kw = {
         "u_max": U_MAX,
-        "horizon": p.extras["seek_horizon"],
-        "control_horizon": p.extras["seek_control_horizon"],
+        "horizon": p.seek_defaults.horizon,
+        "control_horizon": p.seek_defaults.control_horizon,
         "objective": "feasible",
     }
     short = seek(loop, 10.0, 0.1, **kw)

@@ -26,7 +26,9 @@ def compare_cmd(
     ctx: typer.Context,
     plant: Annotated[
         str | None,
-        typer.Option("--plant", help="zhou2005, nss-v2-seek or boettcher2012."),
+        typer.Option(
+            "--plant", help="zhou2005, nss-v2-seek, boettcher2012 or a plant file (.toml)."
+        ),
     ] = None,
     distance: Annotated[
         float | None, typer.Option("--distance", help="Seek length (tracks).")
@@ -80,8 +82,11 @@ def compare_cmd(
         from rich.console import Console
         from rich.table import Table
 
+        from ..plants import resolve_plant
+
+        unit = resolve_plant(p["plant"]).units.get("output", "")
         t = Table(
-            title=f"{res.plant}: {res.distance:g}-track seek, +-{res.settle_band:g} track; "
+            title=f"{res.plant}: {res.distance:g} {unit} seek, ±{res.settle_band:g} {unit}; "
             f"LP bound {res.bound_settle_ms:.4g} ms ({res.bound_settle_samples} samples)"
         )
         for col in (

@@ -14,35 +14,6 @@ from ..errors import ConfigError, InfeasibleError, ParameterError
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 
-def _loops_from_plant(
-    name: str, variant: int, robust: bool
-) -> tuple[list[Any], dict[str, float], dict[str, int]]:
-    from ..plants import get_plant
-    from ..seek import ClosedLoop
-
-    plant = get_plant(name)
-    ctrl = plant.controller
-    idx = list(range(plant.n_variants)) if robust else [variant]
-    if not robust:
-        plant.variant(variant)  # range check with a clear message
-    loops = []
-    for i in idx:
-        G = plant.discrete(i, dt=plant.dt)
-        refs = "both" if ctrl is None else str(plant.extras.get("seek_references", "r1"))
-        loops.append(
-            ClosedLoop.from_plant(G, ctrl, references=refs)
-            if ctrl is not None
-            else ClosedLoop.from_plant(G)
-        )
-    # a plant may recommend seek horizons (boettcher2012's slow PID zeros need M ~ 100)
-    horizons = {
-        key: int(plant.extras[src])
-        for key, src in (("horizon", "seek_horizon"), ("control_horizon", "seek_control_horizon"))
-        if src in plant.extras
-    }
-    return loops, dict(plant.limits), horizons
-
-
 def _loop_from_model(path: Path) -> Any:
     from ..lti import DiscreteModel
     from ..seek import ClosedLoop
@@ -80,25 +51,34 @@ def _loop_from_model(path: Path) -> Any:
 def _write_out(out: Path, data: dict[str, Any]) -> None:
     out = Path(out)
     write_json(out / "seek.json", data)
-    r = np.asarray(data.get("r") or [], dtype=float).reshape(-1)
+    r = np.asarray(data.get("r") or [], dtype=float)
+    r = r.reshape(r.shape[0], -1) if r.size else np.zeros((0, 1))
     y = np.asarray(data.get("y") or [], dtype=float)
     u = np.asarray(data.get("u") or [], dtype=float)
+    n_r = r.shape[1]
+    names = ["r"] if n_r == 1 else [f"r{j + 1}" for j in range(n_r)]
     with atomic_open(out / "seek.csv") as fh:
-        fh.write("k,r,y,u\n")
-        for k in range(max(y.size, r.size)):
-            rv = r[k] if k < r.size else (r[-1] if r.size else float("nan"))
+        fh.write(",".join(["k", *names, "y", "u"]) + "\n")
+        for k in range(max(y.size, r.shape[0])):
+            row = r[k] if k < r.shape[0] else (r[-1] if r.shape[0] else np.full(n_r, np.nan))
             yv = y[k] if k < y.size else float("nan")
             uv = u[k] if k < u.size else float("nan")
-            fh.write(f"{k},{rv:.12g},{yv:.12g},{uv:.12g}\n")
+            fh.write(",".join([str(k), *(f"{v:.12g}" for v in row), f"{yv:.12g}", f"{uv:.12g}"]))
+            fh.write("\n")
 
 
 def seek_command(
     ctx: typer.Context,
     target: Annotated[float, typer.Option("--target", help="Seek length / target (e.g. tracks).")],
     settle_band: Annotated[
-        float, typer.Option("--settle-band", help="Settle half-width eps (same unit).")
-    ],
-    plant: Annotated[str | None, typer.Option("--plant", help="Built-in plant name.")] = None,
+        float | None,
+        typer.Option(
+            "--settle-band", help="Settle half-width eps (output units; default: the plant's)."
+        ),
+    ] = None,
+    plant: Annotated[
+        str | None, typer.Option("--plant", help="Built-in plant name or plant file (.toml).")
+    ] = None,
     model: Annotated[
         Path | None, typer.Option("--model", help="Closed-loop model JSON (r -> y, u).")
     ] = None,
@@ -129,7 +109,7 @@ def seek_command(
     config: ConfigOpt = None,
 ) -> None:
     """Design a minimum-time / minimum-energy closed-loop seek reference."""
-    from ..seek import seek
+    from ..seek import plant_seek_setup, seek
 
     p = resolve_config(ctx, config, seek_command)
     if (p["plant"] is None) == (p["model"] is None):
@@ -141,58 +121,53 @@ def seek_command(
     if not p["min_time"] and p["k_star"] is None:
         msg = "seek: pass --min-time (minimum settle time) or --k-star K (fixed settle sample)"
         raise ParameterError(msg)
-    limits: dict[str, float] = {}
-    horizons: dict[str, int] = {}
+    w = p["weights"] or None
+    run_kw: dict[str, Any] = {"k_star": p["k_star"], "weights": w, "solver": p["solver"]}
+    setup: dict[str, Any] | None = None
     if p["plant"] is not None:
-        loops, limits, horizons = _loops_from_plant(
-            p["plant"], int(p["variant"]), bool(p["robust"])
+        ps = plant_seek_setup(
+            p["plant"],
+            variant=int(p["variant"]),
+            robust=bool(p["robust"]),
+            u_max=p["u_max"],
+            du_max=p["du_max"],
+            r_max=p["r_max"],
+            dr_max=p["dr_max"],
+            settle_band=p["settle_band"],
+            horizon=p["horizon"],
+            control_horizon=p["control_horizon"],
         )
+        res = ps.run(p["target"], **run_kw)
+        setup = ps.to_dict()
+        eps = ps.settle_band
+        n_loops = len(ps.loops)
+        units = ps.units.get("output", "")
     else:
         if p["robust"]:
             msg = "seek: --robust needs --plant (it uses every variant of the plant)"
             raise ParameterError(msg)
-        loops = [_loop_from_model(p["model"])]
-    u_max_v = p["u_max"] if p["u_max"] is not None else limits.get("u_max")
-    w = p["weights"] or None
-    res = seek(
-        loops[0],
-        p["target"],
-        p["settle_band"],
-        u_max=u_max_v,
-        du_max=p["du_max"],
-        r_max=p["r_max"],
-        dr_max=p["dr_max"],
-        k_star=p["k_star"],
-        horizon=p["horizon"] if p["horizon"] is not None else horizons.get("horizon"),
-        control_horizon=(
-            p["control_horizon"]
-            if p["control_horizon"] is not None
-            else horizons.get("control_horizon")
-        ),
-        weights=w,
-        solver=p["solver"],
-        models=loops[1:] or None,
-    )
-    data = {
-        "feasible": res.feasible,
-        "k_star": res.k_star,
-        "r": res.r[:, 0].tolist() if res.r.size else [],
-        "y": res.y.tolist(),
-        "u": res.u.tolist(),
-        "settle_samples": res.settle_samples,
-        "energy": res.energy if res.feasible else None,
-        "solve_ms": res.solve_ms,
-        "solver": res.solver,
-        "status": res.status,
-        "k_star_minimal": res.k_star_minimal,
-    }
-    if not res.feasible:
-        data["diagnosis"] = res.diagnosis
-        data["blocking"] = res.blocking
-        data["suggestion"] = res.suggestion
-    if len(loops) > 1:
-        data["worst_settle_samples"] = res.worst_settle_samples
-        data["model_settle_samples"] = list(res.model_settle)
+        if p["settle_band"] is None:
+            msg = "seek: --settle-band is required with --model (output units, > 0)"
+            raise ParameterError(msg)
+        loop = _loop_from_model(p["model"])
+        eps = float(p["settle_band"])
+        res = seek(
+            loop,
+            p["target"],
+            eps,
+            u_max=p["u_max"],
+            du_max=p["du_max"],
+            r_max=p["r_max"],
+            dr_max=p["dr_max"],
+            horizon=p["horizon"],
+            control_horizon=p["control_horizon"],
+            **run_kw,
+        )
+        n_loops = 1
+        units = ""
+    data = res.to_dict()
+    if setup is not None:
+        data["setup"] = setup
     if p["out"] is not None:
         _write_out(p["out"], data)
 
@@ -201,13 +176,14 @@ def seek_command(
 
         con = Console()
         if res.feasible:
+            unit = f" {units}" if units else ""
             con.print(
-                f"[bold]seek[/bold] target {p['target']:g}, band ±{p['settle_band']:g}: "
+                f"[bold]seek[/bold] target {p['target']:g}{unit}, band ±{eps:g}{unit}: "
                 f"k* = {res.k_star} samples (settles at {res.settle_samples}), energy "
                 f"{res.energy:.6g}, {res.solver}, {res.solve_ms:.1f} ms"
             )
-            if len(loops) > 1:
-                con.print(f"worst settle over {len(loops)} models: {res.worst_settle_samples}")
+            if n_loops > 1:
+                con.print(f"worst settle over {n_loops} models: {res.worst_settle_samples}")
         else:
             con.print(f"[bold red]infeasible[/bold red]: {res.diagnosis}")
 

@@ -12,7 +12,7 @@ import typer
 from ..errors import InfeasibleError, ParameterError
 from ..export import export_arrays
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
-from ._seek import _loop_from_model, _loops_from_plant
+from ._seek import _loop_from_model
 
 __all__ = ["parse_lengths", "register"]
 
@@ -185,7 +185,7 @@ def seek_table_command(
     config: ConfigOpt = None,
 ) -> None:
     """Tabulate the minimum settle time of many seek lengths (certified) for firmware."""
-    from ..seek import seek_table
+    from ..seek import plant_seek_setup, seek_table
 
     p = resolve_config(ctx, config, seek_table_command)
     if (p["plant"] is None) == (p["model"] is None):
@@ -193,11 +193,12 @@ def seek_table_command(
         raise ParameterError(msg)
     L = parse_lengths(p["lengths"])
     _check_out(p["out"])
-    limits: dict[str, float] = {}
+    limits: dict[str, float | None] = {}
     if p["plant"] is not None:
         # the plant's seek horizons are not used: the table's horizon policy sets M
-        loops, limits, _ = _loops_from_plant(p["plant"], int(p["variant"]), False)
-        loop = loops[0]
+        ps = plant_seek_setup(p["plant"], variant=int(p["variant"]), u_max=p["u_max"])
+        loop = ps.loops[0]
+        limits = ps.options
     else:
         loop = _loop_from_model(p["model"])
     u_max_v = p["u_max"] if p["u_max"] is not None else limits.get("u_max")

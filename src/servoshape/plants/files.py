@@ -55,6 +55,38 @@ delays with ``delay`` instead of delay states.  The output of
 ``servoshape plant export --json`` (``{"A", "B", "C", "D", "dt"}``) is a valid
 state-space plant file when the exported plant has no input delay.
 
+**A whole servo.**  Either kind of file may add the drive's feedback
+controller, its seek set-up and its units::
+
+    units = {input = "A", output = "um"}   # printed and plotted everywhere
+
+    [controller]                 # error (r - y) in, plant input out, at dt
+    dt = 5e-5                    # optional; must equal the plant's dt
+    num = [0.8, -0.75]           # discrete, ascending powers of z^-1 ...
+    den = [1.0, -1.0]
+    # ... or A, B, C, D (discrete state space at dt), or a structure:
+    # pid = {kp = 0.8, ki = 300.0, kd = 1e-4, tf = 2e-5}   # s units, filtered D
+    # notches = [{freq = 4100.0, zeta_num = 0.01, zeta_den = 0.2}]
+    # lowpass = {freq = 6000.0, zeta = 0.7}
+    # ... or a continuous controller discretised here:
+    # continuous = {num = [...], den = [...]}   # descending powers of s
+    # method = "tustin"          # "zoh", "tustin", "matched"
+    # prewarp = 1000.0           # Hz, optional (tustin)
+
+    [seek]                       # the seek set-up every command uses
+    u_max = 1.0                  # plant-input limit (input units)
+    du_max = 0.1                 # optional rate limit per sample
+    r_max = 1e4                  # optional reference limit (output units)
+    dr_max = 50.0                # optional reference rate limit per sample
+    v_max = 100.0                # optional velocity limit (output units / sample)
+    settle_band = 0.05           # default settle band (output units)
+    horizon = 300                # optional N, samples
+    control_horizon = 100        # optional M, samples
+    references = "both"          # "r1" (set point), "r2" (feedforward) or "both"
+
+A controller is checked against every variant when the file is loaded: a
+loop that is unstable for any variant is an error naming the variant.
+
 The delay rule: finite, ``>= 0`` and ``< 100 dt`` (a longer delay is almost
 always a unit mistake, ms for s, and would add 100+ states).
 """
@@ -64,6 +96,7 @@ from __future__ import annotations
 __all__ = ["EXAMPLE_PLANT", "MAX_DELAY_SAMPLES", "load_plant_file"]
 
 import json
+import math
 import os
 import tomllib
 from pathlib import Path
@@ -116,6 +149,58 @@ class _VariantSpec(_Spec):
         return _as_list(value)
 
 
+class _PIDSpec(_Spec):
+    kp: _Finite
+    ki: _Finite = 0.0
+    kd: _Finite = 0.0
+    tf: _NonNeg = 0.0
+
+
+class _NotchSpec(_Spec):
+    freq: _Pos
+    zeta_num: _NonNeg = 0.0
+    zeta_den: _Pos = 0.2
+
+
+class _LowpassSpec(_Spec):
+    freq: _Pos
+    zeta: _Pos = 0.7
+
+
+class _ContinuousTF(_Spec):
+    num: Annotated[list[_Finite], Field(min_length=1)]
+    den: Annotated[list[_Finite], Field(min_length=1)]
+
+
+class _ControllerSpec(_Spec):
+    dt: _Pos | None = None
+    num: Annotated[list[_Finite], Field(min_length=1)] | None = None
+    den: Annotated[list[_Finite], Field(min_length=1)] | None = None
+    A: list[list[_Finite]] | None = None
+    B: list[list[_Finite]] | None = None
+    C: list[list[_Finite]] | None = None
+    D: list[list[_Finite]] | None = None
+    pid: _PIDSpec | None = None
+    notches: list[_NotchSpec] = []
+    lowpass: _LowpassSpec | None = None
+    continuous: _ContinuousTF | None = None
+    method: Literal["zoh", "tustin", "matched"] = "tustin"
+    prewarp: _Pos | None = None
+
+
+class _SeekSpec(_Spec):
+    u_max: _Pos | None = None
+    du_max: _Pos | None = None
+    r_max: _Pos | None = None
+    dr_max: _Pos | None = None
+    v_max: _Pos | None = None
+    accel_gain: _Pos | None = None
+    settle_band: _Pos | None = None
+    horizon: Annotated[int, Field(ge=1, strict=True)] | None = None
+    control_horizon: Annotated[int, Field(ge=1, strict=True)] | None = None
+    references: Literal["r1", "r2", "both"] = "r1"
+
+
 class _CommonSpec(_Spec):
     name: str | None = None
     description: str = ""
@@ -126,6 +211,8 @@ class _CommonSpec(_Spec):
     loop_gains: Annotated[list[_Pos], Field(min_length=1)] = [1.0]
     units: dict[str, str] = {}
     limits: dict[str, _Finite] = {}
+    controller: _ControllerSpec | None = None
+    seek: _SeekSpec | None = None
 
 
 class _ModalSpec(_CommonSpec):
@@ -194,6 +281,10 @@ def _validate(label: str, spec: type[_Spec], data: dict[str, Any]) -> Any:
             allowed = sorted(_ModeSpec.model_fields)
         elif first["type"] == "extra_forbidden" and loc[0] == "variants":
             allowed = sorted(_VariantSpec.model_fields)
+        elif first["type"] == "extra_forbidden" and loc[0] == "controller":
+            allowed = sorted(_ControllerSpec.model_fields)
+        elif first["type"] == "extra_forbidden" and loc[0] == "seek":
+            allowed = sorted(_SeekSpec.model_fields)
         else:
             allowed = []
         more = f" (and {len(errs) - 1} more problem(s))" if len(errs) > 1 else ""
@@ -290,7 +381,7 @@ def _modal_plant(label: str, name: str, spec: _ModalSpec, path: Path) -> Plant:
         _check_delay(label, f"{where}.delay", delay, dt)
         models.append(modal_sum(spec.gain * v.gain_scale, scaled, delay=delay))
         labels.append(v.label or f"variant {j + 1}")
-    return Plant(
+    plant = Plant(
         name=name,
         description=spec.description,
         source=spec.source or f"plant file {path}",
@@ -303,6 +394,7 @@ def _modal_plant(label: str, name: str, spec: _ModalSpec, path: Path) -> Plant:
         limits=dict(spec.limits),
         extras={"file": str(path)},
     )
+    return _servo(label, plant, spec)
 
 
 def _matrix(label: str, key: str, rows: list[list[float]]) -> np.ndarray:
@@ -372,7 +464,7 @@ def _state_space_plant(label: str, name: str, spec: _StateSpaceSpec, path: Path)
         extras["discrete_model"] = DiscreteModel(A, B, C, D, input_dt)
         A, B = _d2c(label, A, B, input_dt)
     model = ContinuousModel(A, B, C, D, spec.delay)
-    return Plant(
+    plant = Plant(
         name=name,
         description=spec.description,
         source=spec.source or f"plant file {path}",
@@ -385,6 +477,183 @@ def _state_space_plant(label: str, name: str, spec: _StateSpaceSpec, path: Path)
         limits=dict(spec.limits),
         extras=extras,
     )
+    return _servo(label, plant, spec)
+
+
+# ------------------------------------------------------------------ controller and seek
+def _controller(label: str, spec: _ControllerSpec, dt: float) -> DiscreteModel:
+    """The file's controller as a discrete model at ``dt`` (error in, plant input out)."""
+    import control
+
+    if spec.dt is not None and not math.isclose(spec.dt, dt, rel_tol=1e-9):
+        msg = (
+            f"{label}: controller.dt: {spec.dt!r} s disagrees with the plant's dt {dt!r} s; "
+            "the controller runs at the plant file's dt (fix one of them)"
+        )
+        raise ConfigError(msg)
+    forms = {
+        "num/den": spec.num is not None or spec.den is not None,
+        "A/B/C/D": any(getattr(spec, k) is not None for k in "ABCD"),
+        "pid/notches/lowpass": spec.pid is not None or bool(spec.notches) or spec.lowpass,
+        "continuous": spec.continuous is not None,
+    }
+    given = [k for k, v in forms.items() if v]
+    if len(given) != 1:
+        msg = (
+            f"{label}: controller: give exactly one form (num/den, A/B/C/D, "
+            f"pid/notches/lowpass or continuous); got {given or 'none'}"
+        )
+        raise ConfigError(msg)
+    form = given[0]
+    if form == "num/den":
+        if spec.num is None or spec.den is None:
+            msg = f"{label}: controller: num and den go together (ascending powers of z^-1)"
+            raise ConfigError(msg)
+        if spec.den[0] == 0.0:
+            msg = f"{label}: controller.den[0]: must be != 0 (the z^0 coefficient), got 0.0"
+            raise ConfigError(msg)
+        n = max(len(spec.num), len(spec.den))
+        b = list(spec.num) + [0.0] * (n - len(spec.num))
+        a = list(spec.den) + [0.0] * (n - len(spec.den))
+        sys = control.ss(control.tf(b, a, dt))
+    elif form == "A/B/C/D":
+        mats = {k: getattr(spec, k) for k in "ABCD"}
+        missing = [k for k, v in mats.items() if v is None]
+        if missing:
+            msg = f"{label}: controller: state-space form needs A, B, C and D; missing {missing}"
+            raise ConfigError(msg)
+        A, B, C, D = (_matrix(label, f"controller.{k}", mats[k] or []) for k in "ABCD")
+        n = A.shape[0]
+        if A.shape != (n, n) or B.shape != (n, 1) or C.shape != (1, n) or D.shape != (1, 1):
+            msg = (
+                f"{label}: controller: A B C D must be n x n, n x 1, 1 x n, 1 x 1 (one error "
+                f"input, one plant input); got {A.shape}, {B.shape}, {C.shape}, {D.shape}"
+            )
+            raise ConfigError(msg)
+        return DiscreteModel(A, B, C, D, dt)
+    elif form == "continuous":
+        assert spec.continuous is not None
+        if spec.continuous.den[0] == 0.0:
+            msg = f"{label}: controller.continuous.den[0]: must be != 0, got 0.0"
+            raise ConfigError(msg)
+        if len(spec.continuous.num) > len(spec.continuous.den):
+            msg = (
+                f"{label}: controller.continuous: improper (num has more coefficients than "
+                "den); add a roll-off pole"
+            )
+            raise ConfigError(msg)
+        ct = control.tf(spec.continuous.num, spec.continuous.den)
+        w = None if spec.prewarp is None else 2.0 * math.pi * spec.prewarp
+        if w is not None and w >= math.pi / dt:
+            msg = (
+                f"{label}: controller.prewarp: must be below Nyquist {0.5 / dt:g} Hz, "
+                f"got {spec.prewarp!r}"
+            )
+            raise ConfigError(msg)
+        method = "bilinear" if spec.method == "tustin" else spec.method
+        try:
+            sys = control.ss(control.sample_system(ct, dt, method=method, prewarp_frequency=w))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            msg = f"{label}: controller.continuous: cannot discretise ({exc})"
+            raise ConfigError(msg) from exc
+    else:
+        sys = control.ss(control.tf([1.0], [1.0], dt))
+        if spec.pid is not None:
+            sys = control.ss(_pid(spec.pid, dt))
+        for i, nt in enumerate(spec.notches):
+            if nt.freq >= 0.5 / dt:
+                msg = (
+                    f"{label}: controller.notches[{i}].freq: must be below Nyquist "
+                    f"{0.5 / dt:g} Hz, got {nt.freq!r}"
+                )
+                raise ConfigError(msg)
+            w = 2.0 * math.pi * nt.freq
+            ct = control.tf([1.0, 2 * nt.zeta_num * w, w * w], [1.0, 2 * nt.zeta_den * w, w * w])
+            sys = control.series(sys, control.sample_system(ct, dt, "bilinear", w))
+        if spec.lowpass is not None:
+            if spec.lowpass.freq >= 0.5 / dt:
+                msg = (
+                    f"{label}: controller.lowpass.freq: must be below Nyquist {0.5 / dt:g} Hz, "
+                    f"got {spec.lowpass.freq!r}"
+                )
+                raise ConfigError(msg)
+            w = 2.0 * math.pi * spec.lowpass.freq
+            ct = control.tf([w * w], [1.0, 2 * spec.lowpass.zeta * w, w * w])
+            sys = control.series(sys, control.sample_system(ct, dt, "bilinear", w))
+        sys = control.ss(sys)
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D))
+    n = A.shape[0] if A.size else 0
+    return DiscreteModel(A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n), D.reshape(1, 1), dt)
+
+
+def _pid(pid: _PIDSpec, dt: float) -> Any:
+    """Discrete PID: backward-Euler integral, derivative filtered by ``tf`` (s)."""
+    import control
+
+    z = control.tf([1.0, 0.0], [1.0], dt)
+    out = control.tf([pid.kp], [1.0], dt)
+    if pid.ki != 0.0:
+        out = out + pid.ki * dt * z / (z - 1)
+    if pid.kd != 0.0:
+        # kd (1 - z^-1) / (tf (1 - z^-1) + dt): the filtered derivative, pole inside |z| < 1
+        out = out + pid.kd * (z - 1) / ((pid.tf + dt) * z - pid.tf)
+    return control.minreal(out, verbose=False)
+
+
+def _servo(label: str, plant: Plant, spec: _CommonSpec) -> Plant:
+    """Attach the file's controller and seek set-up to ``plant`` (checked)."""
+    import dataclasses
+
+    from ._base import SeekDefaults
+
+    lim = dict(spec.limits)
+    if spec.seek is not None:
+        sk = spec.seek.model_dump()
+        for key in ("u_max", "du_max", "v_max", "accel_gain"):
+            if sk.get(key) is None and key in lim:
+                sk[key] = lim[key]
+        try:
+            seek = SeekDefaults(**sk)
+        except ConfigError:
+            raise
+        except ValueError as exc:
+            msg = f"{label}: seek: {exc}"
+            raise ConfigError(msg) from exc
+    else:
+        seek = plant.seek_defaults
+    out = dataclasses.replace(plant, seek=seek)
+    if spec.controller is None:
+        return out
+    ctrl = _controller(label, spec.controller, plant.dt)
+    out = dataclasses.replace(out, controller=ctrl)
+    _check_stable(label, out)
+    return out
+
+
+def _check_stable(label: str, plant: Plant) -> None:
+    """Every variant's loop with the file's controller must be stable (named if not)."""
+    from ..seek.setup import plant_seek_setup
+
+    for i in range(plant.n_variants):
+        for g in plant.loop_gains:
+            setup = plant_seek_setup(plant, variant=i)
+            loop = setup.loops[0]
+            if g != 1.0:
+                from ..seek import ClosedLoop
+                from ..seek.setup import _plant_model
+
+                G = _plant_model(plant, i, True)
+                G = DiscreteModel(G.A, G.B * g, G.C, G.D * g, G.dt, G.inputs, G.outputs)
+                loop = ClosedLoop.from_plant(G, plant.controller, references="r1")
+            rho = float(np.max(np.abs(loop.poles()))) if loop.model.n_states else 0.0
+            if not rho < 1.0 - 1e-9:
+                msg = (
+                    f"{label}: controller: does not stabilise variant {i} "
+                    f"({plant.variant_labels[i]}) at loop gain {g:g}: largest closed-loop pole "
+                    f"modulus {rho:.6f}; check the controller's sign (error r - y in), its dt "
+                    "and its gains"
+                )
+                raise ConfigError(msg)
 
 
 def load_plant_file(path: str | os.PathLike[str]) -> Plant:

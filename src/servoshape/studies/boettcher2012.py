@@ -290,8 +290,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     plant = get_plant("boettcher2012")
-    N = int(plant.extras["seek_horizon"])
-    M = int(plant.extras["seek_control_horizon"])
+    N = int(plant.seek_defaults.horizon or 300)
+    M = int(plant.seek_defaults.control_horizon or 100)
     true_cl = boettcher_closed_loop(0)
     true_loop = ClosedLoop.from_model(true_cl, y_outputs=[0], u_outputs=[1], label="full plant")
 

@@ -98,7 +98,7 @@ from .._io import atomic_open
 from ..errors import ParameterError, SolverError, check_finite, check_positive
 from ..lti import DiscreteModel, c2d
 from ..metrics import in_band, settle_time
-from ..plants import Plant, get_plant
+from ..plants import Plant
 from ..profiles import Profile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, convolve, ei, rect, si, zv, zvd
 from ..sim import simulate
@@ -369,8 +369,7 @@ class _Bench:
     kb: float  # tracks/s^2 per input unit
     modes: tuple[tuple[float, float], ...]
     controller: DiscreteModel | None
-    horizon: int = 300
-    control_horizon: int = 100
+    variant_index: list[int] = field(default_factory=lambda: [0])
 
 
 def _rigid_gain(plant: Plant) -> float:
@@ -401,37 +400,36 @@ def _dominant(plant: Plant, n: int = 2) -> tuple[tuple[float, float], ...]:
     return tuple((float(m.freq), float(m.zeta)) for m in flex[:n])
 
 
-def _bench(name: str, variants: bool, quick: bool) -> _Bench:
-    if name not in PLANTS:
+def _bench(name: str | Plant, variants: bool, quick: bool) -> _Bench:
+    from ..plants import resolve_plant
+    from ..seek import plant_seek_setup
+
+    plant = resolve_plant(name)
+    setup = plant_seek_setup(plant)
+    u_max = setup.options["u_max"]
+    if u_max is None:
         msg = (
-            f"plant must be one of {sorted(PLANTS)} for compare; got {name!r}; other plants "
-            "have no seek set-up (limits, rigid-body gain) here"
+            f"plant {plant.name!r} has no seek set-up for compare: give it a current limit "
+            "(a plant file's [seek] u_max, or limits.u_max)"
         )
         raise ParameterError(msg)
-    plant = get_plant(name)
     dt = plant.input_dt
     idx = list(range(plant.n_variants)) if variants else [0]
     if quick and variants and len(idx) > 3:
         idx = _quick_variants(plant)
     models = [c2d(plant.variant(i), dt) for i in idx]
-    if name == "nss-v2-seek":
-        u_max = NSS_U_MAX
-    else:
-        u_max = float(plant.limits["u_max"])
-    v_max = float(plant.limits["v_max"]) if "v_max" in plant.limits else None
+    v_max = setup.options["v_max"]
     bench = _Bench(
         plant=plant,
         dt=dt,
         models=models,
-        u_max=u_max,
-        v_max=v_max,
+        u_max=float(u_max),
+        v_max=None if v_max is None else float(v_max),
         kb=_rigid_gain(plant),
         modes=_dominant(plant),
         controller=plant.controller,
+        variant_index=idx,
     )
-    if plant.controller is not None:
-        bench.horizon = int(plant.extras.get("seek_horizon", 300))
-        bench.control_horizon = int(plant.extras.get("seek_control_horizon", 100))
     return bench
 
 
@@ -726,10 +724,12 @@ def _min_time(
 
 # --------------------------------------------------------------------------- closed loop
 def _loops(bench: _Bench) -> list[Any]:
-    from ..seek import ClosedLoop
+    """The seek set-up's closed loops of the evaluated variants (nominal first)."""
+    from ..seek import plant_seek_setup
 
     assert bench.controller is not None
-    return [ClosedLoop.from_plant(m, bench.controller, references="r1") for m in bench.models]
+    rob = plant_seek_setup(bench.plant, u_max=bench.u_max, robust=True)
+    return [rob.loops[rob.variants.index(i)] for i in bench.variant_index]
 
 
 def _closed_run(bench: _Bench, loops: list[Any], r: Array, r_s: Array) -> _Run:
@@ -777,7 +777,7 @@ def _step_run(bench: _Bench, distance: float) -> _Run:
 
 # --------------------------------------------------------------------------- compare
 def compare(
-    plant: str,
+    plant: str | Plant,
     distance: float,
     *,
     settle_band: float | None = None,
@@ -788,12 +788,14 @@ def compare(
 
     Parameters
     ----------
-    plant : str
-        ``"zhou2005"``, ``"nss-v2-seek"`` or ``"boettcher2012"``.
+    plant : str or Plant
+        A plant with a seek set-up (a current limit): ``"zhou2005"``,
+        ``"nss-v2-seek"``, ``"boettcher2012"``, or a plant file / :class:`Plant`.
     distance : float
         Seek length in tracks (> 0).
     settle_band : float, optional
-        Half-width of the settle band in tracks (default 0.1).
+        Half-width of the settle band in output units (default: the plant's
+        ``seek_defaults.settle_band``).
     variants : bool
         Evaluate every plant variant (worst settle) and design the robust
         multi-model reference; ``False``: nominal only, no robust row.
@@ -823,8 +825,18 @@ def compare(
     if dist <= 0:
         msg = f"distance must be > 0 tracks (a seek length); got {distance!r}"
         raise ParameterError(msg)
-    eps = 0.1 if settle_band is None else check_positive("settle_band", settle_band)
     bench = _bench(plant, variants, quick)
+    if settle_band is None:
+        sb = bench.plant.seek_defaults.settle_band
+        if sb is None:
+            msg = (
+                f"settle_band: plant {bench.plant.name!r} has no default settle band; pass "
+                "settle_band (output units, > 0)"
+            )
+            raise ParameterError(msg)
+        eps = float(sb)
+    else:
+        eps = check_positive("settle_band", settle_band)
     dt = bench.dt
     runs: dict[str, _Run] = {}
     diag: dict[str, Any] = {}
@@ -884,28 +896,26 @@ def compare(
             runs["robust lp/qp"] = _feedforward(bench, u_rob)
             diag["robust_k_star"] = k_rob
     else:
-        from ..seek import seek
+        from ..seek import plant_seek_setup
 
-        loops = _loops(bench)
-        opts: dict[str, Any] = {
-            "u_max": bench.u_max,
-            "horizon": bench.horizon,
-            "control_horizon": bench.control_horizon,
-        }
-        res = seek(loops[0], dist, eps, **opts)
+        nominal = plant_seek_setup(bench.plant, u_max=bench.u_max)
+        res = nominal.run(dist, eps)
         if not res.feasible:
             msg = f"compare: the closed-loop minimum-time seek is infeasible: {res.diagnosis}"
             raise SolverError(msg)
+        loops = _loops(bench)
         r_s = loops[0].residual(dist)
         runs["lp/qp min-time"] = _closed_run(bench, loops, res.r, r_s)
         diag["seek_k_star"] = res.k_star
+        diag["seek_setup"] = nominal.to_dict()
         if variants and len(loops) > 1:
-            rob = seek(loops[0], dist, eps, models=loops[1:], **opts)
-            if rob.feasible:
-                runs["robust lp/qp"] = _closed_run(bench, loops, rob.r, r_s)
-                diag["robust_k_star"] = rob.k_star
+            # the robust design constrains exactly the variants compare evaluates
+            rres = nominal.run(dist, eps, models=loops[1:])
+            if rres.feasible:
+                runs["robust lp/qp"] = _closed_run(bench, loops, rres.r, r_s)
+                diag["robust_k_star"] = rres.k_star
             else:
-                diag["robust_infeasible"] = rob.diagnosis
+                diag["robust_infeasible"] = rres.diagnosis
     ms = dt * 1e3
     bound_ms = k_bound * ms
     rows = []
