@@ -54,7 +54,7 @@ def test_config(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 def test_errors(capsys: pytest.CaptureFixture[str]) -> None:
     rc = main(["compare", "--plant", "nss-v1", "--distance", "10", "--json"])
     assert rc == 2
-    assert "plant must be one of" in capsys.readouterr().err
+    assert "no seek set-up for compare" in capsys.readouterr().err
     rc = main(["compare", "--plant", "zhou2005"])
     assert rc == 2
     assert "--distance" in capsys.readouterr().err

@@ -111,7 +111,7 @@ def test_no_variants_nominal_only() -> None:
 
 
 def test_errors() -> None:
-    with pytest.raises(ParameterError, match="plant must be one of"):
+    with pytest.raises(ParameterError, match="no seek set-up for compare"):
         compare("nss-v1", 10.0)
     with pytest.raises(ParameterError, match="distance must be > 0"):
         compare("zhou2005", -5.0)
