@@ -16,7 +16,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from ..errors import ParameterError, check_positive
+from ..errors import check_positive
 from ..lti import ContinuousModel
 from ..plants import Plant, get_plant, list_plants
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
@@ -30,16 +30,10 @@ VariantOpt = Annotated[int, typer.Option("--variant", help="Variant index (0 = n
 
 
 def _resolve_plant(name: str) -> Plant:
-    """A built-in plant by name, or a plant file if ``name`` is an existing .toml/.json file."""
-    path = Path(name)
-    if path.suffix.lower() in (".toml", ".json") and path.is_file():
-        from ..plants.files import load_plant_file
+    """A built-in plant by name, or a plant file (the one rule: plants.resolve_plant)."""
+    from ..plants import resolve_plant
 
-        return load_plant_file(path)
-    if path.suffix.lower() in (".toml", ".json"):
-        msg = f"NAME: plant file {name!r} does not exist; pass an existing file or a plant name"
-        raise ParameterError(msg)
-    return get_plant(name)
+    return resolve_plant(name)
 
 
 def _summary(p: Plant) -> dict[str, Any]:
@@ -53,6 +47,7 @@ def _summary(p: Plant) -> dict[str, Any]:
         "source": p.source,
         "units": dict(p.units),
         "has_controller": p.controller is not None,
+        "seek": p.seek_defaults.to_dict(),
         "n_states": p.nominal.n_states,
         "delay": p.nominal.delay,
     }

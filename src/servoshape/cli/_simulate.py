@@ -22,11 +22,11 @@ def simulate_cmd(
     config: ConfigOpt = None,
 ) -> None:
     """Closed-loop PES simulation with all NSS disturbances: NRPE 3σ, RPE p-p, PES 3σ per case."""
-    from ..plants import get_plant
+    from ..plants import resolve_plant
     from ..sim import evaluate_track_following
 
     params = resolve_config(ctx, config, simulate_cmd)
-    p = get_plant(str(params["plant"]))
+    p = resolve_plant(str(params["plant"]))
     if p.controller is None:
         msg = (
             f"plant {p.name!r} has no baseline controller to close the loop; "

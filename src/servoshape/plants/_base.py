@@ -293,6 +293,12 @@ def resolve_plant(spec: Any) -> Plant:
             f"servoshape plant fit {text} --dt DT --out plant.toml"
         )
         raise ParameterError(msg)
+    if suffix in _PLANT_SUFFIXES and not path.is_file():
+        msg = (
+            f"plant file {text!r} does not exist; pass an existing .toml/.json plant file or "
+            f"a built-in plant {list(_REGISTRY)}"
+        )
+        raise ParameterError(msg)
     if suffix not in _PLANT_SUFFIXES and not path.is_file():
         msg = (
             f"unknown plant {text!r}; give a built-in plant {list(_REGISTRY)} or a plant "
