@@ -1,0 +1,154 @@
+"""Plant files as whole servos: ``[controller]``, ``[seek]`` and units (``plants.files``)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import control
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from servoshape.cli import main
+from servoshape.errors import ConfigError, ParameterError
+from servoshape.plants import resolve_plant
+from servoshape.seek import plant_seek_setup
+
+DT = 5e-5
+# lead + PI for a 2e8 um/(A s^2) double integrator, crossover ~700 Hz (designed by hand)
+NUM = [0.2887, 550.3, 1.862e5]
+DEN = [1.0, 1.319e4, 0.0]
+
+
+def _drive(**extra: Any) -> dict[str, Any]:
+    data: dict[str, Any] = {
+        "name": "test-vcm",
+        "dt": DT,
+        "delay": 1.5 * DT,
+        "gain": 2.0e8,
+        "units": {"input": "A", "output": "um"},
+        "modes": [
+            {"freq": 0.0, "zeta": 0.0, "residue": 1.0},
+            {"freq": 3200.0, "zeta": 0.03, "residue": -0.4},
+            {"freq": 5400.0, "zeta": 0.02, "residue": 0.25},
+            {"freq": 7800.0, "zeta": 0.015, "residue": -0.1},
+        ],
+        "variants": [{"label": "modes -5 %", "freq_scale": 0.95}],
+        "controller": {"continuous": {"num": NUM, "den": DEN}, "method": "tustin"},
+        "seek": {"u_max": 1.0, "settle_band": 0.005, "references": "both"},
+    }
+    data.update(extra)
+    return data
+
+
+def _write(tmp_path: Path, data: dict[str, Any], name: str = "drive.json") -> Path:
+    path = tmp_path / name
+    path.write_text(json.dumps(data))
+    return path
+
+
+def _freq(model: Any, f: np.ndarray) -> np.ndarray:
+    z = np.exp(2j * np.pi * f * model.dt)
+    return np.array(
+        [
+            (model.C @ np.linalg.solve(zi * np.eye(model.n_states) - model.A, model.B) + model.D)[
+                0, 0
+            ]
+            for zi in z
+        ]
+    )
+
+
+def test_continuous_controller_matches_python_control(tmp_path: Path) -> None:
+    p = resolve_plant(_write(tmp_path, _drive()))
+    ref = control.sample_system(control.tf(NUM, DEN), DT, method="bilinear")
+    f = np.array([10.0, 300.0, 700.0, 3000.0, 9000.0])
+    want = np.array([complex(ref(np.exp(2j * np.pi * fi * DT))) for fi in f])
+    assert p.controller is not None
+    assert_allclose(_freq(p.controller, f), want, rtol=1e-9)
+
+
+def test_num_den_form_equals_continuous_form(tmp_path: Path) -> None:
+    ref = control.sample_system(control.tf(NUM, DEN), DT, method="bilinear")
+    # ascending powers of z^-1 = the z-polynomial coefficients in descending order
+    num = [float(v) for v in np.asarray(ref.num[0][0])]
+    den = [float(v) for v in np.asarray(ref.den[0][0])]
+    a = resolve_plant(_write(tmp_path, _drive(), "a.json"))
+    b = resolve_plant(
+        _write(tmp_path, _drive(controller={"num": num, "den": den, "dt": DT}), "b.json")
+    )
+    f = np.array([1.0, 500.0, 5000.0])
+    assert a.controller is not None and b.controller is not None
+    assert_allclose(_freq(b.controller, f), _freq(a.controller, f), rtol=1e-9)
+
+
+def test_pid_form_is_a_discrete_pid(tmp_path: Path) -> None:
+    # the lead + PI above written as kp + ki/s + kd s / (tf s + 1)
+    kp, ki, kd, tf = 0.0407, 14.12, 1.881e-5, 7.58e-5
+    pid = {"kp": kp, "ki": ki, "kd": kd, "tf": tf}
+    p = resolve_plant(_write(tmp_path, _drive(controller={"pid": pid})))
+    z = np.exp(2j * np.pi * np.array([50.0, 2000.0]) * DT)
+    want = kp + ki * DT * z / (z - 1) + kd * (z - 1) / ((tf + DT) * z - tf)
+    assert p.controller is not None
+    assert_allclose(_freq(p.controller, np.array([50.0, 2000.0])), want, rtol=1e-9)
+
+
+def test_seek_section_is_the_plant_seek_set_up(tmp_path: Path) -> None:
+    p = resolve_plant(_write(tmp_path, _drive()))
+    sd = p.seek_defaults
+    assert (sd.u_max, sd.settle_band, sd.references) == (1.0, 0.005, "both")
+    setup = plant_seek_setup(p)
+    assert setup.closed_loop and setup.loops[0].n_r == 2
+    assert setup.sources["settle_band"] == "plant"
+    res = setup.run(10.0)
+    assert res.feasible and res.k_star_minimal
+    # an explicit argument wins and is recorded
+    s2 = plant_seek_setup(p, settle_band=0.05)
+    assert s2.sources["settle_band"] == "argument" and s2.settle_band == 0.05
+
+
+def test_cli_seek_on_a_plant_file_agrees_with_the_api(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = _write(tmp_path, _drive())
+    api = plant_seek_setup(resolve_plant(path)).run(10.0)
+    rc = main(["seek", "--plant", str(path), "--target", "10", "--min-time", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["k_star"] == api.k_star
+    assert_allclose(np.asarray(out["r"]), api.r, rtol=1e-9, atol=1e-12)
+    assert out["setup"]["units"]["output"] == "um"
+
+
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        ({"controller": {"continuous": {"num": NUM, "den": DEN}, "dt": 1e-4}}, "disagrees"),
+        ({"controller": {"continuous": {"num": [-x for x in NUM], "den": DEN}}}, "stabilise"),
+        ({"controller": {"num": [1.0]}}, "num and den go together"),
+        ({"controller": {"pid": {"kp": 1.0}, "num": [1.0], "den": [1.0]}}, "exactly one form"),
+        ({"controller": {"pid": {"kp": 1.0}, "bogus": 1}}, "controller.bogus: unknown key"),
+        ({"controller": {"notches": [{"freq": 2e4}]}}, "below Nyquist"),
+        ({"seek": {"u_max": -1.0}}, r"seek.u_max: must be > 0"),
+        ({"seek": {"references": "r3"}}, "seek.references"),
+        ({"seek": {"horizon": 1.5}}, "seek.horizon"),
+    ],
+)
+def test_servo_file_errors_name_the_key(tmp_path: Path, change: dict[str, Any], match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        resolve_plant(_write(tmp_path, _drive(**change)))
+
+
+def test_unstable_controller_error_names_the_variant(tmp_path: Path) -> None:
+    slow = {"continuous": {"num": [5 * x for x in NUM], "den": DEN}}
+    with pytest.raises(ConfigError, match=r"variant \d"):
+        resolve_plant(_write(tmp_path, _drive(controller=slow)))
+
+
+def test_tables_are_not_plant_files(tmp_path: Path) -> None:
+    with pytest.raises(ParameterError, match="plant fit"):
+        resolve_plant(str(tmp_path / "frf.csv"))
+    with pytest.raises(ParameterError, match="does not exist"):
+        resolve_plant(str(tmp_path / "nope.toml"))
