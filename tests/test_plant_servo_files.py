@@ -80,7 +80,8 @@ def test_num_den_form_equals_continuous_form(tmp_path: Path) -> None:
         _write(tmp_path, _drive(controller={"num": num, "den": den, "dt": DT}), "b.json")
     )
     f = np.array([1.0, 500.0, 5000.0])
-    assert a.controller is not None and b.controller is not None
+    assert a.controller is not None
+    assert b.controller is not None
     assert_allclose(_freq(b.controller, f), _freq(a.controller, f), rtol=1e-9)
 
 
@@ -100,13 +101,16 @@ def test_seek_section_is_the_plant_seek_set_up(tmp_path: Path) -> None:
     sd = p.seek_defaults
     assert (sd.u_max, sd.settle_band, sd.references) == (1.0, 0.005, "both")
     setup = plant_seek_setup(p)
-    assert setup.closed_loop and setup.loops[0].n_r == 2
+    assert setup.closed_loop
+    assert setup.loops[0].n_r == 2
     assert setup.sources["settle_band"] == "plant"
     res = setup.run(10.0)
-    assert res.feasible and res.k_star_minimal
+    assert res.feasible
+    assert res.k_star_minimal
     # an explicit argument wins and is recorded
     s2 = plant_seek_setup(p, settle_band=0.05)
-    assert s2.sources["settle_band"] == "argument" and s2.settle_band == 0.05
+    assert s2.sources["settle_band"] == "argument"
+    assert s2.settle_band == 0.05
 
 
 def test_cli_seek_on_a_plant_file_agrees_with_the_api(
