@@ -17,9 +17,11 @@ modes (4.5 kHz zeta 0.02, 9 kHz zeta 0.015, 14 kHz zeta 0.01).  Limits: 1 A,
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
+from ..errors import ParameterError
 from ..lti import ContinuousModel, Mode, modal_sum, series
 from ._base import Plant, SeekDefaults, register_plant
 
@@ -44,12 +46,33 @@ def _section(omega: float, zeta: float) -> ContinuousModel:
     return ContinuousModel(A, B, C, np.zeros((1, 1)))
 
 
-def zhou_model(scale: float = 1.0) -> ContinuousModel:
-    """The zhou2005 plant with every mode frequency multiplied by ``scale``."""
-    rigid = modal_sum(KC / TS**2, [Mode(0.0, 0.0, 1.0)], inputs=("current",), outputs=("position",))
-    sections = [_section(w * scale, z) for w, z in R_MODES]
+def zhou_model(
+    scale: float = 1.0,
+    *,
+    freq_scales: Sequence[float] | None = None,
+    zeta_scales: Sequence[float] | None = None,
+    gain_scale: float = 1.0,
+) -> ContinuousModel:
+    """The zhou2005 plant with every mode frequency multiplied by ``scale``.
+
+    ``freq_scales`` / ``zeta_scales`` (one factor per mode of ``R_MODES``)
+    scale each mode on top of ``scale``; ``gain_scale`` the rigid-body gain
+    (drive-population draws, :mod:`servoshape.population`).
+    """
+    n = len(R_MODES)
+    fs = [1.0] * n if freq_scales is None else [float(v) for v in freq_scales]
+    zs = [1.0] * n if zeta_scales is None else [float(v) for v in zeta_scales]
+    if len(fs) != n or len(zs) != n:
+        msg = (
+            f"freq_scales and zeta_scales need {n} factors (one per mode); got {len(fs)}, {len(zs)}"
+        )
+        raise ParameterError(msg)
+    kb = KC / TS**2 * float(gain_scale)
+    rigid = modal_sum(kb, [Mode(0.0, 0.0, 1.0)], inputs=("current",), outputs=("position",))
+    wz = [(w * scale * f, z * g) for (w, z), f, g in zip(R_MODES, fs, zs, strict=True)]
+    sections = [_section(w, z) for w, z in wz]
     m = series(*sections, rigid)
-    modes = tuple(Mode(w * scale / (2 * math.pi), z, 1.0) for w, z in R_MODES)
+    modes = tuple(Mode(w / (2 * math.pi), z, 1.0) for w, z in wz)
     return ContinuousModel(
         m.A,
         m.B,
@@ -59,8 +82,14 @@ def zhou_model(scale: float = 1.0) -> ContinuousModel:
         ("current",),
         ("position",),
         (Mode(0.0, 0.0, 1.0), *modes),
-        KC / TS**2,
+        kb,
     )
+
+
+def _scaled(
+    freq_scales: Sequence[float], zeta_scales: Sequence[float], gain_scale: float
+) -> ContinuousModel:
+    return zhou_model(freq_scales=freq_scales, zeta_scales=zeta_scales, gain_scale=gain_scale)
 
 
 @register_plant("zhou2005")
@@ -78,5 +107,11 @@ def _zhou2005() -> Plant:
         units={"input": "A", "output": "track"},
         limits={"u_max": 1.0, "v_max": 100.0, "accel_gain": KC},
         seek=SeekDefaults(u_max=1.0, v_max=100.0, accel_gain=KC, settle_band=0.1),
-        extras={"mode_omegas": [w for w, _ in R_MODES], "mode_zetas": [z for _, z in R_MODES]},
+        extras={
+            "mode_omegas": [w for w, _ in R_MODES],
+            "mode_zetas": [z for _, z in R_MODES],
+            # rebuild hook for drive populations: per-mode factors -> model (R(s) is a
+            # product of sections, not a modal sum)
+            "scaled_model": _scaled,
+        },
     )
