@@ -181,7 +181,7 @@ def test_bad_lengths_and_mimo_loops() -> None:
     with pytest.raises(ParameterError, match="lengths must be finite"):
         seek_table(_loop(), [1.0, np.nan], 0.1, u_max=1.0)
     G = DiscreteModel(np.eye(2), np.eye(2), np.eye(2), np.zeros((2, 2)), 1.0)
-    with pytest.raises(ParameterError, match="one reference and one output"):
+    with pytest.raises(ParameterError, match="needs one plant output"):
         seek_table(ClosedLoop.from_plant(G), [1.0], 0.1)
 
 

@@ -11,6 +11,7 @@ import typer
 
 from .._io import atomic_open, write_json
 from ..errors import ConfigError, InfeasibleError, ParameterError
+from ..seek.solvers import SolverName
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 
@@ -118,7 +119,7 @@ def seek_command(
         list[float] | None, typer.Option("--weights", help="Weights y_G u_G du_G r (repeat).")
     ] = None,
     solver: Annotated[
-        str, typer.Option("--solver", help="auto|highs|daqp|piqp|clarabel|cvxpy")
+        SolverName, typer.Option("--solver", help="LP/QP back end (seek.solvers registry).")
     ] = "auto",
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
     robust: Annotated[bool, typer.Option("--robust", help="Every plant variant at once.")] = False,

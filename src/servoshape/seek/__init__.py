@@ -16,14 +16,19 @@ from .constraints import ConstraintStack, reference_rate_matrix
 from .prediction import Prediction, prediction
 from .problem import SeekResult, seek
 from .robust import robust_seek
+from .solvers import LPSolver, QPSolver, SolverName, SolverStatus
 from .table import SeekTable, seek_table
 
 __all__ = [
     "ClosedLoop",
     "ConstraintStack",
+    "LPSolver",
     "Prediction",
+    "QPSolver",
     "SeekResult",
     "SeekTable",
+    "SolverName",
+    "SolverStatus",
     "prediction",
     "reference_rate_matrix",
     "robust_seek",

@@ -14,7 +14,7 @@ __all__ = ["ClosedLoop"]
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -22,6 +22,7 @@ from ..errors import DimensionError, ParameterError
 from ..lti import DiscreteModel, as_discrete
 
 Array = np.ndarray
+References = Literal["both", "r1", "r2"]
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ class ClosedLoop:
     # ------------------------------------------------------------------ construction
     @classmethod
     def from_plant(
-        cls, G: Any, C: Any = None, *, references: str = "both", label: str = ""
+        cls, G: Any, C: Any = None, *, references: References | str = "both", label: str = ""
     ) -> ClosedLoop:
         """Close the loop of eq. (1)-(9) around plant ``G`` with controller ``C``.
 
@@ -214,22 +215,33 @@ class ClosedLoop:
         *,
         y_outputs: Sequence[int] = (0,),
         u_outputs: Sequence[int] = (1,),
+        r2_inputs: Sequence[int] = (),
+        references: References = "both",
         label: str = "",
     ) -> ClosedLoop:
         """Use a closed-loop model given directly (e.g. identified from step data).
 
         The paper's identified model maps ``r1`` to ``(y_G, y_C)`` (with
-        ``r2 = 0``, ``u_G = y_C``).  The input rate ``du_G`` is derived by
-        differencing through an added measurement state ``x_M`` (eq. 3-5).
+        ``r2 = 0``, ``u_G = y_C``).  A model of a loop with both references
+        (set point ``r1`` and feed-forward ``r2`` added to the plant input)
+        names its ``r2`` inputs in ``r2_inputs``.  The input rate ``du_G`` is
+        derived by differencing through an added measurement state ``x_M``
+        (eq. 3-5).
 
         Parameters
         ----------
         model : DiscreteModel or system
-            Closed-loop model, every input a set-point reference ``r1``.
+            Closed-loop model from the references to (at least) ``y_G``, ``u_G``.
         y_outputs : sequence of int
             Output indices of the plant outputs ``y_G``.
         u_outputs : sequence of int
             Output indices of the plant inputs ``u_G``.
+        r2_inputs : sequence of int
+            Input indices that are feed-forward references ``r2`` (0 after the
+            control horizon); the others are set points ``r1`` (the target
+            after it).  Default: every input is an ``r1``.
+        references : {"both", "r1", "r2"}
+            Which references stay free variables (the others are held at 0).
         label : str, optional
             A name for listings.
 
@@ -243,6 +255,10 @@ class ClosedLoop:
         >>> T = DiscreteModel([[0.5]], [[1.0]], [[0.5], [1.0]], [[0.0], [0.0]], dt=1.0)
         >>> ClosedLoop.from_model(T).model.markov(3)[:, :, 0].tolist()
         [[0.0, 0.0, 0.0], [0.5, 1.0, 1.0], [0.25, 0.5, -0.5]]
+        >>> T2 = DiscreteModel([[0.5]], [[1.0, 0.2]], [[0.5], [1.0]], np.zeros((2, 2)), dt=1.0)
+        >>> loop = ClosedLoop.from_model(T2, r2_inputs=[1])
+        >>> loop.r1, loop.model.inputs, loop.residual(3.0).tolist()
+        ((0,), ('r1[0]', 'r2[0]'), [3.0, 0.0])
         """
         md = as_discrete(model)
         yi = DiscreteModel._index(list(y_outputs), md.outputs, "y_outputs")
@@ -253,11 +269,28 @@ class ClosedLoop:
                 f"(u_outputs); got y_outputs={list(y_outputs)}, u_outputs={list(u_outputs)}"
             )
             raise ParameterError(msg)
-        n, p, nr = md.n_states, len(ui), md.n_inputs
-        Cy, Dy = md.C[yi], md.D[yi]
-        Cu, Du = md.C[ui], md.D[ui]
+        nin = md.n_inputs
+        r2 = sorted({int(i) for i in r2_inputs})
+        if any(not 0 <= i < nin for i in r2):
+            msg = f"r2_inputs must be input indices in 0..{nin - 1}; got {list(r2_inputs)}"
+            raise ParameterError(msg)
+        if references not in ("both", "r1", "r2"):
+            msg = f"references must be 'both', 'r1' or 'r2'; got {references!r}"
+            raise ParameterError(msg)
+        r1 = [i for i in range(nin) if i not in r2]
+        keep = {"both": r1 + r2, "r1": r1, "r2": r2}[references]
+        if not keep:
+            msg = (
+                f"references={references!r} leaves no free input (r1 inputs {r1}, r2 inputs "
+                f"{r2}); choose references='both' or give r2_inputs"
+            )
+            raise ParameterError(msg)
+        n, p, nr = md.n_states, len(ui), len(keep)
+        Bk, Dk = md.B[:, keep], md.D[:, keep]
+        Cy, Dy = md.C[yi], Dk[yi]
+        Cu, Du = md.C[ui], Dk[ui]
         A = np.block([[md.A, np.zeros((n, p))], [Cu, np.zeros((p, p))]])
-        B = np.vstack([md.B, Du])
+        B = np.vstack([Bk, Du])
         Sx_M = np.hstack([np.zeros((p, n)), np.eye(p)])
         Cx = np.hstack([Cu, np.zeros((p, p))])
         Cm = np.vstack([np.hstack([Cy, np.zeros((len(yi), p))]), Cx, Cx - Sx_M])
@@ -267,10 +300,10 @@ class ClosedLoop:
             + [f"u_G[{i}]" for i in range(p)]
             + [f"du_G[{i}]" for i in range(p)]
         )
-        full = DiscreteModel(
-            A, B, Cm, Dm, md.dt, tuple(f"r1[{i}]" for i in range(nr)), tuple(names_out)
-        )
-        return cls(full, len(yi), p, tuple(range(nr)), tuple(range(n)), label or "model")
+        n1 = sum(1 for i in keep if i in r1)
+        names_in = tuple(f"r1[{j}]" for j in range(n1)) + tuple(f"r2[{j}]" for j in range(nr - n1))
+        full = DiscreteModel(A, B, Cm, Dm, md.dt, names_in, tuple(names_out))
+        return cls(full, len(yi), p, tuple(range(n1)), tuple(range(n)), label or "model")
 
     # ------------------------------------------------------------------ properties
     @property

@@ -15,13 +15,14 @@ paper's layout.
 
 from __future__ import annotations
 
-__all__ = ["Prediction", "prediction"]
+__all__ = ["Prediction", "prediction", "prediction_bytes"]
 
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..budget import check_bytes
 from ..errors import DimensionError, ParameterError
 from ..lti import DiscreteModel
 
@@ -81,6 +82,19 @@ class Prediction:
         """Predicted outputs ``Psi r + q`` for ``r`` of shape (M, n_r); shape (n_out, N)."""
         v = np.asarray(r, dtype=float).reshape(-1)
         return self.Psi @ v + self.q
+
+
+def prediction_bytes(N: int, M: int, n: int, n_r: int, n_out: int) -> float:
+    """Bytes of one :class:`Prediction` (Psi, Omega and the Toeplitz gather), as a float.
+
+    Examples
+    --------
+    >>> prediction_bytes(100, 10, 4, 1, 3)
+    62400.0
+    """
+    fN, fM = float(N), float(M)
+    psi = n_out * fN * fM * n_r * 8.0
+    return 2.0 * psi + n_out * fN * n * 8.0 + 2.0 * n_out * fN * 8.0
 
 
 def markov_step(model: DiscreteModel, n: int) -> tuple[Array, Array]:
@@ -146,6 +160,12 @@ def prediction(
         msg = f"horizons must satisfy 1 <= M (control) <= N (optimisation); got M={M}, N={N}"
         raise ParameterError(msg)
     n, nr, ny = model.n_states, model.n_inputs, model.n_outputs
+    check_bytes(
+        "horizon",
+        prediction_bytes(N, M, n, nr, ny),
+        what=f"prediction matrices (N={N}, M={M}, {ny} outputs)",
+        fix="shorten the horizon N / control horizon M",
+    )
     rs = np.zeros(nr) if r_s is None else np.asarray(r_s, dtype=float).reshape(-1)
     if rs.shape != (nr,):
         msg = f"r_s must have {nr} entries (one per reference); got shape {rs.shape}"

@@ -25,32 +25,39 @@ __all__ = ["SeekResult", "seek"]
 
 import math
 import time
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
-from ..errors import DimensionError, InfeasibleError, ParameterError
+from ..budget import check_bytes
+from ..errors import DimensionError, InfeasibleError, ParameterError, ServoshapeWarning
 from ..lti import DiscreteModel
+from ._progress import Progress
 from .closedloop import ClosedLoop
 from .constraints import ConstraintStack, Limit, as_limit
-from .prediction import Prediction, prediction
+from .prediction import Prediction, prediction, prediction_bytes
 from .solvers import (
+    SOLVER_NAMES,
     DaqpFeasibility,
     HighsLP,
     QPResult,
+    SolverName,
+    SolverStatus,
+    check_solver,
     lp_cvxpy,
-    qp_cvxpy,
     qp_daqp,
-    qp_highs,
-    qp_piqp,
-    sdp_cvxpy,
+    solve_qp,
 )
 
 Array = np.ndarray
-SOLVERS = ("auto", "highs", "daqp", "piqp", "clarabel", "cvxpy")
+SOLVERS = SOLVER_NAMES  # kept for importers: the names of seek(solver=...)
 _DEFAULT_M = 60
+#: Default relative weight of the reference-smoothness term of the QP (see :func:`seek`).
+SMOOTHING = 0.1
+Objective = Literal["energy", "feasible"]
 _MAX_M = 1000
 _MAX_N = 4000
 
@@ -62,7 +69,9 @@ class SeekResult:
     Attributes
     ----------
     feasible : bool
-        A reference meeting every constraint was found (and verified).
+        A reference meeting its whole specification was found: every
+        constraint row and the simulation well past ``N`` (status
+        ``"optimal"`` or ``"feasible"``).  ``"tail_violation"`` is not feasible.
     k_star : int or None
         Settle sample ``k*`` used (the minimum when ``k_star=None``).
     r : ndarray, shape (M, n_r)
@@ -77,7 +86,9 @@ class SeekResult:
         ``verify_samples`` (nominal model).
     status : str
         ``"optimal"``, ``"feasible"`` (LP point, no QP), ``"infeasible"``,
-        ``"unknown"`` or ``"tail_violation"`` (leaves the band after ``N``).
+        ``"unknown"`` or ``"tail_violation"`` (the reference meets the rows
+        up to ``N`` but the simulated answer leaves the band or a limit
+        after it; ``r`` is returned for inspection, ``feasible`` is False).
     solver : str
         Back ends used, e.g. ``"highs+daqp"``.
     solve_ms : float
@@ -106,6 +117,20 @@ class SeekResult:
         Maximum over the models.
     verify_samples : int
         Length of the verification simulation.
+    references : tuple of str
+        Names of the reference inputs (``r1[i]`` set point, ``r2[i]`` feed-forward).
+    smoothing : float
+        Relative weight of the reference-smoothness term ``sum |dr|^2`` in
+        the QP (0: off; see :func:`seek`).
+    smoothing_weights : tuple of float
+        The absolute weight per reference channel.
+    r_hf : float or None
+        High-frequency content of the reference: RMS of ``r - r_s`` above a
+        quarter of the sample rate, largest over the channels (reference
+        units; see :func:`hf_rms`).
+    overshoot : float or None
+        Largest excursion of ``y_G`` beyond the target in the direction of the
+        move (output units, nominal model; <= 0 when none).
     """
 
     feasible: bool
@@ -133,6 +158,11 @@ class SeekResult:
     model_settle: tuple[int | None, ...] = ()
     worst_settle_samples: int | None = None
     verify_samples: int = 0
+    references: tuple[str, ...] = ()
+    smoothing: float = 0.0
+    smoothing_weights: tuple[float, ...] = ()
+    r_hf: float | None = None
+    overshoot: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The CLI's JSON keys (plus diagnostics)."""
@@ -152,6 +182,11 @@ class SeekResult:
             "horizon": self.horizon,
             "control_horizon": self.control_horizon,
             "k_star_minimal": self.k_star_minimal,
+            "references": list(self.references),
+            "smoothing": self.smoothing,
+            "smoothing_weights": list(self.smoothing_weights),
+            "r_hf": self.r_hf,
+            "overshoot": self.overshoot,
         }
         if not self.feasible:
             d["diagnosis"] = self.diagnosis
@@ -194,16 +229,41 @@ class _Spec:
     r_final: Array | None
     r_prev: Array
     x0: list[Array | None]
+    smoothing: float = SMOOTHING
 
 
 class _Problem:
     """Predictions, rows and solver state for one (N, M) and a list of models."""
 
-    def __init__(self, loops: list[ClosedLoop], spec: _Spec, N: int, M: int) -> None:
+    def __init__(
+        self,
+        loops: list[ClosedLoop],
+        spec: _Spec,
+        N: int,
+        M: int,
+        progress: Progress | None = None,
+    ) -> None:
         self.loops, self.spec, self.N, self.M = loops, spec, N, M
         nom = loops[0]
         self.n_r, self.ny, self.nu = nom.n_r, nom.n_y, nom.n_u
         self.nv = M * self.n_r
+        self.progress = progress if progress is not None else Progress(False)
+        n_out = nom.model.n_outputs + len(spec.outputs)
+        # Psi + Omega per model, the stacked rows twice (raw and scaled), Markov parameters
+        est = len(loops) * (
+            prediction_bytes(N, M, nom.n_states, self.n_r, n_out)
+            + 2 * 8.0 * n_out * N * self.nv
+            + 8.0 * N * nom.n_states * n_out
+        )
+        check_bytes(
+            "horizon",
+            est,
+            what=(
+                f"the seek's prediction matrices and rows (N={N}, M={M}, {n_out} outputs, "
+                f"{len(loops)} model(s))"
+            ),
+            fix="shorten horizon / control_horizon",
+        )
         self.r_s = nom.residual(spec.target) if spec.r_final is None else spec.r_final
         self.models: list[DiscreteModel] = []
         self.preds: list[Prediction] = []
@@ -318,6 +378,7 @@ class _Problem:
                 state, x = self.lp.solve(lo, hi, clo, chi, cold=True)
         if log:
             self.trace.append((k, state))
+        self.progress.tick(f"k*={k}: {state} (M={self.M}, N={self.N})")
         return state, x
 
     def prove(self, k: int, x_ref: Array | None = None) -> tuple[str, Array | None]:
@@ -331,6 +392,7 @@ class _Problem:
                 self.used_highs = True
                 state, x = self.lp.solve(lo, hi, clo, chi, cold=True)
         self.trace.append((k, state))
+        self.progress.tick(f"proving k*={k}: {state} (M={self.M}, N={self.N})")
         return state, x
 
     @property
@@ -346,6 +408,7 @@ class _Problem:
         state, x = ("infeasible", None) if not ok else self.fast.claim(lo, hi, clo, chi, x_start)
         self.trace.append((k, state))
         self.n_claims += 1
+        self.progress.tick(f"k*={k}: {state} (M={self.M}, N={self.N})")
         return state, x
 
     # -- QP
@@ -367,9 +430,45 @@ class _Problem:
             f /= len(self.preds)
             if w[3]:
                 H += w[3] * np.eye(nv)
+            lam = self.smoothing_weights(H)
+            if np.any(lam > 0):
+                # sum_j lam_j |E_j r + q_j|^2: the rate rows of eq. (26)-(28) incl. r_s
+                E, qd = self.rate_rows()
+                wr = np.tile(lam, self.M + 1)
+                H += E.T @ (wr[:, None] * E)
+                f += E.T @ (wr * qd)
             sigma = float(np.max(np.abs(H))) or 1.0
             self._H = (2.0 * H / sigma, 2.0 * f / sigma, sigma)
         return self._H
+
+    def smoothing_weights(self, H: Array | None = None) -> Array:
+        """Absolute weight per reference channel of ``sum |dr|^2`` in the QP.
+
+        ``spec.smoothing`` times the mean diagonal of the paper's cost Hessian
+        (scale free; one weight for every channel: a per-channel scale would
+        make a channel the cost hardly sees, e.g. ``r1`` near Nyquist behind
+        a controller zero at ``z = -1``, the cheapest to chatter).
+        """
+        rho = float(self.spec.smoothing)
+        if rho <= 0:
+            return np.zeros(self.n_r)
+        if H is None:
+            if "_lam" in self.__dict__:
+                return np.asarray(self.__dict__["_lam"])
+            return np.zeros(self.n_r)
+        mean = float(np.mean(np.diag(H)))
+        lam = np.full(self.n_r, rho * (mean if mean > 0 else 1.0))
+        self.__dict__["_lam"] = lam
+        return np.asarray(lam)
+
+    def rate_rows(self) -> tuple[Array, Array]:
+        """``E, q``: ``E r + q`` are the steps from ``r_prev`` through ``r`` to ``r_s``."""
+        nr, M, nv = self.n_r, self.M, self.nv
+        E = np.zeros(((M + 1) * nr, nv))
+        E[: M * nr] = np.eye(nv) - np.eye(nv, k=-nr)
+        E[M * nr :, (M - 1) * nr :] = -np.eye(nr)
+        qd = np.concatenate([-self.spec.r_prev, np.zeros((M - 1) * nr), self.r_s])
+        return E, qd
 
     def _signal_weights(self, w: Array) -> list[tuple[float, float]]:
         out = [(float(w[0]), float(self.spec.target[j])) for j in range(self.ny)]
@@ -386,28 +485,22 @@ class _Problem:
                     total += wt * float(np.sum((Y[s] - t) ** 2))
         return total / len(self.preds) + float(w[3]) * float(x @ x)
 
-    def qp(self, k: int, solver: str, x_start: Array | None = None) -> QPResult:
+    def qp(self, k: int, solver: SolverName, x_start: Array | None = None) -> QPResult:
+        """The minimum-energy QP (32) at ``k*``; ``"auto"``: DAQP, then PIQP if DAQP fails."""
         H, f, _ = self.objective()
         lo, hi, clo, chi, ok = self.stack.bounds(k)
         if not ok:
-            return QPResult(None, "infeasible", solver)
-        args = (H, f, self.stack.G, lo, hi, clo, chi)
+            return QPResult(None, SolverStatus.INFEASIBLE, solver, "constant rows violated")
         if solver in ("auto", "daqp"):
             # the same QP with single-entry rows as variable bounds, free rows dropped
             blo, bhi = self.fast._merged(lo, hi, clo, chi)
             Gr, lor, hir = self.fast._rows(lo, hi)
             res = qp_daqp(H, f, Gr, lor, hir, blo, bhi, x_start=x_start)
-            if res.status != "optimal" and solver == "auto":
-                res2 = qp_piqp(*args)
-                return res2 if res2.status == "optimal" else res
+            if not res.optimal and solver == "auto":
+                res2 = solve_qp("piqp", H, f, self.stack.G, lo, hi, clo, chi)
+                return res2 if res2.optimal else res
             return res
-        if solver == "piqp":
-            return qp_piqp(*args)
-        if solver == "highs":
-            return qp_highs(*args)
-        if solver == "clarabel":
-            return sdp_cvxpy(*args)
-        return qp_cvxpy(*args)
+        return solve_qp(solver, H, f, self.stack.G, lo, hi, clo, chi)  # type: ignore[arg-type]
 
     def active(self, x: Array, k: int) -> dict[str, int]:
         lo, hi, clo, chi, _ = self.stack.bounds(k)
@@ -674,11 +767,7 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
             )
     if spec.dr is not None:
         names.append("dr")
-        nr = pb.n_r
-        E = np.zeros(((M + 1) * nr, nv))
-        E[: M * nr] = np.eye(nv) - np.eye(nv, k=-nr)
-        E[M * nr :, (M - 1) * nr :] = -np.eye(nr)
-        qd = np.concatenate([-spec.r_prev, np.zeros((M - 1) * nr), pb.r_s])
+        E, qd = pb.rate_rows()
         add(E, qd, spec.dr[0], spec.dr[1], names.index("dr"), False, -1, -1)
     G = np.vstack(G_l)
     q = np.concatenate(q_l)
@@ -877,11 +966,8 @@ def _default_N(loops: list[ClosedLoop], M: int, k_hi: int) -> int:
     return int(min(max(k_hi, M) + min(tail, 4 * M), _MAX_N))
 
 
-def _check_solver(solver: str) -> str:
-    if solver not in SOLVERS:
-        msg = f"solver must be one of {list(SOLVERS)}; got {solver!r}"
-        raise ParameterError(msg)
-    return solver
+def _check_solver(solver: str) -> SolverName:
+    return check_solver(solver)
 
 
 def _weights(weights: Any) -> Array:
@@ -922,6 +1008,7 @@ def _make_spec(
     x0: Any,
     r_final: Any,
     r_prev: Any,
+    smoothing: float = SMOOTHING,
 ) -> _Spec:
     nom = loops[0]
     for lp in loops[1:]:
@@ -972,7 +1059,20 @@ def _make_spec(
         r_final=rf,
         r_prev=rp,
         x0=x0s,
+        smoothing=_smoothing(smoothing),
     )
+
+
+def _smoothing(value: Any) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        msg = f"smoothing must be a number >= 0 (relative weight, 0 = off); got {value!r}"
+        raise ParameterError(msg) from exc
+    if not math.isfinite(v) or v < 0:
+        msg = f"smoothing must be finite and >= 0 (relative weight, 0 = off); got {value!r}"
+        raise ParameterError(msg)
+    return v
 
 
 def seek(
@@ -990,13 +1090,15 @@ def seek(
     horizon: int | None = None,
     control_horizon: int | None = None,
     weights: Any = None,
-    objective: str = "energy",
-    solver: str = "auto",
+    objective: Objective = "energy",
+    solver: SolverName = "auto",
+    smoothing: float = SMOOTHING,
     x0: Any = None,
     models: Sequence[ClosedLoop] | None = None,
     r_final: Any = None,
     r_prev: Any = None,
     raise_infeasible: bool = False,
+    progress: bool | None = None,
 ) -> SeekResult:
     """Design the reference of a closed-loop seek (Boettcher et al. 2012).
 
@@ -1037,8 +1139,19 @@ def seek(
         ``(1, 1, 0, 0)``, eq. 40).
     objective : {"energy", "feasible"}
         ``"energy"``: the QP (32); ``"feasible"``: return the LP point.
-    solver : {"auto", "highs", "daqp", "piqp", "clarabel", "cvxpy"}
-        QP back end (``"clarabel"``: the SDP (39) via cvxpy; ``"cvxpy"``:
+    smoothing : float
+        Relative weight of the reference-smoothness term ``sum_k |dr(k)|^2``
+        (the steps from ``r_prev`` through ``r`` to ``r_s``) added to the QP
+        cost with the weight ``smoothing`` times the mean diagonal of the
+        paper's cost Hessian, the same for every channel (default 0.1; 0
+        turns it off).  It only enters
+        the QP, never the feasibility LPs, so ``k*`` is unchanged; it removes
+        reference components the cost does not see (e.g. at Nyquist through
+        a controller with a zero at ``z = -1``).  A hard rate limit is
+        ``dr_max``.
+    solver : SolverName
+        One of :data:`~servoshape.seek.solvers.SOLVER_NAMES`: the QP back end
+        (``"clarabel"``: the SDP (39) via cvxpy; ``"cvxpy"``:
         LPs and QP posed in cvxpy, the slow reference; ``"highs"``: HiGHS for
         the LPs and the QP).  ``"auto"``: DAQP, PIQP if DAQP fails.  The
         feasibility search uses the DAQP oracle with a proven ``k* - 1`` for
@@ -1054,15 +1167,29 @@ def seek(
         Reference before ``k = 0`` for the rate rows (default 0).
     raise_infeasible : bool
         Raise :class:`InfeasibleError` instead of returning ``feasible=False``.
+    progress : bool, optional
+        Show a progress bar on stderr when the seek runs longer than 2 s
+        (default: only when stderr is a terminal; ``False`` never).
 
     Returns
     -------
     SeekResult
 
+    Warns
+    -----
+    ServoshapeWarning
+        When a set-point-only design (every reference an ``r1``) overshoots
+        the target by more than the settle band before settling (pass
+        ``y_bounds`` to forbid it, or free the feed-forward ``r2``).
+
     Raises
     ------
     ParameterError
         For bad limits, horizons or solver names.
+    BudgetError
+        When the prediction matrices of ``(N, M)`` would exceed the memory budget.
+    SolverError
+        When the chosen back end is not installed (naming the extra).
     InfeasibleError
         With ``raise_infeasible=True`` when no reference exists.
 
@@ -1100,10 +1227,38 @@ def seek(
         x0,
         r_final,
         r_prev,
+        smoothing,
     )
     if k_star is not None and (int(k_star) != k_star or k_star < 0):
         msg = f"k_star must be an integer >= 0 (samples) or None for minimum time; got {k_star!r}"
         raise ParameterError(msg)
+    for name, val in (("horizon", horizon), ("control_horizon", control_horizon)):
+        if val is not None and (int(val) != val or val < 1):
+            msg = f"{name} must be an integer >= 1 (samples) or None for the default; got {val!r}"
+            raise ParameterError(msg)
+    steady = _steady_state_block(loops, spec)
+    if steady is not None:
+        return _blocked_result(loops, spec, steady, solver, t0, raise_infeasible)
+    bar = Progress(progress, label=f"seek {float(np.max(np.abs(spec.target))):g}")
+    try:
+        return _seek(loops, spec, k_star, horizon, control_horizon, objective, solver,
+                     raise_infeasible, bar, t0)  # fmt: skip
+    finally:
+        bar.close()
+
+
+def _seek(
+    loops: list[ClosedLoop],
+    spec: _Spec,
+    k_star: int | None,
+    horizon: int | None,
+    control_horizon: int | None,
+    objective: Objective,
+    solver: SolverName,
+    raise_infeasible: bool,
+    bar: Progress,
+    t0: float,
+) -> SeekResult:
     auto_M = control_horizon is None
     auto_N = horizon is None
     M = (
@@ -1111,9 +1266,6 @@ def seek(
         if control_horizon is not None
         else (_DEFAULT_M if k_star is None else max(_DEFAULT_M // 2, int(k_star) + 20))
     )
-    if M < 1:
-        msg = f"control_horizon must be >= 1 sample; got {control_horizon}"
-        raise ParameterError(msg)
     lp_solver = solver if solver in ("cvxpy", "highs") else "daqp"
     hint: int | None = None
     lo_guess: int | None = None
@@ -1126,7 +1278,7 @@ def seek(
                 "pass a longer horizon"
             )
             raise ParameterError(msg)
-        pb = _Problem(loops, spec, N, M)
+        pb = _Problem(loops, spec, N, M, bar)
         minimal: bool | None = None
         if k_star is None:
             can_grow = auto_M and M < _MAX_M
@@ -1152,7 +1304,7 @@ def seek(
         if objective == "energy":
             res = pb.qp(k, solver, x)
             used = f"{used}+{res.solver}" if lp_solver != res.solver else used
-            if res.status == "optimal" and res.x is not None:
+            if res.optimal and res.x is not None:
                 x = res.x
                 status = "optimal"
             else:
@@ -1168,8 +1320,20 @@ def seek(
         break
     R = x.reshape(M, pb.n_r)
     nom = sims[0]
-    return SeekResult(
-        feasible=True,
+    diagnosis = None
+    if not ok:
+        diagnosis = (
+            f"the reference meets every row up to the horizon N={N}, but the simulated answer "
+            f"leaves the settle band or a limit after it (settles at sample {max(settles)} "
+            f"of {L} simulated, k*={k}); pass a longer horizon, or check the model's "
+            "steady state"
+        )
+        if raise_infeasible:
+            raise InfeasibleError(diagnosis, blocking="tail", suggestion="pass a longer horizon")
+    ov = _overshoot(nom["y"], spec, x0=spec.x0[0], loop=loops[0])
+    lam = pb.smoothing_weights()
+    result = SeekResult(
+        feasible=ok,
         k_star=k,
         r=R,
         y=nom["y"][:N, 0].copy(),
@@ -1181,15 +1345,12 @@ def seek(
         solver=used,
         solve_ms=(time.perf_counter() - t0) * 1e3,
         active=pb.active(x, k),
-        diagnosis=None
-        if ok
-        else (
-            f"the simulated output leaves the settle band after the horizon N={N} "
-            f"(settles at sample {max(settles)}); pass a longer horizon"
-        ),
+        diagnosis=diagnosis,
+        blocking=None if ok else "tail",
+        suggestion=None if ok else "pass a longer horizon",
         horizon=N,
         control_horizon=M,
-        k_star_minimal=minimal,
+        k_star_minimal=minimal if ok else None,
         trace=tuple(pb.trace),
         model_y=np.vstack([s["y"][:N, 0] for s in sims]),
         model_u=np.vstack([s["u"][:N, 0] for s in sims]),
@@ -1197,6 +1358,149 @@ def seek(
         model_settle=tuple(settles),
         worst_settle_samples=max(settles),
         verify_samples=L,
+        references=tuple(loops[0].model.inputs),
+        smoothing=float(spec.smoothing) if objective == "energy" else 0.0,
+        smoothing_weights=tuple(float(v) for v in lam) if objective == "energy" else (),
+        r_hf=hf_rms(R, pb.r_s),
+        overshoot=ov,
+    )
+    _warn_overshoot(result, loops[0], spec)
+    return result
+
+
+def hf_rms(r: Array, r_s: Array | None = None) -> float:
+    """RMS of the reference's content above a quarter of the sample rate (reference units).
+
+    The deviation ``r(k) - r_s`` over ``k < M`` (zero afterwards, where the
+    reference is ``r_s``) is high-passed at ``fs/4`` by FFT on ``2 M``
+    samples; the largest per-channel RMS over ``k < M`` is returned.  A seek
+    reference rising smoothly to its set point gives a small fraction of the
+    move; chatter at Nyquist gives its amplitude.
+
+    Examples
+    --------
+    >>> hf_rms(np.ones((8, 1)), np.ones(1))
+    0.0
+    >>> round(hf_rms(np.array([[1.0], [-1.0]] * 8), np.zeros(1)), 2)
+    0.99
+    """
+    R = np.asarray(r, dtype=float)
+    R = R.reshape(R.shape[0], -1)
+    if R.size == 0:
+        return 0.0
+    rs = R[-1] if r_s is None else np.asarray(r_s, float).reshape(R.shape[1])
+    e = np.vstack([R - rs[None, :], np.zeros_like(R)])
+    F = np.fft.rfft(e, axis=0)
+    F[np.fft.rfftfreq(e.shape[0]) <= 0.25] = 0.0
+    h = np.fft.irfft(F, n=e.shape[0], axis=0)[: R.shape[0]]
+    return float(np.max(np.sqrt(np.mean(h**2, axis=0))))
+
+
+def _overshoot(y: Array, spec: _Spec, *, x0: Array | None, loop: ClosedLoop) -> float | None:
+    """Largest excursion of ``y_G`` past the target in the direction of the move."""
+    if y.size == 0:
+        return None
+    y0 = np.zeros(spec.target.size)
+    if x0 is not None:
+        y0 = loop.model.C[: spec.target.size] @ np.asarray(x0, float)
+    move = spec.target - y0
+    sgn = np.where(move >= 0, 1.0, -1.0)
+    ex = (y[:, : spec.target.size] - spec.target) * sgn
+    return float(np.max(ex))
+
+
+def _warn_overshoot(res: SeekResult, loop: ClosedLoop, spec: _Spec) -> None:
+    set_point_only = bool(loop.r1) and len(loop.r1) == loop.n_r
+    if not set_point_only or res.overshoot is None or not res.feasible:
+        return
+    eps = float(np.min(spec.eps))
+    if res.overshoot > eps * (1 + 1e-6) and spec.y_bounds is None:
+        warnings.warn(
+            f"seek found a set-point-only design that overshoots the target by {res.overshoot:.4g} "
+            f"(settle band {eps:g}) before settling at k*={res.k_star}; pass y_bounds to "
+            "forbid it, or free the feed-forward reference (ClosedLoop.from_plant(..., "
+            "references='both'))",
+            ServoshapeWarning,
+            stacklevel=3,
+        )
+
+
+def _steady_state_block(loops: list[ClosedLoop], spec: _Spec) -> str | None:
+    """Why holding ``r_s`` can never settle within the limits, or None (a necessary check).
+
+    For a stable loop the outputs tend to ``DC r_s``; if that is outside the
+    settle band or the input limit, no ``k*``, ``M`` or ``N`` helps (the
+    search would grow the horizons to their caps first).
+    """
+    for i, lp in enumerate(loops):
+        m = lp.model
+        if m.n_states and np.max(np.abs(lp.poles())) >= 1.0 - 1e-9:
+            continue  # integrators: the terminal rows handle the steady state
+        rs = lp.residual(spec.target) if spec.r_final is None else spec.r_final
+        try:
+            dc = m.dcgain() if m.n_states else m.D
+        except np.linalg.LinAlgError:
+            continue
+        ss = dc @ rs
+        ny, nu = lp.n_y, lp.n_u
+        who = f" of model {i}" if len(loops) > 1 else ""
+        y_ss, u_ss = ss[:ny], ss[ny : ny + nu]
+        off = np.abs(y_ss - spec.target) - spec.eps
+        if np.any(off > 1e-9 * np.maximum(1.0, np.abs(spec.target))):
+            j = int(np.argmax(off))
+            g = dc[j] @ (rs / max(float(np.max(np.abs(rs))), 1e-300))
+            return (
+                f"the steady state{who} with the residual reference r_s={rs.tolist()} is "
+                f"y_G={y_ss[j]:.6g}, outside the settle band {spec.target[j]:g} +- "
+                f"{spec.eps[j]:g} (r -> y_G DC gain {g:.6g}, not 1), so no k* settles; "
+                "fix the model's DC gain (identify with r -> y DC gain 1) or pass r_final"
+            )
+        if spec.u is not None:
+            lo, hi = spec.u
+            tol = 1e-9 * max(1.0, max(abs(v) for v in (lo, hi) if math.isfinite(v)))
+            bad = (u_ss < lo - tol) | (u_ss > hi + tol)
+            if np.any(bad):
+                j = int(np.argmax(bad))
+                g = dc[ny + j] @ (rs / max(float(np.max(np.abs(rs))), 1e-300))
+                return (
+                    f"the steady state{who} with the residual reference r_s={rs.tolist()} "
+                    f"needs u_G={u_ss[j]:.6g}, beyond u_max ({lo:g}, {hi:g}) (r -> u_G DC gain "
+                    f"{g:.6g}; a loop with integral action has 0), so no k* meets the input "
+                    "limit; identify the loop with r -> u DC gain 0, raise u_max or pass r_final"
+                )
+    return None
+
+
+def _blocked_result(
+    loops: list[ClosedLoop],
+    spec: _Spec,
+    why: str,
+    solver: str,
+    t0: float,
+    raise_it: bool,
+) -> SeekResult:
+    blocking = "u" if "u_max" in why else "settle"
+    suggestion = why.split("; ", 1)[-1]
+    if raise_it:
+        raise InfeasibleError(why, blocking=blocking, suggestion=suggestion)
+    empty = np.zeros(0)
+    return SeekResult(
+        feasible=False,
+        k_star=None,
+        r=np.zeros((0, loops[0].n_r)),
+        y=empty,
+        u=empty,
+        du=empty,
+        energy=math.nan,
+        settle_samples=None,
+        status="infeasible",
+        solver="steady-state check",
+        solve_ms=(time.perf_counter() - t0) * 1e3,
+        diagnosis=why,
+        blocking=blocking,
+        suggestion=suggestion,
+        references=tuple(loops[0].model.inputs),
+        smoothing=float(spec.smoothing),
     )
 
 
@@ -1295,16 +1599,28 @@ def _diagnose(pb: _Problem, k: int) -> tuple[str, str | None, str | None]:
         suggestion = f"relax the {blocking} constraints"
     # a longer seek: the smallest feasible k* within this horizon
     if blocking in ("settle", "u", "du", "targeting") or blocking.startswith("output:"):
-        for kk in range(k + 1, pb.N):
-            if pb.feasible(kk, log=False)[0] == "feasible":
-                suggestion += f", or allow k*={kk} samples"
-                break
+        kk = _first_feasible(pb, k, pb.N - 1)
+        if kk is not None:
+            suggestion += f", or allow k*={kk} samples"
     parts.append(suggestion)
     return "; ".join(parts), blocking, suggestion
 
 
+def _first_feasible(pb: _Problem, lo: int, hi: int) -> int | None:
+    """Smallest feasible ``k*`` in ``(lo, hi]`` by bisection (feasible sets grow with ``k*``)."""
+    if hi <= lo or pb.feasible(hi, log=False)[0] != "feasible":
+        return None
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if pb.feasible(mid, log=False)[0] == "feasible":
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
 def _infeasible(
-    pb: _Problem, k_star: int | None, solver: str, t0: float, raise_it: bool
+    pb: _Problem, k_star: int | None, solver: SolverName, t0: float, raise_it: bool
 ) -> SeekResult:
     k = pb.M if k_star is None else int(k_star)
     k = min(k, pb.N - 1)
@@ -1332,6 +1648,8 @@ def _infeasible(
         horizon=pb.N,
         control_horizon=pb.M,
         trace=tuple(pb.trace),
+        references=tuple(pb.loops[0].model.inputs),
+        smoothing=float(pb.spec.smoothing),
     )
 
 

@@ -45,8 +45,8 @@ import numpy as np
 
 from ..errors import ParameterError
 from .closedloop import ClosedLoop
-from .problem import _MAX_M, _check_solver, _default_N, _make_spec, _Problem
-from .solvers import quiet_highs
+from .problem import _MAX_M, SMOOTHING, _check_solver, _default_N, _make_spec, _Problem
+from .solvers import SolverName, quiet_highs
 
 Array = np.ndarray
 _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
@@ -257,14 +257,14 @@ class _ReachLP:
     def _state_rows(self, pb: _Problem) -> tuple[Array, Array] | None:
         """``(Z, Gamma)``: tail rows as ``Z[i] @ x(M)`` and ``x(M) = Gamma r``, or None."""
         sel = np.flatnonzero(self.tail)
-        if sel.size < 4 * pb.models[0].n_states or pb.n_r != 1:
+        if sel.size < 4 * pb.models[0].n_states:
             return None
         m = pb.models[0]
-        n, M, N = m.n_states, pb.M, pb.N
-        Gam = np.empty((n, M))
-        X = m.B[:, 0].copy()
-        for i in range(M - 1, -1, -1):  # column i is A^(M-1-i) B
-            Gam[:, i] = X
+        n, M, N, nr = m.n_states, pb.M, pb.N, pb.n_r
+        Gam = np.empty((n, M * nr))
+        X = m.B.copy()
+        for i in range(M - 1, -1, -1):  # columns of r(i) are A^(M-1-i) B
+            Gam[:, i * nr : (i + 1) * nr] = X
             X = m.A @ X
         CA = np.empty((N - M, m.n_outputs, n))
         P = m.C.copy()
@@ -541,9 +541,10 @@ def seek_table(
     horizon: int | None = None,
     control_horizon: int | None = None,
     energy: bool = True,
-    solver: str = "auto",
+    solver: SolverName = "auto",
     grow: bool | None = None,
     margin: int = 20,
+    smoothing: float = SMOOTHING,
     **limits: Any,
 ) -> SeekTable:
     """Minimum-time seeks for every length from the reach LPs of one problem.
@@ -568,7 +569,8 @@ def seek_table(
     Parameters
     ----------
     loop : ClosedLoop
-        The closed loop (one reference, one output; ``x0 = 0``).
+        The closed loop (one output; one reference, or both the set point
+        ``r1`` and the feed-forward ``r2``; ``x0 = 0``).
     lengths : array_like, shape (L,)
         Seek lengths in output units (any order and sign).
     settle_band : float
@@ -578,13 +580,16 @@ def seek_table(
         ``M = 100`` and ``N`` as in :func:`seek`.
     energy : bool
         Also solve the minimum-energy QP per length.
-    solver : str
+    solver : SolverName
         QP back end (see :func:`seek`).
     grow : bool, optional
         Apply the horizon policy; default: only when ``control_horizon`` is
         not given.
     margin : int
         Samples added to ``1.3 k*_max`` by the horizon policy.
+    smoothing : float
+        Relative weight of the reference-smoothness term of the QP (see
+        :func:`seek`; the reach LPs and ``k*`` do not depend on it).
     **limits
         ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights``, ``y_bounds``
         as in :func:`seek`.
@@ -615,7 +620,7 @@ def seek_table(
     with threadpool_limits(limits=1, user_api="blas"):
         return _seek_table(
             loop, lengths, settle_band, horizon, control_horizon, energy, solver, grow, margin,
-            limits,
+            smoothing, limits,
         )  # fmt: skip
 
 
@@ -626,13 +631,14 @@ def _seek_table(
     horizon: int | None,
     control_horizon: int | None,
     energy: bool,
-    solver: str,
+    solver: SolverName,
     grow: bool | None,
     margin: int,
+    smoothing: float,
     limits: dict[str, Any],
 ) -> SeekTable:
     t0 = time.perf_counter()
-    _check_solver(solver)
+    solver = _check_solver(solver)
     L = np.asarray(lengths, dtype=float).reshape(-1)
     if not L.size:
         msg = "lengths must hold at least one seek length; got an empty list"
@@ -645,10 +651,10 @@ def _seek_table(
     if bad:
         msg = f"seek_table: unknown options {sorted(bad)}; allowed {sorted(allowed)}"
         raise ParameterError(msg)
-    if loop.n_r != 1 or loop.n_y != 1:
+    if loop.n_y != 1:
         msg = (
-            f"seek_table needs one reference and one output; the loop has n_r={loop.n_r}, "
-            f"n_y={loop.n_y} -- use seek() per target for MIMO loops"
+            f"seek_table needs one plant output; the loop has n_y={loop.n_y} -- use seek() "
+            "per target for MIMO loops"
         )
         raise ParameterError(msg)
     if grow is None:
@@ -670,6 +676,7 @@ def _seek_table(
         spec = _make_spec(
             [loop], 1.0, settle_band, get("u_max"), get("du_max"), get("r_max"),
             get("dr_max"), get("y_bounds"), None, get("weights"), None, None, None,
+            smoothing,
         )  # fmt: skip
         n = m + tail if tail is not None else _default_N([loop], m, m)
         return _Problem([loop], spec, n, m)
@@ -746,7 +753,7 @@ def _seek_table(
             ev.append("proof" if proven else "unknown")
         if energy:
             res = pb.qp(k, solver, x)
-            if res.status == "optimal" and res.x is not None:
+            if res.optimal and res.x is not None:
                 x = res.x
                 en[i] = pb.energy(x)
         rs.append(x.reshape(pb.M, pb.n_r))
