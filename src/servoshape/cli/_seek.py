@@ -75,7 +75,9 @@ def _loop_from_model(path: Path) -> Any:
             f"input u); got {model.n_outputs}"
         )
         raise ConfigError(msg)
-    return ClosedLoop.from_model(model, y_outputs=[y_idx], u_outputs=[u_idx])
+    ins = [str(n) for n in (data.get("inputs") or [])]
+    r2 = [i for i, n in enumerate(ins) if n.startswith("r2")]  # "r2", "r2[0]": feed-forward
+    return ClosedLoop.from_model(model, y_outputs=[y_idx], u_outputs=[u_idx], r2_inputs=r2)
 
 
 def _write_out(out: Path, data: dict[str, Any]) -> None:
@@ -121,6 +123,10 @@ def seek_command(
     solver: Annotated[
         SolverName, typer.Option("--solver", help="LP/QP back end (seek.solvers registry).")
     ] = "auto",
+    smoothing: Annotated[
+        float,
+        typer.Option("--smoothing", help="Relative weight of sum |dr|^2 in the QP (0: off)."),
+    ] = 0.1,
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
     robust: Annotated[bool, typer.Option("--robust", help="Every plant variant at once.")] = False,
     out: Annotated[
@@ -172,7 +178,9 @@ def seek_command(
         ),
         weights=w,
         solver=p["solver"],
+        smoothing=p["smoothing"],
         models=loops[1:] or None,
+        progress=False if p["json_out"] else None,
     )
     data = {
         "feasible": res.feasible,
@@ -186,6 +194,11 @@ def seek_command(
         "solver": res.solver,
         "status": res.status,
         "k_star_minimal": res.k_star_minimal,
+        "references": list(res.references),
+        "r_all": res.r.tolist() if res.r.ndim == 2 and res.r.shape[1] > 1 else None,
+        "smoothing": res.smoothing,
+        "r_hf": res.r_hf,
+        "overshoot": res.overshoot,
     }
     if not res.feasible:
         data["diagnosis"] = res.diagnosis

@@ -187,7 +187,7 @@ class ConstraintStack:
             return before
         if name not in self.names:
             return np.zeros(grp.shape, dtype=bool)
-        return grp == self.names.index(name)
+        return np.asarray(grp == self.names.index(name))
 
     def bounds(
         self,

@@ -81,7 +81,7 @@ class Prediction:
     def outputs(self, r: Any) -> Array:
         """Predicted outputs ``Psi r + q`` for ``r`` of shape (M, n_r); shape (n_out, N)."""
         v = np.asarray(r, dtype=float).reshape(-1)
-        return self.Psi @ v + self.q
+        return np.asarray(self.Psi @ v + self.q)
 
 
 def prediction_bytes(N: int, M: int, n: int, n_r: int, n_out: int) -> float:

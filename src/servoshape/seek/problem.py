@@ -1480,7 +1480,7 @@ def _blocked_result(
     raise_it: bool,
 ) -> SeekResult:
     blocking = "u" if "u_max" in why else "settle"
-    suggestion = why.split("; ", 1)[-1]
+    suggestion = why.rsplit("; ", 1)[-1]
     if raise_it:
         raise InfeasibleError(why, blocking=blocking, suggestion=suggestion)
     empty = np.zeros(0)

@@ -176,7 +176,9 @@ class _ReachLP:
         blocks_G, blocks_c, blocks_lo, blocks_hi, kinds, ks, srcs = [], [], [], [], [], [], []
 
         # src: the stack row each row comes from (-1: a row without r)
-        def add(G: Array, c: Array, lo: Array, hi: Array, kind: Array, k: Array, src: Array):
+        def add(
+            G: Array, c: Array, lo: Array, hi: Array, kind: Array, k: Array, src: Array
+        ) -> None:
             blocks_G.append(G)
             blocks_c.append(c)
             blocks_lo.append(lo)

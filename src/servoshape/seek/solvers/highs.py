@@ -79,13 +79,13 @@ def quiet_highs() -> Any:
     except OSError:  # pragma: no cover - no stdout at all
         fd = -1
     if fd < 0:  # pragma: no cover
-        h = highspy.Highs()
+        h = highspy.Highs()  # type: ignore[no-untyped-call, unused-ignore]
     else:
         saved = os.dup(fd)
         try:
             with open(os.devnull, "w") as null:
                 os.dup2(null.fileno(), fd)
-                h = highspy.Highs()
+                h = highspy.Highs()  # type: ignore[no-untyped-call, unused-ignore]
         finally:
             os.dup2(saved, fd)
             os.close(saved)
@@ -162,7 +162,7 @@ class HighsLP:
 
     def _inf(self, v: Array) -> Array:
         inf = float(self._hs.kHighsInf)
-        return np.clip(np.asarray(v, dtype=float), -inf, inf)
+        return np.asarray(np.clip(np.asarray(v, dtype=float), -inf, inf))
 
     def solve(
         self, lo: Array, hi: Array, clo: Array, chi: Array, *, cold: bool = False
