@@ -359,7 +359,7 @@ def test_seek_kind_matches_library(params: dict[str, Any]) -> None:
 
 def test_infeasible_seek_is_a_stored_result(tmp_path: Path) -> None:
     pd = pytest.importorskip("pandas")
-    opts = {**_SEEK, "distance": 3.0, "horizon": 60}
+    opts = {**_SEEK, "distance": 3.0, "horizon": 80}  # N=60: k*=25 is a tail_violation
     cfg = _cfg("seek", grid={"k_star": [4, 25]}, options=opts)
     r = run_sweep(cfg, store=tmp_path / "s", n_workers=0, durable=False)
     assert (r.n_run, r.n_failed) == (2, 0)
