@@ -357,15 +357,11 @@ def scenario_seek(
         msg = f"scenario_seek: the nominal seek is infeasible: {nom.diagnosis}"
         raise ParameterError(msg)
     design = fam.draw(n_design, seed=seed)
-    setup = plant_seek_setup(
-        fam.plant_with(design), robust=True, settle_band=eps, **seek_options
-    )
+    setup = plant_seek_setup(fam.plant_with(design), robust=True, settle_band=eps, **seek_options)
     res = setup.run(target)
     design_s = time.perf_counter() - t0
     if not res.feasible or res.k_star is None:
-        msg = (
-            f"scenario_seek: no reference settles all {n_design} drawn drives: {res.diagnosis}"
-        )
+        msg = f"scenario_seek: no reference settles all {n_design} drawn drives: {res.diagnosis}"
         raise ParameterError(msg)
     k = int(res.k_star)
     # support scenarios: drives with a settle row active at the design (upper bound)

@@ -11,6 +11,7 @@ import typer
 
 from .._io import atomic_open, write_json
 from ..errors import ConfigError, InfeasibleError, ParameterError
+from ..seek.solvers import SolverName
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 
@@ -45,7 +46,9 @@ def _loop_from_model(path: Path) -> Any:
             f"input u); got {model.n_outputs}"
         )
         raise ConfigError(msg)
-    return ClosedLoop.from_model(model, y_outputs=[y_idx], u_outputs=[u_idx])
+    ins = [str(n) for n in (data.get("inputs") or [])]
+    r2 = [i for i, n in enumerate(ins) if n.startswith("r2")]  # "r2", "r2[0]": feed-forward
+    return ClosedLoop.from_model(model, y_outputs=[y_idx], u_outputs=[u_idx], r2_inputs=r2)
 
 
 def _write_out(out: Path, data: dict[str, Any]) -> None:
@@ -98,8 +101,12 @@ def seek_command(
         list[float] | None, typer.Option("--weights", help="Weights y_G u_G du_G r (repeat).")
     ] = None,
     solver: Annotated[
-        str, typer.Option("--solver", help="auto|highs|daqp|piqp|clarabel|cvxpy")
+        SolverName, typer.Option("--solver", help="LP/QP back end (seek.solvers registry).")
     ] = "auto",
+    smoothing: Annotated[
+        float,
+        typer.Option("--smoothing", help="Relative weight of sum |dr|^2 in the QP (0: off)."),
+    ] = 0.1,
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
     robust: Annotated[bool, typer.Option("--robust", help="Every plant variant at once.")] = False,
     out: Annotated[
@@ -122,7 +129,13 @@ def seek_command(
         msg = "seek: pass --min-time (minimum settle time) or --k-star K (fixed settle sample)"
         raise ParameterError(msg)
     w = p["weights"] or None
-    run_kw: dict[str, Any] = {"k_star": p["k_star"], "weights": w, "solver": p["solver"]}
+    run_kw: dict[str, Any] = {
+        "k_star": p["k_star"],
+        "weights": w,
+        "solver": p["solver"],
+        "smoothing": p["smoothing"],
+        "progress": False if p["json_out"] else None,
+    }
     setup: dict[str, Any] | None = None
     if p["plant"] is not None:
         ps = plant_seek_setup(

@@ -19,15 +19,20 @@ from .prediction import Prediction, prediction
 from .problem import SeekResult, seek
 from .robust import robust_seek
 from .setup import PlantSeek, plant_seek_setup
+from .solvers import LPSolver, QPSolver, SolverName, SolverStatus
 from .table import SeekTable, seek_table
 
 __all__ = [
     "ClosedLoop",
     "ConstraintStack",
+    "LPSolver",
     "PlantSeek",
     "Prediction",
+    "QPSolver",
     "SeekResult",
     "SeekTable",
+    "SolverName",
+    "SolverStatus",
     "plant_seek_setup",
     "prediction",
     "reference_rate_matrix",
