@@ -94,7 +94,7 @@ class PlantFamily:
         if callable(hook):
 
             def build_hook(fs: Array, zs: Array, g: float) -> ContinuousModel:
-                return hook(list(fs), list(zs), g)  # type: ignore[no-any-return]
+                return hook(list(fs), list(zs), g)
 
             return build_hook
         if not nom.modes:
