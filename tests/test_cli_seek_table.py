@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from servoshape.cli import main
 from servoshape.cli._seek import _loops_from_plant
@@ -98,13 +101,14 @@ def test_out_header_and_csv(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     h = tmp_path / "table.h"
     _json([*PLANT, "--out", str(h)], capsys)
     text = h.read_text()
-    assert "static const float k_star[5]" in text
-    assert "R_ROWS 5" in text
-    assert "R_COLS 40" in text
+    assert "static const float boettcher2012_k_star[5]" in text
+    assert "BOETTCHER2012_R_ROWS 5" in text
+    assert "BOETTCHER2012_R_COLS 40" in text
+    assert "dt = 4.62962963e-05 s" in text
     csv = tmp_path / "table.csv"
     out = _json([*PLANT, "--out", str(csv)], capsys)
     rows = [ln for ln in csv.read_text().splitlines() if not ln.startswith("#")]
-    assert rows[0] == "length,k_star,minimal"
+    assert rows[0] == "length,k_star,minimal,settle_float"
     assert [int(float(r.split(",")[1])) for r in rows[1:]] == out["k_star"]
 
 
@@ -172,8 +176,89 @@ def test_none_feasible(
         "--control-horizon",
         "10",
     ]
-    out = _json(args, capsys)
+    assert main(["seek-table", *args, "--json"]) == 2  # --json tells the truth too
+    cap = capsys.readouterr()
+    out = json.loads(cap.out)
     assert out["feasible"] == 0
+    assert out["status"] == "infeasible"
     assert out["k_star"] == [-1, -1]
-    assert main(["seek-table", *args]) == 2
-    assert "no length" in capsys.readouterr().err
+    assert "row 0 (length 50)" in cap.err
+    dest = tmp_path / "t.h"
+    assert main(["seek-table", *args, "--out", str(dest)]) == 2
+    assert "row 0 (length 50)" in capsys.readouterr().err
+    assert not dest.exists()
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc not installed: no compiled check")
+def test_header_compiles_and_reads_back_the_verified_int16(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    h = tmp_path / "tab.h"
+    out = _json([*PLANT, "--out", str(h), "--prefix", "hdd"], capsys)
+    ver = out["verification"]
+    assert isinstance(ver, dict)
+    assert ver["ok"] is True
+    rows = ver["rows"]
+    # every row: int16 within 1 sample of float, on every variant of the plant
+    for row in rows:
+        assert len(row["settle_float"]) == len(row["settle_int16"]) >= 1
+        for f, q in zip(row["settle_float"], row["settle_int16"], strict=True):
+            assert q <= f + 1
+    prog = tmp_path / "main.c"
+    prog.write_text(
+        '#include <stdio.h>\n#include "tab.h"\nint main(void) {\n'
+        "for (int i = 0; i < HDD_R_ROWS; i++) for (int j = 0; j < HDD_R_COLS; j++) {\n"
+        "  int k = i * HDD_R_COLS + j;\n"
+        "  int s = HDD_R_Q_SHIFT_OF(i);\n"
+        '  printf("%d %d %.9g %.17g\\n", i, (int)hdd_r_q[k], (double)hdd_r[k],'
+        " (double)hdd_r_q[k] / (double)(1L << s));\n}\nreturn 0;\n}\n"
+    )
+    text = h.read_text()
+    macro = (
+        "#define HDD_R_Q_SHIFT_OF(i) (hdd_r_q_shift[i])"
+        if "hdd_r_q_shift" in text
+        else "#define HDD_R_Q_SHIFT_OF(i) ((void)(i), HDD_R_Q_SHIFT)"
+    )
+    prog.write_text(macro + "\n" + prog.read_text())
+    exe = tmp_path / "main"
+    subprocess.run(
+        ["gcc", "-std=c99", "-Wall", "-Werror", "-o", str(exe), str(prog)],
+        check=True,
+        cwd=tmp_path,
+        capture_output=True,
+    )
+    lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
+    got = np.array([[float(v) for v in ln.split()] for ln in lines.splitlines()])
+    loops, limits, _ = _loops_from_plant("boettcher2012", 0, True)
+    from servoshape.firmware import firmware_seek_table
+
+    _ideal, chk, _tab = firmware_seek_table(
+        loops[0],
+        np.arange(1.0, 6.0),
+        0.5,
+        loops=loops[1:],
+        horizon=120,
+        control_horizon=40,
+        energy=False,
+        u_max=limits["u_max"],
+    )
+    assert_allclose(got[:, 1], chk.r_q[:, :, 0].ravel(), atol=0)  # the Python int16 values
+    assert_allclose(got[:, 2], chk.r[:, :, 0].astype(np.float32).ravel(), rtol=2e-7, atol=0)
+    back = chk.r_q[:, :, 0] / 2.0 ** chk.r_shift[:, :1]
+    assert_allclose(got[:, 3], back.ravel(), rtol=0, atol=0)
+    assert [r["settle_int16"][0] for r in rows] == chk.settle_int16[0].tolist()
+
+
+def test_verification_fails_and_writes_nothing(
+    tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    dest = tmp_path / "t.h"
+    args = ["--model", str(loop_model_file), "--lengths", "1,2", "--settle-band", "1e-7"]
+    args += ["--u-max", "1", "--horizon", "60", "--control-horizon", "30", "--out", str(dest)]
+    assert main(["seek-table", *args, "--json"]) == 2
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["status"] == "verification_failed"
+    err = cap.err.strip()
+    assert "\n" not in err
+    assert "int16" in err
+    assert not dest.exists()

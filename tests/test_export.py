@@ -12,7 +12,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from servoshape.errors import ParameterError
-from servoshape.export import export_arrays, to_c_header
+from servoshape.export import dequantise, export_arrays, quantise_int16, to_c_header
 
 
 @pytest.fixture
@@ -117,6 +117,58 @@ def test_errors(tmp_path: Path) -> None:
         export_arrays(tmp_path / "a.csv", {"m": np.eye(2)})
     with pytest.raises(ParameterError, match="data is empty"):
         export_arrays(tmp_path / "a.csv", {})
-    with pytest.raises(ParameterError, match="must be finite"):
+    with pytest.raises(ParameterError, match="non-finite"):
         export_arrays(tmp_path / "a.h", {"u": [np.nan]})
     assert not (tmp_path / "a.csv").exists()
+
+
+@pytest.mark.parametrize(
+    ("suffix", "data", "match"),
+    [
+        (".h", {"u": [1e300]}, "beyond the C float range"),
+        (".h", {"u": [np.inf]}, "non-finite"),
+        (".json", {"u": [np.nan]}, "non-finite"),
+        (".h", {"a b": [1.0], "a_b": [2.0]}, "both map to the C identifier"),
+        (".h", {"r": [1.0], "R": [2.0]}, "both map to the C identifier"),
+        (".h", {"x": [1.0], "x_q": [2.0]}, "both map to the C identifier"),
+        (".h", {"int": [1.0]}, "not valid"),
+        (".h", {"9lives": [1.0]}, "not valid"),
+        (".h", {"__x": [1.0]}, "not valid"),
+        (".h", {"u": []}, "is empty"),
+        (".csv", {"u": np.zeros((0,))}, "is empty"),
+        (".npz", {"u": np.zeros((2, 0))}, "is empty"),
+    ],
+)
+def test_refuses_what_cannot_compile(
+    tmp_path: Path, suffix: str, data: dict[str, object], match: str
+) -> None:
+    dest = tmp_path / f"t{suffix}"
+    with pytest.raises(ParameterError, match=match) as info:
+        export_arrays(dest, data)  # type: ignore[arg-type]
+    assert "\n" not in str(info.value)
+    assert not dest.exists()
+
+
+def test_prefix_and_bad_prefix(tmp_path: Path) -> None:
+    r = export_arrays(tmp_path / "t.h", {"k star": [1.0, 2.0]}, prefix="vcm")
+    text = r.path.read_text()
+    assert r.identifiers == {"k star": "vcm_k_star"}
+    assert "static const float vcm_k_star[2]" in text
+    assert "#define VCM_K_STAR_LEN 2" in text
+    with pytest.raises(ParameterError, match="prefix"):
+        export_arrays(tmp_path / "b.h", {"u": [1.0]}, prefix="1x")
+    assert not (tmp_path / "b.h").exists()
+
+
+def test_row_scaling_block_floating_point(rng: np.random.Generator) -> None:
+    x = np.vstack([rng.normal(0, 1e-3, 8), rng.normal(0, 200.0, 8)])
+    q, sh = quantise_int16(x, "row")
+    _qa, sha = quantise_int16(x, "array")
+    assert sh.shape == (2,)
+    assert sha.shape == ()
+    assert sh[0] > sh[1] == int(sha)  # the small row gets a finer LSB
+    assert np.all(np.abs(q) <= 32767)
+    for i in range(2):
+        assert_allclose(dequantise(q, sh)[i], x[i], atol=0.5 / 2.0 ** sh[i] * (1 + 1e-12))
+    text, _, _ = to_c_header({"m": x}, scaling={"m": "row"}, prefix="p")
+    assert f"static const int8_t p_m_q_shift[2] = {{{sh[0]}, {sh[1]}}};" in text

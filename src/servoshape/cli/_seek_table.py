@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -10,7 +11,8 @@ import numpy as np
 import typer
 
 from ..errors import InfeasibleError, ParameterError
-from ..export import export_arrays
+from ..export import c_identifier
+from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, verify_seek_table
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 from ._seek import _loop_from_model, _loops_from_plant
 
@@ -111,28 +113,6 @@ def _check_out(out: Path | None) -> None:
         raise ParameterError(msg)
 
 
-def _write_table(out: Path, tab: Any, metadata: dict[str, Any]) -> None:
-    """Export ``length``, ``k_star``, ``minimal`` (and ``r`` except in CSV) to ``out``."""
-    n, m = tab.lengths.size, int(tab.control_horizon)
-    fmt = Path(out).suffix.lower()
-    arrays: dict[str, Any] = {
-        "length": tab.lengths,
-        "k_star": tab.k_star.astype(float),
-        "minimal": tab.minimal.astype(int),
-    }
-    if fmt != ".csv":  # CSV holds 1-D columns only
-        # infeasible rows: NaN (no reference); a C header holds finite numbers only
-        fill = 0.0 if fmt == ".h" else math.nan
-        r = np.full((n, m), fill)
-        for i, ri in enumerate(tab.r):
-            if ri.size:
-                r[i] = np.asarray(ri, dtype=float)[:, 0]
-        arrays["r"] = r
-    # C header: integer columns exactly in int16 (shift 0)
-    shifts = {"k_star": 0, "minimal": 0} if fmt == ".h" else None
-    export_arrays(out, arrays, metadata=metadata, shifts=shifts)
-
-
 def _rows(n: int, count: int = 9) -> list[int]:
     """Indices of the rows shown: all of a short table, else first, some middle, last."""
     if n <= count:
@@ -173,12 +153,24 @@ def seek_table_command(
         typer.Option("--energy/--no-energy", help="Minimum-energy QP per length (slow)."),
     ] = False,
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
+    prefix: Annotated[
+        str | None,
+        typer.Option("--prefix", help="C identifier prefix (default: from the plant/model name)."),
+    ] = None,
+    scaling: Annotated[
+        str,
+        typer.Option("--scaling", help="int16 scaling of a .h table: auto|array|row."),
+    ] = "auto",
+    units: Annotated[
+        str | None, typer.Option("--units", help="Output units for the header (default: plant's).")
+    ] = None,
     out: Annotated[
         Path | None,
         typer.Option(
             "--out",
-            help="Export length, k_star, minimal and r (M samples per length, then hold "
-            "the length) to FILE.csv|.npz|.json|.h (CSV: no r).",
+            help="Export length, k_star, settle samples, r and u (M samples per length, then "
+            "hold the length) to FILE.csv|.npz|.json|.h (CSV: no r, u); a .h table is "
+            "verified in int16 first; nothing is written if any row fails.",
         ),
     ] = None,
     json_out: JsonOpt = False,
@@ -194,43 +186,89 @@ def seek_table_command(
     L = parse_lengths(p["lengths"])
     _check_out(p["out"])
     limits: dict[str, float] = {}
+    others: list[Any] = []
+    unit_name = p["units"]
     if p["plant"] is not None:
         # the plant's seek horizons are not used: the table's horizon policy sets M
         loops, limits, _ = _loops_from_plant(p["plant"], int(p["variant"]), False)
         loop = loops[0]
+        if p["out"] is not None:  # verify on every variant
+            every, _, _ = _loops_from_plant(p["plant"], int(p["variant"]), True)
+            others = [lp for i, lp in enumerate(every) if i != int(p["variant"])]
+        name = str(p["plant"])
+        if unit_name is None:
+            unit_name = _plant_units(name)
     else:
         loop = _loop_from_model(p["model"])
+        name = Path(p["model"]).stem
+    prefix = p["prefix"] if p["prefix"] is not None else _default_prefix(name)
+    if p["out"] is not None:
+        c_identifier("r", prefix)  # a bad --prefix fails before any solve
+    if p["scaling"] not in ("auto", "array", "row"):
+        msg = f"--scaling must be auto, array or row; got {p['scaling']!r}"
+        raise ParameterError(msg)
     u_max_v = p["u_max"] if p["u_max"] is not None else limits.get("u_max")
-    tab = seek_table(
-        loop,
-        L,
-        p["settle_band"],
-        horizon=p["horizon"],
-        control_horizon=p["control_horizon"],
-        energy=bool(p["energy"]),
-        u_max=u_max_v,
-        du_max=p["du_max"],
-        r_max=p["r_max"],
-        dr_max=p["dr_max"],
-    )
+    opts: dict[str, Any] = {
+        "horizon": p["horizon"],
+        "control_horizon": p["control_horizon"],
+        "energy": bool(p["energy"]),
+        "u_max": u_max_v,
+        "du_max": p["du_max"],
+        "r_max": p["r_max"],
+        "dr_max": p["dr_max"],
+    }
+    header = p["out"] is not None and Path(p["out"]).suffix.lower() == ".h"
+    check: SeekTableCheck | None = None
+    failure = ""
+    if header:
+        try:
+            ideal, check, tab = firmware_seek_table(
+                loop, L, p["settle_band"], loops=others, scaling=p["scaling"], **opts
+            )
+        except InfeasibleError as exc:  # an infeasible row or int16 too coarse
+            tab = seek_table(loop, L, p["settle_band"], **opts)
+            ideal, failure = tab, str(exc)
+    else:
+        tab = seek_table(loop, L, p["settle_band"], **opts)
+        ideal = tab
+        if p["out"] is not None and tab.feasible_count == tab.lengths.size:
+            check = verify_seek_table(tab, [loop, *others], p["settle_band"])
     dt = float(loop.model.dt)
-    feasible, certified = tab.feasible_count, int(np.sum(tab.minimal))
+    feasible, certified = ideal.feasible_count, int(np.sum(ideal.minimal))
+    n = ideal.lengths.size
+    if feasible < n:
+        i = int(np.flatnonzero(ideal.k_star < 0)[0])
+        failure = failure or (
+            f"seek-table: row {i} (length {ideal.lengths[i]:g}) does not settle within "
+            f"±{p['settle_band']:g} inside the horizon M = {ideal.control_horizon}, N = "
+            f"{ideal.horizon} ({n - feasible}/{n} rows infeasible); widen --settle-band, relax "
+            "the limits or pass a longer --control-horizon/--horizon"
+        )
+    if check is not None and header and not check.ok:
+        failure = f"seek-table --out {p['out']}: {check.message}"
+    status = "ok" if not failure else ("infeasible" if feasible < n else "verification_failed")
     data: dict[str, Any] = {
-        "lengths": tab.lengths.tolist(),
-        "k_star": tab.k_star.tolist(),
-        "minimal": tab.minimal.tolist(),
+        "status": status,
+        "lengths": ideal.lengths.tolist(),
+        "k_star": ideal.k_star.tolist(),
+        "minimal": ideal.minimal.tolist(),
         "feasible": feasible,
         "certified": certified,
-        "control_horizon": tab.control_horizon,
-        "horizon": tab.horizon,
-        "solve_ms": tab.solve_ms,
+        "control_horizon": ideal.control_horizon,
+        "horizon": ideal.horizon,
+        "solve_ms": tab.solve_ms + (ideal.solve_ms if ideal is not tab else 0.0),
         "lp_count": tab.lp_count,
         "out": None,
     }
-    if p["out"] is not None:
+    if check is not None:
+        data["verification"] = check.to_dict()
+        data["settle_float"] = check.settle_float[0].tolist()
+        data["settle_int16"] = check.settle_int16[0].tolist() if header else None
+        data["prefix"] = prefix
+    if failure:
+        data["error"] = failure
+    if p["out"] is not None and not failure and check is not None:
         meta: dict[str, Any] = {
-            "dt": dt,
-            "settle_band": float(p["settle_band"]),
             "control_horizon": int(tab.control_horizon),
             "horizon": int(tab.horizon),
         }
@@ -242,7 +280,14 @@ def seek_table_command(
         ):
             if value is not None:
                 meta[key] = float(value)
-        _write_table(p["out"], tab, meta)
+        export_seek_table(
+            p["out"],
+            check,
+            prefix=prefix,
+            units=unit_name or "output units",
+            metadata=meta,
+            minimal=tab.minimal.astype(int),
+        )
         data["out"] = str(p["out"])
 
     def human() -> None:
@@ -250,35 +295,58 @@ def seek_table_command(
         from rich.table import Table
 
         con = Console()
-        t = Table(title=f"seek table, band ±{p['settle_band']:g}, M = {tab.control_horizon}")
+        t = Table(title=f"seek table, band ±{p['settle_band']:g}, M = {ideal.control_horizon}")
         t.add_column("length", justify="right")
         t.add_column("k*", justify="right")
         t.add_column("time (ms)", justify="right")
         t.add_column("minimal", justify="center")
-        for i in _rows(tab.lengths.size):
-            k = int(tab.k_star[i])
+        if check is not None:
+            t.add_column("settle float", justify="right")
+            t.add_column("settle int16" if header else "", justify="right")
+        for i in _rows(ideal.lengths.size):
+            k = int(ideal.k_star[i])
             ok = k >= 0
-            t.add_row(
-                f"{tab.lengths[i]:g}",
+            cells = [
+                f"{ideal.lengths[i]:g}",
                 str(k) if ok else "infeasible",
                 f"{k * dt * 1e3:.3f}" if ok else "-",
-                ("yes" if tab.minimal[i] else "unproven") if ok else "-",
-            )
+                ("yes" if ideal.minimal[i] else "unproven") if ok else "-",
+            ]
+            if check is not None:
+                cells.append(str(int(check.settle_float[0, i])))
+                cells.append(str(int(check.settle_int16[0, i])) if header else "")
+            t.add_row(*cells)
         con.print(t)
         con.print(
             f"{feasible}/{tab.lengths.size} feasible, {certified} certified minimal; "
-            f"M = {tab.control_horizon}, N = {tab.horizon}; {tab.lp_count} LPs, "
-            f"{tab.solve_ms:.0f} ms" + (f"; written to {data['out']}" if data["out"] else "")
+            f"M = {ideal.control_horizon}, N = {ideal.horizon}; {data['lp_count']} LPs, "
+            f"{data['solve_ms']:.0f} ms"
+            + (f"; written to {data['out']}" if data["out"] else "")
+            + (f"; int16 scaling: {check.scaling}" if check is not None and header else "")
         )
 
     emit(data, bool(p["json_out"]), human)
-    if feasible == 0 and not p["json_out"]:
-        msg = (
-            f"seek-table: no length of {p['lengths']!r} settles within ±{p['settle_band']:g} "
-            f"inside the horizon M = {tab.control_horizon}, N = {tab.horizon}; widen "
-            "--settle-band, relax the limits or pass a longer --control-horizon/--horizon"
-        )
-        raise InfeasibleError(msg, suggestion="widen --settle-band or lengthen the horizon")
+    if failure:  # exit 2 with --json too; nothing was written
+        raise InfeasibleError(failure, suggestion="widen --settle-band or lengthen the horizon")
+
+
+def _default_prefix(name: str) -> str:
+    """A C prefix from a plant or model name (``my-vcm`` -> ``my_vcm``)."""
+    ident = re.sub(r"[^0-9A-Za-z_]", "_", name).strip("_").lower() or "seek"
+    return ident if not ident[0].isdigit() else "s_" + ident
+
+
+def _plant_units(name: str) -> str | None:
+    from ..plants import get_plant
+
+    try:
+        u = get_plant(name).units
+    except Exception:
+        return None
+    for key in ("y", "output", "position"):
+        if key in u:
+            return str(u[key])
+    return None
 
 
 def register(app: typer.Typer) -> None:
