@@ -142,12 +142,26 @@ def loopshape(
             "b0": opts["b0"],
             "gain": opts["gain"],
         }
-        res = export_arrays(
-            Path(opts["out"]),
-            {"q_num": q.q_num, "q_den": q.q_den, "k_poly": q.k_poly},
-            metadata=meta,
-        )
+        arrays: dict[str, Any] = {"q_num": q.q_num, "q_den": q.q_den, "k_poly": q.k_poly}
+        fw = None
+        if loop is not None:  # the whole add-on: z^-m P^-1, m, Q, k (+ C step, verified)
+            from ..firmware import addon_firmware, write_addon
+
+            fw = addon_firmware(
+                q,
+                loop.inverse,
+                prefix=str(opts["plant"]).replace("-", "_"),
+                plant=loop.plant,
+                controller=loop.controller,
+            )
+            arrays.update({"inv_sos": fw.inv_sos, "q_sos": fw.q_sos})
+            meta.update({"inv_lag": fw.inv_lag, "q_lag": fw.q_lag, **fw.error})
+        res = export_arrays(Path(opts["out"]), arrays, metadata=meta)
         data["out"] = str(res.path)
+        if fw is not None and res.path.suffix.lower() == ".h":
+            step = write_addon(res.path.with_name(res.path.stem + "_addon.h"), fw)
+            data["addon_out"] = str(step)
+            data["addon"] = {k: v for k, v in fw.to_dict().items() if not k.endswith("_sos")}
 
     def human() -> None:
         from rich.console import Console
