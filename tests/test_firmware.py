@@ -41,6 +41,47 @@ def _pd_loop() -> ClosedLoop:
 # ----------------------------------------------------------------------------- seek tables
 
 
+def _vcm_um_loop() -> ClosedLoop:
+    """A small VCM drive in um: 20 kHz, rigid body + 3 modes of mixed sign, 1.5-sample
+    delay, a lead/PI controller with a low-pass (its Tustin zero at z = -1)."""
+    from scipy import signal
+
+    from servoshape.lti import Mode, c2d, modal_sum
+
+    dt = 1.0 / 20000.0
+    modes = [Mode(0.0, 0.0, 1.0), Mode(3300.0, 0.03, -0.35), Mode(5200.0, 0.02, 0.5),
+             Mode(7600.0, 0.015, -0.3)]  # fmt: skip
+    P = c2d(modal_sum(4e7, modes, delay=1.5 * dt), dt)
+    wc, a = 2 * np.pi * 700, 3.0
+    num = np.polymul([1 / (wc / a), 1], [1, wc / 5])
+    den = np.polymul(np.polymul([1 / (wc * a), 1], [1, 0]), [1 / (2 * np.pi * 5000), 1])
+    _, h = signal.freqresp(signal.TransferFunction(num, den), [wc])
+    k = wc**2 / 4e7 / abs(h[0])
+    nd, dd, _ = signal.cont2discrete((k * num, den), dt, method="bilinear")
+    C = DiscreteModel(*signal.tf2ss(np.ravel(nd), np.ravel(dd)), dt)
+    return ClosedLoop.from_plant(P, C, references="r1")
+
+
+def test_reported_failure_reproduced_and_fixed() -> None:
+    """Plain int16 rounding of a um table settles tens of samples late; the export does not."""
+    loop = _vcm_um_loop()
+    lengths, band = [1.0, 2.0, 5.0, 10.0], 0.005
+    tab = seek_table(loop, lengths, band, u_max=1.0, energy=False)
+    plain = np.round(np.stack([r[:, 0] for r in tab.r]) * 2.0**10) / 2.0**10
+    assert float(np.max(np.abs(plain - np.stack([r[:, 0] for r in tab.r])))) < 0.2 * band
+    late = 0
+    for i, t in enumerate(lengths):
+        ref = np.concatenate([plain[i], np.full(tab.horizon - tab.control_horizon, t)])
+        y = loop.simulate(ref[:, None])["y"][:, 0]
+        out = np.flatnonzero(np.abs(y - t) >= band * (1 + 1e-9))
+        late = max(late, int(out[-1]) + 1 - int(tab.k_star[i]))
+    assert late > 10  # a tenth of the band in r costs more than 10 samples
+    ideal, chk, _ = firmware_seek_table(loop, lengths, band, u_max=1.0, energy=False)
+    assert chk.ok, chk.message
+    assert np.all(chk.settle_int16[0] <= ideal.k_star + 1)
+    assert np.all(chk.settle_int16 <= chk.settle_float + 1)
+
+
 def test_plain_rounding_of_a_minimum_time_table_is_caught() -> None:
     """A minimum-time reference rides the band edge: plain int16 rounding costs samples."""
     loop = _pd_loop()
@@ -256,3 +297,32 @@ def test_addon_errors() -> None:
     fw = addon_firmware(q, inv2)
     with pytest.raises(ParameterError, match="C header"):
         write_addon("x.c", fw)
+
+
+@needs_gcc
+def test_cli_loopshape_writes_a_compilable_addon(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from servoshape.cli import main
+
+    dest = tmp_path / "q.h"
+    args = ["loopshape", "--band", "880", "--band", "1600", "--alpha", "0.945", "--delay", "3"]
+    args += ["--gain", "0.8", "--plant", "nss-v1", "--fs", "26400", "--out", str(dest), "--json"]
+    assert main(args) == 0
+    data = json.loads(capsys.readouterr().out)
+    step = Path(data["addon_out"])
+    assert step == tmp_path / "q_addon.h"
+    assert data["addon"]["delay"] == 3
+    assert data["addon"]["gain"] == 0.8
+    text = dest.read_text()
+    assert "static const float inv_sos[" in text
+    assert "delay = 3" in text
+    body = (
+        "int main(void) { nss_v1_state s; nss_v1_state_q t; nss_v1_init(&s); nss_v1_init_q(&t);\n"
+        'printf("%g %d\\n", (double)nss_v1_step(&s, 0.1f, 0.0f), (int)nss_v1_step_q(&t, 100, 0));'
+        "\nreturn NSS_V1_M == 3 ? 0 : 1; }"
+    )
+    exe = _compile(tmp_path, step, body, "nss", [])
+    subprocess.run([str(exe)], check=True, capture_output=True)

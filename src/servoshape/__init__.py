@@ -23,6 +23,14 @@ from .errors import (
     UnstableError,
 )
 from .export import ExportResult, export_arrays, to_c_header
+from .firmware import (
+    AddOnFirmware,
+    SeekTableCheck,
+    addon_firmware,
+    export_seek_table,
+    firmware_seek_table,
+    verify_seek_table,
+)
 from .ident import IdentResult, fit_percent, identify_step
 from .loopshape import (
     AddOnLoop,
@@ -84,6 +92,7 @@ from .sweep import SweepConfig, load_store, run_sweep
 __version__ = "0.1.0"
 
 __all__ = (
+    "AddOnFirmware",
     "AddOnLoop",
     "ClosedLoop",
     "ConfigError",
@@ -105,6 +114,7 @@ __all__ = (
     "RobustFamily",
     "SeekResult",
     "SeekTable",
+    "SeekTableCheck",
     "ServoshapeError",
     "ServoshapeWarning",
     "ShapeFilter",
@@ -113,6 +123,7 @@ __all__ = (
     "SweepConfig",
     "UnstableError",
     "__version__",
+    "addon_firmware",
     "as_discrete",
     "assemble_loop",
     "build_report",
@@ -125,6 +136,8 @@ __all__ = (
     "ei_hump",
     "evaluate_track_following",
     "export_arrays",
+    "export_seek_table",
+    "firmware_seek_table",
     "fit_percent",
     "get_plant",
     "identify_step",
@@ -164,6 +177,7 @@ __all__ = (
     "spectrum",
     "time_optimal_profile",
     "to_c_header",
+    "verify_seek_table",
     "zv",
     "zvd",
     "zvd_n",
