@@ -228,7 +228,8 @@ def test_header_compiles_and_reads_back_the_verified_int16(
     )
     lines = subprocess.run([str(exe)], check=True, capture_output=True, text=True).stdout
     got = np.array([[float(v) for v in ln.split()] for ln in lines.splitlines()])
-    loops, limits, _ = _loops_from_plant("boettcher2012", 0, True)
+    ps = plant_seek_setup("boettcher2012", robust=True)
+    loops, limits = list(ps.loops), ps.options
     from servoshape.firmware import firmware_seek_table
 
     _ideal, chk, _tab = firmware_seek_table(
