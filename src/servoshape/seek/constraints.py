@@ -113,6 +113,11 @@ class ConstraintStack:
         Reference amplitude bounds (``-inf``/``inf`` when unset).
     names : list of str
         Group names present.
+    col_k : ndarray of int, shape (nv,), optional
+        Time index of each column (``hold`` only).
+    col_hold : ndarray, shape (nv,), optional
+        ``hold``: every column from ``k*`` on is fixed to this value (the
+        reference's final value: a command that ends by the settle sample).
     """
 
     G: Array
@@ -143,6 +148,8 @@ class ConstraintStack:
     col_hi: Array
     names: list[str]
     has_targeting: bool
+    col_k: Array | None = None
+    col_hold: Array | None = None
 
     @property
     def n_rows(self) -> int:
@@ -216,6 +223,9 @@ class ConstraintStack:
             clo[:], chi[:] = -INF, INF
         elif widen and "r" in widen:
             clo, chi = _widen(clo, chi, widen["r"])
+        if self.col_hold is not None and self.col_k is not None and "hold" not in relax:
+            sel = self.col_k >= k_star
+            clo[sel] = chi[sel] = self.col_hold[sel]
         const_ok = True
         if self.const_q.size:
             c_lo, c_hi = self.raw_bounds(k_star, relax=relax, widen=widen, const=True)

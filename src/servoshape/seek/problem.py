@@ -230,6 +230,7 @@ class _Spec:
     r_prev: Array
     x0: list[Array | None]
     smoothing: float = SMOOTHING
+    hold: bool = False
 
 
 class _Problem:
@@ -787,6 +788,12 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
     if spec.r is not None:
         names.append("r")
         col_lo[:], col_hi[:] = spec.r
+    col_k: Array | None = None
+    col_hold: Array | None = None
+    if spec.hold:
+        names.append("hold")
+        col_k = np.repeat(np.arange(M), pb.n_r)
+        col_hold = np.tile(np.asarray(pb.r_s, dtype=float), M)
     return ConstraintStack(
         G=G[keep] / scale[keep, None],
         scale=scale[keep],
@@ -816,6 +823,8 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
         col_hi=col_hi,
         names=names,
         has_targeting=spec.y_bounds is not None,
+        col_k=col_k,
+        col_hold=col_hold,
     )
 
 
@@ -1009,6 +1018,7 @@ def _make_spec(
     r_final: Any,
     r_prev: Any,
     smoothing: float = SMOOTHING,
+    hold: bool = False,
 ) -> _Spec:
     nom = loops[0]
     for lp in loops[1:]:
@@ -1060,6 +1070,7 @@ def _make_spec(
         r_prev=rp,
         x0=x0s,
         smoothing=_smoothing(smoothing),
+        hold=bool(hold),
     )
 
 
@@ -1099,6 +1110,7 @@ def seek(
     r_prev: Any = None,
     raise_infeasible: bool = False,
     progress: bool | None = None,
+    hold_from_settle: bool = False,
 ) -> SeekResult:
     """Design the reference of a closed-loop seek (Boettcher et al. 2012).
 
@@ -1170,6 +1182,12 @@ def seek(
     progress : bool, optional
         Show a progress bar on stderr when the seek runs longer than 2 s
         (default: only when stderr is a terminal; ``False`` never).
+    hold_from_settle : bool
+        Fix the reference to its final value ``r_s`` from ``k*`` on (constraint
+        group ``hold``).  On an open-loop plant this is a feedforward command
+        that ends by the settle sample, so the seek is over at ``k*`` (the
+        ``compare`` bound); raising ``k*`` frees columns, so the bisection
+        stays valid.
 
     Returns
     -------
@@ -1228,6 +1246,7 @@ def seek(
         r_final,
         r_prev,
         smoothing,
+        hold_from_settle,
     )
     if k_star is not None and (int(k_star) != k_star or k_star < 0):
         msg = f"k_star must be an integer >= 0 (samples) or None for minimum time; got {k_star!r}"

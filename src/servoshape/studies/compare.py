@@ -87,7 +87,6 @@ __all__ = ["PLANTS", "CompareResult", "CompareRow", "compare", "run"]
 import csv
 import dataclasses
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -552,174 +551,41 @@ def _profile(bench: _Bench, distance: float, method: str) -> Profile:
     return time_optimal_profile(distance, a, v, gain=kb, dt=dt, method=method)  # type: ignore[arg-type]
 
 
-# --------------------------------------------------------------------------- LP / QP
-class _OpenLoopLP:
-    """Condensed open-loop minimum-time LP over one or several models (HiGHS).
+# --------------------------------------------------------------------------- the bound
+def _bound(
+    bench: _Bench, distance: float, eps: float, *, hold: bool, robust: bool = False
+) -> tuple[int, Array, Any]:
+    """Minimum-time open-loop seek of the flexible plant through :func:`seek.seek`.
 
-    Variables ``u[0..M-1]`` (zero afterwards), ``|u| <= u_max``; rows per
-    model: ``|y(k) - d| <= eps`` for ``k0 <= k < N`` (freed below ``k*``),
-    final position ``-a sum_i i u_i`` within the band (``a`` the slope of the
-    impulse response, the rigid body); shared rows: ``sum u = 0`` (final
-    rigid-body velocity zero) and ``|K sum_{i<k} u_i| <= v_max``.  ``ended``:
-    the columns from ``k*`` on are fixed to 0.  Rows are scaled to unit
-    infinity norm; the Toeplitz rows come from Markov parameters by recurrence.
+    The plant without its controller (the physical limit: the best any input
+    within ``|u| <= u_max`` -- and the velocity limit where the plant has one --
+    can do), automatic horizons, ``k*`` proved minimal by ``seek``.  ``hold``:
+    the command ends by ``k*`` (``hold_from_settle``).  ``robust``: one input
+    for every evaluated variant.  Returns ``(k*, input, result)``.
     """
+    from ..seek import plant_seek_setup
 
-    def __init__(
-        self,
-        models: Sequence[DiscreteModel],
-        distance: float,
-        eps: float,
-        u_max: float,
-        v_cap: float | None,
-        M: int,
-        N: int,
-        k0: int,
-        ended: bool,
-    ) -> None:
-        from ..seek.solvers import HighsLP
-
-        self.M, self.N, self.k0, self.ended, self.u_max = M, N, k0, ended, u_max
-        rows, lo, hi, isy, kk = [], [], [], [], []
-        d = float(distance)
-        for G in models:
-            h = G.markov(N)[:, 0, 0]
-            idx = (k0 + np.arange(N - k0))[:, None] - np.arange(M)[None, :]
-            T = np.where(idx >= 0, h[np.clip(idx, 0, None)], 0.0)
-            rows.append(T)
-            lo.append(np.full(N - k0, d - eps))
-            hi.append(np.full(N - k0, d + eps))
-            isy.append(np.ones(N - k0, dtype=bool))
-            kk.append(np.arange(k0, N))
-            a = _slope(G, N)
-            rows.append((-a * np.arange(M, dtype=float))[None, :])
-            lo.append(np.array([d - eps]))
-            hi.append(np.array([d + eps]))
-            isy.append(np.zeros(1, dtype=bool))
-            kk.append(np.zeros(1, dtype=int))
-        if v_cap is not None and M > 1:
-            rows.append(np.tril(np.ones((M - 1, M))))
-            lo.append(np.full(M - 1, -v_cap))
-            hi.append(np.full(M - 1, v_cap))
-            isy.append(np.zeros(M - 1, dtype=bool))
-            kk.append(np.zeros(M - 1, dtype=int))
-        rows.append(np.ones((1, M)))
-        lo.append(np.zeros(1))
-        hi.append(np.zeros(1))
-        isy.append(np.zeros(1, dtype=bool))
-        kk.append(np.zeros(1, dtype=int))
-        G_all = np.vstack(rows)
-        scale = np.max(np.abs(G_all), axis=1)
-        scale[scale == 0] = 1.0
-        self.G = G_all / scale[:, None]
-        self.lo = np.concatenate(lo) / scale
-        self.hi = np.concatenate(hi) / scale
-        self.is_y = np.concatenate(isy)
-        self.k = np.concatenate(kk)
-        self.lp = HighsLP(self.G)
-
-    def bounds(self, k: int) -> tuple[Array, Array, Array, Array]:
-        lo, hi = self.lo.copy(), self.hi.copy()
-        off = self.is_y & (self.k < k)
-        lo[off], hi[off] = -np.inf, np.inf
-        clo = np.full(self.M, -self.u_max)
-        chi = np.full(self.M, self.u_max)
-        if self.ended:
-            clo[k:] = 0.0
-            chi[k:] = 0.0
-        return lo, hi, clo, chi
-
-    def feasible(self, k: int) -> tuple[str, Array | None]:
-        return self.lp.solve(*self.bounds(k))
-
-    def min_energy(self, k: int, fallback: Array) -> Array:
-        """Minimum ``sum u^2`` input settling at ``k`` (DAQP; the LP point if it fails)."""
-        from ..seek.solvers import qp_daqp
-
-        lo, hi, clo, chi = self.bounds(k)
-        H = np.eye(self.M)
-        res = qp_daqp(H, np.zeros(self.M), self.G, lo, hi, clo, chi)
-        if res.status == "optimal" and res.x is not None:
-            g = self.G @ res.x
-            ok = np.all(g >= lo - 1e-7) and np.all(g <= hi + 1e-7)
-            if ok:
-                return np.clip(res.x, clo, chi)
-        return fallback
-
-
-def _slope(G: DiscreteModel, N: int) -> float:
-    """Asymptotic slope of the impulse response (the rigid body's, per sample)."""
-    L = max(N + 1, 6000)
-    h = G.markov(L)[:, 0, 0]
-    a = float(h[-1] - h[-2])
-    b = float(h[-2] - h[-3])
-    if a == 0.0 or abs(a - b) > 1e-6 * abs(a):
+    sd = bench.plant.seek_defaults
+    open_plant = dataclasses.replace(
+        bench.plant,
+        controller=None,
+        seek=dataclasses.replace(sd, horizon=None, control_horizon=None),
+    )
+    setup = plant_seek_setup(open_plant, u_max=bench.u_max, robust=robust)
+    extra: dict[str, Any] = {"hold_from_settle": hold}
+    if robust:
+        loops = [setup.loops[setup.variants.index(i)] for i in bench.variant_index]
+        extra["models"] = loops[1:] or None
+    res = setup.run(distance, eps, **extra)
+    if not res.feasible or res.k_star is None:
         msg = (
-            "compare needs a plant with one rigid body whose flexible modes decay: the "
-            f"impulse-response slope did not converge in {L} samples ({b:.6g} -> {a:.6g})"
+            f"compare: the minimum-time bound for {distance:g} is infeasible: {res.diagnosis}; "
+            "pass a larger settle_band or a shorter distance"
         )
         raise SolverError(msg)
-    return a
-
-
-def _min_time(
-    bench: _Bench,
-    models: Sequence[DiscreteModel],
-    distance: float,
-    eps: float,
-    k_lo: int,
-    k_hi: int,
-    *,
-    ended: bool,
-    margin: int,
-    tail: int = 300,
-) -> tuple[int, Array]:
-    """Bisection over ``k*`` with one persistent LP; returns ``(k*_min, min-energy u)``.
-
-    ``k_lo`` must be infeasible (it is checked, and lowered if not); ``k_hi``
-    is raised until feasible.  The design is verified by simulation; on a
-    tail violation the horizon is doubled.
-    """
-    v_cap = None
-    if bench.v_max is not None:
-        v_cap = bench.v_max / (bench.kb * bench.dt**2)  # cap on sum u
-    k_lo = max(int(k_lo), 0)
-    for _attempt in range(4):
-        M = k_hi + margin
-        N = M + tail
-        # the LP band sits inside the metric's: HiGHS meets rows scaled to unit norm to
-        # 1e-9, i.e. ~4e-6 of a 0.1-track band on zhou2005's rows
-        lp_eps = eps * (1.0 - 1e-5)
-        pb = _OpenLoopLP(models, distance, lp_eps, bench.u_max, v_cap, M, N, k_lo, ended)
-        state, x = pb.feasible(k_hi)
-        if state != "feasible":
-            k_lo, k_hi = k_hi, math.ceil(k_hi * 1.25) + 2
-            continue
-        if k_lo > 0 and pb.feasible(k_lo)[0] == "feasible":
-            k_hi, k_lo = k_lo, k_lo // 2
-            continue
-        best, bx = k_hi, x
-        lo = k_lo
-        while best - lo > 1:
-            mid = (best + lo) // 2
-            st, xm = pb.feasible(mid)
-            if st == "feasible":
-                best, bx = mid, xm
-            else:
-                lo = mid
-        assert bx is not None
-        u = pb.min_energy(best, bx)
-        uu = np.concatenate([u, np.zeros(max(TAIL, 2 * N))])
-        ok = all(_settle(simulate(m, uu)[:, 0], distance, eps) <= best for m in models)
-        if ok:
-            return best, u
-        tail *= 2
-        k_hi = best
-    msg = (
-        f"compare: the LP minimum-time search for {distance:g} tracks did not converge "
-        f"(k* range {k_lo}..{k_hi}); pass a larger settle_band or a shorter distance"
-    )
-    raise SolverError(msg)
+    k = int(res.k_star)
+    u = np.asarray(res.r, dtype=float)[:, 0]
+    return k, (u[:k] if hold else u), res
 
 
 # --------------------------------------------------------------------------- closed loop
@@ -853,46 +719,19 @@ def compare(
     f1, z1 = bench.modes[0]
     paper = shape_profile(base["zhou2005"], rect(f1, z1, dt=dt))
     runs["zhou2005+rect(mode 1)"] = _feedforward(bench, paper.u)
-    n0 = base["optimal"].samples
     ended = bench.controller is None
-    # the bound: nominal open-loop LP
-    margin = 0 if ended else 150
-    k_bound, u_bound = _min_time(
-        bench,
-        bench.models[:1],
-        dist,
-        eps,
-        max(n0 // 2, 0),
-        n0 + n0 // 8 + 10,
-        ended=ended,
-        margin=margin,
-    )
+    # the bound: the nominal open-loop minimum-time seek, through seek() (k* proved
+    # minimal); on a plant without feedback the command must end by k*
+    k_bound, u_bound, bound_res = _bound(bench, dist, eps, hold=ended)
     diag["bound_design_samples"] = int(u_bound.size)
+    diag["bound_k_star_minimal"] = bound_res.k_star_minimal
     if ended and not quick:
-        k_free, _ = _min_time(
-            bench,
-            bench.models[:1],
-            dist,
-            eps,
-            max(n0 // 2, 0),
-            k_bound,
-            ended=False,
-            margin=40,
-        )
+        k_free, _, _ = _bound(bench, dist, eps, hold=False)
         diag["bound_free_command_samples"] = int(k_free)
     if ended:
         runs["lp/qp min-time"] = _feedforward(bench, u_bound)
         if variants and len(bench.models) > 1:
-            k_rob, u_rob = _min_time(
-                bench,
-                bench.models,
-                dist,
-                eps,
-                k_bound - 1,
-                k_bound + k_bound // 8 + 10,
-                ended=True,
-                margin=0,
-            )
+            k_rob, u_rob, _ = _bound(bench, dist, eps, hold=True, robust=True)
             runs["robust lp/qp"] = _feedforward(bench, u_rob)
             diag["robust_k_star"] = k_rob
     else:
