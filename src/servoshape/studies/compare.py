@@ -746,6 +746,7 @@ def compare(
         r_s = loops[0].residual(dist)
         runs["lp/qp min-time"] = _closed_run(bench, loops, res.r, r_s)
         diag["seek_k_star"] = res.k_star
+        diag["seek_reference"] = np.asarray(res.r).tolist()
         diag["seek_setup"] = nominal.to_dict()
         if variants and len(loops) > 1:
             # the robust design constrains exactly the variants compare evaluates
