@@ -94,7 +94,8 @@ class PlantFamily:
         if callable(hook):
 
             def build_hook(fs: Array, zs: Array, g: float) -> ContinuousModel:
-                return hook(list(fs), list(zs), g)
+                model: ContinuousModel = hook(list(fs), list(zs), g)
+                return model
 
             return build_hook
         if not nom.modes:

@@ -18,6 +18,7 @@ from . import (
     _loopshape,
     _plants,
     _profile,
+    _report,
     _reproduce,
     _seek,
     _seek_table,
@@ -46,6 +47,7 @@ for _mod in (
     _identify,
     _loopshape,
     _reproduce,
+    _report,
     _compare,
     _sweep,
 ):
