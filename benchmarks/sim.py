@@ -28,7 +28,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from servoshape.lti import DiscreteModel
 from servoshape.plants import get_plant
-from servoshape.sim import _clear_cache, closed_loop_cases, simulate
+from servoshape.sim import _clear_cache, simulate
+from servoshape.track_following import closed_loop_cases
 
 
 def _times(fn: Callable[[], Any], repeats: int) -> tuple[list[float], Any]:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import math
 
+import control
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -13,16 +15,26 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy import signal
 
-from servoshape.errors import DimensionError, InfeasibleError, ParameterError, ServoshapeWarning
+from servoshape.budget import budget
+from servoshape.errors import (
+    BudgetError,
+    DimensionError,
+    InfeasibleError,
+    ParameterError,
+    ServoshapeWarning,
+)
 from servoshape.loopshape import (
     AddOnLoop,
     InverseModel,
+    QDesign,
     RobustFamily,
     ScheduledQ,
+    analyse_addon,
     assemble_loop,
     band_polynomial,
     design_q,
     design_q_robust,
+    loop_margins,
     mv_bound_from_psd,
     mv_bound_from_signal,
     parse_b0,
@@ -31,13 +43,62 @@ from servoshape.loopshape import (
     solve_diophantine,
     stable_inverse,
 )
-from servoshape.lti import DiscreteModel
+from servoshape.lti import DiscreteModel, delay_line
 
 FS = 26400.0
+EPS = float(np.finfo(float).eps)
 
 
 def _db(x: np.ndarray) -> np.ndarray:
     return 20 * np.log10(np.abs(x))
+
+
+def _horner(coef: np.ndarray, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Value and the running-error scale ``sum |c_k| |z|^k`` of a polynomial (ascending)."""
+    val = np.zeros_like(z, dtype=complex)
+    scale = np.zeros(z.shape)
+    for c in coef[::-1]:
+        val = val * z + c
+        scale = scale * np.abs(z) + abs(c)
+    return val, scale
+
+
+def _factored_reference(q: QDesign, f: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``1 - z^-m Q`` from ``K`` and the factored ``R = A/A(alpha)``, and its error bound.
+
+    ``1 - z^-m Q = 1 - k (1 - K R)(1 - eta R)`` (the Diophantine identity
+    ``z^-m B_0 B' = A(alpha) - A K`` divided by ``A(alpha)``), evaluated
+    without any expanded band polynomial.  The bound is 64 eps times the
+    sum of the magnitudes of everything added (the condition of the
+    evaluation) for both the reference and the modal form it is compared with.
+    """
+    zi = np.exp(-2j * np.pi * f / q.fs)
+    ratios = []
+    for b, al in zip(q.bands_hz, q.alpha, strict=True):
+        c = math.cos(2 * math.pi * b / q.fs)
+        den = 1 - 2 * al * c * zi + al * al * zi * zi
+        # a_i(z^-1) = 1 - 2c z^-1 + z^-2 sums terms of size ~4: absolute error ~4 eps
+        ratios.append(((1 - 2 * c * zi + zi * zi) / den, 4.0 / np.abs(den)))
+    R = np.prod([r for r, _e in ratios], axis=0)
+    # absolute error of the product: each factor's error times the others' magnitude
+    r_err = sum(
+        e * np.prod([np.abs(r) for j, (r, _e) in enumerate(ratios) if j != i], axis=0)
+        for i, (_r, e) in enumerate(ratios)
+    )
+    K, kscale = _horner(q.k_poly, zi)
+    eta = 0.0 if q.eta is None else q.eta
+    ref = 1.0 - q.gain * (1.0 - K * R) * (1.0 - eta * R)
+    ref_scale = 1.0 + q.gain * (1.0 + kscale * (np.abs(R) + r_err)) * (1.0 + eta * np.abs(R))
+    ref_scale = ref_scale + q.gain * eta * r_err * (1.0 + kscale * np.abs(R))
+    # the modal form sums one term per pole; bound each term's magnitude
+    terms = np.zeros(f.shape)
+    for cc, p in zip(q.residues, q._poles(), strict=True):
+        terms += np.abs(cc / (1 - p * zi)) + np.abs(np.conj(cc) / (1 - np.conj(p) * zi))
+    b0 = np.ones(f.shape)
+    for fac in q.b0.factors:
+        b0 = b0 * _horner(np.asarray(fac), zi)[1]
+    modal_scale = 1.0 + q.gain * terms * b0 * (1.0 + eta * np.abs(R))
+    return ref, 64 * EPS * (ref_scale + modal_scale)
 
 
 # ----------------------------------------------------------------- paper facts (Sec. 3.1)
@@ -66,8 +127,12 @@ def test_equation_9_closed_form_m1() -> None:
     a, f0 = 0.95, 3000.0
     w0 = 2 * math.pi * f0 / FS
     q = design_q([f0], a, 1, FS)
-    assert_allclose(q.q_num, [-2 * (a - 1) * math.cos(w0), a * a - 1], atol=1e-14)
-    assert_allclose(q.k_poly, [1.0], atol=1e-14)
+    assert_allclose(q.q_num, [-2 * (a - 1) * math.cos(w0), a * a - 1], atol=4 * EPS)
+    assert_allclose(q.k_poly, [1.0], atol=4 * EPS)
+
+
+_MANY10 = [500.0 + 200.0 * i for i in range(10)]  # the issue's 10 bands, 500..2300 Hz
+_MANY12 = [500.0 + 200.0 * i for i in range(12)]  # 12 bands, 500..2700 Hz (nss-v1 rate)
 
 
 @pytest.mark.parametrize(
@@ -83,48 +148,77 @@ def test_equation_9_closed_form_m1() -> None:
         ([500.0, 2500.0, 6000.0], [0.9, 0.95, 0.98], 5, "(1+z^-1)^2*(1-z^-1)", 0.5),
         ([15.0], 0.98, 4, "1", None),
         ([1000.0], 0.9, 1, "notch:8000:0.9", None),
+        (_MANY10, 0.945, 3, "1", None),
+        (_MANY12, 0.945, 3, "1", None),
+        (_MANY12, 0.945, 3, "(1+z^-1)^2*(1-z^-1)", 0.945),
+        (_MANY12, 0.945, 40, "1", None),
     ],
 )
 def test_one_minus_zmq_vanishes_at_bands(bands, alpha, m, b0, eta) -> None:
     q = design_q(bands, alpha, m, FS, b0=b0, bandpass=eta)
-    assert_allclose(np.abs(q.one_minus_zmq(bands)), 0.0, atol=1e-12)
-    # the same through the coefficient polynomials (independent of the factor evaluation)
-    zi = np.exp(-2j * np.pi * np.asarray(bands) / FS)
-    Qc = np.polyval(q.q_num[::-1], zi) / np.polyval(q.q_den[::-1], zi)
-    assert_allclose(np.abs(1 - zi**m * Qc), 0.0, atol=1e-8)
-    f = np.linspace(10.0, FS / 2 - 10, 57)
-    assert_allclose(
-        q.q(f),
-        np.polyval(q.q_num[::-1], np.exp(-2j * np.pi * f / FS))
-        / np.polyval(q.q_den[::-1], np.exp(-2j * np.pi * f / FS)),
-        rtol=1e-9,
-        atol=1e-12,
-    )
+    # at the bands: the realised model and the modal evaluation, against the factored form
+    fb = np.asarray(bands)
+    ref, tol = _factored_reference(q, fb)
+    assert np.all(np.abs(ref) <= tol)  # the reference itself vanishes (A = 0 there)
+    assert np.all(np.abs(q.one_minus_zmq(fb)) <= tol)
+    G = q.to_model()
+    zi = np.exp(-2j * np.pi * fb / FS)
+    assert np.all(np.abs(1 - zi**m * G.freqresp(fb)[:, 0, 0]) <= q.verification["band_error"] + tol)
+    assert q.verification["band_error"] <= 1e-6
+    # everywhere: modal form vs factored reference, pointwise tolerance from the conditioning
+    f = np.linspace(10.0, FS / 2 - 10, 257)
+    ref, tol = _factored_reference(q, f)
+    assert np.all(np.abs(q.one_minus_zmq(f) - ref) <= tol)
+
+
+@pytest.mark.parametrize("bands", [_MANY10, _MANY12])
+def test_many_bands_notch_instead_of_amplifying(bands) -> None:
+    # the expanded-polynomial design gave +11..+19 dB (10 bands) and +62..+76 dB (12)
+    q = design_q(bands, 0.945, 3, FS)
+    assert np.all(q.attenuation_db() < -200.0)
+    assert q.verification["max_coefficient"] < 10.0
+    assert q.verification["max_amplification_db"] < 20.0
+    assert q.verification["pole_radius"] < 1.0
 
 
 @pytest.mark.parametrize("k", [0.8, 0.5, 1.0])
 def test_gain_k_leaves_one_minus_k(k: float) -> None:
     q = design_q([880.0, 1600.0], 0.945, 3, FS, gain=k)
-    assert_allclose(q.one_minus_zmq([880.0, 1600.0]), 1.0 - k, atol=1e-12)
+    _ref, tol = _factored_reference(q, np.array([880.0, 1600.0]))
+    assert np.all(np.abs(q.one_minus_zmq([880.0, 1600.0]) - (1.0 - k)) <= tol)
 
 
 def test_b0_nyquist_zero() -> None:
     q = design_q([3000.0], 0.945, 2, FS, b0="1+z^-1")
-    assert abs(q.q([FS / 2])[0]) < 1e-12
+    _ref, tol = _factored_reference(q, np.array([FS / 2]))
+    assert abs(q.q([FS / 2])[0]) <= tol[0]
     q0 = design_q([3000.0], 0.945, 2, FS, b0="1-z^-1")
-    assert abs(q0.q([0.0])[0]) < 1e-12
+    _ref, tol = _factored_reference(q0, np.array([0.0]))
+    assert abs(q0.q([0.0])[0]) <= tol[0]
+
+
+def test_b0_roots_divide_the_identity() -> None:
+    # A(alpha) - A K vanishes at every root of z^-m B0 (here a double root at z^-1 = -1)
+    bands, m = [880.0, 1600.0, 4000.0], 3
+    q = design_q(bands, 0.93, m, FS, b0="(1+z^-1)^2*(1-0.5z^-1)")
+    for beta in (-1.0 + 0j, 2.0 + 0j):
+        a, sa = _horner(band_polynomial(bands, 1.0, FS), np.array([beta]))
+        aa, saa = _horner(band_polynomial(bands, 0.93, FS), np.array([beta]))
+        k, sk = _horner(q.k_poly, np.array([beta]))
+        assert abs(aa[0] - a[0] * k[0]) <= 64 * EPS * (saa[0] + sa[0] * sk[0])
 
 
 def test_k_is_power_series_of_ratio() -> None:
-    # B0 = 1: K = first m terms of A(alpha z^-1)/A(z^-1) (independent of the Sylvester solve)
+    # B0 = 1: K = first m terms of A(alpha z^-1)/A(z^-1) (direct-form series, two bands)
     bands, m = [700.0, 2100.0], 4
     a = band_polynomial(bands, 1.0, FS)
     aa = band_polynomial(bands, 0.93, FS)
     imp = np.zeros(m)
     imp[0] = 1.0
     series = signal.lfilter(aa, a, imp)
+    g = np.abs(signal.lfilter([1.0], a, np.r_[1.0, np.zeros(m - 1)]))
     q = design_q(bands, 0.93, m, FS)
-    assert_allclose(q.k_poly, series, atol=1e-12)
+    assert_allclose(q.k_poly, series, atol=64 * EPS * np.sum(np.abs(aa)) * np.sum(g) ** 2)
     assert q.k_poly.size == m
     assert q.bprime.size == a.size - 1
 
@@ -165,23 +259,32 @@ def test_diophantine_identity(bands, alpha, m, b0) -> None:
     q = design_q(bands, alpha, m, FS, b0=b0)
     a = band_polynomial(bands, 1.0, FS)
     aa = band_polynomial(bands, alpha, FS)
-    bq = np.convolve(parse_b0(b0).poly, q.bprime)
+    b0p = parse_b0(b0).poly
+    bq = np.convolve(b0p, q.bprime)
     lhs = np.convolve(a, q.k_poly)
     zb = np.concatenate([np.zeros(m), bq])
     n = max(lhs.size, zb.size)
     total = np.pad(lhs, (0, n - lhs.size)) + np.pad(zb, (0, n - zb.size))
-    assert_allclose(total, np.pad(aa, (0, n - aa.size)), atol=1e-9)
+    l1 = np.sum(np.abs(a)) * np.sum(np.abs(q.k_poly)) + np.sum(np.abs(b0p)) * np.sum(
+        np.abs(q.bprime)
+    )
+    # bprime is a sum of 2n products of n factors: its coefficients carry n eps relative error
+    tol = 64 * len(bands) * EPS * (l1 + np.sum(np.abs(aa)))
+    assert np.max(np.abs(total - np.pad(aa, (0, n - aa.size)))) <= tol
     # minimum order (paper): deg B_Q = deg K + deg A - m, deg A(alpha) <= deg B_Q + m
     assert bq.size - 1 == q.k_poly.size - 1 + a.size - 1 - m
     assert aa.size - 1 <= bq.size - 1 + m
     assert np.all(np.abs(np.roots(q.q_den)) < 1.0)
 
 
-def test_near_coincident_bands_still_exact() -> None:
-    # A and z^-m stay coprime when bands nearly coincide: the design is well posed
-    q = design_q([1000.0, 1000.0001], 0.945, 2, FS)
-    assert q.cond < 1e6
-    assert_allclose(np.abs(q.one_minus_zmq([1000.0, 1000.0001])), 0.0, atol=1e-9)
+def test_near_coincident_bands_refused() -> None:
+    # 1e-4 Hz apart with a 460 Hz notch width: the per-band sections cancel; refuse, say why
+    with pytest.raises(ParameterError, match="far inside the notch width") as exc:
+        design_q([1000.0, 1000.0001], 0.945, 2, FS)
+    assert "\n" not in str(exc.value)
+    # 1 Hz apart still meets its specification
+    q = design_q([1000.0, 1001.0], 0.945, 2, FS)
+    assert q.verification["band_error"] <= 1e-6
 
 
 def test_solve_diophantine_doc_case() -> None:
@@ -189,6 +292,20 @@ def test_solve_diophantine_doc_case() -> None:
     assert_allclose(sol.k, [1.0])
     assert_allclose(sol.bprime, [0.5])
     assert sol.residual < 1e-15
+
+
+def test_long_delay_is_cheap_and_checked() -> None:
+    # the Sylvester form needed (m + 2n)^2 floats (74.5 GiB for m = 100000)
+    q = design_q([1000.0], 0.945, 100_000, FS)
+    assert q.k_poly.size == 100_000
+    assert q.verification["band_error"] <= 1e-6
+    with budget(samples=1000), pytest.raises(BudgetError, match="delay"):
+        design_q([1000.0], 0.945, 100_000, FS)
+    P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1 / FS)
+    with budget(memory=2**30), pytest.raises(BudgetError, match="delay"):
+        stable_inverse(P, 100_000)
+    with budget(memory=2**30), pytest.raises(BudgetError, match="delay"):
+        solve_diophantine([1.0, -1.0], [1.0, -0.5], 100_000)
 
 
 # ----------------------------------------------------------------- errors
@@ -200,8 +317,8 @@ def test_solve_diophantine_doc_case() -> None:
         ({"bands_hz": [0.0]}, "0 < f < fs/2"),
         ({"bands_hz": [FS / 2]}, "0 < f < fs/2"),
         ({"bands_hz": [1000.0, 1000.0]}, "distinct"),
-        ({"bands_hz": [2000.0], "b0": "notch:2000.000001:1"}, "ill conditioned"),
-        ({"bands_hz": [2000.0], "b0": "notch:2000:1"}, "share a root"),
+        ({"bands_hz": [2000.0], "b0": "notch:2000.000001:1"}, "a fixed zero of B0"),
+        ({"bands_hz": [2000.0], "b0": "notch:2000:1"}, "a fixed zero of B0"),
         ({"alpha": 1.0}, r"alpha must lie in \(0, 1\)"),
         ({"alpha": [0.9, 0.9]}, "one value per band"),
         ({"delay": 0}, "delay must be an integer >= 1"),
@@ -212,8 +329,9 @@ def test_solve_diophantine_doc_case() -> None:
 def test_design_errors(kwargs, match) -> None:
     args = {"bands_hz": [3000.0], "alpha": 0.945, "delay": 2, "fs": FS}
     args.update(kwargs)
-    with pytest.raises(ParameterError, match=match):
+    with pytest.raises(ParameterError, match=match) as exc:
         design_q(**args)
+    assert "\n" not in str(exc.value)
 
 
 @pytest.mark.parametrize(
@@ -276,7 +394,10 @@ def test_to_model_matches_coefficients(b0: str, eta: float | None) -> None:
     assert_allclose(G.freqresp(f)[:, 0, 0], q.q(f), rtol=1e-8, atol=1e-10)
     imp = np.zeros(60)
     imp[0] = 1.0
-    assert_allclose(G.markov(60)[:, 0, 0], signal.lfilter(q.q_num, q.q_den, imp), atol=1e-10)
+    # direct form (independent): error bound eps * |num|_1 * (sum |g|)^2, g = impulse of 1/den
+    g = np.sum(np.abs(signal.lfilter([1.0], q.q_den, imp)))
+    tol = 64 * EPS * np.sum(np.abs(q.q_num)) * g * g
+    assert_allclose(G.markov(60)[:, 0, 0], signal.lfilter(q.q_num, q.q_den, imp), atol=tol)
     assert G.is_stable()
 
 
@@ -454,7 +575,7 @@ def test_robust_design_is_stable_on_all_plants_and_optimal() -> None:
             better.append(q)
     assert len(better) == len(rd.rejected) > 0
     for q in better:
-        q12 = dataclasses.replace(q, q_num=1.2 * q.q_num, gain=1.2 * q.gain)
+        q12 = dataclasses.replace(q, gain=1.2 * q.gain)
         radii = [
             np.max(np.abs(AddOnLoop(Pv, base.controller, qq, inv).poles()))
             for qq in (q, q12)
@@ -574,3 +695,79 @@ def test_scheduled_errors() -> None:
         sq.filter(np.ones(5), np.ones(4))
     with pytest.raises(ParameterError, match="0 < f < fs/2"):
         sq.step(1.0, 600.0)
+
+
+# ----------------------------------------------------------------- margins and analysis
+
+
+def _pi_loop() -> tuple[DiscreteModel, DiscreteModel]:
+    dt = 1e-3
+    P = DiscreteModel([[1.2, -0.5], [1.0, 0.0]], [[1.0], [0.0]], [[1.0, 0.4]], [[0.0]], dt=dt)
+    C = DiscreteModel([[1.0]], [[1.0]], [[0.02]], [[0.3]], dt=dt)
+    return P, C
+
+
+def test_margins_match_python_control() -> None:
+    P, C = _pi_loop()
+    mg = loop_margins(assemble_loop(P, C))
+    L = control.series(control.ss(C.A, C.B, C.C, C.D, C.dt), control.ss(P.A, P.B, P.C, P.D, P.dt))
+    gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(L)
+    # both refine a crossing to machine precision; compare at a few hundred eps
+    assert_allclose(mg.gain_margin_db, 20 * math.log10(gm), rtol=1e-8)
+    assert_allclose(mg.gain_margin_hz, wpc / (2 * math.pi), rtol=1e-8)
+    assert_allclose(mg.phase_margin_deg, pm, rtol=1e-8)
+    assert_allclose(mg.crossover_hz, wgc / (2 * math.pi), rtol=1e-8)
+    # delay margin: the phase margin used up by a pure delay at the crossover
+    assert_allclose(mg.delay_margin_s * 2 * math.pi * mg.crossover_hz, math.radians(pm), rtol=1e-8)
+    assert mg.delay_margin_samples == pytest.approx(mg.delay_margin_s / P.dt, rel=1e-12)
+    assert mg.stable
+    json.dumps(mg.to_dict(), allow_nan=False)
+
+
+def test_delay_margin_is_where_the_loop_goes_unstable() -> None:
+    P, C = _pi_loop()
+    mg = loop_margins(assemble_loop(P, C))
+    d = math.floor(mg.delay_margin_samples)
+    for extra, stable in ((d, True), (d + 1, False)):
+        Pd = delay_line(1, extra, P.dt).series(P)
+        assert assemble_loop(Pd, C).is_stable() is stable
+
+
+def test_peaks_of_s_and_t_match_the_grid() -> None:
+    loop, _C = _toy_loop(True)
+    mg = loop_margins(loop)
+    f = np.linspace(0.5, 500.0, 20001)
+    assert mg.peak_s_db >= float(np.max(_db(loop.sensitivity(f)))) - 0.05
+    assert mg.peak_t_db >= float(np.max(_db(loop.complementary(f)))) - 0.05
+    assert_allclose(_db(loop.sensitivity([mg.peak_s_hz]))[0], mg.peak_s_db, atol=1e-9)
+
+
+def test_analysis_before_and_after_q() -> None:
+    loop, C = _toy_loop(True)
+    assert loop.q is not None
+    assert loop.inverse is not None
+    cases = [loop.plant.scale_output(g) for g in (0.8, 1.25)]
+    an = analyse_addon(loop.plant, C, loop.q, loop.inverse, cases, ["-20 %", "+25 %"])
+    assert an.labels == ("nominal", "-20 %", "+25 %")
+    base = loop_margins(AddOnLoop(loop.plant, C))
+    assert an.before[0] == base
+    assert an.after[0] == loop_margins(loop)
+    # Q adds waterbed: the peak of |S| does not go down
+    assert an.after[0].peak_s_db >= an.before[0].peak_s_db - 1e-9
+    d = an.to_dict()
+    json.dumps(d, allow_nan=False)
+    assert [c["label"] for c in d["cases"]] == list(an.labels)
+    assert d["worst_after"]["peak_s_db"] == max(m.peak_s_db for m in an.after)
+
+
+def test_rigid_body_inverse_does_not_warn() -> None:
+    # double integrator at z = 1 (rigid body): expected, no warning (warnings are errors here)
+    dt = 1e-4
+    P = DiscreteModel([[1.0, dt], [0.0, 1.0]], [[dt * dt / 2], [dt]], [[1.0, 0.0]], [[0.0]], dt)
+    # its ZOH zero at z = -1 is on the unit circle: ZPETC, m >= 1 + 1 (quietly)
+    inv = stable_inverse(P, 2, on_nmp="quiet")
+    assert inv.method == "zpetc"
+    assert inv.model.is_stable()
+    unstable = DiscreteModel([[1.2]], [[1.0]], [[1.0]], [[0.0]], dt)
+    with pytest.warns(ServoshapeWarning, match="other than z = 1"):
+        stable_inverse(unstable, 1)

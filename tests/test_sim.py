@@ -19,12 +19,10 @@ from servoshape.sim import (
     _loop,
     _prepare,
     _prepared,
-    closed_loop_cases,
-    nss_closed_loop,
     simulate,
-    simulate_closed_loop,
     simulate_many,
 )
+from servoshape.track_following import closed_loop_cases, nss_closed_loop, simulate_closed_loop
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,23 @@ def test_baseline_loop() -> None:
     assert (inv.method, inv.relative_degree, inv.unstable_zeros.size) == ("zpetc", 1, 2)
 
 
+def test_study_uses_the_plants_baseline_loop() -> None:
+    # the study re-exports the loop from plants/ (library code must not import a study)
+    from servoshape.plants import nss_loop
+
+    assert chen2013.notched_plant is nss_loop.notched_plant
+    assert chen2013.hdd_inverse is nss_loop.hdd_inverse
+
+
+def test_three_sigma_is_metrics_sigma3(summary: tuple[dict[str, Any], Path]) -> None:
+    from servoshape.metrics import sigma3
+
+    s, _ = summary
+    assert chen2013.sigma3 is sigma3
+    # the baseline is scaled to the paper's 33.54 %TP with that definition (ddof = 1)
+    assert_allclose(s["three_sigma_before_pct"], 33.54, rtol=1e-12)
+
+
 def test_audio_pes_peaks_at_880_and_1600() -> None:
     base = chen2013.nominal_loop()
     fs = 1.0 / base.plant.dt
@@ -118,7 +136,7 @@ def _robust_q(s: dict[str, Any]) -> Any:
         bandpass=r["eta"],
         gain=r["gain"],
     )
-    assert_allclose(q.q_num, s["designs"][4]["q_num"], rtol=1e-12, atol=1e-15)
+    assert_allclose(q.q_num, s["designs"][4]["q_num"], rtol=0, atol=0)  # same computation
     return q
 
 
@@ -141,7 +159,7 @@ def test_robust_row_stable_on_all_30_cases(summary: tuple[dict[str, Any], Path])
     # the required gain margin: Q scaled by 1.5 keeps all 30 cases stable too
     q15 = design_q(q.bands_hz, q.alpha, q.delay, q.fs, b0=q.b0, bandpass=q.eta, gain=1.0)
     scale = chen2013.ROBUST_GAIN_MARGIN * q.gain
-    q15 = type(q15)(**{**q15.__dict__, "q_num": scale * q15.q_num, "gain": scale})
+    q15 = dataclasses.replace(q15, gain=scale)
     assert all(
         AddOnLoop(Pv, loop.controller, q15, loop.inverse).is_stable(margin=1e-4) for Pv in variants
     )
@@ -153,7 +171,11 @@ def test_robust_row_attenuates_the_bands(summary: tuple[dict[str, Any], Path]) -
     s, _ = summary
     q = _robust_q(s)
     # as designed: |1 - e^{-jmw} Q| = 1 - k at both bands, and S/S_o follows with the true plant
-    assert_allclose(np.abs(q.one_minus_zmq(list(chen2013.HDD_BANDS))), 1 - q.gain, atol=1e-10)
+    # tolerance: 64 eps times the largest sum the modal evaluation adds (B_bp = 1 at a band)
+    peak_terms = float(np.sum(2 * np.abs(q.residues) / (1 - np.asarray(q.alpha))))
+    b0_norm = float(np.prod([np.sum(np.abs(f)) for f in q.b0.factors])) if q.b0.factors else 1.0
+    tol = 64 * np.finfo(float).eps * (1 + q.gain * peak_terms * b0_norm)
+    assert_allclose(np.abs(q.one_minus_zmq(list(chen2013.HDD_BANDS))), 1 - q.gain, atol=tol)
     att = s["designs"][4]["attenuation_db_at_bands"]
     assert_allclose(att, 20 * np.log10(1 - q.gain), atol=1.5)
     # its resonance zeros make |Q| small where the variants move the modes

@@ -2,7 +2,7 @@
 
 The public API is defined here, and only here.  Modules (``lti``, ``plants``,
 ``profiles``, ``shapers``, ``seek``, ``ident``, ``loopshape``, ``sim``,
-``metrics``, ``studies``, ``export``, ``report``, ``sweep``) hold the
+``track_following``, ``metrics``, ``studies``, ``export``, ``report``, ``sweep``) hold the
 implementations.  The closed-loop optimiser keeps its own namespace:
 ``servoshape.seek.seek(...)`` (the subpackage ``seek`` is exported as such).
 """
@@ -26,12 +26,15 @@ from .export import ExportResult, export_arrays, to_c_header
 from .ident import IdentResult, fit_percent, identify_step
 from .loopshape import (
     AddOnLoop,
+    LoopshapeAnalysis,
+    Margins,
     QDesign,
     RobustDesign,
     RobustFamily,
     assemble_loop,
     design_q,
     design_q_robust,
+    loop_margins,
     mv_bound_from_psd,
     mv_bound_from_signal,
     predict_pes_variance,
@@ -72,14 +75,9 @@ from .shapers import (
     zvd_n,
     zvdd,
 )
-from .sim import (
-    evaluate_track_following,
-    nss_closed_loop,
-    simulate,
-    simulate_closed_loop,
-    simulate_many,
-)
+from .sim import simulate, simulate_many
 from .sweep import SweepConfig, load_store, run_sweep
+from .track_following import evaluate_track_following, nss_closed_loop, simulate_closed_loop
 
 __version__ = "0.1.0"
 
@@ -94,6 +92,8 @@ __all__ = (
     "ExportResult",
     "IdentResult",
     "InfeasibleError",
+    "LoopshapeAnalysis",
+    "Margins",
     "Mode",
     "NSSDisturbances",
     "PESMetrics",
@@ -132,6 +132,7 @@ __all__ = (
     "list_plants",
     "load_plant_file",
     "load_store",
+    "loop_margins",
     "modal_form",
     "modal_sum",
     "mv_bound_from_psd",

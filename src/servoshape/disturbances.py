@@ -87,7 +87,7 @@ class NSSDisturbances:
     @property
     def output(self) -> Array:
         """Sum of the PES-side disturbances ``sensor + flutter + rro``, shape (N,), track."""
-        return self.sensor + self.flutter + self.rro
+        return np.asarray(self.sensor + self.flutter + self.rro)
 
     def scaled(self, **factors: float) -> NSSDisturbances:
         """Return a copy with sources multiplied, e.g. ``scaled(force=0, rro=0)``.

@@ -48,16 +48,20 @@ __all__ = [
     "Diophantine",
     "FixedZeros",
     "InverseModel",
+    "LoopshapeAnalysis",
     "MVBound",
+    "Margins",
     "QDesign",
     "RobustCheck",
     "RobustDesign",
     "RobustFamily",
     "ScheduledQ",
+    "analyse_addon",
     "assemble_loop",
     "band_polynomial",
     "design_q",
     "design_q_robust",
+    "loop_margins",
     "mv_bound_from_psd",
     "mv_bound_from_signal",
     "parse_b0",
@@ -67,6 +71,7 @@ __all__ = [
     "stable_inverse",
 ]
 
+import dataclasses
 import itertools
 import math
 import re
@@ -79,6 +84,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy import signal
 
+from .budget import check_bytes, check_samples
 from .errors import (
     DimensionError,
     InfeasibleError,
@@ -92,6 +98,7 @@ from .lti import DiscreteModel, delay_line
 Array = np.ndarray
 
 _COND_MAX = 1e11
+_RIGID_TOL = 1e-6  # poles this close to z = 1 are integrators / the rigid body (no warning)
 _SCREEN_TOL = 1e-6  # pole-radius slack of the direct-form screen in design_q_robust
 
 
@@ -189,11 +196,15 @@ class FixedZeros:
 
     def response(self, freq: Any, fs: float) -> Array:
         """``B_0(e^{-j 2 pi f / fs})`` at ``freq`` (Hz), shape (nf,), from the factors."""
-        zi = _zinv(freq, fs)
+        return self.response_zi(_zinv(freq, fs))
+
+    def response_zi(self, zi: Any) -> Array:
+        """``B_0`` at given values of ``z^-1``, shape of ``zi``, from the factors."""
+        zi = np.asarray(zi, complex)
         out = np.ones_like(zi)
         for fac in self.factors:
             out = out * _polyval_zinv(fac, zi)
-        return out
+        return np.asarray(out)
 
 
 _TERM = re.compile(r"([+-]?)\s*(\d*\.?\d*(?:[eE][+-]?\d+)?)\s*\*?\s*(z\^-(\d+)|z\^\{-(\d+)\})?")
@@ -243,7 +254,7 @@ def _parse_poly(text: str, spec: str) -> Array:
             "breaks Q(e^-jw0) = e^(jm w0); start each factor with 1"
         )
         raise ParameterError(msg)
-    return poly / poly[0]
+    return np.asarray(poly / poly[0])
 
 
 def parse_b0(spec: str, fs: float | None = None) -> FixedZeros:
@@ -421,6 +432,7 @@ def solve_diophantine(
     na, n0 = a.size - 1, b0.size - 1
     nk, nb = m + n0 - 1, na - 1
     n = na + m + n0
+    check_bytes("delay", 8.0 * n * n * 3, what="the Sylvester matrix of the Diophantine equation")
     if c.size > n:
         msg = (
             f"the right-hand side has degree {c.size - 1} but the minimum-order solution "
@@ -453,21 +465,29 @@ def solve_diophantine(
 
 # --------------------------------------------------------------------------- Q design
 
+_BAND_TOL = 1e-6  # |1 - z^-m Q - (1 - k)| allowed at a band after realisation
+_COEF_MAX = 1e4  # largest modal-section coefficient accepted (cancellation guard)
+
 
 @dataclass(frozen=True)
 class QDesign:
-    """A band-limited Q filter ``Q = k B_0 B'_Q [B_bp] / A(alpha z^-1) [A(alpha z^-1)]``.
+    """A band-limited Q filter ``Q = k B_0 B'_Q [B_bp] / A(alpha z^-1)``, held in modal form.
 
-    All polynomials are in ascending powers of ``z^-1``.
+    ``B'_Q / A(alpha z^-1) = sum_i [c_i / (1 - p_i z^-1) + conj]`` with the
+    poles ``p_i = alpha_i e^{j w_i}``: one residue ``c_i`` per band (a real
+    second-order section each).  Everything -- :meth:`q`, :meth:`one_minus_zmq`,
+    :meth:`to_model` -- is evaluated from these factors; the expanded
+    polynomials :attr:`q_num`, :attr:`q_den`, :attr:`bprime` are available for
+    export only (for many close bands their coefficients are large and
+    must not be evaluated in direct form).  All polynomials are in ascending
+    powers of ``z^-1``.
 
     Parameters
     ----------
-    q_num, q_den : numpy.ndarray
-        Numerator and denominator of the whole ``Q`` (gain and band-pass included).
     k_poly : numpy.ndarray
-        ``K(z^-1)`` of eq. (10) (before the gain and band-pass).
-    bprime : numpy.ndarray
-        ``B'_Q`` (``B_Q = B_0 B'_Q``).
+        ``K(z^-1)`` of eq. (10), shape (m + deg B_0,).
+    residues : numpy.ndarray
+        ``c_i`` (complex), shape (n,), one per band in band order.
     delay : int
         ``m`` (samples).
     alpha : tuple of float
@@ -482,14 +502,15 @@ class QDesign:
         ``k``.
     eta : float or None
         Band-pass depth ``eta`` of ``B_bp = 1 - eta A/A(alpha)`` (Sec. 3.2.2), or None.
-    cond, residual : float
-        Diophantine diagnostics.
+    verification : dict
+        Checks made after solving (see :func:`design_q`): ``band_error``
+        (largest ``|1 - z^-m Q - (1 - k)|`` at the bands through the realised
+        model), ``max_coefficient`` (largest modal-section coefficient),
+        ``pole_radius`` (of the realised ``Q``), ``max_amplification_db``.
     """
 
-    q_num: Array
-    q_den: Array
     k_poly: Array
-    bprime: Array
+    residues: Array
     delay: int
     alpha: tuple[float, ...]
     bands_hz: tuple[float, ...]
@@ -497,8 +518,7 @@ class QDesign:
     b0: FixedZeros
     gain: float = 1.0
     eta: float | None = None
-    cond: float = field(default=float("nan"), compare=False)
-    residual: float = field(default=float("nan"), compare=False)
+    verification: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
     def dt(self) -> float:
@@ -506,14 +526,73 @@ class QDesign:
         return 1.0 / self.fs
 
     @property
+    def n_bands(self) -> int:
+        """Number of bands ``n``."""
+        return len(self.bands_hz)
+
+    def _w(self) -> Array:
+        return 2.0 * np.pi * np.asarray(self.bands_hz) / self.fs
+
+    def _poles(self) -> Array:
+        """``p_i = alpha_i e^{j w_i}``, shape (n,) (the conjugates are implied)."""
+        return np.asarray(self.alpha) * np.exp(1j * self._w())
+
+    @property
+    def sections(self) -> Array:
+        """Parallel real sections of ``B'_Q/A(alpha)``: rows ``[b0, b1, 1, a1, a2]``, shape (n, 5).
+
+        Section ``i`` is ``(b0 + b1 z^-1)/(1 + a1 z^-1 + a2 z^-2)``; their sum
+        times ``k B_0 [B_bp]`` is ``Q``.
+
+        Examples
+        --------
+        >>> design_q([3000.0], 0.945, 2, 26400.0).sections.shape
+        (1, 5)
+        """
+        p = self._poles()
+        c = np.asarray(self.residues, complex)
+        out = np.empty((p.size, 5))
+        out[:, 0] = 2.0 * c.real
+        out[:, 1] = -2.0 * (c * np.conj(p)).real
+        out[:, 2] = 1.0
+        out[:, 3] = -2.0 * p.real
+        out[:, 4] = np.abs(p) ** 2
+        return out
+
+    @property
     def a_poly(self) -> Array:
-        """``A(z^-1)`` coefficients."""
+        """``A(z^-1)`` coefficients (expanded; for export)."""
         return band_polynomial(self.bands_hz, 1.0, self.fs)
 
     @property
     def a_alpha_poly(self) -> Array:
-        """``A(alpha z^-1)`` coefficients."""
+        """``A(alpha z^-1)`` coefficients (expanded; for export)."""
         return band_polynomial(self.bands_hz, self.alpha, self.fs)
+
+    @property
+    def bprime(self) -> Array:
+        """``B'_Q`` expanded, shape (2n,) (for export; evaluate with :meth:`q`)."""
+        sec = self.sections
+        dens = [s[2:] for s in sec]
+        out = np.zeros(2 * len(dens))
+        for i, s in enumerate(sec):
+            term = np.convolve(s[:2], _prod([d for j, d in enumerate(dens) if j != i]))
+            out[: term.size] += term
+        return out
+
+    @property
+    def q_num(self) -> Array:
+        """Numerator of the whole ``Q`` expanded (gain, ``B_0``, band-pass included)."""
+        num = self.gain * np.convolve(self.b0.poly, self.bprime)
+        if self.eta is not None:
+            num = np.convolve(num, self.a_alpha_poly - self.eta * self.a_poly)
+        return np.asarray(num)
+
+    @property
+    def q_den(self) -> Array:
+        """Denominator of the whole ``Q`` expanded (``A(alpha)``, squared with a band-pass)."""
+        den = self.a_alpha_poly
+        return np.convolve(den, den) if self.eta is not None else den
 
     def _ratio(self, zi: Array) -> Array:
         """``A(z^-1)/A(alpha z^-1)`` from the second-order factors."""
@@ -523,15 +602,8 @@ class QDesign:
             out = out * (1 - 2 * c * zi + zi * zi) / (1 - 2 * al * c * zi + al * al * zi * zi)
         return out
 
-    def _aalpha(self, zi: Array) -> Array:
-        out = np.ones_like(zi)
-        for f, al in zip(self.bands_hz, self.alpha, strict=True):
-            c = math.cos(2.0 * math.pi * f / self.fs)
-            out = out * (1 - 2 * al * c * zi + al * al * zi * zi)
-        return out
-
     def q(self, freq: Any) -> Array:
-        """``Q(e^{-j w})`` at ``freq`` (Hz), shape (nf,), from factors.
+        """``Q(e^{-j w})`` at ``freq`` (Hz), shape (nf,), from the modal form.
 
         Examples
         --------
@@ -543,10 +615,12 @@ class QDesign:
         return self._q_zi(_zinv(freq, self.fs))
 
     def _q_zi(self, zi: Array) -> Array:
-        """``Q`` at given values of ``z^-1``, from factors."""
-        val = self.gain * _polyval_zinv(self.bprime, zi) / self._aalpha(zi)
-        for fac in self.b0.factors:
-            val = val * _polyval_zinv(fac, zi)
+        """``Q`` at given values of ``z^-1``."""
+        zi = np.asarray(zi, complex)
+        val = np.zeros_like(zi)
+        for c, p in zip(self.residues, self._poles(), strict=True):
+            val = val + c / (1.0 - p * zi) + np.conj(c) / (1.0 - np.conj(p) * zi)
+        val = self.gain * val * self.b0.response_zi(zi)
         if self.eta is not None:
             val = val * (1.0 - self.eta * self._ratio(zi))
         return np.asarray(val)
@@ -554,11 +628,10 @@ class QDesign:
     def one_minus_zmq(self, freq: Any) -> Array:
         """``1 - e^{-j m w} Q(e^{-j w})`` at ``freq`` (Hz), shape (nf,).
 
-        For ``k = 1`` this equals ``K A/A(alpha)`` (times ``1 + eta z^-m Q_0/K``
-        with a band-pass), so it vanishes at every band.
+        It equals ``1 - k`` at every band (``K A/A(alpha)`` for ``k = 1``).
         """
         zi = _zinv(freq, self.fs)
-        return np.asarray(1.0 - zi**self.delay * self.q(freq))
+        return np.asarray(1.0 - zi**self.delay * self._q_zi(zi))
 
     def attenuation_db(self) -> Array:
         """``20 log10 |1 - z^-m Q|`` at each band (dB), shape (n,); ``-inf`` when exact."""
@@ -571,19 +644,16 @@ class QDesign:
         return float(20 * np.log10(np.max(np.abs(self.one_minus_zmq(f)))))
 
     def sos(self) -> Array:
-        """Second-order sections of ``Q`` (scipy layout, shape (ns, 6))."""
-        return _sos_from(self.q_num, self._poles())[0]
+        """``B'_Q/A(alpha)`` as parallel sections in scipy's row layout ``[b0, b1, 0, 1, a1, a2]``.
 
-    def _poles(self) -> Array:
-        p: list[complex] = []
-        reps = 2 if self.eta is not None else 1
-        for f, al in zip(self.bands_hz, self.alpha, strict=True):
-            w = 2.0 * math.pi * f / self.fs
-            p += [al * np.exp(1j * w), al * np.exp(-1j * w)] * reps
-        return np.asarray(p)
+        The rows are to be *summed* (parallel form), not cascaded; ``Q`` is
+        their sum times ``k B_0 [B_bp]`` (see :meth:`to_model`).
+        """
+        sec = self.sections
+        return np.column_stack([sec[:, :2], np.zeros(len(sec)), sec[:, 2:]])
 
     def to_model(self) -> DiscreteModel:
-        """``Q`` as a state-space cascade of second-order sections (input e, output q).
+        """``Q`` in state space (input e, output q): ``B_0`` FIR, parallel sections, band-pass.
 
         Examples
         --------
@@ -592,15 +662,19 @@ class QDesign:
         >>> bool(np.allclose(G.freqresp([500.0, 3000.0])[:, 0, 0], qd.q([500.0, 3000.0])))
         True
         """
-        sos, lag = _sos_from(self.q_num, self._poles())
-        return _sos_model(sos, self.dt, ("e",), ("q",), lag)
+        return _q_model(self)
 
     def to_dict(self) -> dict[str, Any]:
-        """Plain-JSON summary (coefficients in ascending powers of ``z^-1``)."""
+        """Plain-JSON summary (coefficients in ascending powers of ``z^-1``).
+
+        ``sections`` (rows ``[b0, b1, 1, a1, a2]``, summed) is the realisation
+        to implement; ``q_num``/``q_den`` are the expanded polynomials.
+        """
         return {
             "q_num": self.q_num.tolist(),
             "q_den": self.q_den.tolist(),
             "k_poly": self.k_poly.tolist(),
+            "sections": self.sections.tolist(),
             "delay": self.delay,
             "alpha": list(self.alpha),
             "bands_hz": list(self.bands_hz),
@@ -608,25 +682,51 @@ class QDesign:
             "b0": self.b0.label,
             "gain": self.gain,
             "eta": self.eta,
+            "verification": {k: _json_float(v) for k, v in self.verification.items()},
         }
 
     def plot(self, ax: Any = None, n: int = 2000) -> Any:
-        """Plot ``|Q|`` and ``|1 - z^-m Q|`` in dB (matplotlib imported here)."""
+        """Plot ``|1 - z^-m Q|`` and ``|Q|`` in dB on two axes (matplotlib imported here).
+
+        Parameters
+        ----------
+        ax : sequence of two matplotlib Axes, optional
+            Created (one figure, shared x) when omitted.
+        n : int
+            Frequencies in [1 Hz, fs/2].
+
+        Returns
+        -------
+        The two axes.
+        """
         import matplotlib.pyplot as plt
 
         if ax is None:
             _fig, ax = plt.subplots(2, 1, sharex=True)
         f = np.linspace(1.0, self.fs / 2, n)
-        ax[0].plot(f, 20 * np.log10(np.abs(self.one_minus_zmq(f))))
+        ax[0].plot(f, 20 * np.log10(np.maximum(np.abs(self.one_minus_zmq(f)), 1e-300)))
         ax[0].set_ylabel("|1 - z^-m Q| (dB)")
-        ax[1].plot(f, 20 * np.log10(np.abs(self.q(f)) + 1e-300))
+        ax[0].grid(True, alpha=0.3)
+        ax[1].plot(f, 20 * np.log10(np.maximum(np.abs(self.q(f)), 1e-300)))
         ax[1].set_ylabel("|Q| (dB)")
         ax[1].set_xlabel("frequency (Hz)")
+        ax[1].grid(True, alpha=0.3)
         return ax
 
 
+def _json_float(v: Any) -> Any:
+    if isinstance(v, float) and not math.isfinite(v):
+        return None
+    return v
+
+
 def _check_bands(bands_hz: Any, fs: float) -> tuple[float, ...]:
-    bands = tuple(float(b) for b in np.atleast_1d(check_finite("bands_hz", bands_hz)))
+    raw = np.atleast_1d(check_finite("bands_hz", bands_hz)).astype(float).ravel()
+    check_samples("bands_hz", raw.size, what="Q bands")
+    check_bytes(
+        "bands_hz", 16.0 * raw.size * 2 * raw.size, what="the pole-pair products of the bands"
+    )
+    bands = tuple(float(b) for b in raw)
     if not bands:
         msg = "bands_hz must hold at least one band frequency (Hz); got none"
         raise ParameterError(msg)
@@ -648,6 +748,248 @@ def _check_bands(bands_hz: Any, fs: float) -> tuple[float, ...]:
     return bands
 
 
+def _series_div(num: Array, den: Array, n: int) -> Array:
+    """First ``n`` coefficients of the power series ``num(t)/den(t)`` (``den[0] != 0``)."""
+    out = np.zeros(n, complex)
+    nn = np.zeros(n, complex)
+    nn[: min(n, num.size)] = num[:n]
+    for i in range(n):
+        acc = nn[i]
+        for j in range(1, min(i, den.size - 1) + 1):
+            acc -= den[j] * out[i - j]
+        out[i] = acc / den[0]
+    return out
+
+
+def _series_mul(a: Array, b: Array, n: int) -> Array:
+    return np.asarray(np.convolve(a, b)[:n])
+
+
+def _taylor_poly(coef: Array, beta: complex, n: int) -> Array:
+    """Taylor coefficients at ``beta`` (in ``t = zeta - beta``) of a polynomial, first ``n``."""
+    c = np.asarray(coef, complex).copy()
+    out = np.zeros(n, complex)
+    for i in range(n):  # repeated synthetic division (Horner)
+        if c.size == 0:
+            break
+        acc = 0j
+        q = np.empty(c.size - 1, complex)
+        for k in range(c.size - 1, -1, -1):
+            acc = acc * beta + c[k]
+            if k:
+                q[k - 1] = acc
+        out[i] = acc
+        c = q
+    return out
+
+
+def _b0_roots(b0: FixedZeros) -> list[tuple[complex, int]]:
+    """Distinct roots (in ``zeta = z^-1``) of ``B_0`` with their multiplicities."""
+    roots: list[complex] = []
+    for fac in b0.factors:
+        f = np.trim_zeros(np.asarray(fac, float), "b")
+        if f.size > 1:
+            roots += [complex(r) for r in np.roots(f[::-1])]
+    groups: list[tuple[complex, int]] = []
+    for r in roots:
+        for i, (g, mu) in enumerate(groups):
+            if abs(r - g) <= 1e-7 * max(1.0, abs(g)):
+                groups[i] = ((g * mu + r) / (mu + 1), mu + 1)
+                break
+        else:
+            groups.append((r, 1))
+    return groups
+
+
+def _k_polynomial(w: Array, al: Array, m: int, b0: FixedZeros) -> Array:
+    """``K`` of ``A K + z^-m B_0 B' = A(alpha)`` without expanding ``A``.
+
+    ``K = K_0 + z^-m R``: ``K_0`` is the first ``m`` terms of the series of
+    ``F = A(alpha)/A = prod_i a_alpha,i / a_i`` (impulse response of the
+    per-band cascade), and ``R`` (degree ``deg B_0 - 1``) matches
+    ``(F - K_0)/zeta^m`` at the roots of ``B_0`` (Taylor coefficients up to
+    each root's multiplicity; a small confluent Vandermonde system).
+    """
+    c = np.cos(w)
+    sos = np.column_stack(
+        [np.ones_like(c), -2 * al * c, al * al, np.ones_like(c), -2 * c, np.ones_like(c)]
+    )
+    imp = np.zeros(m)
+    imp[0] = 1.0
+    k0 = np.asarray(signal.sosfilt(sos, imp))
+    d0 = b0.degree
+    if d0 == 0:
+        return k0
+    rows: list[Array] = []
+    rhs: list[complex] = []
+    for beta, mu in _b0_roots(b0):
+        t = np.arange(mu)
+        # F(beta + t) as a product of per-band ratios of quadratics in t
+        fser = np.zeros(mu, complex)
+        fser[0] = 1.0
+        for ci, ai in zip(c, al, strict=True):
+            num = np.array(
+                [
+                    1 - 2 * ai * ci * beta + ai * ai * beta * beta,
+                    -2 * ai * ci + 2 * ai * ai * beta,
+                    ai * ai,
+                ]
+            )
+            den = np.array([1 - 2 * ci * beta + beta * beta, -2 * ci + 2 * beta, 1.0])
+            fser = _series_mul(fser, _series_div(num, den, mu), mu)
+        g = fser - _taylor_poly(k0, beta, mu)
+        # (beta + t)^-m = beta^-m (1 + t/beta)^-m
+        binom = np.ones(mu, complex)
+        for i in range(1, mu):
+            binom[i] = binom[i - 1] * (-(m + i - 1)) / i / beta
+        g = _series_mul(g, binom * beta ** (-m), mu)
+        for ell in t:
+            row = np.array(
+                [
+                    math.comb(k, int(ell)) * beta ** (k - ell) if k >= ell else 0.0
+                    for k in range(d0)
+                ],
+                complex,
+            )
+            rows.append(row)
+            rhs.append(complex(g[ell]))
+    R = np.linalg.solve(np.array(rows), np.array(rhs)).real
+    return np.concatenate([k0, R])
+
+
+def _residues(w: Array, al: Array, m: int, b0: FixedZeros, k: Array) -> Array:
+    """``c_i`` of ``B'/A(alpha) = sum c_i/(1 - p_i z^-1) + conj`` from factors (no expansion).
+
+    ``c_p = -A(1/p) p^m K(1/p) / (B_0(1/p) prod_{q != p} (1 - q/p))``.
+    """
+    p = al * np.exp(1j * w)
+    allp = np.concatenate([p, np.conj(p)])
+    zp = 1.0 / p
+    c = np.cos(w)
+    A = np.prod(1.0 - 2.0 * c[None, :] * zp[:, None] + (zp * zp)[:, None], axis=1)
+    # p^m K(1/p) = p^(m - N + 1) sum_j k_j p^(N - 1 - j),  N = k.size
+    hk = np.zeros_like(p)
+    for kj in k:
+        hk = hk * p + kj
+    hk = hk * p ** (m - k.size + 1)
+    ratio = 1.0 - allp[None, :] / p[:, None]
+    n = p.size
+    ratio[np.arange(n), np.arange(n)] = 1.0
+    den = np.prod(ratio, axis=1) * b0.response_zi(zp)
+    with np.errstate(all="ignore"):
+        return np.asarray(-A * hk / den)
+
+
+def _fir_model(poly: Array, dt: float) -> DiscreteModel:
+    """``poly(z^-1)`` (ascending) as a shift-register state space."""
+    d = poly.size - 1
+    if d == 0:
+        return DiscreteModel(
+            np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), poly.reshape(1, 1), dt
+        )
+    A = np.zeros((d, d))
+    A[1:, :-1] = np.eye(d - 1)
+    B = np.zeros((d, 1))
+    B[0, 0] = 1.0
+    return DiscreteModel(A, B, poly[1:].reshape(1, d), poly[:1].reshape(1, 1), dt)
+
+
+def _parallel_sections(sec: Array, dt: float) -> DiscreteModel:
+    """Sum of ``(b0 + b1 z^-1)/(1 + a1 z^-1 + a2 z^-2)`` (DF-II-transposed blocks)."""
+    n = len(sec)
+    A = np.zeros((2 * n, 2 * n))
+    B = np.zeros((2 * n, 1))
+    C = np.zeros((1, 2 * n))
+    D = np.zeros((1, 1))
+    for i, (b0, b1, _one, a1, a2) in enumerate(sec):
+        j = 2 * i
+        A[j : j + 2, j : j + 2] = [[-a1, 1.0], [-a2, 0.0]]
+        B[j : j + 2, 0] = [b1 - a1 * b0, -a2 * b0]
+        C[0, j] = 1.0
+        D[0, 0] += b0
+    return DiscreteModel(A, B, C, D, dt)
+
+
+def _q_model(q: QDesign) -> DiscreteModel:
+    dt = q.dt
+    out: DiscreteModel = _fir_model(np.array([q.gain]), dt)
+    for fac in q.b0.factors:
+        out = out.series(_fir_model(np.asarray(fac, float), dt))
+    out = out.series(_parallel_sections(q.sections, dt))
+    if q.eta is not None:
+        w, al = q._w(), np.asarray(q.alpha)
+        c = np.cos(w)
+        rows = np.column_stack(
+            [np.ones_like(c), -2 * c, np.ones_like(c), np.ones_like(c), -2 * al * c, al * al]
+        )
+        casc = _sos_model(rows, dt, ("e",), ("y",))
+        bp = DiscreteModel(casc.A, casc.B, -q.eta * casc.C, 1.0 - q.eta * casc.D, dt)
+        out = out.series(bp)
+    return DiscreteModel(out.A, out.B, out.C, out.D, dt, ("e",), ("q",))
+
+
+def _verify(q: QDesign) -> dict[str, Any]:
+    """Check a solved design against its own specification; raise with the reason if it fails."""
+    bands = np.asarray(q.bands_hz)
+    w = q._w()
+    res = np.asarray(q.residues)
+    coef = float(np.max(np.abs(q.sections[:, :2]))) if np.all(np.isfinite(res)) else math.inf
+    band_err = math.inf
+    radius = math.nan
+    if math.isfinite(coef):
+        G = q.to_model()
+        zi = np.exp(-1j * w)
+        val = 1.0 - zi**q.delay * G.freqresp(bands)[:, 0, 0]
+        band_err = float(np.max(np.abs(val - (1.0 - q.gain))))
+        radius = float(np.max(np.abs(np.linalg.eigvals(G.A)))) if G.n_states else 0.0
+    ok = coef <= _COEF_MAX and band_err <= _BAND_TOL and radius < 1.0
+    if not ok:
+        raise ParameterError(_failure_reason(q, coef, band_err, radius))
+    return {
+        "band_error": band_err,
+        "max_coefficient": coef,
+        "pole_radius": radius,
+        "max_amplification_db": q.max_amplification_db(),
+    }
+
+
+def _failure_reason(q: QDesign, coef: float, band_err: float, radius: float) -> str:
+    spec = (
+        f"|1 - z^-m Q| at the bands off its design value |1 - k| = {abs(1 - q.gain):g} by up to "
+        f"{band_err:.3g} (tolerance {_BAND_TOL:g}), largest section coefficient {coef:.3g} "
+        f"(limit {_COEF_MAX:g})"
+    )
+    zi = np.exp(-1j * q._w())
+    b0v = np.abs(q.b0.response_zi(zi))
+    scale = np.prod([np.sum(np.abs(f)) for f in q.b0.factors]) if q.b0.factors else 1.0
+    if q.b0.factors and float(np.min(b0v)) < 1e-6 * scale:
+        i = int(np.argmin(b0v))
+        return (
+            f"design_q: a fixed zero of B0 {q.b0.label!r} sits on (or within a hair of) the band "
+            f"{q.bands_hz[i]:g} Hz, where Q must equal e^(j m w) but B0 forces it to 0 "
+            f"({spec}); move the fixed zero off the band"
+        )
+    srt = np.sort(np.asarray(q.bands_hz))
+    width = (1.0 - min(q.alpha)) * q.fs / math.pi
+    if srt.size > 1:
+        gaps = np.diff(srt)
+        i = int(np.argmin(gaps))
+        if gaps[i] < width:
+            return (
+                f"design_q: bands {srt[i]:g} and {srt[i + 1]:g} Hz are {gaps[i]:.3g} Hz apart, "
+                f"far inside the notch width (1 - alpha) fs/pi = {width:.3g} Hz of alpha = "
+                f"{min(q.alpha):g}, so the per-band sections cancel ({spec}); merge the bands, "
+                "space them further apart or lower alpha"
+            )
+    if not radius < 1.0:
+        return f"design_q: the realised Q has a pole of modulus {radius:.6g} >= 1 ({spec})"
+    return (
+        f"design_q: the design does not meet its specification with delay m = {q.delay} "
+        f"({spec}); the delay is too long for these bands: shorten m, lower alpha or use "
+        "fewer bands"
+    )
+
+
 def design_q(
     bands_hz: float | Sequence[float],
     alpha: float | Sequence[float],
@@ -660,12 +1002,24 @@ def design_q(
 ) -> QDesign:
     """Design the band-limited ``Q`` of Chen et al. (2013) from the Diophantine equation (10).
 
-    Solves ``A(z^-1) K + z^-m B_0 B'_Q = A(alpha z^-1)`` for the minimum
-    order, then ``Q = k B_0 B'_Q / A(alpha z^-1)``; with ``bandpass=eta``
-    the IIR band-pass ``B_bp = 1 - eta A(z^-1)/A(alpha z^-1)`` is cascaded
-    (Sec. 3.2.2).  ``B_bp(e^{-j w_i}) = 1`` at every band because ``A`` is the
-    product over all bands (a cascade of one band-pass per band would not
-    keep that).  ``1 - e^{-j m w_i} Q(e^{-j w_i}) = 1 - k`` at every band.
+    The minimum-order solution of ``A(z^-1) K + z^-m B_0 B'_Q = A(alpha z^-1)``
+    is computed without expanding the band polynomials (whose coefficients
+    grow like binomials with the number of bands): ``K`` from the series of
+    ``prod_i a_alpha,i / a_i`` (matched at the roots of ``B_0``), and
+    ``B'_Q/A(alpha)`` as one residue per band,
+    ``c_p = -A(1/p) p^m K(1/p) / (B_0(1/p) prod_{q != p}(1 - q/p))``, all from
+    second-order factors.  ``Q = k B_0 B'_Q / A(alpha z^-1)``; with
+    ``bandpass=eta`` the IIR band-pass ``B_bp = 1 - eta A/A(alpha)`` is
+    cascaded (Sec. 3.2.2; ``B_bp = 1`` at every band because ``A`` is the
+    product over all bands).  ``1 - e^{-j m w_i} Q(e^{-j w_i}) = 1 - k`` at
+    every band.
+
+    Every design is verified after solving, through its realised state-space
+    model: ``|1 - z^-m Q - (1 - k)| <= 1e-6`` at every band, all poles of
+    ``Q`` inside the unit circle and every modal-section coefficient
+    ``<= 1e4`` in magnitude.  A design that fails raises a
+    :class:`ParameterError` saying why (a fixed zero on a band, bands far
+    closer than the notch width for ``alpha``, a delay too long).
 
     Parameters
     ----------
@@ -691,7 +1045,9 @@ def design_q(
     Raises
     ------
     ParameterError
-        Bad parameters, or a singular Diophantine system.
+        Bad parameters, or a design that fails its verification.
+    BudgetError
+        If ``delay`` or the number of bands is over the size budget.
 
     Examples
     --------
@@ -700,10 +1056,13 @@ def design_q(
     ((3,), (5,))
     >>> np.round(np.abs(qd.one_minus_zmq([880.0, 1600.0])), 12)
     array([0.2, 0.2])
+    >>> many = design_q(np.arange(500.0, 2400.0, 200.0), 0.945, 3, 26400.0)
+    >>> bool(many.verification["band_error"] < 1e-9)
+    True
     """
     fs = check_positive("fs", fs, unit="Hz")
     bands = _check_bands(bands_hz, fs)
-    al = np.atleast_1d(check_finite("alpha", alpha)).astype(float)
+    al = np.atleast_1d(check_finite("alpha", alpha)).astype(float).ravel()
     if al.size == 1:
         al = np.full(len(bands), al[0])
     if al.size != len(bands):
@@ -712,10 +1071,7 @@ def design_q(
     if np.any(al <= 0.0) or np.any(al >= 1.0):
         msg = f"alpha must lie in (0, 1) (pole radius of A(alpha z^-1)); got {al.tolist()}"
         raise ParameterError(msg)
-    m = int(delay) if isinstance(delay, int | np.integer) else -1
-    if m < 1:
-        msg = f"delay must be an integer >= 1 (samples); got {delay!r}"
-        raise ParameterError(msg)
+    m = _check_delay(delay)
     k = float(check_finite("gain", gain))
     if not 0.0 < k <= 1.0:
         msg = f"gain k must lie in (0, 1] (k < 1 trades depth for less waterbed); got {k:g}"
@@ -727,49 +1083,39 @@ def design_q(
             msg = f"bandpass eta must lie in (0, 1]; got {eta:g}"
             raise ParameterError(msg)
     fz = b0 if isinstance(b0, FixedZeros) else parse_b0(b0, fs)
-    alphas = tuple(float(x) for x in al)
-    a = band_polynomial(bands, 1.0, fs)
-    aa = band_polynomial(bands, alphas, fs)
-    sol = solve_diophantine(a, aa, m, fz.poly)
-    num = k * np.convolve(fz.poly, sol.bprime)
-    den = aa.copy()
-    if eta is not None:
-        num = np.convolve(num, aa - eta * a)
-        den = np.convolve(den, aa)
+    q = _solve_q(bands, al, m, fs, fz, k, eta)
+    return dataclasses.replace(q, verification=_verify(q))
+
+
+def _solve_q(
+    bands: tuple[float, ...],
+    al: Array,
+    m: int,
+    fs: float,
+    fz: FixedZeros,
+    k: float,
+    eta: float | None,
+) -> QDesign:
+    """The design without its verification (for callers that verify once, e.g. schedules)."""
+    check_samples("delay", m + fz.degree, what="K(z^-1) coefficients (m + deg B0)")
+    w = 2.0 * np.pi * np.asarray(bands) / fs
+    with np.errstate(all="ignore"):
+        kp = _k_polynomial(w, al, m, fz)
+        res = _residues(w, al, m, fz, kp)
     return QDesign(
-        q_num=num,
-        q_den=den,
-        k_poly=sol.k,
-        bprime=sol.bprime,
+        k_poly=kp,
+        residues=res,
         delay=m,
-        alpha=alphas,
+        alpha=tuple(float(x) for x in al),
         bands_hz=bands,
         fs=fs,
         b0=fz,
         gain=k,
         eta=eta,
-        cond=sol.cond,
-        residual=sol.residual,
     )
 
 
 # --------------------------------------------------------------------------- realisation
-
-
-def _sos_from(num: Array, poles: Array) -> tuple[Array, int]:
-    """SOS and pure delay ``L`` of ``num(z^-1) / prod(1 - p z^-1)``.
-
-    ``num = lead z^-L prod(1 - z_i z^-1)``; the sections hold the factor form
-    (roots at the origin, added to even the counts, are factors equal to 1).
-    """
-    num = np.asarray(num, float)
-    lag = 0
-    while lag < num.size - 1 and num[lag] == 0.0:
-        lag += 1
-    core = np.trim_zeros(num[lag:], "b")
-    lead = float(core[0])
-    zeros = np.roots(core) if core.size > 1 else np.zeros(0)
-    return _factor_sos(zeros, np.asarray(poles, complex), lead), lag
 
 
 def _factor_sos(zeros: Array, poles: Array, k: float) -> Array:
@@ -916,10 +1262,19 @@ def stable_inverse(
     if m != delay or m < 0:
         msg = f"delay must be an integer >= 0 (samples); got {delay!r}"
         raise ParameterError(msg)
+    check_bytes(
+        "delay",
+        8.0 * (m + model.n_states) ** 2 * 4,
+        what="the state space of z^-m P^-1 (an m-sample delay line)",
+    )
     zeros, poles, k, rel = _siso_zpk(model)
-    if np.any(np.abs(poles) >= 1.0):
+    # integrators and the rigid-body double integrator (poles at z = 1) are expected
+    rigid = np.abs(poles - 1.0) <= _RIGID_TOL
+    outside = (np.abs(poles) >= 1.0) & ~rigid
+    if np.any(outside):
         warnings.warn(
-            "the model to invert has poles on or outside the unit circle; z^-m P^-1 then "
+            f"the model to invert has {int(np.sum(outside))} pole(s) on or outside the unit "
+            f"circle other than z = 1 ({np.round(poles[outside], 4).tolist()}); z^-m P^-1 then "
             "has unstable-pole zeros, which the loop must not rely on cancelling",
             ServoshapeWarning,
             stacklevel=2,
@@ -1029,6 +1384,12 @@ class AddOnLoop:
         True
         """
         P, Cc = self.plant, self.controller
+        nx = P.n_states + Cc.n_states
+        if self.q is not None and self.inverse is not None:
+            nx += 2 * self.q.delay + self.inverse.model.n_states + 4 * self.q.n_bands + 8
+        check_bytes(
+            "delay", 8.0 * nx * nx * 4, what="the closed-loop state matrix of the add-on loop"
+        )
         nw = P.n_inputs - 1
         blocks: list[DiscreteModel] = [P.select([0]), Cc]
         if self.q is not None:
@@ -1275,6 +1636,379 @@ def robust_stability(
     return RobustCheck(labs, np.asarray(stable), np.asarray(rad), np.asarray(mdt))
 
 
+# --------------------------------------------------------------------------- margins
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Classical margins and sensitivity peaks of one loop (the loop broken at the plant input).
+
+    With ``Q`` the loop of Fig. 2 is the feedback ``u = -C_eff y`` with
+    ``C_eff = (C + Q z^-m P_hat^-1)/(1 - z^-m Q)``, so the open loop is
+    ``L = P C_eff`` and ``S = 1/(1 + L)`` is eq. (2).  Margins are read on
+    ``(0, fs/2]``; a rigid-body or integrating loop (``|L| -> inf`` at DC)
+    is handled like any other.
+
+    Parameters
+    ----------
+    gain_margin_db : float
+        Smallest gain *increase* that destabilises: ``-20 log10 |L|`` at the
+        phase crossovers with ``|L| < 1`` (dB; ``inf`` if none).
+    gain_margin_hz : float
+        Where (Hz; NaN if none).
+    gain_margin_low_db : float
+        Smallest gain *decrease* that destabilises (conditionally stable
+        loops): ``20 log10 |L|`` at phase crossovers with ``|L| > 1``
+        (dB; ``inf`` if none).
+    phase_margin_deg : float
+        ``180 + arg L`` at the gain crossovers, smallest (deg; ``inf`` if none).
+    crossover_hz : float
+        The gain crossover of that phase margin (Hz; NaN if none).
+    delay_margin_s : float
+        Extra loop delay that destabilises: smallest ``PM_i / w_i`` over the
+        gain crossovers (s; ``inf`` if none).
+    delay_margin_samples : float
+        The same in samples of ``dt``.
+    peak_s_db, peak_s_hz, peak_t_db, peak_t_hz : float
+        ``max |S|`` and ``max |T|`` (dB) and where (Hz).
+    stable : bool
+        All closed-loop poles inside the unit circle.
+    """
+
+    gain_margin_db: float
+    gain_margin_hz: float
+    gain_margin_low_db: float
+    phase_margin_deg: float
+    crossover_hz: float
+    delay_margin_s: float
+    delay_margin_samples: float
+    peak_s_db: float
+    peak_s_hz: float
+    peak_t_db: float
+    peak_t_hz: float
+    stable: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form (``inf``/NaN as ``None``)."""
+        return {k: _json_float(v) for k, v in dataclasses.asdict(self).items()}
+
+
+def _siso_evaluator(model: DiscreteModel) -> Any:
+    """``f -> H(e^{j 2 pi f dt})`` of input 0 / output 0, reduced once.
+
+    Diagonalised when the eigenvectors are well conditioned; otherwise
+    ``(zI - T) x = Z^H B`` (complex Schur form) is solved by back substitution for all points at
+    once (unitary reduction: stable for defective ``A`` such as delay lines).
+    """
+    A, B, C, D = model.A, model.B[:, :1], model.C[:1], complex(model.D[0, 0])
+    dt = model.dt
+    n = A.shape[0]
+    if n == 0:
+        return lambda f: np.full(np.shape(f), D, complex)
+    lam, V = np.linalg.eig(A)
+    if np.linalg.cond(V) < 1e8:  # diagonalisable and well conditioned: one sum per point
+        wv = (C @ V)[0] * np.linalg.solve(V, B)[:, 0]
+
+        def ev_diag(f: Array) -> Array:
+            z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f, float)) * dt)
+            return np.asarray((1.0 / (z[:, None] - lam[None, :])) @ wv + D)
+
+        return ev_diag
+    T, Z = sla.schur(A.astype(complex), output="complex")
+    cz = (C @ Z)[0]
+    bz = (Z.conj().T @ B)[:, 0]
+    diag = np.diag(T)
+
+    def ev(f: Array) -> Array:
+        z = np.exp(2j * np.pi * np.atleast_1d(np.asarray(f, float)) * dt)
+        X = np.empty((n, z.size), complex)
+        for i in range(n - 1, -1, -1):
+            acc = bz[i] + T[i, i + 1 :] @ X[i + 1 :] if i < n - 1 else np.full(z.size, bz[i])
+            X[i] = acc / (z - diag[i])
+        return np.asarray(cz @ X + D)
+
+    return ev
+
+
+def _open_loop_fn(loop: AddOnLoop, cache: dict[int, Any] | None = None) -> Any:
+    """``f -> L(f)`` with ``L = P (C + Q z^-m P_hat^-1)/(1 - z^-m Q)`` (loop broken at u).
+
+    ``cache`` (keyed by ``id`` of the models) shares the evaluators of the
+    controller and the inverse between loops on several plants.
+    """
+    memo: dict[int, Any] = {} if cache is None else cache
+
+    def get(model: DiscreteModel) -> Any:
+        key = id(model)
+        if key not in memo:
+            ev = _siso_evaluator(model)
+            grid: dict[bytes, Array] = {}
+
+            def shared(f: Array) -> Array:
+                fa = np.atleast_1d(np.asarray(f, float))
+                if fa.size < 64:  # bisection steps: evaluate
+                    return np.asarray(ev(fa))
+                k = fa.tobytes()
+                if k not in grid:  # the common grid: evaluate once for all loops
+                    grid[k] = np.asarray(ev(fa))
+                return grid[k]
+
+            memo[key] = (model, shared)
+        return memo[key][1]
+
+    P = _siso_evaluator(loop.plant)
+    Cf = get(loop.controller)
+    if loop.q is None or loop.inverse is None:
+        return lambda f: P(f) * Cf(f)
+    q, M = loop.q, get(loop.inverse.model)
+    dt, m = loop.plant.dt, loop.q.delay
+
+    def full(f: Array) -> Array:
+        zi = np.exp(-2j * np.pi * np.asarray(f) * dt)
+        Q = q._q_zi(zi)
+        return np.asarray(P(f) * (Cf(f) + Q * M(f)) / (1.0 - zi**m * Q))
+
+    return full
+
+
+def _bisect(fun: Any, lo: Array, hi: Array, its: int = 32) -> Array:
+    """Vectorised bisection of sign changes of ``fun`` on the brackets ``[lo, hi]``."""
+    lo, hi = np.array(lo, float), np.array(hi, float)
+    glo = fun(lo) > 0
+    for _ in range(its):
+        mid = 0.5 * (lo + hi)
+        gm = fun(mid) > 0
+        same = gm == glo
+        lo = np.where(same, mid, lo)
+        hi = np.where(same, hi, mid)
+    return np.asarray(0.5 * (lo + hi))
+
+
+def loop_margins(
+    loop: AddOnLoop, *, n_freq: int = 6000, _cache: dict[int, Any] | None = None
+) -> Margins:
+    """Gain, phase and delay margins and the peaks of ``|S|``, ``|T|`` of an add-on loop.
+
+    Parameters
+    ----------
+    loop : AddOnLoop
+        The loop (with or without ``Q``).
+    n_freq : int
+        Grid points (half log-spaced from ``1e-5 fs``, half linear) on
+        which crossings are located before they are refined by bisection.
+
+    Returns
+    -------
+    Margins
+
+    Examples
+    --------
+    >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+    >>> C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+    >>> mg = loop_margins(assemble_loop(P, C))
+    >>> mg.stable, round(mg.phase_margin_deg, 1) > 30
+    (True, True)
+    """
+    fs = 1.0 / loop.plant.dt
+    n = max(int(n_freq) // 2, 16)
+    f = np.unique(
+        np.concatenate([np.geomspace(1e-5 * fs, fs / 2, n), np.linspace(0, fs / 2, n)[1:]])
+    )
+    Lf = _open_loop_fn(loop, _cache)
+    L = Lf(f)
+    S = 1.0 / (1.0 + L)
+    T = L / (1.0 + L)
+    iS, iT = int(np.argmax(np.abs(S))), int(np.argmax(np.abs(T)))
+    # gain crossovers: sign changes of log|L|; phase lag to -1 there: phi in [0, 360)
+    pm, fc, dm = math.inf, math.nan, math.inf
+    lgv = np.log(np.abs(L))
+    idx = np.nonzero(np.sign(lgv[:-1]) != np.sign(lgv[1:]))[0]
+    if idx.size:
+        fx = _bisect(lambda x: np.log(np.abs(Lf(x))), f[idx], f[idx + 1])
+        lag = (np.degrees(np.angle(Lf(fx))) + 180.0) % 360.0
+        signed = np.where(lag <= 180.0, lag, lag - 360.0)  # a lead margin is negative
+        j = int(np.argmin(np.abs(signed)))
+        pm, fc = float(signed[j]), float(fx[j])
+        dm = float(np.min(np.radians(lag) / (2 * np.pi * fx)))
+    # phase crossovers: L crosses the negative real axis
+    gm, fgm, gml = math.inf, math.nan, math.inf
+    imv = L.imag
+    idx = np.nonzero(
+        (np.sign(imv[:-1]) != np.sign(imv[1:])) & ((L[:-1].real < 0) | (L[1:].real < 0))
+    )[0]
+    if idx.size:
+        fx = _bisect(lambda x: Lf(x).imag, f[idx], f[idx + 1])
+        Lx = Lf(fx)
+        neg = Lx.real < 0
+        mag = 20 * np.log10(np.abs(Lx[neg]))
+        fneg = fx[neg]
+        up = mag < 0
+        if np.any(up):
+            j = int(np.argmax(mag[up]))
+            gm, fgm = float(-mag[up][j]), float(fneg[up][j])
+        if np.any(~up):
+            gml = float(np.min(mag[~up]))
+    return Margins(
+        gain_margin_db=gm,
+        gain_margin_hz=fgm,
+        gain_margin_low_db=gml,
+        phase_margin_deg=pm,
+        crossover_hz=fc,
+        delay_margin_s=dm,
+        delay_margin_samples=dm * fs,
+        peak_s_db=float(20 * np.log10(np.abs(S[iS]))),
+        peak_s_hz=float(f[iS]),
+        peak_t_db=float(20 * np.log10(np.abs(T[iT]))),
+        peak_t_hz=float(f[iT]),
+        stable=loop.is_stable(),
+    )
+
+
+@dataclass(frozen=True)
+class LoopshapeAnalysis:
+    """A ``Q`` design analysed on a baseline loop and its plant cases, before and after ``Q``.
+
+    Parameters
+    ----------
+    q : QDesign
+        The design.
+    labels : tuple of str
+        One label per case (the first is the nominal plant).
+    before, after : tuple of Margins
+        Margins of the baseline loop and of the loop with ``Q``, per case.
+    robust : RobustCheck
+        Closed-loop poles and the small-gain measure of the loop with ``Q``
+        on the cases.
+    waterbed : dict
+        :meth:`AddOnLoop.waterbed` of the nominal loop with ``Q``.
+    loop : AddOnLoop
+        The nominal loop with ``Q``.
+    """
+
+    q: QDesign
+    labels: tuple[str, ...]
+    before: tuple[Margins, ...]
+    after: tuple[Margins, ...]
+    robust: RobustCheck
+    waterbed: dict[str, Any]
+    loop: AddOnLoop = field(repr=False, compare=False)
+
+    def plot(self, ax: Any = None, n: int = 3000) -> Any:
+        """Plot the nominal ``|S|`` without and with ``Q`` in dB (matplotlib imported here)."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _fig, ax = plt.subplots(figsize=(7, 3.5))
+        fs = 1.0 / self.loop.plant.dt
+        f = np.linspace(1.0, fs / 2, n)
+        base = AddOnLoop(self.loop.plant, self.loop.controller)
+        for lp, lab in ((base, "baseline S_o"), (self.loop, "with Q")):
+            ax.plot(f, 20 * np.log10(np.maximum(np.abs(lp.sensitivity(f)), 1e-300)), label=lab)
+        ax.set_xlabel("frequency (Hz)")
+        ax.set_ylabel("|S| (dB)")
+        ax.grid(True, alpha=0.3)
+        ax.legend()
+        return ax
+
+    @property
+    def stable(self) -> bool:
+        """Nominal loop with ``Q`` stable."""
+        return bool(self.after[0].stable)
+
+    @property
+    def robust_all_variants(self) -> bool:
+        """Every case stable with ``Q``."""
+        return self.robust.all_stable
+
+    def worst(self, which: Literal["before", "after"] = "after") -> dict[str, float]:
+        """Worst margins over the cases (smallest GM, PM, DM; largest peaks)."""
+        rows = self.before if which == "before" else self.after
+        return {
+            "gain_margin_db": min(r.gain_margin_db for r in rows),
+            "phase_margin_deg": min((r.phase_margin_deg for r in rows), key=abs),
+            "delay_margin_samples": min(r.delay_margin_samples for r in rows),
+            "peak_s_db": max(r.peak_s_db for r in rows),
+            "peak_t_db": max(r.peak_t_db for r in rows),
+        }
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form: per case ``before``/``after`` margins, worst values, robustness."""
+        return {
+            "stable": self.stable,
+            "robust_all_variants": self.robust_all_variants,
+            "cases": [
+                {"label": lab, "before": b.to_dict(), "after": a.to_dict()}
+                for lab, b, a in zip(self.labels, self.before, self.after, strict=True)
+            ],
+            "worst_before": {k: _json_float(v) for k, v in self.worst("before").items()},
+            "worst_after": {k: _json_float(v) for k, v in self.worst("after").items()},
+            "max_pole_radius": self.robust.max_pole_radius.tolist(),
+            "max_delta_t": self.robust.max_delta_t.tolist(),
+            "waterbed": {
+                k: (_json_float(v) if isinstance(v, float) else v) for k, v in self.waterbed.items()
+            },
+        }
+
+
+def analyse_addon(
+    plant: DiscreteModel,
+    controller: DiscreteModel,
+    q: QDesign,
+    inverse: InverseModel,
+    cases: Sequence[DiscreteModel],
+    labels: Sequence[str],
+    *,
+    n_freq: int = 6000,
+) -> LoopshapeAnalysis:
+    """Margins before and after ``Q`` on the nominal plant and every case, plus robustness.
+
+    Parameters
+    ----------
+    plant : DiscreteModel
+        Nominal plant (input 0 control, output 0 measurement).
+    controller : DiscreteModel
+        Baseline controller.
+    q : QDesign
+        The design (``q.fs`` = plant rate).
+    inverse : InverseModel
+        ``z^-m P_hat^-1`` with ``m = q.delay``.
+    cases : sequence of DiscreteModel
+        True plants to analyse besides the nominal one, shape (n,).
+    labels : sequence of str
+        One label per case.
+    n_freq : int
+        Frequency grid of :func:`loop_margins`.
+
+    Returns
+    -------
+    LoopshapeAnalysis
+        Cases in the order nominal, then ``cases``.
+
+    Examples
+    --------
+    >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+    >>> C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+    >>> q = design_q([100.0], 0.9, 1, 1000.0, gain=0.5)
+    >>> an = analyse_addon(P, C, q, stable_inverse(P, 1), [P.scale_output(1.2)], ["+20 %"])
+    >>> an.labels, an.stable, an.robust_all_variants
+    (('nominal', '+20 %'), True, True)
+    """
+    labs = ("nominal", *labels)
+    if len(labs) != len(cases) + 1:
+        msg = f"labels: expected {len(cases)} labels (one per case), got {len(labels)}"
+        raise DimensionError(msg)
+    nominal = assemble_loop(plant, controller, q, inverse)
+    before, after = [], []
+    cache: dict[int, Any] = {}
+    for Pv in (plant, *cases):
+        before.append(loop_margins(AddOnLoop(Pv, controller), n_freq=n_freq, _cache=cache))
+        after.append(
+            loop_margins(AddOnLoop(Pv, controller, q, inverse), n_freq=n_freq, _cache=cache)
+        )
+    rc = robust_stability(nominal, list(cases), list(labels))
+    return LoopshapeAnalysis(q, labs, tuple(before), tuple(after), rc, nominal.waterbed(), nominal)
+
+
 # --------------------------------------------------------------------------- minimum variance
 
 
@@ -1470,8 +2204,18 @@ class ScheduledQ:
         self._state[:] = 0.0
 
     def coefficients(self, freq: float) -> tuple[Array, Array]:
-        """``(b, a)`` of ``Q`` at ``freq`` (Hz), padded to the common order."""
-        qd = design_q([freq], self.alpha, self.delay, self.fs, b0=self.b0, gain=self.gain)
+        """``(b, a)`` of ``Q`` at ``freq`` (Hz), padded to the common order.
+
+        One band is always well conditioned, so the per-sample design skips
+        the full verification of :func:`design_q` (the probe design at
+        construction is verified) and checks only ``|1 - z^-m Q - (1 - k)|``
+        at the band.
+        """
+        bands = _check_bands([freq], self.fs)
+        qd = _solve_q(bands, np.array([self.alpha]), self.delay, self.fs, self.b0, self.gain, None)
+        err = abs(complex(qd.one_minus_zmq(bands)[0]) - (1.0 - self.gain))
+        if not err <= _BAND_TOL:
+            raise ParameterError(_failure_reason(qd, float("nan"), err, float(self.alpha)))
         b = np.zeros(self._order + 1)
         a = np.zeros(self._order + 1)
         b[: qd.q_num.size] = qd.q_num

@@ -697,7 +697,7 @@ _ATTEN_FLOOR_DB = -400.0
 def _ls_base(plant: str) -> tuple[Any, Any, tuple[Any, ...]]:
     """Nominal notched plant, baseline controller and the evaluation cases (built once)."""
     from .plants import get_plant
-    from .studies import chen2013
+    from .plants import nss_loop as chen2013  # the nss-v1 baseline loop (was studies.chen2013)
 
     cases = tuple(chen2013.notched_plant(v, g) for v, g in get_plant(plant).cases())
     return chen2013.notched_plant(), chen2013.baseline_controller(), cases
@@ -706,7 +706,7 @@ def _ls_base(plant: str) -> tuple[Any, Any, tuple[Any, ...]]:
 @functools.lru_cache(maxsize=16)
 def _ls_inverse(plant: str, delay: int) -> Any:
     """``z^-m P_hat^-1`` of the chen2013 inverse model for delay ``m`` (built once)."""
-    from .studies import chen2013
+    from .plants import nss_loop as chen2013  # the nss-v1 baseline loop (was studies.chen2013)
 
     return chen2013.hdd_inverse(delay)
 

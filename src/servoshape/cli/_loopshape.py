@@ -2,74 +2,40 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
-import numpy as np
 import typer
 
 from ..errors import ParameterError
 from ..export import export_arrays
-from ..loopshape import QDesign, design_q, robust_stability
+from ..loopshape import LoopshapeAnalysis, QDesign, design_q
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 __all__ = ["register"]
 
-_PLANTS = ("nss-v1",)
 
-
-def _analyse_plant(name: str, q: QDesign) -> tuple[bool, bool, Any]:
-    if name not in _PLANTS:
-        msg = (
-            f"--plant {name!r}: local loop shaping has a baseline loop for {list(_PLANTS)}; "
-            "omit --plant for the Q design alone"
-        )
-        raise ParameterError(msg)
-    from ..studies import chen2013
-
-    fs = 1.0 / chen2013.notched_plant().dt
-    if abs(q.fs - fs) > 1e-6 * fs:
-        msg = f"--fs {q.fs:g}: plant {name} runs at {fs:g} Hz; pass --fs {fs:g}"
-        raise ParameterError(msg)
-    from ..loopshape import assemble_loop
-
-    inv = chen2013.hdd_inverse(q.delay)
-    loop = assemble_loop(chen2013.notched_plant(), chen2013.baseline_controller(), q, inv)
-    from ..plants import get_plant
-
-    cases = get_plant(name).cases()
-    rc = robust_stability(loop, [chen2013.notched_plant(v, g) for v, g in cases])
-    return loop.is_stable(), rc.all_stable, loop
-
-
-def _plots(out: Path, q: QDesign, loop: Any) -> list[str]:
+def _plots(out: Path, q: QDesign, analysis: LoopshapeAnalysis | None) -> list[str]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .._io import atomic_open
+    from ..report.figures import save_figure
 
-    f = np.linspace(1.0, q.fs / 2, 3000)
-    curves = {
-        "q_magnitude.png": ("|Q| (dB)", q.q(f)),
-        "one_minus_zmq_magnitude.png": ("|1 - z^-m Q| (dB)", q.one_minus_zmq(f)),
-    }
-    if loop is not None:
-        curves["sensitivity_magnitude.png"] = ("|S| (dB)", loop.sensitivity(f))
     written = []
-    for name, (ylabel, h) in curves.items():
-        fig, ax = plt.subplots(figsize=(7, 3.5))
-        ax.plot(f, 20 * np.log10(np.maximum(np.abs(h), 1e-12)))
-        ax.set_xlabel("frequency (Hz)")
-        ax.set_ylabel(ylabel)
-        ax.grid(True, alpha=0.3)
-        path = out / name
-        with atomic_open(path, "wb") as fh:
-            fig.savefig(fh, format="png", dpi=100)
-        plt.close(fig)
-        written.append(str(path))
+    ax = q.plot()
+    written.append(str(save_figure(ax[0].figure, out / "q_design.png", dpi=100)))
+    if analysis is not None:
+        _fig, ax1 = plt.subplots(figsize=(7, 3.5))
+        analysis.plot(ax1)
+        written.append(str(save_figure(ax1.figure, out / "sensitivity_magnitude.png", dpi=100)))
     return written
+
+
+def _db(x: float) -> str:
+    return "-" if not math.isfinite(x) else f"{x:.2f}"
 
 
 def loopshape(
@@ -88,10 +54,13 @@ def loopshape(
     ] = None,
     gain: Annotated[float, typer.Option("--gain", help="Gain k in (0, 1].")] = 1.0,
     plant: Annotated[
-        str | None, typer.Option("--plant", help="Analyse S and stability on this plant.")
+        str | None,
+        typer.Option(
+            "--plant", help="Analyse margins, S, T and stability on this plant's baseline loop."
+        ),
     ] = None,
     plot: Annotated[
-        Path | None, typer.Option("--plot", help="Directory for Q, 1 - z^-mQ and S PNGs.")
+        Path | None, typer.Option("--plot", help="Directory for the Q and S PNGs.")
     ] = None,
     out: Annotated[
         Path | None,
@@ -115,23 +84,23 @@ def loopshape(
         bandpass=opts["bandpass"],
         gain=opts["gain"],
     )
-    stable: bool | None = None
-    robust: bool | None = None
-    loop = None
+    analysis: LoopshapeAnalysis | None = None
     if opts["plant"] is not None:
-        stable, robust, loop = _analyse_plant(opts["plant"], q)
+        from ..plants.nss_loop import baseline_loop
+
+        analysis = baseline_loop(opts["plant"]).analyse(q)
     att = q.attenuation_db()
     data: dict[str, Any] = {
-        "q_num": q.q_num.tolist(),
-        "q_den": q.q_den.tolist(),
-        "k_poly": q.k_poly.tolist(),
-        "attenuation_db_at_bands": [float(a) if np.isfinite(a) else None for a in att],
-        "max_amplification_db": q.max_amplification_db(),
-        "stable": stable,
-        "robust_all_variants": robust,
+        **q.to_dict(),
+        "attenuation_db_at_bands": [float(a) if math.isfinite(a) else None for a in att],
+        "max_amplification_db": q.verification["max_amplification_db"],
+        "stable": None if analysis is None else analysis.stable,
+        "robust_all_variants": None if analysis is None else analysis.robust_all_variants,
     }
+    if analysis is not None:
+        data["analysis"] = analysis.to_dict()
     if opts["plot"] is not None:
-        data["plots"] = _plots(Path(opts["plot"]), q, loop)
+        data["plots"] = _plots(Path(opts["plot"]), q, analysis)
     if opts["out"] is not None:
         # firmware form: coefficients in ascending powers of z^-1, int16 scaling in the header
         meta = {
@@ -141,28 +110,54 @@ def loopshape(
             "fs": q.fs,
             "b0": opts["b0"],
             "gain": opts["gain"],
+            "sections": "rows [b0, b1, 1, a1, a2] summed (parallel form), times gain and B0",
         }
         res = export_arrays(
             Path(opts["out"]),
-            {"q_num": q.q_num, "q_den": q.q_den, "k_poly": q.k_poly},
+            {"q_num": q.q_num, "q_den": q.q_den, "k_poly": q.k_poly, "q_sections": q.sections},
             metadata=meta,
         )
         data["out"] = str(res.path)
 
     def human() -> None:
+        import numpy as np
         from rich.console import Console
         from rich.table import Table
 
+        con = Console()
         t = Table(title=f"Q filter: bands {list(q.bands_hz)} Hz, alpha {q.alpha}, m {q.delay}")
         t.add_column("item")
         t.add_column("value")
-        t.add_row("q_num (z^-1 ascending)", np.array2string(q.q_num, precision=6))
-        t.add_row("q_den", np.array2string(q.q_den, precision=6))
-        t.add_row("K", np.array2string(q.k_poly, precision=6))
+        t.add_row("sections [b0 b1 1 a1 a2] (summed)", np.array2string(q.sections, precision=6))
+        t.add_row("K (z^-1 ascending)", np.array2string(q.k_poly, precision=6, threshold=12))
         t.add_row("|1 - z^-mQ| at bands (dB)", ", ".join(f"{a:.1f}" for a in att))
         t.add_row("max amplification (dB)", f"{data['max_amplification_db']:.2f}")
-        t.add_row("stable / robust", f"{stable} / {robust}")
-        Console().print(t)
+        t.add_row("band error (verified)", f"{q.verification['band_error']:.2g}")
+        con.print(t)
+        if analysis is None:
+            return
+        m = Table(title=f"Loop with Q on {opts['plant']}: margins before -> after Q")
+        for col in (
+            "case",
+            "GM dB",
+            "PM deg",
+            "DM samples",
+            "peak |S| dB",
+            "peak |T| dB",
+            "stable",
+        ):
+            m.add_column(col)
+        for lab, b, a in zip(analysis.labels, analysis.before, analysis.after, strict=True):
+            m.add_row(
+                lab,
+                f"{_db(b.gain_margin_db)} -> {_db(a.gain_margin_db)}",
+                f"{_db(b.phase_margin_deg)} -> {_db(a.phase_margin_deg)}",
+                f"{_db(b.delay_margin_samples)} -> {_db(a.delay_margin_samples)}",
+                f"{_db(b.peak_s_db)} -> {_db(a.peak_s_db)}",
+                f"{_db(b.peak_t_db)} -> {_db(a.peak_t_db)}",
+                f"{b.stable} -> {a.stable}",
+            )
+        con.print(m)
 
     emit(data, opts["json_out"], human)
 

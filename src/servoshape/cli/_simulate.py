@@ -23,7 +23,7 @@ def simulate_cmd(
 ) -> None:
     """Closed-loop PES simulation with all NSS disturbances: NRPE 3σ, RPE p-p, PES 3σ per case."""
     from ..plants import get_plant
-    from ..sim import evaluate_track_following
+    from ..track_following import evaluate_track_following
 
     params = resolve_config(ctx, config, simulate_cmd)
     p = get_plant(str(params["plant"]))

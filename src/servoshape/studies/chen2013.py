@@ -101,8 +101,16 @@ from ..loopshape import (
     robust_stability,
     stable_inverse,
 )
-from ..lti import ContinuousModel, DiscreteModel, c2d, lift, modal_sum
+from ..lti import ContinuousModel, DiscreteModel, c2d
+from ..metrics import sigma3
 from ..plants import Plant, get_plant
+from ..plants.nss_loop import (
+    CROSSOVER_HZ,
+    baseline_controller,
+    hdd_inverse,
+    nominal_loop,
+    notched_plant,
+)
 from ..report.figures import save_figure
 
 __all__ = [
@@ -167,11 +175,6 @@ ROBUST_FAMILY = RobustFamily(
 ROBUST_MARGIN = 1e-4  # every closed-loop pole radius <= 1 - 1e-4, all 30 cases
 ROBUST_GAIN_MARGIN = 1.5  # ... also with Q scaled by 1.5
 
-# baseline PID (NSS units 1/1665) and its roll-off pole
-_PID = (4.0, 0.05, 120.0)
-_PID_POLE = 0.4
-_CROSSOVER_HZ = 1190.0
-
 # synthetic audio vibration: target PES peaks, resonator -3 dB widths (Hz)
 _AUDIO_PEAKS = (880.0, 1600.0)
 _AUDIO_WIDTHS = (150.0, 200.0)
@@ -191,97 +194,6 @@ EPS_NOISE_3SIGMA = 0.05  # rad/s, our sensor-noise choice
 
 def _plant() -> Plant:
     return get_plant("nss-v1")
-
-
-def _lifted(
-    cont: ContinuousModel, plant: Plant, *, loop_gain: float = 1.0, force: bool = True
-) -> DiscreteModel:
-    """Notches at Ts/2 then the plant, controller output held over Ts; lifted to Ts."""
-    assert plant.input_filter is not None
-    N = plant.input_filter
-    Pd = c2d(cont, plant.input_dt)
-    nn, npl = N.n_states, Pd.n_states
-    A = np.block([[N.A, np.zeros((nn, npl))], [Pd.B @ N.C, Pd.A]])
-    B = np.block([[N.B, np.zeros((nn, 1))], [Pd.B @ N.D, Pd.B]])
-    C = np.hstack([Pd.D @ N.C, Pd.C]) * loop_gain
-    D = np.hstack([Pd.D @ N.D, Pd.D]) * loop_gain
-    if not force:
-        B, D = B[:, :1], D[:, :1]
-    fast = DiscreteModel(A, B, C, D, plant.input_dt)
-    r = plant.multirate
-    out = lift(fast, r, held=[0])
-    names = ("u", *(f"force[{j}]" for j in range(r))) if force else ("u",)
-    return DiscreteModel(out.A, out.B, out.C, out.D, out.dt, names, ("position",))
-
-
-def notched_plant(variant: int = 0, loop_gain: float = 1.0, *, force: bool = True) -> DiscreteModel:
-    """The notched ``nss-v1`` plant at ``Ts`` (held input), the ``P`` of Fig. 2.
-
-    Parameters
-    ----------
-    variant : int
-        Mechanical variant 0..9.
-    loop_gain : float
-        Loop-gain perturbation (1, 1.1, 0.9 in the benchmark).
-    force : bool
-        Keep the force-disturbance inputs (one per ``Ts/2`` step).
-
-    Returns
-    -------
-    DiscreteModel
-        Inputs ``u`` (A, held) and ``force[0], force[1]`` (A), output position (track).
-
-    Examples
-    --------
-    >>> notched_plant().inputs
-    ('u', 'force[0]', 'force[1]')
-    """
-    p = _plant()
-    return _lifted(p.variant(variant), p, loop_gain=loop_gain, force=force)
-
-
-def baseline_controller() -> DiscreteModel:
-    """Our 1.19 kHz PID baseline for ``nss-v1`` (error track -> current A, at Ts).
-
-    Examples
-    --------
-    >>> C = baseline_controller()
-    >>> P = notched_plant(force=False)
-    >>> round(float(abs(P.freqresp([1190.0])[0, 0, 0] * C.freqresp([1190.0])[0, 0, 0])), 9)
-    1.0
-    """
-    p = _plant()
-    kp, ki, kd = _PID
-    a = _PID_POLE
-    num = np.convolve(np.array([kp + kd, -kp - 2 * kd + ki, kd]) / 1665.0, [1.0 - a])
-    den = np.convolve([1.0, -1.0], [1.0, -a])
-    Ass, Bss, Css, Dss = signal.tf2ss(num, den)
-    C0 = DiscreteModel(Ass, Bss, Css, Dss, p.dt)
-    P = notched_plant(force=False)
-    g = 1.0 / abs(P.freqresp([_CROSSOVER_HZ])[0, 0, 0] * C0.freqresp([_CROSSOVER_HZ])[0, 0, 0])
-    return DiscreteModel(C0.A, C0.B, g * C0.C, g * C0.D, p.dt, ("error",), ("current",))
-
-
-def hdd_inverse(delay: int = HDD_DELAY) -> InverseModel:
-    """ZPETC ``z^-m P_hat^-1`` of the first NSS mode behind the notches (see module notes).
-
-    Examples
-    --------
-    >>> inv = hdd_inverse()
-    >>> inv.method, inv.unstable_zeros.size, inv.relative_degree
-    ('zpetc', 2, 1)
-    """
-    p = _plant()
-    nom = p.nominal
-    first = modal_sum(nom.gain, [nom.modes[0]], delay=nom.delay)
-    P_hat = _lifted(first, p, force=False)
-    return stable_inverse(P_hat, delay, on_nmp="quiet")
-
-
-def nominal_loop(q: QDesign | None = None, *, force: bool = True) -> AddOnLoop:
-    """The nominal HDD loop of Fig. 2 (baseline when ``q`` is None)."""
-    inv = hdd_inverse(q.delay) if q is not None else None
-    return assemble_loop(notched_plant(force=force), baseline_controller(), q, inv)
 
 
 def hdd_designs(fs: float | None = None) -> dict[str, QDesign]:
@@ -394,10 +306,6 @@ def _audio_filters(base: AddOnLoop, fs: float) -> list[tuple[np.ndarray, np.ndar
     return filt
 
 
-def _three_sigma(x: np.ndarray) -> float:
-    return float(3.0 * np.std(x))
-
-
 def _welch(x: np.ndarray, fs: float) -> tuple[np.ndarray, np.ndarray]:
     n = min(4096, x.size // 4)
     f, pxx = signal.welch(x, fs=fs, nperseg=n)
@@ -508,7 +416,7 @@ def _eps_study(out: Path, quick: bool, rng: np.random.Generator) -> dict[str, An
     a = _scale_to(e_r[discard:], e_n[discard:], EPS_BASE_3SIGMA)
     base = a * e_r + e_n
     comp = eps_simulate(a * rip, noise, None, fixed=EPS_F0)
-    s_base, s_comp = _three_sigma(base[discard:]), _three_sigma(comp[discard:])
+    s_base, s_comp = sigma3(base[discard:]), sigma3(comp[discard:])
     # variable speed: the frequency follows the steering speed
     fvar = EPS_F0 * (1.0 + 0.4 * np.sin(2 * math.pi * 0.25 * t))
     ph = phase0 + 2 * math.pi * np.cumsum(fvar) * EPS_TS
@@ -518,7 +426,7 @@ def _eps_study(out: Path, quick: bool, rng: np.random.Generator) -> dict[str, An
     vbase = av * ev_r + e_n
     vfixed = eps_simulate(av * rip_v, noise, None, fixed=EPS_F0)
     vsched = eps_simulate(av * rip_v, noise, fvar)
-    sv = [_three_sigma(x[discard:]) for x in (vbase, vfixed, vsched)]
+    sv = [sigma3(x[discard:]) for x in (vbase, vfixed, vsched)]
     loop = eps_loop()
     stable = loop.is_stable()
     figs = _eps_figures(out, t, base, comp, vbase, vsched, fvar, fs, discard)
@@ -544,12 +452,12 @@ def _eps_study(out: Path, quick: bool, rng: np.random.Generator) -> dict[str, An
 
 
 def _scale_to(x: np.ndarray, y: np.ndarray, target3s: float) -> float:
-    """``a`` with ``3 std(a x + y) = target3s`` (a > 0)."""
+    """``a`` with ``sigma3(a x + y) = target3s`` (a > 0; the ``ddof=1`` std of metrics.sigma3)."""
     x = x - x.mean()
     y = y - y.mean()
     vx, cxy, vy = float(x @ x), float(x @ y), float(y @ y)
     n = x.size
-    t2 = (target3s / 3.0) ** 2 * n
+    t2 = (target3s / 3.0) ** 2 * (n - 1)
     disc = cxy * cxy - vx * (vy - t2)
     if disc < 0 or vy >= t2:
         msg = "the noise alone exceeds the target 3 sigma; lower the noise level"
@@ -825,7 +733,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     d_out = scale * audio + sensor
     w = np.column_stack([d_out, force])
     pes: dict[str, np.ndarray] = {"baseline": (scale * pes_audio + pes_noise)[discard:] * tp_pct}
-    s0 = _three_sigma(pes["baseline"])
+    s0 = sigma3(pes["baseline"])
 
     designs = hdd_designs(fs)
     inv = hdd_inverse()
@@ -841,7 +749,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     for lab, q in designs.items():
         loop = loops[lab]
         pes[lab] = _simulate(loop.closed_loop(), w)[discard:, 0] * tp_pct
-        s = _three_sigma(pes[lab])
+        s = sigma3(pes[lab])
         rc = robust_stability(loop, variants, labels)
         wb = loop.waterbed()
         rows.append(
@@ -879,7 +787,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     search_s = time.perf_counter() - t0
     rloop = assemble_loop(notched_plant(), baseline_controller(), rd.q, inv)
     pes["robust"] = _simulate(rloop.closed_loop(), w)[discard:, 0] * tp_pct
-    s_rob = _three_sigma(pes["robust"])
+    s_rob = sigma3(pes["robust"])
     rc_rob = robust_stability(rloop, variants, labels)
     wb_rob = rloop.waterbed()
     f_s = np.linspace(5.0, fs / 2, 4000)
@@ -1061,7 +969,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "baseline": {
             "controller": "PID P=4 I=0.05 D=120 (1/1665 units) x (1-0.4)/(1-0.4z^-1), "
             "gain set for 1.19 kHz crossover",
-            "crossover_hz": _CROSSOVER_HZ,
+            "crossover_hz": CROSSOVER_HZ,
             "stable_all_variants": base_rc.all_stable,
             "max_pole_radius": float(np.max(base_rc.max_pole_radius)),
             "max_s_db": base.waterbed()["max_s_db"],
