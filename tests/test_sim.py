@@ -330,3 +330,25 @@ def test_cli_simulate_errors(capsys):
     assert "no baseline controller" in capsys.readouterr().err
     assert main(["simulate", "nss-v1", "--revolutions", "1"]) == 2
     assert "--revolutions must be >= 3" in capsys.readouterr().err
+
+
+def test_engine_imports_no_loop_or_disturbance_module() -> None:
+    # layering: sim (engine) <- disturbances <- track_following; no cycle
+    import ast
+    from pathlib import Path
+
+    import servoshape.disturbances as dist_mod
+    import servoshape.sim as sim_mod
+
+    def imported(mod: object) -> set[str]:
+        tree = ast.parse(Path(mod.__file__).read_text())  # type: ignore[attr-defined]
+        out: set[str] = set()
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                out.add(node.module.lstrip("."))
+            elif isinstance(node, ast.Import):
+                out |= {a.name for a in node.names}
+        return out
+
+    assert not {"disturbances", "track_following"} & imported(sim_mod)
+    assert "track_following" not in imported(dist_mod)

@@ -229,3 +229,29 @@ def test_robust_search_is_deterministic(summary: tuple[dict[str, Any], Path]) ->
         b.n_pole_evaluations,
     )
     assert_allclose(a.pole_radius, b.pole_radius, rtol=0, atol=0)
+
+
+def test_no_library_module_imports_the_study() -> None:
+    # the baseline loop lives in plants/nss_loop.py; library code must not import a study
+    import ast
+
+    import servoshape
+
+    root = Path(servoshape.__file__).parent
+    offenders = []
+    for path in root.rglob("*.py"):
+        if "studies" in path.relative_to(root).parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                mod = node.module or ""
+                hit = "studies" in mod and (
+                    "chen2013" in mod or any(a.name == "chen2013" for a in node.names)
+                )
+            elif isinstance(node, ast.Import):
+                hit = any("studies.chen2013" in a.name for a in node.names)
+            else:
+                continue
+            if hit:
+                offenders.append(str(path.relative_to(root)))
+    assert offenders == []

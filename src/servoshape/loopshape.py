@@ -976,7 +976,8 @@ def _failure_reason(q: QDesign, coef: float, band_err: float, radius: float) -> 
         i = int(np.argmin(gaps))
         if gaps[i] < width:
             return (
-                f"design_q: bands {srt[i]:g} and {srt[i + 1]:g} Hz are {gaps[i]:.3g} Hz apart, "
+                f"design_q: bands {srt[i]:.10g} and {srt[i + 1]:.10g} Hz are {gaps[i]:.3g} Hz "
+                "apart, "
                 f"far inside the notch width (1 - alpha) fs/pi = {width:.3g} Hz of alpha = "
                 f"{min(q.alpha):g}, so the per-band sections cancel ({spec}); merge the bands, "
                 "space them further apart or lower alpha"
