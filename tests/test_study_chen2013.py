@@ -50,6 +50,19 @@ def test_mv_bound_consistent(summary: tuple[dict[str, Any], Path]) -> None:
     assert s["mv_bound_three_sigma_pct"] < s["three_sigma_before_pct"]
 
 
+def test_margins_in_summary(summary: tuple[dict[str, Any], Path]) -> None:
+    s, _ = summary
+    mb = s["baseline"]["margins"]
+    # the baseline is tuned to cross over at 1.19 kHz with about 38 deg (plants/nss_loop.py)
+    assert_allclose(mb["crossover_hz"], 1190.0, rtol=1e-6)
+    assert 36.0 < mb["phase_margin_deg"] < 40.0
+    for d in s["designs"]:
+        m = d["margins"]
+        assert m["stable"] is True  # all rows are nominally stable
+        assert m["peak_s_db"] >= mb["peak_s_db"]  # the waterbed never lowers the peak
+        assert m["gain_margin_db"] is not None
+
+
 def test_paper_facts_in_summary(summary: tuple[dict[str, Any], Path]) -> None:
     pf = summary[0]["paper_facts"]
     assert_allclose(pf["q993_low_db"], -35.0, atol=0.6)

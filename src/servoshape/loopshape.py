@@ -788,7 +788,13 @@ def _b0_roots(b0: FixedZeros) -> list[tuple[complex, int]]:
     roots: list[complex] = []
     for fac in b0.factors:
         f = np.trim_zeros(np.asarray(fac, float), "b")
-        if f.size > 1:
+        if f.size == 2:
+            roots.append(complex(-f[0] / f[1]))
+        elif f.size == 3:  # f0 + f1 t + f2 t^2 (stable form of the quadratic formula)
+            d = np.sqrt(complex(f[1] * f[1] - 4 * f[0] * f[2]))
+            qq = -0.5 * (f[1] + (d if f[1].real >= 0 else -d))
+            roots += [qq / f[2], f[0] / qq]
+        elif f.size > 3:
             roots += [complex(r) for r in np.roots(f[::-1])]
     groups: list[tuple[complex, int]] = []
     for r in roots:
@@ -912,10 +918,8 @@ def _parallel_sections(sec: Array, dt: float) -> DiscreteModel:
 
 def _q_model(q: QDesign) -> DiscreteModel:
     dt = q.dt
-    out: DiscreteModel = _fir_model(np.array([q.gain]), dt)
-    for fac in q.b0.factors:
-        out = out.series(_fir_model(np.asarray(fac, float), dt))
-    out = out.series(_parallel_sections(q.sections, dt))
+    # B_0 is a low-degree FIR (a few Table 1 factors): one shift register for the product
+    out = _fir_model(q.gain * q.b0.poly, dt).series(_parallel_sections(q.sections, dt))
     if q.eta is not None:
         w, al = q._w(), np.asarray(q.alpha)
         c = np.cos(w)
@@ -1000,6 +1004,7 @@ def design_q(
     b0: str | FixedZeros = "1",
     bandpass: float | None = None,
     gain: float = 1.0,
+    _verified: bool = True,
 ) -> QDesign:
     """Design the band-limited ``Q`` of Chen et al. (2013) from the Diophantine equation (10).
 
@@ -1085,7 +1090,7 @@ def design_q(
             raise ParameterError(msg)
     fz = b0 if isinstance(b0, FixedZeros) else parse_b0(b0, fs)
     q = _solve_q(bands, al, m, fs, fz, k, eta)
-    return dataclasses.replace(q, verification=_verify(q))
+    return dataclasses.replace(q, verification=_verify(q)) if _verified else q
 
 
 def _solve_q(
@@ -2705,8 +2710,8 @@ def design_q_robust(
     for i, (b0, a, eta, k) in enumerate(cands):
         key = (b0, a, eta)
         if key not in unit:
-            try:
-                q1 = design_q(bands_hz, a, m, fs, b0=b0, bandpass=eta, gain=1.0)
+            try:  # ranking only: the examined candidates are verified below
+                q1 = design_q(bands_hz, a, m, fs, b0=b0, bandpass=eta, gain=1.0, _verified=False)
             except ParameterError:
                 unit[key] = None  # e.g. a resonance zero on a band: not a member
             else:
@@ -2723,7 +2728,13 @@ def design_q_robust(
     n_eval = 0
     for n_checked, (var, i) in enumerate(ranked[:max_checks], start=1):
         b0, a, eta, k = cands[i]
-        q = design_q(bands_hz, a, m, fs, b0=b0, bandpass=eta, gain=k)
+        try:
+            q = design_q(bands_hz, a, m, fs, b0=b0, bandpass=eta, gain=k)
+        except ParameterError:  # fails its own specification: not a member
+            rejected.append(
+                (f"B0={b0}, alpha={_fmt(a)}, k={_fmt(k)}", 3.0 * math.sqrt(var), "design")
+            )
+            continue
         bad = -1
         for real in (_q_companion, _q_sos):
             Aq, Bq, Cq, Dq = real(q)

@@ -8,6 +8,9 @@ HDD audio-vibration rejection (Sec. 4.1, Table 2, Figs. 3-9)
     ``Ts/2`` in front of the plant, the PID output held over ``Ts``; the
     notched plant lifted to ``Ts`` is ``P`` of Fig. 2.
 
+    The baseline loop (notched plant, controller, inverse) is built in
+    :mod:`servoshape.plants.nss_loop` and re-exported here.
+
     *Baseline controller* (ours; the paper's is not published beyond "PID,
     1.19 kHz"): ``C(z) = g/1665 [4 + 0.05 z^-1/(1 - z^-1) + 120 (1 - z^-1)]
     (1 - 0.4)/(1 - 0.4 z^-1)``, i.e. the NSS PID structure with P = 4,
@@ -95,6 +98,7 @@ from ..loopshape import (
     assemble_loop,
     design_q,
     design_q_robust,
+    loop_margins,
     mv_bound_from_psd,
     mv_bound_from_signal,
     predict_pes_variance,
@@ -766,6 +770,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 "attenuation_db_at_bands": wb["attenuation_db_at_bands"],
                 "max_amplification_db": q.max_amplification_db(),
                 "q_high_freq_db": float(_db(q.q([fs / 2 * 0.999]))[0]),
+                "margins": loop_margins(loop).to_dict(),
                 "paper_three_sigma_pct": PAPER_TABLE2[lab][0],
                 "paper_reduction_pct": PAPER_TABLE2[lab][1],
                 "q_num": q.q_num.tolist(),
@@ -805,6 +810,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "attenuation_db_at_bands": wb_rob["attenuation_db_at_bands"],
             "max_amplification_db": rd.q.max_amplification_db(),
             "q_high_freq_db": float(_db(rd.q.q([fs / 2 * 0.999]))[0]),
+            "margins": loop_margins(rloop).to_dict(),
             "paper_three_sigma_pct": None,
             "paper_reduction_pct": None,
             "q_num": rd.q.q_num.tolist(),
@@ -973,6 +979,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "stable_all_variants": base_rc.all_stable,
             "max_pole_radius": float(np.max(base_rc.max_pole_radius)),
             "max_s_db": base.waterbed()["max_s_db"],
+            "margins": loop_margins(base).to_dict(),
         },
         "inverse": {
             "method": inv.method,
