@@ -158,6 +158,17 @@ def loopshape(
                 f"{b.stable} -> {a.stable}",
             )
         con.print(m)
+        for which in ("before", "after"):
+            w = analysis.worst(which)
+            con.print(
+                f"worst over the cases {which} Q: GM {_db(w['gain_margin_db'])} dB, "
+                f"PM {_db(w['phase_margin_deg'])} deg, DM {_db(w['delay_margin_samples'])} "
+                f"samples, peak |S| {_db(w['peak_s_db'])} dB, peak |T| {_db(w['peak_t_db'])} dB"
+            )
+        if not analysis.stable:
+            con.print("the nominal loop with this Q is UNSTABLE (see the stable column)")
+        elif not analysis.robust_all_variants:
+            con.print("some cases are unstable with this Q (see the stable column)")
 
     emit(data, opts["json_out"], human)
 
