@@ -1104,13 +1104,9 @@ def addon_firmware(
     if not (math.isfinite(k) and k != 0.0):
         msg = f"the Q gain k must be finite and non-zero; got {k!r}"
         raise ParameterError(msg)
-    q_sos = np.array(q.sos(), dtype=float)
+    q_sos, q_lag = q.cascade_sos()
     q_sos = q_sos / q_sos[:, 3:4]
     q_sos[0, :3] /= k  # sections of Q / k; k multiplies in the step
-    num = np.asarray(q.q_num, dtype=float)
-    q_lag = 0
-    while q_lag < num.size - 1 and num[q_lag] == 0.0:
-        q_lag += 1
     y0 = 1.0 if y_max is None else float(y_max)
     u0 = 1.0 if u_max is None else float(u_max)
     fw = _build(q, inv_sos, inv_lag, q_sos, q_lag, prefix, y0, u0, k, m)

@@ -652,6 +652,37 @@ class QDesign:
         sec = self.sections
         return np.column_stack([sec[:, :2], np.zeros(len(sec)), sec[:, 2:]])
 
+    def cascade_sos(self) -> tuple[Array, int]:
+        """``Q`` as cascaded second-order sections and a pure delay (firmware form).
+
+        Zeros from the expanded numerator :attr:`q_num` (a few bands: its
+        roots are well conditioned; an export verifies the result by
+        simulation), poles from the design's factors.  Returns ``(sos, lag)``
+        with scipy's row layout ``[b0, b1, b2, 1, a1, a2]`` and ``lag`` the
+        leading zero coefficients of ``q_num``.
+
+        Examples
+        --------
+        >>> sos, lag = design_q([3000.0], 0.945, 2, 26400.0).cascade_sos()
+        >>> sos.shape[1], lag
+        (6, 0)
+        """
+        num = np.asarray(self.q_num, dtype=float)
+        lag = 0
+        while lag < num.size - 1 and num[lag] == 0.0:
+            lag += 1
+        core = np.trim_zeros(num[lag:], "b")
+        zeros = np.roots(core) if core.size > 1 else np.zeros(0)
+        p = self._poles()
+        poles = np.concatenate([p, np.conj(p)])
+        if self.eta is not None:
+            poles = np.concatenate([poles, poles])
+        n = max(zeros.size, poles.size, 1)
+        z = np.concatenate([zeros, np.zeros(n - zeros.size)])
+        pp = np.concatenate([poles, np.zeros(n - poles.size)])
+        sos = np.asarray(signal.zpk2sos(z, pp, float(core[0]), pairing="nearest"))
+        return sos, lag
+
     def to_model(self) -> DiscreteModel:
         """``Q`` in state space (input e, output q): ``B_0`` FIR, parallel sections, band-pass.
 
