@@ -201,6 +201,34 @@ class Plant:
         """Exact ZOH model of one variant at ``dt`` (default: ``input_dt``), delay included."""
         return c2d(self.variant(variant), self.input_dt if dt is None else dt)
 
+    def loop_plant(
+        self, variant: int = 0, loop_gain: float = 1.0, *, model: ContinuousModel | None = None
+    ) -> DiscreteModel:
+        """The plant the controller sees, at ``dt``: input filter + plant, lifted.
+
+        The input filter (notches) in series with the plant at ``input_dt``;
+        when the plant input runs faster than the controller (``multirate >
+        1``) the pair is lifted to ``dt`` with the controller output held.
+        ``loop_gain`` scales the input; ``model`` replaces the variant's model
+        (e.g. a low-order ``P_hat``).  One definition for the seek set-up, the
+        stability check of plant files and local loop shaping.
+
+        Examples
+        --------
+        >>> get_plant("nss-v1").loop_plant().dt == get_plant("nss-v1").dt
+        True
+        """
+        from ..lti import lift
+
+        G = c2d(self.variant(variant) if model is None else model, self.input_dt)
+        if self.input_filter is not None:
+            G = self.input_filter.series(G)
+        if self.multirate > 1:
+            G = lift(G, self.multirate, held=[0], outputs="first")
+        if loop_gain != 1.0:
+            G = DiscreteModel(G.A, G.B * loop_gain, G.C, G.D * loop_gain, G.dt, G.inputs, G.outputs)
+        return G.select(outputs=[0]) if G.n_outputs > 1 else G
+
     def cases(self) -> list[tuple[int, float]]:
         """All evaluation cases as ``(variant, loop_gain)`` pairs, gain loop inner."""
         return [(v, g) for v in range(self.n_variants) for g in self.loop_gains]

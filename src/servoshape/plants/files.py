@@ -632,19 +632,11 @@ def _servo(label: str, plant: Plant, spec: _CommonSpec) -> Plant:
 
 def _check_stable(label: str, plant: Plant) -> None:
     """Every variant's loop with the file's controller must be stable (named if not)."""
-    from ..seek.setup import plant_seek_setup
+    from ..seek import ClosedLoop
 
     for i in range(plant.n_variants):
         for g in plant.loop_gains:
-            setup = plant_seek_setup(plant, variant=i)
-            loop = setup.loops[0]
-            if g != 1.0:
-                from ..seek import ClosedLoop
-                from ..seek.setup import _plant_model
-
-                G = _plant_model(plant, i, True)
-                G = DiscreteModel(G.A, G.B * g, G.C, G.D * g, G.dt, G.inputs, G.outputs)
-                loop = ClosedLoop.from_plant(G, plant.controller, references="r1")
+            loop = ClosedLoop.from_plant(plant.loop_plant(i, g), plant.controller, references="r1")
             rho = float(np.max(np.abs(loop.poles()))) if loop.model.n_states else 0.0
             if not rho < 1.0 - 1e-9:
                 msg = (

@@ -198,6 +198,7 @@ class BaselineLoop:
     controller: DiscreteModel
     cases: tuple[DiscreteModel, ...]
     case_labels: tuple[str, ...]
+    phat: DiscreteModel | None = None
 
     @property
     def fs(self) -> float:
@@ -205,8 +206,10 @@ class BaselineLoop:
         return 1.0 / self.plant.dt
 
     def inverse(self, delay: int) -> InverseModel:
-        """``z^-m P_hat^-1`` for delay ``m``."""
-        return hdd_inverse(delay)
+        """``z^-m P_hat^-1`` for delay ``m`` (ZPETC of :attr:`phat`, or the NSS model)."""
+        if self.phat is None:
+            return hdd_inverse(delay)
+        return stable_inverse(self.phat, int(delay), on_nmp="quiet")
 
     def loop(self, q: QDesign | None = None) -> AddOnLoop:
         """The nominal loop of Fig. 2 (baseline when ``q`` is None)."""
@@ -234,14 +237,20 @@ class BaselineLoop:
         )
 
 
-@functools.lru_cache(maxsize=4)
-def baseline_loop(name: str = "nss-v1") -> BaselineLoop:
-    """The baseline loop of a plant that has one for local loop shaping (``nss-v1``).
+def baseline_loop(plant: str | Plant = "nss-v1") -> BaselineLoop:
+    """The baseline loop of a plant for local loop shaping, with its evaluation cases.
+
+    ``nss-v1``: the notched plant, the baseline controller and the NSS
+    inverse above.  Any other plant with a feedback controller (a plant file's
+    ``[controller]``): :meth:`Plant.loop_plant` of every variant and loop
+    gain, and ``P_hat`` = its rigid body (the modal table's ``freq = 0``
+    modes, with the delay) -- the low-order nominal model the paper inverts
+    -- or the whole nominal model if it has no rigid body.
 
     Raises
     ------
     ParameterError
-        For a plant without one (the message lists those that have one).
+        For a plant without a controller.
 
     Examples
     --------
@@ -249,12 +258,33 @@ def baseline_loop(name: str = "nss-v1") -> BaselineLoop:
     >>> len(bl.cases), round(bl.fs)
     (30, 26400)
     """
-    if name not in LOOPSHAPE_PLANTS:
+    if isinstance(plant, str) and plant in LOOPSHAPE_PLANTS:
+        return _nss_baseline(plant)
+    from ._base import resolve_plant
+
+    p = resolve_plant(plant)
+    if p.controller is None:
         msg = (
-            f"--plant {name!r}: local loop shaping has a baseline loop for "
-            f"{list(LOOPSHAPE_PLANTS)}; omit --plant for the Q design alone"
+            f"--plant {p.name!r}: has no feedback controller to shape; give the plant file a "
+            f"[controller] (or use {list(LOOPSHAPE_PLANTS)}); omit --plant for the Q design alone"
         )
         raise ParameterError(msg)
+    nom = p.nominal
+    rigid = [m for m in nom.modes if m.freq == 0.0]
+    phat_c = modal_sum(nom.gain, rigid, delay=nom.delay) if rigid else nom
+    cases = p.cases()
+    return BaselineLoop(
+        name=p.name,
+        plant=p.loop_plant(0),
+        controller=p.controller,
+        cases=tuple(p.loop_plant(v, g) for v, g in cases),
+        case_labels=tuple(f"{p.variant_labels[v]}, gain {g:g}" for v, g in cases),
+        phat=p.loop_plant(0, model=phat_c),
+    )
+
+
+@functools.lru_cache(maxsize=4)
+def _nss_baseline(name: str) -> BaselineLoop:
     p = get_plant(name)
     cases = p.cases()
     return BaselineLoop(

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ParameterError
-from ..lti import DiscreteModel, lift
+from ..lti import DiscreteModel
 from .closedloop import ClosedLoop
 
 Array = np.ndarray
@@ -160,13 +160,12 @@ def _rigid_accel_gain(plant: Plant, dt: float) -> float | None:
 
 
 def _plant_model(plant: Plant, variant: int, closed_loop: bool) -> DiscreteModel:
-    """The plant the seek sees: input filter + plant, at the seek's period."""
+    """The plant the seek sees: at ``dt`` in closed loop, at ``input_dt`` in open loop."""
+    if closed_loop:
+        return plant.loop_plant(variant)
     G = plant.discrete(variant)  # at input_dt, input delay included
     if plant.input_filter is not None:
         G = plant.input_filter.series(G)
-    r = plant.multirate
-    if closed_loop and r > 1:
-        G = lift(G, r, held=[0], outputs="first")
     return G.select(outputs=[0]) if G.n_outputs > 1 else G
 
 
