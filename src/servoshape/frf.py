@@ -1,0 +1,1134 @@
+"""Measured frequency responses (FRF) to modal plant files.
+
+:func:`read_frf` reads a dynamic-signal-analyser table (CSV), :func:`fit_frf`
+fits a modal model to it and returns an :class:`FRFFit`, whose
+:meth:`FRFFit.write_plant_file` writes a plant file that
+:func:`servoshape.load_plant_file` and ``servoshape plant show`` accept.
+
+**CSV format.**  A header line, then one row per frequency; ``#`` lines and
+blank lines are skipped; fields are separated by ``,`` (or ``;`` or tabs, as
+the header is).  Columns (case-insensitive):
+
+* ``freq_hz`` (or ``freq``, ``frequency``, ``frequency_hz``): Hz, > 0,
+  strictly increasing within each drive;
+* the response, exactly one of ``mag_db, phase_deg`` / ``mag, phase_deg``
+  (linear magnitude, > 0) / ``re, im``;
+* optional ``variant``: a label per row; each label is one drive and becomes
+  one variant of the plant (the first label met is the nominal, variant 0);
+* optional ``coherence`` (read and ignored).
+
+**Model** of each drive, ``s = j 2 pi f``::
+
+    H(s) = exp(-s tau) * [ c2/s^2 + c1/s + sum_i (b_i s + k_i)/(s^2 + 2 z_i w_i s + w_i^2) ]
+
+The rigid-body terms ``c2/s^2 + c1/s`` are optional (``rigid_body``).  The
+plant file holds it as ``gain`` and modes ``freq = w_i / 2 pi``, ``zeta = z_i``,
+``residue = k_i / gain``, ``residue_s = b_i / gain`` (the rigid body is the mode
+at ``freq = 0``), and ``delay = tau``.
+
+**Algorithm** (pole-residue forms only, no polynomials): relaxed vector
+fitting (Gustavsen 2006) of the delay-compensated response with
+complex-conjugate pole pairs, the rigid-body double pole at ``s = 0`` kept
+fixed and the weight ``1/|H|`` (relative error, i.e. dB and degrees); pairs
+are added one at a time where the weighted error peaks ("greedy" starting
+poles).  The delay comes from a grid of VF fits, the order (``order="auto"``)
+from the Bayesian information criterion of the weighted residual.  Finally
+Levenberg-Marquardt refines every parameter (``w, z, b, k, c1, c2, tau``) on
+the same weighted error with an analytic Jacobian.  Why this combination is
+measured in ``benchmarks/fit.py`` (see ``docs/own-plant.md``).
+"""
+
+from __future__ import annotations
+
+__all__ = ["FRF", "FRFFit", "FRFVariantFit", "fit_frf", "read_frf"]
+
+import json
+import math
+import os
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+import scipy.linalg as sla
+import scipy.optimize as so
+
+from ._io import atomic_write_text
+from .budget import check_samples
+from .errors import ConfigError, ParameterError, check_positive
+from .lti import ContinuousModel, Mode, modal_sum
+
+Array = np.ndarray
+
+_FREQ_NAMES = ("freq_hz", "freq", "frequency", "frequency_hz")
+_RESPONSE_SETS = (("mag_db", "phase_deg"), ("mag", "phase_deg"), ("re", "im"))
+_IGNORED = ("coherence",)
+_MIN_POINTS = 8
+_SEARCH_POINTS = 700
+MAX_ORDER = 16
+
+
+# ---------------------------------------------------------------- reading
+
+
+@dataclass(frozen=True)
+class FRF:
+    """One measured frequency response (one drive).
+
+    Parameters
+    ----------
+    freq : ndarray, shape (n,)
+        Frequencies in Hz, > 0, strictly increasing.
+    response : ndarray of complex, shape (n,)
+        Output/input response at ``freq`` (plant units, e.g. track/A).
+    label : str
+        The drive's label (the CSV ``variant`` value, or ``"nominal"``).
+    source : str
+        Where it came from (file name), used in error messages.
+
+    Examples
+    --------
+    >>> f = np.array([10.0, 20.0])
+    >>> FRF(f, 1 / (2j * np.pi * f) ** 2).response.shape
+    (2,)
+    """
+
+    freq: Array
+    response: Array
+    label: str = "nominal"
+    source: str = "FRF"
+
+    def __post_init__(self) -> None:
+        f = np.asarray(self.freq, dtype=float)
+        h = np.asarray(self.response, dtype=complex)
+        where = f"{self.source} ({self.label})"
+        if f.ndim != 1 or h.shape != f.shape:
+            msg = (
+                f"{where}: freq and response must be 1-D of the same length, got shapes "
+                f"{f.shape} and {h.shape}; pass one response value per frequency"
+            )
+            raise ParameterError(msg)
+        if not (np.all(np.isfinite(f)) and np.all(np.isfinite(h))):
+            msg = f"{where}: freq and response must be finite (no NaN or inf); remove those points"
+            raise ParameterError(msg)
+        if f.size and (f[0] <= 0 or np.any(np.diff(f) <= 0)):
+            msg = (
+                f"{where}: freq must be > 0 and strictly increasing, got {f[:3].tolist()}...; "
+                "sort the points and remove duplicates"
+            )
+            raise ParameterError(msg)
+        if np.any(h == 0):
+            msg = f"{where}: response must be non-zero (its magnitude is the fit weight)"
+            raise ParameterError(msg)
+        object.__setattr__(self, "freq", f)
+        object.__setattr__(self, "response", h)
+
+
+def _decode(raw: bytes, label: str) -> str:
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        msg = (
+            f"{label}: line {line}: not valid UTF-8 (byte 0x{raw[exc.start]:02x}); "
+            "save the file as UTF-8"
+        )
+        raise ConfigError(msg) from exc
+    return text.removeprefix("\ufeff")
+
+
+def _split(line: str, sep: str | None) -> list[str]:
+    return [x.strip() for x in (line.split(sep) if sep else line.split())]
+
+
+def _columns(names: list[str], label: str, line: int) -> tuple[int, tuple[str, str], int | None]:
+    seen: dict[str, int] = {}
+    for j, n in enumerate(names):
+        if n in seen:
+            msg = f"{label}: line {line}: column {n!r} appears twice; give each column once"
+            raise ConfigError(msg)
+        seen[n] = j
+    allowed = {*_FREQ_NAMES, "variant", *_IGNORED, *(c for pair in _RESPONSE_SETS for c in pair)}
+    for n in names:
+        if n not in allowed:
+            msg = (
+                f"{label}: line {line}: unknown column {n!r}; the columns are freq_hz, then "
+                "mag_db,phase_deg or mag,phase_deg or re,im, optional variant and coherence"
+            )
+            raise ConfigError(msg)
+    freq = [n for n in names if n in _FREQ_NAMES]
+    if len(freq) != 1:
+        what = "no frequency column" if not freq else f"several frequency columns {freq}"
+        msg = f"{label}: line {line}: {what}; give exactly one column named freq_hz"
+        raise ConfigError(msg)
+    present = [pair for pair in _RESPONSE_SETS if all(c in seen for c in pair)]
+    partial = [c for pair in _RESPONSE_SETS for c in pair if c in seen]
+    used = {c for pair in present for c in pair}
+    if len(present) != 1 or set(partial) != used:
+        got = ", ".join(names)
+        kind = "ambiguous" if len(present) > 1 or (present and set(partial) != used) else "missing"
+        msg = (
+            f"{label}: line {line}: {kind} response columns (header: {got}); give exactly "
+            "one of mag_db,phase_deg or mag,phase_deg or re,im"
+        )
+        raise ConfigError(msg)
+    pair = present[0]
+    return seen[freq[0]], pair, seen.get("variant")
+
+
+def read_frf(path: str | os.PathLike[str]) -> tuple[FRF, ...]:
+    """Read a measured FRF table (CSV, format in the module docstring).
+
+    Parameters
+    ----------
+    path : str or path-like
+        The CSV file.
+
+    Returns
+    -------
+    tuple of FRF
+        One per drive (``variant`` label) in order of first appearance; one
+        ``"nominal"`` FRF if there is no ``variant`` column.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the file and the line or column: not UTF-8, empty,
+        missing or ambiguous columns, a row with the wrong number of fields,
+        a value that is not a number, NaN or inf, a negative or zero ``mag``,
+        a frequency <= 0, not increasing or duplicated.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> p = Path(tempfile.mkdtemp()) / "frf.csv"
+    >>> _ = p.write_text("# demo\\nfreq_hz,re,im\\n10,-2.5e-4,0\\n20,-6.3e-5,0\\n")
+    >>> (frf,) = read_frf(p)
+    >>> frf.freq.tolist(), frf.label
+    ([10.0, 20.0], 'nominal')
+    """
+    p = Path(path)
+    label = str(p)
+    if not p.is_file():
+        msg = f"{label}: file does not exist; pass the path of an FRF .csv file"
+        raise ConfigError(msg)
+    check_samples("FRF", p.stat().st_size / 4, what="FRF file characters/4")
+    text = _decode(p.read_bytes(), label)
+    rows: list[tuple[int, str]] = []
+    for i, raw_line in enumerate(text.splitlines(), start=1):
+        s = raw_line.strip()
+        if s and not s.startswith("#"):
+            rows.append((i, s))
+    if not rows:
+        msg = (
+            f"{label}: empty file (no header and no data); write a header freq_hz,mag_db,phase_deg"
+        )
+        raise ConfigError(msg)
+    head_line, head = rows[0]
+    sep = next((c for c in (",", ";", "\t") if c in head), None)
+    names = [n.lower() for n in _split(head, sep)]
+    jf, (ja_name, jb_name), jv = _columns(names, label, head_line)
+    ja, jb = names.index(ja_name), names.index(jb_name)
+    if len(rows) == 1:
+        msg = f"{label}: line {head_line}: a header but no data rows; add one row per frequency"
+        raise ConfigError(msg)
+    groups: dict[str, tuple[list[float], list[complex], list[int]]] = {}
+    for line, s in rows[1:]:
+        fields = _split(s, sep)
+        if len(fields) != len(names):
+            msg = (
+                f"{label}: line {line}: {len(fields)} fields but the header has {len(names)} "
+                f"({', '.join(names)})"
+            )
+            raise ConfigError(msg)
+
+        def num(j: int, line: int = line, fields: list[str] = fields) -> float:
+            try:
+                v = float(fields[j])
+            except ValueError:
+                msg = f"{label}: line {line}, column {names[j]}: not a number, got {fields[j]!r}"
+                raise ConfigError(msg) from None
+            if not math.isfinite(v):
+                msg = (
+                    f"{label}: line {line}, column {names[j]}: must be finite (no NaN or inf), "
+                    f"got {fields[j]!r}; remove or re-measure the point"
+                )
+                raise ConfigError(msg)
+            return v
+
+        f, a, b = num(jf), num(ja), num(jb)
+        if f <= 0:
+            msg = f"{label}: line {line}, column {names[jf]}: must be > 0 Hz, got {f!r}"
+            raise ConfigError(msg)
+        if ja_name == "mag" and a <= 0:
+            msg = (
+                f"{label}: line {line}, column mag: a linear magnitude must be > 0, got {a!r}; "
+                "use mag_db for decibels or re,im for signed values"
+            )
+            raise ConfigError(msg)
+        if ja_name == "mag_db":
+            h = 10 ** (a / 20) * complex(math.cos(math.radians(b)), math.sin(math.radians(b)))
+        elif ja_name == "mag":
+            h = a * complex(math.cos(math.radians(b)), math.sin(math.radians(b)))
+        else:
+            h = complex(a, b)
+            if h == 0:
+                msg = f"{label}: line {line}, columns re,im: the response is 0; remove the point"
+                raise ConfigError(msg)
+        key = "nominal" if jv is None else fields[jv]
+        fs, hs, ls = groups.setdefault(key, ([], [], []))
+        if fs and f <= fs[-1]:
+            what = "duplicated" if f == fs[-1] else "not increasing"
+            msg = (
+                f"{label}: line {line}, column {names[jf]}: frequency {f!r} is {what} "
+                f"(previous {fs[-1]!r} on line {ls[-1]}"
+                + ("" if jv is None else f", variant {key!r}")
+                + "); sort by frequency and remove duplicates"
+            )
+            raise ConfigError(msg)
+        fs.append(f)
+        hs.append(h)
+        ls.append(line)
+    return tuple(FRF(np.array(fs), np.array(hs), key, label) for key, (fs, hs, _) in groups.items())
+
+
+# ---------------------------------------------------------------- the modal model
+
+
+@dataclass(frozen=True)
+class _Modal:
+    """Resonances ``(w, z, b, k)`` (rad/s), rigid body ``c2/s^2 + c1/s``, delay (s)."""
+
+    w: Array
+    z: Array
+    b: Array
+    k: Array
+    c2: float
+    c1: float
+    tau: float
+    rigid: bool
+
+    def response(self, s: Array) -> Array:
+        h = np.zeros(s.shape, dtype=complex)
+        if self.rigid:
+            h += self.c2 / s**2 + self.c1 / s
+        for w, z, b, k in zip(self.w, self.z, self.b, self.k, strict=True):
+            h += (b * s + k) / (s * s + 2 * z * w * s + w * w)
+        return np.asarray(h * np.exp(-s * self.tau))
+
+    def with_tau(self, tau: float) -> _Modal:
+        return _Modal(self.w, self.z, self.b, self.k, self.c2, self.c1, tau, self.rigid)
+
+
+def _basis(s: Array, poles: Array) -> Array:
+    """Real-coefficient partial-fraction basis (pairs given once, Im > 0).
+
+    A real pole ``a`` gives ``1/(s-a)``; a pair ``a, a*`` gives
+    ``1/(s-a) + 1/(s-a*)`` and ``j/(s-a) - j/(s-a*)``.
+    """
+    cols = []
+    for a in poles:
+        if a.imag == 0.0:
+            cols.append(1.0 / (s - a.real))
+        else:
+            p, q = 1.0 / (s - a), 1.0 / (s - np.conj(a))
+            cols.append(p + q)
+            cols.append(1j * p - 1j * q)
+    return np.stack(cols, axis=1) if cols else np.zeros((s.size, 0), dtype=complex)
+
+
+def _realize(poles: Array) -> tuple[Array, Array]:
+    """Real block-diagonal ``(A, b)`` with ``c^T (sI - A)^-1 b`` equal to the basis sum."""
+    n = sum(1 if a.imag == 0.0 else 2 for a in poles)
+    A = np.zeros((n, n))
+    b = np.zeros(n)
+    i = 0
+    for a in poles:
+        if a.imag == 0.0:
+            A[i, i] = a.real
+            b[i] = 1.0
+            i += 1
+        else:
+            A[i : i + 2, i : i + 2] = [[a.real, a.imag], [-a.imag, a.real]]
+            b[i] = 2.0
+            i += 2
+    return A, b
+
+
+def _ri(M: Array) -> Array:
+    return np.concatenate([M.real, M.imag], axis=0)
+
+
+def _lstsq(M: Array, y: Array) -> Array:
+    """Column-scaled least squares by the normal equations (small column count)."""
+    scale = np.linalg.norm(M, axis=0)
+    scale[scale == 0.0] = 1.0
+    Ms = M / scale
+    G = np.einsum("ij,ik->jk", Ms, Ms)
+    G[np.diag_indices_from(G)] *= 1.0 + 1e-12
+    try:
+        x = sla.cho_solve(sla.cho_factor(G, check_finite=False), Ms.T @ y, check_finite=False)
+    except np.linalg.LinAlgError:
+        x = np.linalg.lstsq(Ms, y, rcond=None)[0]
+    return np.asarray(x / scale)
+
+
+def _fixed_cols(s: Array, rigid: bool) -> Array:
+    if not rigid:
+        return np.zeros((s.size, 0), dtype=complex)
+    return np.stack([1.0 / s**2, 1.0 / s], axis=1)
+
+
+def _tidy(new: Array, wmin: float) -> Array:
+    """Stable poles, pairs once (Im > 0); real poles kept in pairs (an odd one made complex)."""
+    new = np.where(new.real > 0, -new.real + 1j * new.imag, new)
+    tol = 1e-9 * np.maximum(np.abs(new), wmin)
+    real = np.sort(new[np.abs(new.imag) <= tol].real)
+    real = np.minimum(real, -1e-3 * wmin)
+    out = list(new[new.imag > tol])
+    if real.size % 2:
+        a = float(real[-1])
+        real = real[:-1]
+        out.append(complex(a, 0.05 * abs(a)))
+    out += [complex(r, 0.0) for r in real]
+    return np.array(out, dtype=complex)
+
+
+def _vector_fit(
+    s: Array, h: Array, weight: Array, poles: Array, *, rigid: bool, iterations: int
+) -> Array:
+    """Relocate ``poles`` by relaxed vector fitting of ``h``; the rigid double pole stays."""
+    if poles.size == 0:
+        return poles
+    wmin = float(np.min(np.abs(s)))
+    fixed = _fixed_cols(s, rigid)
+    n_s = s.size
+    lam = float(np.linalg.norm(weight * h)) / n_s
+    for _ in range(iterations):
+        phi = _basis(s, poles)
+        nn = phi.shape[1] + fixed.shape[1]
+        wcol = weight[:, None]
+        # sum c phi + fixed - h (sum ct phi + d) = 0, relaxed: d free with Re sum sigma = n_s
+        M = np.concatenate(
+            [wcol * phi, wcol * fixed, -(wcol * h[:, None]) * phi, -(weight * h)[:, None]], axis=1
+        )
+        rel = np.zeros(M.shape[1])
+        rel[nn:] = np.concatenate([np.sum(phi, axis=0).real, [n_s]])
+        A = np.vstack([_ri(M), lam * rel[None, :]])
+        y = np.zeros(A.shape[0])
+        y[-1] = lam * n_s
+        x = _lstsq(A, y)
+        ct, d = x[nn:-1], float(x[-1])
+        if abs(d) < 1e-8:
+            d = math.copysign(1e-8, d)
+        Ar, br = _realize(poles)
+        new = _tidy(np.linalg.eigvals(Ar - np.outer(br, ct) / d), wmin)
+        same = new.size == poles.size and bool(
+            np.all(np.abs(np.sort_complex(new) - np.sort_complex(poles)) <= 1e-7 * np.abs(new))
+        )
+        poles = new
+        if same:
+            break
+    return poles
+
+
+def _residues(s: Array, h: Array, weight: Array, poles: Array, *, rigid: bool) -> _Modal:
+    """Least-squares residues for fixed poles; the modal model (delay 0)."""
+    phi = np.concatenate([_basis(s, poles), _fixed_cols(s, rigid)], axis=1)
+    if phi.shape[1] == 0:
+        z0 = np.zeros(0)
+        return _Modal(z0, z0, z0, z0, 0.0, 0.0, 0.0, rigid)
+    x = _lstsq(_ri(phi * weight[:, None]), _ri((weight * h)[:, None])[:, 0])
+    ws: list[float] = []
+    zs: list[float] = []
+    bs: list[float] = []
+    ks: list[float] = []
+    reals: list[tuple[float, float]] = []
+    i = 0
+    for a in poles:
+        if a.imag == 0.0:
+            reals.append((a.real, float(x[i])))
+            i += 1
+            continue
+        r = complex(x[i], x[i + 1])
+        i += 2
+        w = abs(a)
+        ws.append(w)
+        zs.append(-a.real / w)
+        # r/(s-a) + r*/(s-a*) = (2 Re(r) s - 2 Re(r a*)) / (s^2 - 2 Re(a) s + |a|^2)
+        bs.append(2 * r.real)
+        ks.append(-2 * (r * a.conjugate()).real)
+    for j in range(0, len(reals) - 1, 2):
+        (p1, r1), (p2, r2) = reals[j], reals[j + 1]
+        w = math.sqrt(p1 * p2)
+        ws.append(w)
+        zs.append(-(p1 + p2) / (2 * w))
+        bs.append(r1 + r2)
+        ks.append(-(r1 * p2 + r2 * p1))
+    c2, c1 = (float(x[i]), float(x[i + 1])) if rigid else (0.0, 0.0)
+    o = np.argsort(ws)
+    arr = [np.asarray(v, dtype=float)[o] for v in (ws, zs, bs, ks)]
+    return _Modal(arr[0], arr[1], arr[2], arr[3], c2, c1, 0.0, rigid)
+
+
+def _wrms(s: Array, h: Array, weight: Array, m: _Modal) -> float:
+    e = weight * (m.response(s) - h)
+    return float(np.sqrt(np.mean(np.abs(e) ** 2)))
+
+
+def _smooth(e: Array, width: int = 5) -> Array:
+    if e.size <= width:
+        return e
+    return np.convolve(e, np.ones(width) / width, mode="same")
+
+
+def _bic(n_points: int, n_params: int, wrms: float, floor: float) -> float:
+    """BIC of a fit with ``2 n_points`` real residuals of RMS ``wrms`` (floored)."""
+    return 2 * n_points * math.log(wrms**2 + floor**2) + n_params * math.log(2 * n_points)
+
+
+def _n_params(n_pairs: int, rigid: bool) -> int:
+    return 4 * n_pairs + (2 if rigid else 0) + 1
+
+
+@dataclass(frozen=True)
+class _Step:
+    model: _Modal
+    poles: Array
+    wrms: float
+    bic: float
+
+
+def _greedy(
+    s: Array,
+    h: Array,
+    weight: Array,
+    tau: float,
+    *,
+    rigid: bool,
+    n_max: int,
+    auto: bool,
+    floor: float,
+    iterations: int = 4,
+    ref: Sequence[float] = (),
+) -> list[_Step]:
+    """VF fits with 0, 1, ... pairs, each new pair started where the weighted error peaks.
+
+    With ``auto``, stops two steps after the BIC stopped improving; stops early
+    too when the error is over twice ``ref[n]`` (another delay's trace) from 3 pairs on.
+    """
+    hd = h * np.exp(s * tau)
+    w_abs = np.abs(s)
+    poles = np.zeros(0, dtype=complex)
+    steps: list[_Step] = []
+    best = math.inf
+    since = 0
+    for n in range(n_max + 1):
+        poles = _vector_fit(s, hd, weight, poles, rigid=rigid, iterations=iterations)
+        m = _residues(s, hd, weight, poles, rigid=rigid).with_tau(tau)
+        e = _wrms(s, h, weight, m)
+        bic = _bic(s.size, _n_params(m.w.size, rigid), e, floor)
+        steps.append(_Step(m, poles, e, bic))
+        if n >= 3 and n < len(ref) and e > 2.0 * ref[n]:
+            break
+        if auto:
+            if bic < best - 1e-9:
+                best, since = bic, 0
+            else:
+                since += 1
+                if since >= 2:
+                    break
+        if n == n_max:
+            break
+        err = np.abs(weight * (m.response(s) - h))
+        k = int(np.argmax(_smooth(err)))
+        wk = float(w_abs[k])
+        poles = np.concatenate([poles, [complex(-0.02 * wk, wk)]])
+    return steps
+
+
+def _below(step: _Step, nyq: float) -> bool:
+    return bool(np.all(step.model.w < 2 * math.pi * nyq))
+
+
+def _pack(m: _Modal, fit_delay: bool) -> Array:
+    x = np.concatenate([np.log(m.w), np.log(np.maximum(m.z, 1e-6)), m.b, m.k])
+    if m.rigid:
+        x = np.concatenate([x, [m.c2, m.c1]])
+    if fit_delay:
+        x = np.concatenate([x, [m.tau]])
+    return x
+
+
+def _unpack(x: Array, n: int, rigid: bool, fit_delay: bool, tau: float) -> _Modal:
+    i = 4 * n
+    c2 = c1 = 0.0
+    if rigid:
+        c2, c1 = float(x[i]), float(x[i + 1])
+        i += 2
+    t = float(x[i]) if fit_delay else tau
+    return _Modal(
+        np.exp(x[:n]), np.exp(x[n : 2 * n]), x[2 * n : 3 * n], x[3 * n : 4 * n], c2, c1, t, rigid
+    )
+
+
+def _polish(
+    s: Array, h: Array, weight: Array, start: _Modal, *, fit_delay: bool, max_nfev: int = 60
+) -> tuple[_Modal, int]:
+    """Levenberg-Marquardt on every modal parameter (and the delay); analytic Jacobian."""
+    n = start.w.size
+    wh = weight * h
+    sc = s[:, None]
+
+    def pieces(x: Array) -> tuple[_Modal, Array, Array, Array, Array]:
+        m = _unpack(x, n, start.rigid, fit_delay, start.tau)
+        e = np.exp(-s * m.tau)
+        den = sc**2 + 2 * (m.z * m.w)[None, :] * sc + (m.w**2)[None, :]
+        num = m.b[None, :] * sc + m.k[None, :]
+        core = np.sum(num / den, axis=1)
+        if m.rigid:
+            core = core + m.c2 / s**2 + m.c1 / s
+        return m, e, den, num, core
+
+    def fun(x: Array) -> Array:
+        _, e, _, _, core = pieces(x)
+        r = weight * core * e - wh
+        return np.concatenate([r.real, r.imag])
+
+    def jac(x: Array) -> Array:
+        m, e, den, num, core = pieces(x)
+        we = (weight * e)[:, None]
+        q = we * num / den**2
+        cols = [
+            -q * (2 * m.z[None, :] * sc + 2 * m.w[None, :]) * m.w[None, :],  # d/d log w
+            -q * (2 * m.w[None, :] * sc) * m.z[None, :],  # d/d log z
+            we * sc / den,  # d/d b
+            we / den,  # d/d k
+        ]
+        if m.rigid:
+            cols += [we * (1.0 / s**2)[:, None], we * (1.0 / s)[:, None]]
+        if fit_delay:
+            cols.append((-s * weight * core * e)[:, None])
+        J = np.concatenate(cols, axis=1)
+        return np.concatenate([J.real, J.imag], axis=0)
+
+    x0 = _pack(start, fit_delay)
+    if x0.size == 0:
+        return start, 0
+    res = so.least_squares(
+        fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10
+    )
+    out = _unpack(res.x, n, start.rigid, fit_delay, start.tau)
+    if not np.all(np.isfinite(res.x)) or _wrms(s, h, weight, out) > _wrms(s, h, weight, start):
+        return start, int(res.nfev)
+    return out, int(res.nfev)
+
+
+def _noise_floor(h: Array) -> float:
+    """Relative complex noise level from second differences along frequency (median, robust)."""
+    if h.size < 5:
+        return 0.0
+    d2 = (h[:-2] - 2 * h[1:-1] + h[2:]) / np.abs(h[1:-1])
+    return float(math.sqrt(float(np.median(np.abs(d2) ** 2)) / (6 * math.log(2.0))))
+
+
+def _has_rigid_body(f: Array, h: Array) -> bool:
+    """A log-log magnitude slope steeper than -20 dB/decade over the lowest band means 1/s^2."""
+    n = max(5, f.size // 10)
+    lf, lh = np.log10(f[:n]), np.log10(np.abs(h[:n]))
+    if np.ptp(lf) <= 0:
+        return False
+    slope = float(np.polyfit(lf, lh, 1)[0])
+    return slope < -1.0
+
+
+# ---------------------------------------------------------------- the result
+
+
+@dataclass(frozen=True)
+class FRFVariantFit:
+    """The fit of one drive (one plant variant).
+
+    Attributes
+    ----------
+    label : str
+        The drive's label.
+    gain : float
+        Overall gain of the modal table (the rigid-body ``c2`` if there is a
+        rigid body, else the largest ``|k_i|``).
+    modes : tuple of Mode
+        The modal table relative to ``gain``; the rigid body (``freq = 0``)
+        first if present, then the resonances by frequency.
+    delay : float
+        Input delay, s.
+    rigid_body : bool
+        Whether the model has the rigid-body terms ``c2/s^2 + c1/s``.
+    n_modes : int
+        Number of resonances (second-order sections, rigid body excluded).
+    err_db_max, err_db_rms : float
+        Magnitude error ``20 log10(|H_fit/H|)`` over the measured points, dB.
+    err_deg_max, err_deg_rms : float
+        Phase error ``angle(H_fit/H)``, degrees.
+    weighted_rms : float
+        RMS of the relative complex error ``|H_fit - H|/|H|``.
+    noise : float
+        Relative noise level estimated from the data (second differences).
+    n_points : int
+        Number of measured points.
+    band : tuple of float
+        Lowest and highest measured frequency, Hz.
+    orders : tuple of (int, float, float)
+        Order search trace ``(n_modes, weighted_rms, BIC)`` at the chosen delay.
+    """
+
+    label: str
+    gain: float
+    modes: tuple[Mode, ...]
+    delay: float
+    rigid_body: bool
+    n_modes: int
+    err_db_max: float
+    err_db_rms: float
+    err_deg_max: float
+    err_deg_rms: float
+    weighted_rms: float
+    noise: float
+    n_points: int
+    band: tuple[float, float]
+    orders: tuple[tuple[int, float, float], ...] = ()
+
+    def model(self) -> ContinuousModel:
+        """The fitted plant as a :class:`ContinuousModel` (delay included)."""
+        return modal_sum(self.gain, self.modes, delay=self.delay)
+
+    def response(self, freq: Any) -> Array:
+        """Fitted complex response at ``freq`` (Hz), shape (n,)."""
+        return np.asarray(self.model().freqresp(freq)[:, 0, 0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (modes with absolute residues ``gain * residue``)."""
+        res = [m for m in self.modes if m.freq > 0]
+        rb = [m for m in self.modes if m.freq == 0]
+        return {
+            "label": self.label,
+            "gain": self.gain,
+            "delay": self.delay,
+            "rigid_body": (
+                {"residue": self.gain * rb[0].residue, "residue_s": self.gain * rb[0].residue_s}
+                if rb
+                else None
+            ),
+            "modes": [
+                {
+                    "freq": m.freq,
+                    "zeta": m.zeta,
+                    "residue": m.residue,
+                    "residue_s": m.residue_s,
+                }
+                for m in res
+            ],
+            "n_modes": self.n_modes,
+            "fit_error": {
+                "mag_db_max": self.err_db_max,
+                "mag_db_rms": self.err_db_rms,
+                "phase_deg_max": self.err_deg_max,
+                "phase_deg_rms": self.err_deg_rms,
+                "relative_rms": self.weighted_rms,
+            },
+            "noise": self.noise,
+            "n_points": self.n_points,
+            "band_hz": list(self.band),
+            "orders": [{"n_modes": n, "relative_rms": e, "bic": b} for n, e, b in self.orders],
+        }
+
+
+def _toml_str(v: str) -> str:
+    return json.dumps(v, ensure_ascii=False)
+
+
+def _toml_float(v: float) -> str:
+    return repr(float(v))
+
+
+def _mode_lines(m: Mode) -> list[str]:
+    out = [
+        f"freq = {_toml_float(m.freq)}",
+        f"zeta = {_toml_float(m.zeta)}",
+        f"residue = {_toml_float(m.residue)}",
+    ]
+    if m.residue_s:
+        out.append(f"residue_s = {_toml_float(m.residue_s)}")
+    return out
+
+
+@dataclass(frozen=True)
+class FRFFit:
+    """Result of :func:`fit_frf`: one :class:`FRFVariantFit` per drive.
+
+    Attributes
+    ----------
+    variants : tuple of FRFVariantFit
+        Variant 0 is the first (nominal) drive.
+    dt : float
+        Controller sample period, s (the plant file's ``dt``).
+    source : str
+        The FRF file or label.
+    algorithm : str
+        What was run (``"vf+lm"``).
+    diagnostics : dict
+        Timings and delay-grid sizes.
+    """
+
+    variants: tuple[FRFVariantFit, ...]
+    dt: float
+    source: str
+    algorithm: str = "vf+lm"
+    diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def nominal(self) -> FRFVariantFit:
+        """Variant 0."""
+        return self.variants[0]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary: per variant the modes, rigid body, gain, delay and fit error."""
+        return {
+            "source": self.source,
+            "dt": self.dt,
+            "algorithm": self.algorithm,
+            "variants": [v.to_dict() for v in self.variants],
+            "diagnostics": dict(self.diagnostics),
+        }
+
+    def to_toml(self, *, name: str | None = None, units: dict[str, str] | None = None) -> str:
+        """The plant file (modal table, format of :mod:`servoshape.plants.files`) as TOML."""
+        nom = self.nominal
+        lines = [
+            f"# plant fitted by servoshape plant fit from {self.source}",
+            f"# {len(self.variants)} drive(s); fit error (nominal): "
+            f"{nom.err_db_rms:.3g} dB RMS, {nom.err_deg_rms:.3g} deg RMS",
+            f"name = {_toml_str(name or Path(self.source).stem)}",
+            f"description = {_toml_str(f'fitted to the measured FRF {Path(self.source).name}')}",
+            f"source = {_toml_str(f'servoshape plant fit {self.source}')}",
+            f"dt = {_toml_float(self.dt)}",
+            f"delay = {_toml_float(nom.delay)}",
+            f"gain = {_toml_float(nom.gain)}",
+        ]
+        if units:
+            inner = ", ".join(f"{k} = {_toml_str(v)}" for k, v in units.items())
+            lines.append(f"units = {{{inner}}}")
+        for m in nom.modes:
+            lines += ["", "[[modes]]", *_mode_lines(m)]
+        for v in self.variants[1:]:
+            lines += [
+                "",
+                "[[variants]]",
+                f"label = {_toml_str(v.label)}",
+                f"gain_scale = {_toml_float(v.gain / nom.gain)}",
+                f"delay = {_toml_float(v.delay)}",
+            ]
+            for m in v.modes:
+                lines += ["[[variants.modes]]", *_mode_lines(m)]
+        return "\n".join(lines) + "\n"
+
+    def write_plant_file(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        name: str | None = None,
+        units: dict[str, str] | None = None,
+    ) -> Path:
+        """Write the plant file atomically (``.toml``) and return its path.
+
+        Examples
+        --------
+        >>> import tempfile
+        >>> from servoshape.plants.files import load_plant_file
+        >>> f = np.geomspace(50.0, 5000.0, 400)
+        >>> h = modal_sum(1e9, [Mode(0.0, 0.0, 1.0), Mode(2000.0, 0.02, -0.5)]).freqresp(f)
+        >>> fit = fit_frf(FRF(f, h[:, 0, 0]), dt=1e-4, order=1, delay=0.0)
+        >>> p = fit.write_plant_file(Path(tempfile.mkdtemp()) / "drive.toml")
+        >>> round(load_plant_file(p).nominal.modes[1].freq, 3)
+        2000.0
+        """
+        p = Path(path)
+        if p.suffix.lower() != ".toml":
+            msg = f"--out: a fitted plant file must end in .toml, got {str(p)!r}"
+            raise ParameterError(msg)
+        return atomic_write_text(p, self.to_toml(name=name, units=units))
+
+
+# ---------------------------------------------------------------- fitting
+
+
+def _fit_one(
+    frf: FRF,
+    *,
+    dt: float,
+    order: int | None,
+    delay: float | None,
+    rigid_body: bool | None,
+    max_order: int,
+    max_delay: float,
+    refine: bool,
+) -> tuple[FRFVariantFit, dict[str, Any]]:
+    f, h = frf.freq, frf.response
+    where = f"{frf.source}" + ("" if frf.label == "nominal" else f" (variant {frf.label!r})")
+    s = 2j * np.pi * f
+    weight = 1.0 / np.abs(h)
+    rigid = _has_rigid_body(f, h) if rigid_body is None else bool(rigid_body)
+    n_fixed = order if order is not None else max_order
+    need = max(_MIN_POINTS, _n_params(n_fixed if order is not None else 1, rigid) + 2)
+    if f.size < need:
+        what = f"order {order}" if order is not None else "a fit"
+        msg = (
+            f"{where}: {f.size} points are too few for {what} ({need} needed: "
+            f"{_n_params(n_fixed if order is not None else 1, rigid)} parameters); "
+            "measure more points or lower --order"
+        )
+        raise ConfigError(msg)
+    # order auto: at most as many pairs as the points carry
+    n_cap = n_fixed if order is not None else min(max_order, (f.size - 4) // 4)
+    noise = _noise_floor(h)
+    floor = max(noise, 1e-6) * 0.1
+    # delay grid: steps of 1/(3 fmax) (120 deg of phase at the top of the band)
+    if delay is None:
+        step = min(dt, 1.0 / (2.0 * float(f[-1])))
+        grid = np.arange(0.0, max_delay + 0.5 * step, step)
+    else:
+        grid = np.array([delay])
+    nyq = 0.5 / dt
+    # delay and order on at most _SEARCH_POINTS points (every k-th), the final fit on all
+    k = max(1, -(-f.size // _SEARCH_POINTS))
+    ss, hs, ws = s[::k], h[::k], weight[::k]
+    best: list[_Step] | None = None
+    best_tau = 0.0
+    best_score = math.inf
+    for tau in grid:
+        steps = _greedy(
+            ss,
+            hs,
+            ws,
+            float(tau),
+            rigid=rigid,
+            n_max=n_cap,
+            auto=order is None,
+            floor=floor,
+            ref=[st.wrms for st in best] if best is not None else (),
+        )
+        if order is None:
+            # order auto never picks a model with a mode above Nyquist
+            score = min((st.bic for st in steps if _below(st, nyq)), default=math.inf)
+        else:
+            score = steps[-1].wrms if len(steps) == n_cap + 1 else math.inf
+        if score < best_score or best is None:
+            best, best_tau, best_score = steps, float(tau), score
+    assert best is not None
+
+    def pick_of(steps: list[_Step]) -> int:
+        if order is not None:
+            return len(steps) - 1
+        ok = [i for i, st in enumerate(steps) if _below(st, nyq)] or [0]
+        return min(ok, key=lambda i: steps[i].bic)
+
+    def full(steps: list[_Step], tau: float) -> _Modal:
+        """The picked step's poles on all points (a few VF iterations), residues on all."""
+        hd = h * np.exp(s * tau)
+        poles = steps[pick_of(steps)].poles
+        if k > 1:
+            poles = _vector_fit(s, hd, weight, poles, rigid=rigid, iterations=3)
+        return _residues(s, hd, weight, poles, rigid=rigid).with_tau(tau)
+
+    step0 = float(grid[1] - grid[0]) if grid.size > 1 else 0.0
+
+    def refine_tau(steps: list[_Step], tau0: float) -> float:
+        """Bounded scalar search of the VF residual around ``tau0`` (one grid step each side)."""
+        poles0 = steps[pick_of(steps)].poles
+
+        def vf_cost(tau: float) -> float:
+            hd = hs * np.exp(ss * tau)
+            pol = _vector_fit(ss, hd, ws, poles0, rigid=rigid, iterations=3)
+            return _wrms(ss, hs, ws, _residues(ss, hd, ws, pol, rigid=rigid).with_tau(tau))
+
+        lo, hi = max(0.0, tau0 - step0), tau0 + step0
+        res = so.minimize_scalar(
+            vf_cost, bounds=(lo, hi), method="bounded", options={"xatol": 0.01 * dt}
+        )
+        return float(res.x)
+
+    if delay is None and grid.size > 1:
+        best_tau = refine_tau(best, best_tau)
+        if order is None:
+            # the order again at the refined delay (a delay off the grid costs extra pairs)
+            again = _greedy(ss, hs, ws, best_tau, rigid=rigid, n_max=n_cap, auto=True, floor=floor)
+            if pick_of(again) != pick_of(best):
+                best_tau = refine_tau(again, best_tau)
+            best = again
+    start = full(best, best_tau)
+    model, nfev = start, 0
+    if refine:
+        model, nfev = _polish(s, h, weight, start, fit_delay=delay is None)
+    if model.tau < 0:
+        model, nfev = _polish(s, h, weight, start, fit_delay=False)
+    fr = model.w / (2 * math.pi)
+    for i, fi in enumerate(fr):
+        if fi >= nyq:
+            msg = (
+                f"{where}: fitted mode {i} at {fi:.6g} Hz (zeta {model.z[i]:.3g}) lies above the "
+                f"Nyquist frequency {nyq:.6g} Hz of dt = {dt:g} s; lower --order, check --dt, "
+                "or trim the band"
+            )
+            raise ConfigError(msg)
+    ratio = model.response(s) / h
+    db = 20 * np.log10(np.abs(ratio))
+    deg = np.degrees(np.angle(ratio))
+    if rigid and model.c2 != 0.0:
+        gain = model.c2
+    elif model.k.size and np.max(np.abs(model.k)) > 0:
+        gain = float(np.max(np.abs(model.k)))
+    else:
+        gain = 1.0
+    modes: list[Mode] = []
+    if rigid:
+        modes.append(Mode(0.0, 0.0, float(model.c2 / gain), float(model.c1 / gain)))
+    for w, z, b, k in zip(model.w, model.z, model.b, model.k, strict=True):
+        modes.append(Mode(float(w / (2 * math.pi)), float(z), float(k / gain), float(b / gain)))
+    if not modes:
+        msg = f"{where}: the fit has no mode (order 0 without a rigid body); use --order >= 1"
+        raise ConfigError(msg)
+    fit = FRFVariantFit(
+        label=frf.label,
+        gain=float(gain),
+        modes=tuple(modes),
+        delay=float(model.tau),
+        rigid_body=rigid,
+        n_modes=int(model.w.size),
+        err_db_max=float(np.max(np.abs(db))),
+        err_db_rms=float(np.sqrt(np.mean(db**2))),
+        err_deg_max=float(np.max(np.abs(deg))),
+        err_deg_rms=float(np.sqrt(np.mean(deg**2))),
+        weighted_rms=_wrms(s, h, weight, model),
+        noise=noise,
+        n_points=int(f.size),
+        band=(float(f[0]), float(f[-1])),
+        orders=tuple((st.model.w.size, st.wrms, st.bic) for st in best),
+    )
+    return fit, {"delay_grid": int(grid.size), "lm_evaluations": nfev}
+
+
+def fit_frf(
+    data: FRF | Sequence[FRF] | str | os.PathLike[str],
+    *,
+    dt: float,
+    order: int | Literal["auto"] = "auto",
+    delay: float | Literal["auto"] = "auto",
+    rigid_body: bool | Literal["auto"] = "auto",
+    max_order: int = 12,
+    max_delay: float | None = None,
+    refine: bool = True,
+) -> FRFFit:
+    """Fit a modal model (rigid body, resonances, delay) to measured FRFs.
+
+    Parameters
+    ----------
+    data : FRF, sequence of FRF, or path
+        The drive(s); a path is read with :func:`read_frf`.  Each FRF becomes
+        one variant (the first is the nominal).
+    dt : float
+        The drive's controller sample period, s (> 0).  No fitted mode may
+        lie above its Nyquist frequency ``0.5/dt``.
+    order : int or "auto"
+        Number of resonances (second-order sections, rigid body excluded), or
+        ``"auto"``: the order with the lowest BIC of the relative error.
+    delay : float or "auto"
+        Input delay in s (held fixed), or ``"auto"``: searched on a grid from
+        0 to ``max_delay``, then refined with the other parameters.
+    rigid_body : bool or "auto"
+        Whether to fit ``c2/s^2 + c1/s``; ``"auto"``: yes if the magnitude
+        falls faster than 20 dB/decade over the lowest tenth of the band.
+    max_order : int
+        Largest order tried by ``"auto"`` (1..16).
+    max_delay : float, optional
+        Largest delay searched by ``"auto"``, s (default ``4 dt``).
+    refine : bool
+        Refine every parameter by Levenberg-Marquardt after vector fitting
+        (default; ``False`` stops at the VF model, for comparison).
+
+    Returns
+    -------
+    FRFFit
+
+    Raises
+    ------
+    ConfigError
+        Too few points for the order, a fitted mode above Nyquist (named).
+    ParameterError
+        A bad ``dt``, ``order``, ``delay`` or ``max_order``.
+
+    Examples
+    --------
+    >>> f = np.geomspace(50.0, 4500.0, 300)
+    >>> G = modal_sum(1e9, [Mode(0.0, 0.0, 1.0), Mode(1500.0, 0.03, 0.4)], delay=5e-5)
+    >>> fit = fit_frf(FRF(f, G.freqresp(f)[:, 0, 0]), dt=1e-4)
+    >>> v = fit.nominal
+    >>> v.n_modes, v.rigid_body, round(v.modes[1].freq, 2), round(v.delay * 1e6, 2)
+    (1, True, 1500.0, 50.0)
+    """
+    dt = check_positive("dt", dt, unit="s")
+    if isinstance(data, FRF):
+        frfs: tuple[FRF, ...] = (data,)
+    elif isinstance(data, str | os.PathLike):
+        frfs = read_frf(data)
+    else:
+        frfs = tuple(data)
+    if not frfs:
+        msg = "data: no FRF given; pass an FRF, a list of FRFs or a CSV path"
+        raise ParameterError(msg)
+    if order == "auto":
+        n_order: int | None = None
+    elif isinstance(order, int | np.integer) and not isinstance(order, bool) and order >= 0:
+        n_order = int(order)
+        if n_order > MAX_ORDER:
+            msg = f"order: must be <= {MAX_ORDER} resonances, got {order}; use a lower order"
+            raise ParameterError(msg)
+    else:
+        msg = f"order: must be an integer >= 0 or 'auto', got {order!r}"
+        raise ParameterError(msg)
+    if not isinstance(max_order, int) or not 1 <= max_order <= MAX_ORDER:
+        msg = f"max_order: must be an integer in 1..{MAX_ORDER}, got {max_order!r}"
+        raise ParameterError(msg)
+    if delay == "auto":
+        d: float | None = None
+    else:
+        try:
+            d = float(delay)
+        except (TypeError, ValueError):
+            d = math.nan
+        if not (math.isfinite(d) and d >= 0):
+            msg = f"delay: must be a number of seconds >= 0 or 'auto', got {delay!r}"
+            raise ParameterError(msg)
+    if rigid_body == "auto":
+        rb: bool | None = None
+    elif isinstance(rigid_body, bool):
+        rb = rigid_body
+    else:
+        msg = f"rigid_body: must be True, False or 'auto', got {rigid_body!r}"
+        raise ParameterError(msg)
+    dmax = 4.0 * dt if max_delay is None else check_positive("max_delay", max_delay, unit="s")
+    out: list[FRFVariantFit] = []
+    diag: dict[str, Any] = {"variants": []}
+    for frf in frfs:
+        v, dg = _fit_one(
+            frf,
+            dt=dt,
+            order=n_order,
+            delay=d,
+            rigid_body=rb,
+            max_order=max_order,
+            max_delay=dmax,
+            refine=refine,
+        )
+        out.append(v)
+        diag["variants"].append(dg)
+    return FRFFit(tuple(out), dt, frfs[0].source, "vf+lm" if refine else "vf", diag)
