@@ -23,6 +23,7 @@ from .errors import (
     UnstableError,
 )
 from .export import ExportResult, export_arrays, to_c_header
+from .frf import FRF, FRFFit, FRFVariantFit, fit_frf, read_frf
 from .ident import IdentResult, fit_percent, identify_step
 from .loopshape import (
     AddOnLoop,
@@ -84,6 +85,7 @@ from .sweep import SweepConfig, load_store, run_sweep
 __version__ = "0.1.0"
 
 __all__ = (
+    "FRF",
     "AddOnLoop",
     "ClosedLoop",
     "ConfigError",
@@ -92,6 +94,8 @@ __all__ = (
     "DimensionError",
     "DiscreteModel",
     "ExportResult",
+    "FRFFit",
+    "FRFVariantFit",
     "IdentResult",
     "InfeasibleError",
     "Mode",
@@ -125,6 +129,7 @@ __all__ = (
     "ei_hump",
     "evaluate_track_following",
     "export_arrays",
+    "fit_frf",
     "fit_percent",
     "get_plant",
     "identify_step",
@@ -145,6 +150,7 @@ __all__ = (
     "parse_shaper_spec",
     "pes_metrics",
     "predict_pes_variance",
+    "read_frf",
     "rect",
     "residual_pp",
     "robust_seek",

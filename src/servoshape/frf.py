@@ -975,9 +975,9 @@ def _fit_one(
     for i, fi in enumerate(fr):
         if fi >= nyq:
             msg = (
-                f"{where}: fitted mode {i} at {fi:.6g} Hz (zeta {model.z[i]:.3g}) lies above the "
-                f"Nyquist frequency {nyq:.6g} Hz of dt = {dt:g} s; lower --order, check --dt, "
-                "or trim the band"
+                f"{where}: fitted mode modes[{i + int(rigid)}] at {fi:.6g} Hz "
+                f"(zeta {model.z[i]:.3g}) lies above the Nyquist frequency {nyq:.6g} Hz "
+                f"of dt = {dt:g} s; lower --order, check --dt, or trim the band"
             )
             raise ConfigError(msg)
     ratio = model.response(s) / h

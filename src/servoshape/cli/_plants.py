@@ -240,4 +240,7 @@ def register(app: typer.Typer) -> None:
     plant = typer.Typer(help="Inspect and export one plant.", no_args_is_help=True)
     plant.command("show")(_show)
     plant.command("export")(_export)
+    from ._plant_fit import fit
+
+    plant.command("fit")(fit)
     app.add_typer(plant, name="plant")

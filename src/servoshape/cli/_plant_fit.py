@@ -1,0 +1,165 @@
+"""``servoshape plant fit FRF.csv --dt S --out plant.toml``: a measured FRF to a plant file.
+
+Reads the FRF table (:func:`servoshape.frf.read_frf`), fits the modal model
+(:func:`servoshape.frf.fit_frf`) and writes a modal plant file that
+``servoshape plant show`` and :func:`servoshape.load_plant_file` accept; each
+``variant`` of the CSV becomes a variant of the plant.  The file is checked by
+loading it before it is moved into place, so a failed fit writes nothing.
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from .._io import atomic_write_text
+from ..errors import ParameterError, check_positive
+from ..frf import MAX_ORDER, fit_frf
+from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+
+__all__ = ["fit"]
+
+
+def _order(text: str) -> int | str:
+    t = str(text).strip().lower()
+    if t == "auto":
+        return "auto"
+    try:
+        n = int(t)
+    except ValueError:
+        n = -1
+    if not 0 <= n <= MAX_ORDER:
+        msg = f"--order: must be 'auto' or an integer 0..{MAX_ORDER} (resonances), got {text!r}"
+        raise ParameterError(msg)
+    return n
+
+
+def _delay(text: str) -> float | str:
+    t = str(text).strip().lower()
+    if t == "auto":
+        return "auto"
+    try:
+        d = float(t)
+    except ValueError:
+        d = -1.0
+    if not d >= 0 or d == float("inf"):
+        msg = f"--delay: must be 'auto' or a delay in seconds >= 0, got {text!r}"
+        raise ParameterError(msg)
+    return d
+
+
+def _rigid(text: str) -> bool | str:
+    t = str(text).strip().lower()
+    table: dict[str, bool | str] = {"auto": "auto", "yes": True, "no": False}
+    if t not in table:
+        msg = f"--rigid-body: must be auto, yes or no, got {text!r}"
+        raise ParameterError(msg)
+    return table[t]
+
+
+def fit(
+    ctx: typer.Context,
+    frf: Annotated[Path, typer.Argument(help="FRF table (.csv): freq_hz + mag_db,phase_deg ...")],
+    dt: Annotated[
+        float | None,
+        typer.Option("--dt", help="The drive's controller sample period, s (required)."),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Plant file to write (.toml, required).")
+    ] = None,
+    order: Annotated[
+        str, typer.Option("--order", help="Number of resonances, or 'auto' (BIC).")
+    ] = "auto",
+    delay: Annotated[
+        str, typer.Option("--delay", help="Input delay in s, or 'auto' (searched).")
+    ] = "auto",
+    rigid_body: Annotated[
+        str, typer.Option("--rigid-body", help="Fit a rigid body 1/s^2: auto, yes or no.")
+    ] = "auto",
+    max_order: Annotated[
+        int, typer.Option("--max-order", help="Largest order tried by --order auto.")
+    ] = 12,
+    name: Annotated[
+        str | None, typer.Option("--name", help="Plant name (default: the file stem).")
+    ] = None,
+    units_in: Annotated[
+        str | None, typer.Option("--units-in", help="Plant input unit, e.g. A.")
+    ] = None,
+    units_out: Annotated[
+        str | None, typer.Option("--units-out", help="Plant output unit, e.g. um.")
+    ] = None,
+    json_out: JsonOpt = False,
+    config: ConfigOpt = None,
+) -> None:
+    """Fit a modal plant (rigid body, resonances, delay) to a measured FRF; write a plant file."""
+    params = resolve_config(ctx, config, fit)
+    if params["dt"] is None:
+        msg = "--dt: required (the drive's controller sample period in s), e.g. --dt 5e-5"
+        raise ParameterError(msg)
+    period = check_positive("--dt", params["dt"], unit="s")
+    if params["out"] is None:
+        msg = "--out: required (the plant file to write, .toml), e.g. --out drive.toml"
+        raise ParameterError(msg)
+    target = Path(params["out"])
+    if target.suffix.lower() != ".toml":
+        msg = f"--out: the plant file must end in .toml, got {str(target)!r}"
+        raise ParameterError(msg)
+    units: dict[str, str] = {}
+    if params["units_in"]:
+        units["input"] = str(params["units_in"])
+    if params["units_out"]:
+        units["output"] = str(params["units_out"])
+    result = fit_frf(
+        Path(params["frf"]),
+        dt=period,
+        order=_order(params["order"]),  # type: ignore[arg-type]
+        delay=_delay(params["delay"]),  # type: ignore[arg-type]
+        rigid_body=_rigid(params["rigid_body"]),  # type: ignore[arg-type]
+        max_order=int(params["max_order"]),
+    )
+    text = result.to_toml(name=params["name"], units=units or None)
+    # check the file loads before it replaces anything
+    from ..plants.files import load_plant_file
+
+    with tempfile.TemporaryDirectory() as tmp:
+        probe = Path(tmp) / target.name
+        probe.write_text(text, encoding="utf-8")
+        load_plant_file(probe)
+    atomic_write_text(target, text)
+    data: dict[str, Any] = {**result.to_dict(), "out": str(target)}
+
+    def human() -> None:
+        from rich.console import Console
+        from rich.table import Table
+
+        con = Console()
+        for v in result.variants:
+            t = Table(
+                title=(
+                    f"{v.label}: {v.n_modes} resonance(s)"
+                    + (", rigid body" if v.rigid_body else "")
+                    + f", delay {v.delay:.4g} s ({v.delay / period:.3g} samples)"
+                )
+            )
+            for col in ("#", "freq [Hz]", "zeta", "residue", "residue_s"):
+                t.add_column(col, justify="right")
+            for i, m in enumerate(v.modes):
+                t.add_row(
+                    str(i),
+                    f"{m.freq:.6g}",
+                    f"{m.zeta:.4g}",
+                    f"{m.residue:.6g}",
+                    f"{m.residue_s:.4g}",
+                )
+            con.print(t)
+            con.print(
+                f"gain {v.gain:.6g}; fit error over {v.band[0]:.4g}-{v.band[1]:.4g} Hz "
+                f"({v.n_points} points): {v.err_db_rms:.3g} dB RMS, {v.err_db_max:.3g} dB max, "
+                f"{v.err_deg_rms:.3g} deg RMS, {v.err_deg_max:.3g} deg max"
+            )
+        con.print(f"plant file: {target}")
+
+    emit(data, json_out, human)
