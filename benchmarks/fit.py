@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import time
@@ -105,12 +106,14 @@ def plain_vf(frf: FRF, truth: dict[str, Any]) -> dict[str, Any]:
 
 
 def _timed(fn: Callable[[], dict[str, Any]], repeats: int) -> tuple[float, dict[str, Any]]:
-    times, out = [], {}
+    """Median wall time; the result carries the median CPU time as ``cpu_s``."""
+    times, cpus, out = [], [], {}
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        cpus.append(time.process_time() - c0)
+    return statistics.median(times), {**out, "cpu_s": statistics.median(cpus)}
 
 
 def _meets(r: dict[str, Any]) -> bool:
@@ -155,7 +158,7 @@ def main() -> None:
                 [
                     what,
                     f"{n} modes, seed {seed}, 2000 pts",
-                    f"{t:.3g} s",
+                    f"{t:.3g} s (CPU {r['cpu_s']:.3g} s)",
                     "plain VF (unweighted, true delay+order)",
                     f"{t_anchor:.3g} s",
                     f"{t_anchor / t:.2g}",
@@ -167,7 +170,7 @@ def main() -> None:
             [
                 "anchor: plain VF",
                 f"{n} modes, seed {seed}, 2000 pts",
-                f"{t_anchor:.3g} s",
+                f"{t_anchor:.3g} s (CPU {r_anchor['cpu_s']:.3g} s)",
                 "-",
                 "-",
                 "-",
@@ -184,7 +187,10 @@ def main() -> None:
             "Errors are the worst mode of each case; 'delay' is |fitted - true| in samples. "
             "The anchor is a plain relaxed vector fit (unweighted, linearly spaced starting "
             "poles, 10 iterations) handed the true delay and order; it is not asked to find "
-            "either."
+            "either. Times are wall clock (median of 3) with the CPU time of the process beside "
+            "them: on the shared 2-core machine the wall time depends on the load of the moment "
+            "(the load average is printed below)."
+            f" Load average at the end of the run: {os.getloadavg()[0]:.1f}."
         )
         update_section(
             "fit", "FRF fit (benchmarks/fit.py)", rows, "python benchmarks/fit.py", notes

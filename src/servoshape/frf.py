@@ -66,6 +66,7 @@ _RESPONSE_SETS = (("mag_db", "phase_deg"), ("mag", "phase_deg"), ("re", "im"))
 _IGNORED = ("coherence",)
 _MIN_POINTS = 8
 _SEARCH_POINTS = 700
+_ZETA_AUTO = 0.5
 MAX_ORDER = 16
 
 
@@ -365,7 +366,7 @@ def _lstsq(M: Array, y: Array) -> Array:
     scale = np.linalg.norm(M, axis=0)
     scale[scale == 0.0] = 1.0
     Ms = M / scale
-    G = np.einsum("ij,ik->jk", Ms, Ms)
+    G = Ms.T @ Ms
     G[np.diag_indices_from(G)] *= 1.0 + 1e-12
     try:
         x = sla.cho_solve(sla.cho_factor(G, check_finite=False), Ms.T @ y, check_finite=False)
@@ -512,12 +513,16 @@ def _greedy(
     floor: float,
     iterations: int = 4,
     ref: Sequence[float] = (),
+    track: float = 0.0,
 ) -> list[_Step]:
     """VF fits with 0, 1, ... pairs, each new pair started where the weighted error peaks.
 
     With ``auto``, stops two steps after the BIC stopped improving; stops early
     too when the error is over twice ``ref[n]`` (another delay's trace) from 3 pairs on.
+    With ``track > 0``, the delay follows the fit within ``tau +- track``: after
+    each step, Gauss-Newton updates of ``tau`` alternate with the (linear) residues.
     """
+    lo, hi = max(0.0, tau - track), tau + track
     hd = h * np.exp(s * tau)
     w_abs = np.abs(s)
     poles = np.zeros(0, dtype=complex)
@@ -527,6 +532,15 @@ def _greedy(
     for n in range(n_max + 1):
         poles = _vector_fit(s, hd, weight, poles, rigid=rigid, iterations=iterations)
         m = _residues(s, hd, weight, poles, rigid=rigid).with_tau(tau)
+        if track:
+            for _ in range(3):
+                hm = m.response(s)
+                r = weight * (hm - h)
+                J = -s * hm * weight
+                tau = tau - float(np.vdot(J, r).real / np.vdot(J, J).real)
+                tau = min(max(tau, lo), hi)
+                hd = h * np.exp(s * tau)
+                m = _residues(s, hd, weight, poles, rigid=rigid).with_tau(tau)
         e = _wrms(s, h, weight, m)
         bic = _bic(s.size, _n_params(m.w.size, rigid), e, floor)
         steps.append(_Step(m, poles, e, bic))
@@ -550,6 +564,19 @@ def _greedy(
 
 def _below(step: _Step, nyq: float) -> bool:
     return bool(np.all(step.model.w < 2 * math.pi * nyq))
+
+
+def _candidates(steps: Sequence[_Step], nyq: float, limit: int | None = None) -> list[int]:
+    """Steps order auto may pick: modes below Nyquist, preferably all underdamped.
+
+    A heavily damped pair (``zeta >= 0.5``, or two real poles) is how vector
+    fitting absorbs a delay error, so steps without one are preferred when
+    there are any.
+    """
+    idx = [i for i in range(len(steps)) if limit is None or i <= limit]
+    below = [i for i in idx if _below(steps[i], nyq)]
+    under = [i for i in below if np.all(steps[i].model.z < _ZETA_AUTO)]
+    return under or below or idx[:1] or [0]
 
 
 def _pack(m: _Modal, fit_delay: bool) -> Array:
@@ -707,7 +734,7 @@ class FRFVariantFit:
         return np.asarray(self.model().freqresp(freq)[:, 0, 0])
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (modes with absolute residues ``gain * residue``)."""
+        """JSON-ready summary; residues are relative to ``gain``, as in the plant file."""
         res = [m for m in self.modes if m.freq > 0]
         rb = [m for m in self.modes if m.freq == 0]
         return {
@@ -715,9 +742,7 @@ class FRFVariantFit:
             "gain": self.gain,
             "delay": self.delay,
             "rigid_body": (
-                {"residue": self.gain * rb[0].residue, "residue_s": self.gain * rb[0].residue_s}
-                if rb
-                else None
+                {"residue": rb[0].residue, "residue_s": rb[0].residue_s} if rb else None
             ),
             "modes": [
                 {
@@ -892,12 +917,6 @@ def _fit_one(
     n_cap = n_fixed if order is not None else min(max_order, (f.size - 4) // 4)
     noise = _noise_floor(h)
     floor = max(noise, 1e-6) * 0.1
-    # delay grid: steps of 1/(3 fmax) (120 deg of phase at the top of the band)
-    if delay is None:
-        step = min(dt, 1.0 / (2.0 * float(f[-1])))
-        grid = np.arange(0.0, max_delay + 0.5 * step, step)
-    else:
-        grid = np.array([delay])
     nyq = 0.5 / dt
     # delay and order on at most _SEARCH_POINTS points (every k-th), the final fit on all
     k = max(1, -(-f.size // _SEARCH_POINTS))
@@ -905,70 +924,75 @@ def _fit_one(
     best: list[_Step] | None = None
     best_tau = 0.0
     best_score = math.inf
-    for tau in grid:
+    tried: set[float] = set()
+
+    def try_tau(tau: float) -> None:
+        nonlocal best, best_tau, best_score
+        tau = round(tau, 15)
+        if tau in tried or tau < 0:
+            return
+        tried.add(tau)
         steps = _greedy(
             ss,
             hs,
             ws,
-            float(tau),
+            tau,
             rigid=rigid,
             n_max=n_cap,
             auto=order is None,
             floor=floor,
             ref=[st.wrms for st in best] if best is not None else (),
+            track=step if delay is None else 0.0,
         )
         if order is None:
             # order auto never picks a model with a mode above Nyquist
-            score = min((st.bic for st in steps if _below(st, nyq)), default=math.inf)
+            score = min(steps[i].bic for i in _candidates(steps, nyq))
         else:
             score = steps[-1].wrms if len(steps) == n_cap + 1 else math.inf
         if score < best_score or best is None:
-            best, best_tau, best_score = steps, float(tau), score
+            best, best_tau, best_score = steps, tau, score
+
+    # delay: starting points every sample at most (180 deg of phase at the top of the
+    # band); each greedy trace then tracks the delay by Gauss-Newton
+    step = min(dt, 1.0 / (2.0 * float(f[-1])))
+    if delay is None:
+        for tau in np.arange(0.0, max_delay + 0.5 * step, step):
+            try_tau(float(tau))
+    else:
+        try_tau(delay)
     assert best is not None
 
-    def pick_of(steps: list[_Step]) -> int:
+    def pick_of(steps: list[_Step], limit: int | None = None) -> int:
         if order is not None:
             return len(steps) - 1
-        ok = [i for i, st in enumerate(steps) if _below(st, nyq)] or [0]
-        return min(ok, key=lambda i: steps[i].bic)
+        return min(_candidates(steps, nyq, limit), key=lambda i: steps[i].bic)
 
-    def full(steps: list[_Step], tau: float) -> _Modal:
+    def full(steps: list[_Step], limit: int | None = None) -> _Modal:
         """The picked step's poles on all points (a few VF iterations), residues on all."""
+        st = steps[pick_of(steps, limit)]
+        tau = st.model.tau
         hd = h * np.exp(s * tau)
-        poles = steps[pick_of(steps)].poles
+        poles = st.poles
         if k > 1:
             poles = _vector_fit(s, hd, weight, poles, rigid=rigid, iterations=3)
         return _residues(s, hd, weight, poles, rigid=rigid).with_tau(tau)
 
-    step0 = float(grid[1] - grid[0]) if grid.size > 1 else 0.0
-
-    def refine_tau(steps: list[_Step], tau0: float) -> float:
-        """Bounded scalar search of the VF residual around ``tau0`` (one grid step each side)."""
-        poles0 = steps[pick_of(steps)].poles
-
-        def vf_cost(tau: float) -> float:
-            hd = hs * np.exp(ss * tau)
-            pol = _vector_fit(ss, hd, ws, poles0, rigid=rigid, iterations=3)
-            return _wrms(ss, hs, ws, _residues(ss, hd, ws, pol, rigid=rigid).with_tau(tau))
-
-        lo, hi = max(0.0, tau0 - step0), tau0 + step0
-        res = so.minimize_scalar(
-            vf_cost, bounds=(lo, hi), method="bounded", options={"xatol": 0.01 * dt}
-        )
-        return float(res.x)
-
-    if delay is None and grid.size > 1:
-        best_tau = refine_tau(best, best_tau)
-        if order is None:
-            # the order again at the refined delay (a delay off the grid costs extra pairs)
-            again = _greedy(ss, hs, ws, best_tau, rigid=rigid, n_max=n_cap, auto=True, floor=floor)
-            if pick_of(again) != pick_of(best):
-                best_tau = refine_tau(again, best_tau)
-            best = again
-    start = full(best, best_tau)
-    model, nfev = start, 0
-    if refine:
-        model, nfev = _polish(s, h, weight, start, fit_delay=delay is None)
+    w_nyq = 2 * math.pi * nyq
+    limit: int | None = None
+    start = model = full(best)
+    nfev = 0
+    while True:
+        start = full(best, limit)
+        model, nfev = start, 0
+        if refine:
+            model, nfev = _polish(s, h, weight, start, fit_delay=delay is None)
+            if np.any(model.w >= w_nyq) and np.all(start.w < w_nyq):
+                model = start  # LM pushed a mode past Nyquist: keep the VF model
+        n_now = pick_of(best, limit)
+        if order is None and np.any(model.w >= w_nyq) and n_now > 0:
+            limit = n_now - 1  # order auto: a mode above Nyquist, try fewer pairs
+            continue
+        break
     if model.tau < 0:
         model, nfev = _polish(s, h, weight, start, fit_delay=False)
     fr = model.w / (2 * math.pi)
@@ -1014,7 +1038,7 @@ def _fit_one(
         band=(float(f[0]), float(f[-1])),
         orders=tuple((st.model.w.size, st.wrms, st.bic) for st in best),
     )
-    return fit, {"delay_grid": int(grid.size), "lm_evaluations": nfev}
+    return fit, {"delays_tried": len(tried), "lm_evaluations": nfev}
 
 
 def fit_frf(
@@ -1118,17 +1142,24 @@ def fit_frf(
     dmax = 4.0 * dt if max_delay is None else check_positive("max_delay", max_delay, unit="s")
     out: list[FRFVariantFit] = []
     diag: dict[str, Any] = {"variants": []}
-    for frf in frfs:
-        v, dg = _fit_one(
-            frf,
-            dt=dt,
-            order=n_order,
-            delay=d,
-            rigid_body=rb,
-            max_order=max_order,
-            max_delay=dmax,
-            refine=refine,
-        )
+    # small dense problems: one BLAS thread is fastest, and immune to a loaded machine
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        fits = [
+            _fit_one(
+                frf,
+                dt=dt,
+                order=n_order,
+                delay=d,
+                rigid_body=rb,
+                max_order=max_order,
+                max_delay=dmax,
+                refine=refine,
+            )
+            for frf in frfs
+        ]
+    for v, dg in fits:
         out.append(v)
         diag["variants"].append(dg)
     return FRFFit(tuple(out), dt, frfs[0].source, "vf+lm" if refine else "vf", diag)
