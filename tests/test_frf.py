@@ -225,3 +225,20 @@ def test_frf_record_checks_its_arrays() -> None:
         FRF(np.array([2.0, 1.0]), np.array([1.0, 1.0]))
     with pytest.raises(ParameterError, match="finite"):
         FRF(np.array([1.0, 2.0]), np.array([1.0, np.nan]))
+
+
+def test_residue_s_auto_keeps_constant_numerators_unless_the_data_need_them() -> None:
+    plain, _ = _drive(3, 71, n_points=600)
+    assert not fit_frf(plain, dt=DT, order=3).nominal.residue_s_free
+    f = np.geomspace(30.0, 9000.0, 600)
+    w = 2 * np.pi * 3000.0
+    modes = [Mode(0.0, 0.0, 1.0), Mode(3000.0, 0.02, -0.5, 0.4 / w), Mode(6500.0, 0.02, 0.6)]
+    G = modal_sum(GAIN, modes, delay=1.0 * DT)
+    rng = np.random.default_rng(72)
+    noise = (rng.standard_normal(f.size) + 1j * rng.standard_normal(f.size)) / np.sqrt(2)
+    v = fit_frf(FRF(f, G.freqresp(f)[:, 0, 0] * (1 + 0.01 * noise)), dt=DT, order=2).nominal
+    assert v.residue_s_free
+    assert v.modes[1].residue_s * w == pytest.approx(0.4, rel=0.1)
+    assert abs(v.delay - DT) <= 0.1 * DT
+    with pytest.raises(ParameterError, match="residue_s: must be True, False or 'auto'"):
+        fit_frf(plain, dt=DT, residue_s="x")  # type: ignore[arg-type]

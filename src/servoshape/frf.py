@@ -67,6 +67,7 @@ _IGNORED = ("coherence",)
 _MIN_POINTS = 8
 _SEARCH_POINTS = 700
 _ZETA_AUTO = 0.5
+_TRACK_BELOW = 0.25
 MAX_ORDER = 16
 
 
@@ -532,7 +533,8 @@ def _greedy(
     for n in range(n_max + 1):
         poles = _vector_fit(s, hd, weight, poles, rigid=rigid, iterations=iterations)
         m = _residues(s, hd, weight, poles, rigid=rigid).with_tau(tau)
-        if track:
+        if track and _wrms(s, h, weight, m) < _TRACK_BELOW:
+            # only once the model is close: Gauss-Newton on a poor model runs off
             for _ in range(3):
                 hm = m.response(s)
                 r = weight * (hm - h)
@@ -579,37 +581,71 @@ def _candidates(steps: Sequence[_Step], nyq: float, limit: int | None = None) ->
     return under or below or idx[:1] or [0]
 
 
-def _pack(m: _Modal, fit_delay: bool) -> Array:
-    x = np.concatenate([np.log(m.w), np.log(np.maximum(m.z, 1e-6)), m.b, m.k])
+def _pack(m: _Modal, fit_delay: bool, free_b: bool) -> Array:
+    parts = [np.log(m.w), np.log(np.maximum(m.z, 1e-6))]
+    parts += [m.b, m.k] if free_b else [m.k]
     if m.rigid:
-        x = np.concatenate([x, [m.c2, m.c1]])
+        parts.append(np.array([m.c2, m.c1]) if free_b else np.array([m.c2]))
     if fit_delay:
-        x = np.concatenate([x, [m.tau]])
-    return x
+        parts.append(np.array([m.tau]))
+    return np.concatenate(parts)
 
 
-def _unpack(x: Array, n: int, rigid: bool, fit_delay: bool, tau: float) -> _Modal:
-    i = 4 * n
+def _unpack(x: Array, n: int, rigid: bool, fit_delay: bool, free_b: bool, tau: float) -> _Modal:
+    w, z = np.exp(x[:n]), np.exp(x[n : 2 * n])
+    if free_b:
+        b, k = x[2 * n : 3 * n], x[3 * n : 4 * n]
+        i = 4 * n
+    else:
+        b, k = np.zeros(n), x[2 * n : 3 * n]
+        i = 3 * n
     c2 = c1 = 0.0
     if rigid:
-        c2, c1 = float(x[i]), float(x[i + 1])
-        i += 2
+        c2 = float(x[i])
+        if free_b:
+            c1 = float(x[i + 1])
+        i += 2 if free_b else 1
     t = float(x[i]) if fit_delay else tau
-    return _Modal(
-        np.exp(x[:n]), np.exp(x[n : 2 * n]), x[2 * n : 3 * n], x[3 * n : 4 * n], c2, c1, t, rigid
-    )
+    return _Modal(w, z, b, k, c2, c1, t, rigid)
+
+
+def _real_residues(s: Array, h: Array, weight: Array, m: _Modal) -> _Modal:
+    """Residues ``k`` (and ``c2``) with ``b = c1 = 0`` for the poles of ``m`` (linear LS)."""
+    hd = h * np.exp(s * m.tau)
+    den = s[:, None] ** 2 + 2 * (m.z * m.w)[None, :] * s[:, None] + (m.w**2)[None, :]
+    cols = [1.0 / den] + ([(1.0 / s**2)[:, None]] if m.rigid else [])
+    M = np.concatenate(cols, axis=1) * weight[:, None]
+    if M.shape[1] == 0:
+        return m
+    x = _lstsq(_ri(M), _ri((weight * hd)[:, None])[:, 0])
+    n = m.w.size
+    c2 = float(x[n]) if m.rigid else 0.0
+    return _Modal(m.w, m.z, np.zeros(n), x[:n], c2, 0.0, m.tau, m.rigid)
 
 
 def _polish(
-    s: Array, h: Array, weight: Array, start: _Modal, *, fit_delay: bool, max_nfev: int = 60
+    s: Array,
+    h: Array,
+    weight: Array,
+    start: _Modal,
+    *,
+    fit_delay: bool,
+    free_b: bool = True,
+    max_nfev: int = 60,
 ) -> tuple[_Modal, int]:
-    """Levenberg-Marquardt on every modal parameter (and the delay); analytic Jacobian."""
+    """Levenberg-Marquardt on the modal parameters (and the delay); analytic Jacobian.
+
+    With ``free_b=False`` the numerators are constants (``b = c1 = 0``, the
+    usual mechanical modal form) and ``start`` is re-solved to that form first.
+    """
     n = start.w.size
     wh = weight * h
     sc = s[:, None]
+    if not free_b:
+        start = _real_residues(s, h, weight, start)
 
     def pieces(x: Array) -> tuple[_Modal, Array, Array, Array, Array]:
-        m = _unpack(x, n, start.rigid, fit_delay, start.tau)
+        m = _unpack(x, n, start.rigid, fit_delay, free_b, start.tau)
         e = np.exp(-s * m.tau)
         den = sc**2 + 2 * (m.z * m.w)[None, :] * sc + (m.w**2)[None, :]
         num = m.b[None, :] * sc + m.k[None, :]
@@ -630,26 +666,44 @@ def _polish(
         cols = [
             -q * (2 * m.z[None, :] * sc + 2 * m.w[None, :]) * m.w[None, :],  # d/d log w
             -q * (2 * m.w[None, :] * sc) * m.z[None, :],  # d/d log z
-            we * sc / den,  # d/d b
-            we / den,  # d/d k
         ]
+        if free_b:
+            cols.append(we * sc / den)  # d/d b
+        cols.append(we / den)  # d/d k
         if m.rigid:
-            cols += [we * (1.0 / s**2)[:, None], we * (1.0 / s)[:, None]]
+            cols.append(we * (1.0 / s**2)[:, None])
+            if free_b:
+                cols.append(we * (1.0 / s)[:, None])
         if fit_delay:
             cols.append((-s * weight * core * e)[:, None])
         J = np.concatenate(cols, axis=1)
         return np.concatenate([J.real, J.imag], axis=0)
 
-    x0 = _pack(start, fit_delay)
+    x0 = _pack(start, fit_delay, free_b)
     if x0.size == 0:
         return start, 0
     res = so.least_squares(
         fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10
     )
-    out = _unpack(res.x, n, start.rigid, fit_delay, start.tau)
+    out = _unpack(res.x, n, start.rigid, fit_delay, free_b, start.tau)
     if not np.all(np.isfinite(res.x)) or _wrms(s, h, weight, out) > _wrms(s, h, weight, start):
         return start, int(res.nfev)
     return out, int(res.nfev)
+
+
+def _polish_both(
+    s: Array, h: Array, weight: Array, start: _Modal, *, fit_delay: bool, mode: bool | None
+) -> tuple[_Modal, int]:
+    """LM with constant numerators, with free ``b s + k`` ones, or both (BIC decides)."""
+    if mode is not None:
+        return _polish(s, h, weight, start, fit_delay=fit_delay, free_b=mode)
+    m0, n0 = _polish(s, h, weight, start, fit_delay=fit_delay, free_b=False)
+    m1, n1 = _polish(s, h, weight, start, fit_delay=fit_delay, free_b=True)
+    extra = m1.w.size + (1 if m1.rigid else 0)
+    n = s.size
+    b0 = 2 * n * math.log(_wrms(s, h, weight, m0) ** 2 + 1e-300)
+    b1 = 2 * n * math.log(_wrms(s, h, weight, m1) ** 2 + 1e-300) + extra * math.log(2 * n)
+    return (m1 if b1 < b0 else m0), n0 + n1
 
 
 def _noise_floor(h: Array) -> float:
@@ -707,6 +761,8 @@ class FRFVariantFit:
         Lowest and highest measured frequency, Hz.
     orders : tuple of (int, float, float)
         Order search trace ``(n_modes, weighted_rms, BIC)`` at the chosen delay.
+    residue_s_free : bool
+        Whether the numerators are ``b s + k`` (``residue_s`` fitted) or constants.
     """
 
     label: str
@@ -724,6 +780,7 @@ class FRFVariantFit:
     n_points: int
     band: tuple[float, float]
     orders: tuple[tuple[int, float, float], ...] = ()
+    residue_s_free: bool = True
 
     def model(self) -> ContinuousModel:
         """The fitted plant as a :class:`ContinuousModel` (delay included)."""
@@ -754,6 +811,7 @@ class FRFVariantFit:
                 for m in res
             ],
             "n_modes": self.n_modes,
+            "residue_s_free": self.residue_s_free,
             "fit_error": {
                 "mag_db_max": self.err_db_max,
                 "mag_db_rms": self.err_db_rms,
@@ -897,6 +955,7 @@ def _fit_one(
     max_order: int,
     max_delay: float,
     refine: bool,
+    numer: bool | None = None,
 ) -> tuple[FRFVariantFit, dict[str, Any]]:
     f, h = frf.freq, frf.response
     where = f"{frf.source}" + ("" if frf.label == "nominal" else f" (variant {frf.label!r})")
@@ -985,7 +1044,7 @@ def _fit_one(
         start = full(best, limit)
         model, nfev = start, 0
         if refine:
-            model, nfev = _polish(s, h, weight, start, fit_delay=delay is None)
+            model, nfev = _polish_both(s, h, weight, start, fit_delay=delay is None, mode=numer)
             if np.any(model.w >= w_nyq) and np.all(start.w < w_nyq):
                 model = start  # LM pushed a mode past Nyquist: keep the VF model
         n_now = pick_of(best, limit)
@@ -994,7 +1053,7 @@ def _fit_one(
             continue
         break
     if model.tau < 0:
-        model, nfev = _polish(s, h, weight, start, fit_delay=False)
+        model, nfev = _polish_both(s, h, weight, start, fit_delay=False, mode=numer)
     fr = model.w / (2 * math.pi)
     for i, fi in enumerate(fr):
         if fi >= nyq:
@@ -1037,6 +1096,7 @@ def _fit_one(
         n_points=int(f.size),
         band=(float(f[0]), float(f[-1])),
         orders=tuple((st.model.w.size, st.wrms, st.bic) for st in best),
+        residue_s_free=bool(np.any(model.b != 0) or model.c1 != 0),
     )
     return fit, {"delays_tried": len(tried), "lm_evaluations": nfev}
 
@@ -1051,6 +1111,7 @@ def fit_frf(
     max_order: int = 12,
     max_delay: float | None = None,
     refine: bool = True,
+    residue_s: bool | Literal["auto"] = "auto",
 ) -> FRFFit:
     """Fit a modal model (rigid body, resonances, delay) to measured FRFs.
 
@@ -1078,6 +1139,10 @@ def fit_frf(
     refine : bool
         Refine every parameter by Levenberg-Marquardt after vector fitting
         (default; ``False`` stops at the VF model, for comparison).
+    residue_s : bool or "auto"
+        Numerators ``b_i s + k_i`` with ``b_i`` (``residue_s``) free (True),
+        or constants ``k_i`` (False: the mechanical modal form, which keeps
+        the delay identifiable); ``"auto"``: both, the lower BIC wins.
 
     Returns
     -------
@@ -1139,6 +1204,13 @@ def fit_frf(
     else:
         msg = f"rigid_body: must be True, False or 'auto', got {rigid_body!r}"
         raise ParameterError(msg)
+    if residue_s == "auto":
+        numer: bool | None = None
+    elif isinstance(residue_s, bool):
+        numer = residue_s
+    else:
+        msg = f"residue_s: must be True, False or 'auto', got {residue_s!r}"
+        raise ParameterError(msg)
     dmax = 4.0 * dt if max_delay is None else check_positive("max_delay", max_delay, unit="s")
     out: list[FRFVariantFit] = []
     diag: dict[str, Any] = {"variants": []}
@@ -1156,6 +1228,7 @@ def fit_frf(
                 max_order=max_order,
                 max_delay=dmax,
                 refine=refine,
+                numer=numer,
             )
             for frf in frfs
         ]
