@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -91,16 +92,20 @@ def ours(frf: FRF, truth: dict[str, Any], **kw: Any) -> dict[str, Any]:
     return {**_score(fr, ze, v.delay, truth), "db_rms": v.err_db_rms, "n": v.n_modes}
 
 
-def plain_vf(frf: FRF, truth: dict[str, Any]) -> dict[str, Any]:
-    """Unweighted relaxed VF, linear starting poles, true delay and order (the anchor)."""
+def plain_vf(frf: FRF, truth: dict[str, Any], *, weighted: bool = False) -> dict[str, Any]:
+    """Relaxed VF, linear starting poles, true delay and order (the anchor).
+
+    Unweighted as usually run, or with our weight ``1/|H|`` (``weighted``).
+    """
     n = truth["freq"].size
     s = 2j * np.pi * frf.freq
     hd = frf.response * np.exp(s * truth["delay"])
     w = 2 * np.pi * np.linspace(frf.freq[0], frf.freq[-1], n)
     poles = -0.01 * w + 1j * w
-    ones = np.ones(s.size)
-    poles = _vector_fit(s, hd, ones, poles, rigid=True, iterations=10)
-    m = _residues(s, hd, ones, poles, rigid=True).with_tau(truth["delay"])
+    ones = 1 / np.abs(frf.response) if weighted else np.ones(s.size)
+    with threadpool_limits(limits=1, user_api="blas"):  # as fit_frf does
+        poles = _vector_fit(s, hd, ones, poles, rigid=True, iterations=10)
+        m = _residues(s, hd, ones, poles, rigid=True).with_tau(truth["delay"])
     out = _score(m.w / (2 * np.pi), m.z, truth["delay"], truth)
     return {**out, "db_rms": _db_rms(m.response(s), frf.response), "n": int(m.w.size)}
 
@@ -178,6 +183,43 @@ def main() -> None:
             ]
         )
         data.append({"what": "plain VF", "modes": n, "seed": seed, "time_s": t_anchor, **r_anchor})
+        t_w, r_w = _timed(lambda frf=frf, truth=truth: plain_vf(frf, truth, weighted=True), repeats)
+        rows.append(
+            [
+                "plain VF weighted 1/abs(H)",
+                f"{n} modes, seed {seed}, 2000 pts",
+                f"{t_w:.3g} s (CPU {r_w['cpu_s']:.3g} s)",
+                "-",
+                "-",
+                "-",
+                _fmt(r_w),
+            ]
+        )
+        data.append({"what": "plain VF weighted", "modes": n, "seed": seed, "time_s": t_w, **r_w})
+    if not args.quick:
+        # robustness: 30 more random drives, order given and auto
+        met, auto_ok, worst_cpu = 0, 0, 0.0
+        for seed in range(100, 130):
+            n = 3 + seed % 6
+            frf, truth = drive(n, seed)
+            for kw in ({"order": n}, {}):
+                c0 = time.process_time()
+                r = ours(frf, truth, **kw)
+                worst_cpu = max(worst_cpu, time.process_time() - c0)
+                met += _meets(r)
+                auto_ok += not kw and r["order_ok"]
+        rows.append(
+            [
+                "fit_frf on 30 more random drives (seeds 100-129, 3-8 modes)",
+                "order given and auto, 60 fits",
+                f"worst CPU {worst_cpu:.3g} s",
+                "-",
+                "-",
+                "-",
+                f"targets met in {met}/60 fits; auto found the true order in {auto_ok}/30",
+            ]
+        )
+        data.append({"what": "sweep", "met": met, "of": 60, "auto_order_ok": auto_ok})
     if args.json:
         print(json.dumps(data))
     if not args.quick:
@@ -187,7 +229,8 @@ def main() -> None:
             "Errors are the worst mode of each case; 'delay' is |fitted - true| in samples. "
             "The anchor is a plain relaxed vector fit (unweighted, linearly spaced starting "
             "poles, 10 iterations) handed the true delay and order; it is not asked to find "
-            "either. Times are wall clock (median of 3) with the CPU time of the process beside "
+            "either. 'plain VF weighted' is the same with our weight 1/|H|. Times are wall "
+            "clock (median of 3) with the CPU time of the process beside "
             "them: on the shared 2-core machine the wall time depends on the load of the moment "
             "(the load average is printed below)."
             f" Load average at the end of the run: {os.getloadavg()[0]:.1f}."

@@ -104,6 +104,7 @@ def test_fixed_order_delay_and_rigid_body(
     )
     assert data["variants"][0]["delay"] == pytest.approx(1.2 * DT)
     assert data["variants"][0]["n_modes"] == 2
+    assert data["variants"][0]["residue_s_free"] is False
 
 
 def test_human_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -119,6 +120,7 @@ def test_human_output(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
         (["--order", "x"], "--order: must be 'auto' or an integer"),
         (["--delay", "-1"], "--delay: must be 'auto' or a delay in seconds"),
         (["--rigid-body", "maybe"], "--rigid-body: must be auto, yes or no"),
+        (["--residue-s", "maybe"], "--residue-s: must be auto, yes or no"),
         (["--dt", "0"], "--dt must be finite and > 0"),
     ],
 )

@@ -31,11 +31,13 @@ fitting (Gustavsen 2006) of the delay-compensated response with
 complex-conjugate pole pairs, the rigid-body double pole at ``s = 0`` kept
 fixed and the weight ``1/|H|`` (relative error, i.e. dB and degrees); pairs
 are added one at a time where the weighted error peaks ("greedy" starting
-poles).  The delay comes from a grid of VF fits, the order (``order="auto"``)
-from the Bayesian information criterion of the weighted residual.  Finally
-Levenberg-Marquardt refines every parameter (``w, z, b, k, c1, c2, tau``) on
-the same weighted error with an analytic Jacobian.  Why this combination is
-measured in ``benchmarks/fit.py`` (see ``docs/own-plant.md``).
+poles), from delays one sample apart, each trace tracking its delay by
+Gauss-Newton.  The order (``order="auto"``) is the lowest Bayesian
+information criterion of the weighted residual among lightly damped fits.
+Finally Levenberg-Marquardt refines every parameter (``w, z, k, c2, tau``,
+and ``b, c1`` if the BIC asks for them) on the same weighted error with an
+analytic Jacobian.  The measurements behind these choices are in
+``benchmarks/fit.py`` and ``docs/own-plant.md``.
 """
 
 from __future__ import annotations

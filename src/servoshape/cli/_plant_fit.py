@@ -51,11 +51,11 @@ def _delay(text: str) -> float | str:
     return d
 
 
-def _rigid(text: str) -> bool | str:
+def _rigid(text: str, option: str = "--rigid-body") -> bool | str:
     t = str(text).strip().lower()
     table: dict[str, bool | str] = {"auto": "auto", "yes": True, "no": False}
     if t not in table:
-        msg = f"--rigid-body: must be auto, yes or no, got {text!r}"
+        msg = f"{option}: must be auto, yes or no, got {text!r}"
         raise ParameterError(msg)
     return table[t]
 
@@ -78,6 +78,10 @@ def fit(
     ] = "auto",
     rigid_body: Annotated[
         str, typer.Option("--rigid-body", help="Fit a rigid body 1/s^2: auto, yes or no.")
+    ] = "auto",
+    residue_s: Annotated[
+        str,
+        typer.Option("--residue-s", help="Fit numerators b s + k: auto (BIC), yes or no."),
     ] = "auto",
     max_order: Annotated[
         int, typer.Option("--max-order", help="Largest order tried by --order auto.")
@@ -118,6 +122,7 @@ def fit(
         order=_order(params["order"]),  # type: ignore[arg-type]
         delay=_delay(params["delay"]),  # type: ignore[arg-type]
         rigid_body=_rigid(params["rigid_body"]),  # type: ignore[arg-type]
+        residue_s=_rigid(params["residue_s"], "--residue-s"),  # type: ignore[arg-type]
         max_order=int(params["max_order"]),
     )
     text = result.to_toml(name=params["name"], units=units or None)
