@@ -31,6 +31,7 @@ from .firmware import (
     firmware_seek_table,
     verify_seek_table,
 )
+from .frf import FRF, FRFFit, FRFVariantFit, fit_frf, read_frf
 from .ident import IdentResult, fit_percent, identify_step
 from .loopshape import (
     AddOnLoop,
@@ -90,6 +91,7 @@ from .track_following import evaluate_track_following, nss_closed_loop, simulate
 __version__ = "0.1.0"
 
 __all__ = (
+    "FRF",
     "AddOnFirmware",
     "AddOnLoop",
     "ClosedLoop",
@@ -99,6 +101,8 @@ __all__ = (
     "DimensionError",
     "DiscreteModel",
     "ExportResult",
+    "FRFFit",
+    "FRFVariantFit",
     "IdentResult",
     "InfeasibleError",
     "LoopshapeAnalysis",
@@ -138,6 +142,7 @@ __all__ = (
     "export_arrays",
     "export_seek_table",
     "firmware_seek_table",
+    "fit_frf",
     "fit_percent",
     "get_plant",
     "identify_step",
@@ -159,6 +164,7 @@ __all__ = (
     "parse_shaper_spec",
     "pes_metrics",
     "predict_pes_variance",
+    "read_frf",
     "rect",
     "residual_pp",
     "robust_seek",
