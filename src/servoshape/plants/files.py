@@ -93,7 +93,7 @@ always a unit mistake, ms for s, and would add 100+ states).
 
 from __future__ import annotations
 
-__all__ = ["EXAMPLE_PLANT", "MAX_DELAY_SAMPLES", "load_plant_file"]
+__all__ = ["EXAMPLE_DRIVE", "EXAMPLE_PLANT", "MAX_DELAY_SAMPLES", "load_plant_file"]
 
 import json
 import math
@@ -112,6 +112,8 @@ from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum
 from ._base import Plant
 
 EXAMPLE_PLANT = Path(__file__).with_name("examples") / "example_plant.toml"
+#: a whole servo: plant, [controller], [seek] and units
+EXAMPLE_DRIVE = Path(__file__).with_name("examples") / "example_drive.toml"
 MAX_DELAY_SAMPLES = 100
 
 _Finite = Annotated[float, Field(allow_inf_nan=False, strict=True)]

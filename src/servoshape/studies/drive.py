@@ -39,6 +39,23 @@ def _plant_summary(p: Plant) -> dict[str, Any]:
     }
 
 
+def _loop_margins(p: Plant) -> dict[str, Any]:
+    """Margins and sensitivity peaks of the drive's own loop, per variant and loop gain."""
+    from ..loopshape import assemble_loop, loop_margins
+    from ..plants.nss_loop import baseline_loop
+
+    bl = baseline_loop(p)
+    rows = []
+    for label, case in zip(bl.case_labels, bl.cases, strict=True):
+        mg = loop_margins(assemble_loop(case, bl.controller))
+        rows.append({"case": label, **mg.to_dict()})
+    keys = ("gain_margin_db", "phase_margin_deg", "delay_margin_samples")
+    worst: dict[str, float] = {k: min(float(r[k]) for r in rows) for k in keys}
+    worst["peak_s_db"] = max(float(r["peak_s_db"]) for r in rows)
+    worst["peak_t_db"] = max(float(r["peak_t_db"]) for r in rows)
+    return {"cases": rows, "worst": worst, "all_stable": all(r["stable"] for r in rows)}
+
+
 def run_drive(
     plant: str | Plant,
     out: str | Path,
@@ -127,6 +144,19 @@ def run_drive(
             }
         ],
     }
+    if p.controller is not None:
+        summary["loop"] = _loop_margins(p)
+        worst = summary["loop"]["worst"]
+        claims.append(
+            {
+                "claim": "baseline loop, worst case over the variants",
+                "paper": "-",
+                "ours": f"GM {worst['gain_margin_db']:.3g} dB, PM {worst['phase_margin_deg']:.3g} "
+                f"deg, peak |S| {worst['peak_s_db']:.3g} dB",
+                "plant": p.name,
+                "ok": bool(summary["loop"]["all_stable"]),
+            }
+        )
     summary["elapsed_s"] = round(time.perf_counter() - t0, 3)
     write_json(root / "summary.json", summary)
     return summary

@@ -1,0 +1,38 @@
+"""``servoshape report --plant FILE --out DIR`` (the drive study)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from servoshape.cli import main
+from servoshape.plants.files import EXAMPLE_DRIVE
+
+
+@pytest.mark.slow
+def test_report_on_a_plant_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "rep"
+    rc = main(["report", "--plant", str(EXAMPLE_DRIVE), "--out", str(out), "--quick", "--json"])
+    data = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert (out / "report.html").is_file()
+    top = json.loads((out / "summary.json").read_text())
+    assert top["plant"] == "example-drive"
+    assert top["units"]["output"] == "um"
+    study = json.loads((out / "example-drive" / "summary.json").read_text())
+    assert study["loop"]["all_stable"]
+    methods = {r["method"] for r in study["rows"]}
+    assert {"lp/qp min-time", "optimal+zv", "robust lp/qp"} <= methods
+    # no method beats the minimum-time bound
+    assert all(r["ratio_to_bound"] >= 1.0 - 1e-9 for r in study["rows"])
+    assert data["bound_settle_ms"] == study["bound_settle_ms"]
+    page = (out / "report.html").read_text()
+    assert "example-drive" in page
+    assert "um" in page
+
+
+def test_report_needs_plant_and_out(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["report", "--plant", str(EXAMPLE_DRIVE)]) == 2
+    assert "--out" in capsys.readouterr().err
