@@ -1,9 +1,12 @@
-"""Tests of servoshape.sweep: config validation, task ids, store, resume, dask engine."""
+"""Tests of servoshape.sweep: config validation, sizes, fingerprints, task ids, task kinds.
+
+The store is tested in ``test_sweep_store.py``, the dask engine in ``test_sweep_engine.py``
+and the command line (signals included) in ``test_cli_sweep.py``.
+"""
 
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -12,18 +15,16 @@ import pydantic
 import pytest
 from numpy.testing import assert_allclose
 
-from servoshape.errors import ConfigError, ParameterError
+from servoshape.budget import budget
+from servoshape.errors import BudgetError, ConfigError, ParameterError
 from servoshape.sweep import (
     SweepConfig,
     TaskContext,
-    export_seek_table,
     load_config,
-    load_store,
     read_records,
     register_task_kind,
     run_sweep,
     run_task,
-    store_status,
     task_kinds,
 )
 
@@ -119,6 +120,139 @@ def test_config_errors(data: dict[str, Any], match: str) -> None:
         SweepConfig.from_dict(data, source="test.toml")
 
 
+_NAN = float("nan")
+_INF = float("inf")
+
+
+@pytest.mark.parametrize(
+    ("data", "match"),
+    [
+        (
+            {"grid": {"value": {"start": _NAN, "stop": 3, "step": 1}}},
+            r"key 'grid\.value\.start': Input should be a finite number \(got nan\)",
+        ),
+        (
+            {"grid": {"value": {"start": 0, "stop": _INF, "step": 1}}},
+            r"key 'grid\.value\.stop': Input should be a finite number \(got inf\)",
+        ),
+        (
+            {"grid": {"value": {"start": 0, "stop": 1, "num": _NAN}}},
+            r"key 'grid\.value\.num': .*\(got nan\)",
+        ),
+        (
+            {"grid": {"value": {"start": 0, "stop": 1, "step": -_INF}}},
+            r"key 'grid\.value\.step': Input should be a finite number",
+        ),
+        (
+            {"grid": {"value": [1.0, _NAN]}},
+            r"\[grid\] key 'value': nan is not a finite number; sweep values must be finite",
+        ),
+        ({"options": {"value": -_INF}}, r"\[options\] key 'value': -inf is not a finite number"),
+        (
+            {"grid": {"value": {"start": 0, "stop": 1, "stpe": 1}}},
+            r"key 'grid\.value\.stpe': Extra inputs are not permitted .*\{start, stop",
+        ),
+        (
+            {"grid": {"value": {"start": 0, "stop": 1, "step": 1, "log": "maybe"}}},
+            r"key 'grid\.value\.log': Input should be a valid boolean",
+        ),
+        (
+            {"grid": {"value": {"start": 1, "stop": 10, "step": 1, "log": True}}},
+            r"\[grid\] key 'value': log=true needs 'num'",
+        ),
+        ({"grid": {"value": "1,2"}}, r"key 'grid\.value': got '1,2'; a \[grid\] value is a list"),
+        ({"sweep": {"name": "a", "kind": "sleep", "store": ""}}, r"key 'sweep\.store'.*at least 1"),
+        ({"sweep": {"name": "a", "kind": "sleep", "seed": 1.5}}, r"key 'sweep\.seed'.*integer"),
+        ({"sweep": {"name": "a", "kind": 3}}, r"key 'sweep\.kind'.*valid string"),
+        ({"options": {"seconds": "soon"}}, r"\[options\] key 'seconds' at grid point"),
+        ({"options": {"seconds": 1e9}}, r"\[options\] key 'seconds'.*less than or equal to 3600"),
+    ],
+)
+def test_bad_fields_are_one_line_config_errors(data: dict[str, Any], match: str) -> None:
+    full = {"sweep": {"name": "a", "kind": "sleep"}, **data}
+    with pytest.raises(ConfigError, match=r"^test\.toml: .*" + match) as info:
+        SweepConfig.from_dict(full, source="test.toml")
+    assert "\n" not in str(info.value)
+
+
+def test_nan_range_in_a_file(tmp_path: Path) -> None:
+    f = tmp_path / "nan.toml"
+    f.write_text(
+        '[sweep]\nname = "n"\nkind = "simulate"\n'
+        "[grid]\nwidth = { start = nan, stop = 30, step = 10 }\n"
+    )
+    with pytest.raises(ConfigError, match=r"nan\.toml: key 'grid\.width\.start': .*finite"):
+        load_config(f)
+
+
+@pytest.mark.parametrize(
+    ("grid", "count"),
+    [
+        ({"value": {"start": 0, "stop": 5, "step": 1e-6}}, r"5e\+06"),  # a typo'd step
+        ({"value": {"start": 0, "stop": 1, "num": 10**12}}, r"1e\+12"),
+        ({"value": {"start": -1e308, "stop": 1e308, "step": 1e-300}}, r"inf"),
+        ({"value": list(range(1000)), "seconds": list(range(1000))}, r"1e\+06"),
+    ],
+)
+def test_task_count_checked_before_anything_is_built(grid: dict[str, Any], count: str) -> None:
+    data = {"sweep": {"name": "big", "kind": "sleep"}, "grid": grid}
+    with pytest.raises(
+        BudgetError,
+        match=r"^big\.toml: \[grid\]: the task count .*would be "
+        + count
+        + r", over the budget of 2e\+05 \(SERVOSHAPE_TASKS\); shorten",
+    ):
+        SweepConfig.from_dict(data, source="big.toml")
+
+
+def test_task_budget_is_configurable() -> None:
+    data = {"sweep": {"name": "b", "kind": "sleep"}, "grid": {"value": list(range(20))}}
+    with (
+        budget(tasks=10),
+        pytest.raises(BudgetError, match=r"\(value 20\) would be 20, over the budget of 10"),
+    ):
+        SweepConfig.from_dict(data, source="b.toml")
+    with budget(tasks=20):
+        assert SweepConfig.from_dict(data, source="b.toml").n_tasks == 20
+
+
+def test_fingerprint_names_what_changes_results() -> None:
+    from servoshape import __version__
+    from servoshape.sweep.config import fingerprint_differences
+
+    base = _cfg("profile", grid={"distance": [10, 20]}, options={"tail": 100})
+    fp = base.fingerprint()
+    assert fp["servoshape"] == __version__
+    assert (fp["kind"], fp["kind_version"], fp["seed"]) == ("profile", 1, 0)
+    assert fp["grid"] == {"distance": [10.0, 20.0]}
+    # every fixed parameter, defaults filled in
+    assert fp["options"]["tail"] == 100
+    assert fp["options"]["settle_band"] == 0.05
+    assert "distance" not in fp["options"]
+    # spelling a default out, ints for floats, name and description: the same sweep
+    same = _cfg(
+        "profile",
+        grid={"distance": [10.0, 20.0]},
+        options={"tail": 100, "settle_band": 0.05},
+        name="other",
+        description="x",
+    )
+    assert same.digest == base.digest
+    changed = _cfg(
+        "profile", grid={"distance": [10, 20]}, options={"tail": 100, "settle_band": 0.5}
+    )
+    assert changed.digest != base.digest
+    assert fingerprint_differences(fp, changed.fingerprint()) == [
+        "options.settle_band: 0.05 -> 0.5"
+    ]
+    longer = _cfg("profile", grid={"distance": list(range(1, 11))}, options={"tail": 100})
+    assert fingerprint_differences(fp, longer.fingerprint()) == [
+        "grid.distance: [10.0, 20.0] -> 10 values 1.0..10.0"
+    ]
+    seeded = _cfg("profile", grid={"distance": [10, 20]}, options={"tail": 100}, seed=3)
+    assert fingerprint_differences(fp, seeded.fingerprint()) == ["seed: 0 -> 3"]
+
+
 def test_load_config_file_errors(tmp_path: Path) -> None:
     with pytest.raises(ConfigError, match=r"sweep config .*missing\.toml' does not exist"):
         load_config(tmp_path / "missing.toml")
@@ -130,6 +264,12 @@ def test_load_config_file_errors(tmp_path: Path) -> None:
     typo.write_text('[sweep]\nname = "x"\nkind = "simulate"\n[grid]\nvariants = [0, 1]\n')
     with pytest.raises(ConfigError, match=r"typo\.toml: \[grid\] key 'variants': not a param"):
         load_config(typo)
+    latin = tmp_path / "latin.toml"
+    latin.write_bytes('[sweep]\nname = "caf\xe9"\n'.encode("latin-1"))
+    with pytest.raises(ConfigError, match=r"latin\.toml: not UTF-8 text \(byte 19\)"):
+        load_config(latin)
+    with pytest.raises(ConfigError, match=r"sweep config .* is not a file"):
+        load_config(tmp_path)
 
 
 def test_ranges_and_store_path(tmp_path: Path) -> None:
@@ -224,7 +364,7 @@ _SEEK = {"plant": "boettcher2012", "settle_band": 0.1, "horizon": 80, "control_h
         (
             {"distance": [1.0, float("inf")]},
             _SEEK,
-            r"distance must be finite \(tracks\); got inf",
+            r"\[grid\] key 'distance': inf is not a finite number",
         ),
     ],
 )
@@ -458,121 +598,6 @@ def test_register_kind_name_clash() -> None:
         register_task_kind("clash-test", _BoomParams, ["seq"])
 
 
-# ----------------------------------------------------------------- store and resume (serial)
-
-
-def test_serial_run_resume_and_store(tmp_path: Path) -> None:
-    store = tmp_path / "s"
-    cfg = _cfg()
-    r = run_sweep(cfg, store=store, n_workers=0)
-    assert (r.n_tasks, r.n_run, r.n_skipped, r.complete, r.scheduler) == (3, 3, 0, True, "serial")
-    manifest = json.loads((store / "sweep.json").read_text())
-    assert manifest["format"] == "servoshape-sweep/1"
-    assert not (store / ".lock").exists()
-    with pytest.raises(ParameterError, match=r"already holds a sweep \(3 results\); pass --resume"):
-        run_sweep(cfg, store=store, n_workers=0)
-    again = run_sweep(cfg, store=store, n_workers=0, resume=True)
-    assert (again.n_skipped, again.n_run) == (3, 0)
-    # extend the grid: only the new point runs
-    bigger = _cfg(grid={"value": [1.0, 2.0, 3.0, 4.0]})
-    more = run_sweep(bigger, store=store, n_workers=0, resume=True)
-    assert (more.n_skipped, more.n_run) == (3, 1)
-    df = load_store(store)
-    assert list(df["result"]) == [1.0, 2.0, 3.0, 4.0]
-    assert df["task_id"].is_unique
-    assert set(df["status"]) == {"ok"}
-    assert store_status(store)["complete"]
-
-
-def test_failed_tasks_stored_and_retried(tmp_path: Path) -> None:
-    store = tmp_path / "s"
-    cfg = _cfg("boom-test", grid={"x": [1.0, -1.0, 2.0]}, options={})
-    r = run_sweep(cfg, store=store, n_workers=0)
-    assert (r.n_run, r.n_failed) == (3, 1)
-    rows = read_records(store)
-    assert [row["status"] for row in rows] == ["ok", "error", "ok"]
-    assert "ParameterError: x must be >= 0; got -1.0" in rows[1]["error"]
-    assert rows[2]["y"] == 4.0
-    st = store_status(store)
-    assert (st["n_done"], st["n_failed"], st["complete"]) == (2, 1, False)
-    again = run_sweep(cfg, store=store, n_workers=0, resume=True)
-    assert (again.n_skipped, again.n_run, again.n_failed) == (2, 1, 1)
-    assert len(read_records(store)) == 3  # the retried task replaced its own part
-
-
-def test_store_lock_live_and_stale(tmp_path: Path) -> None:
-    import socket
-
-    store = tmp_path / "s"
-    store.mkdir()
-    lock = store / ".lock"
-    lock.write_text(f"{socket.gethostname()}:{os.getpid()}")
-    with pytest.raises(ParameterError, match=r"is in use by process .*lock file"):
-        run_sweep(_cfg(), store=store, n_workers=0)
-    # a pid that does not exist: the lock is stale and taken over
-    lock.write_text(f"{socket.gethostname()}:{2**22 + 12345}")
-    assert run_sweep(_cfg(), store=store, n_workers=0).n_run == 3
-    assert not lock.exists()
-
-
-def test_torn_temp_files_ignored_and_cleaned(tmp_path: Path) -> None:
-    store = tmp_path / "s"
-    run_sweep(_cfg(), store=store, n_workers=0)
-    torn = store / "parts" / ".abc.parquet.x1.tmp"
-    torn.write_bytes(b"PAR1 half a file")  # what a SIGKILL mid-write leaves
-    assert len(read_records(store)) == 3
-    run_sweep(_cfg(), store=store, n_workers=0, resume=True)
-    assert not torn.exists()
-
-
-def test_not_a_store_and_kind_mismatch(tmp_path: Path) -> None:
-    with pytest.raises(ParameterError, match=r"is not a sweep store \(no sweep\.json\)"):
-        read_records(tmp_path)
-    run_sweep(_cfg(), store=tmp_path / "s", n_workers=0)
-    other = _cfg("boom-test", grid={"x": [1.0]}, options={})
-    with pytest.raises(ParameterError, match=r"holds kind 'sleep' results"):
-        run_sweep(other, store=tmp_path / "s", n_workers=0, resume=True)
-
-
-def test_seek_table_export(tmp_path: Path) -> None:
-    store = tmp_path / "st"
-    cfg = _cfg(
-        "profile",
-        grid={"variant": [0, 1], "distance": [30.0, 10.0, 20.0]},
-        options={"tail": 100, "residual_delay": 10},
-    )
-    run_sweep(cfg, store=store, n_workers=0, durable=False)
-    csv = export_seek_table(store, tmp_path / "t.csv")
-    lines = [ln for ln in csv.read_text().splitlines() if not ln.startswith("#")]
-    assert lines[0] == (
-        "variant,distance,samples,filter_samples,m1,n1,alpha,peak_u,peak_v,overshoot,"
-        "residual,settle_samples"
-    )
-    assert [ln.split(",")[1] for ln in lines[1:4]] == ["10.0", "20.0", "30.0"]
-    npz = np.load(export_seek_table(store, tmp_path / "t.npz", variant=1))
-    assert list(npz["distance"]) == [10.0, 20.0, 30.0]
-    assert list(npz["variant"]) == [1, 1, 1]
-    for d, n in zip(npz["distance"], npz["samples"]):
-        assert n == run_task("profile", {"distance": float(d), "tail": 100})["samples"]
-    header = export_seek_table(store, tmp_path / "t.h").read_text()
-    assert "plant = zhou2005; method = optimal" in header
-    assert "distance" in header
-    with pytest.raises(ParameterError, match=r"extension must be one of.*'\.txt'"):
-        export_seek_table(store, tmp_path / "t.txt")
-    with pytest.raises(ParameterError, match=r"no rows for variant 4"):
-        export_seek_table(store, tmp_path / "t.csv", variant=4)
-    next(iter((store / "parts").glob("*.parquet"))).unlink()
-    with pytest.raises(ParameterError, match=r"is not complete \(5 of 6 tasks ok.*--resume"):
-        export_seek_table(store, tmp_path / "t.csv")
-    mixed = _cfg("profile", grid={"distance": [5.0], "method": ["optimal", "zhou2005"]}, options={})
-    run_sweep(mixed, store=tmp_path / "mx", n_workers=0, durable=False)
-    with pytest.raises(ParameterError, match=r"mixes method values \['optimal', 'zhou2005'\]"):
-        export_seek_table(tmp_path / "mx", tmp_path / "m.csv")
-    run_sweep(_cfg(), store=tmp_path / "sl", n_workers=0)
-    with pytest.raises(ParameterError, match=r"needs a 'profile' store.*'sleep'"):
-        export_seek_table(tmp_path / "sl", tmp_path / "x.csv")
-
-
 def test_profile_kind_with_shaper_cuts_residual() -> None:
     plain = run_task("profile", {"distance": 500.0})
     shaped = run_task("profile", {"distance": 500.0, "shaper": "zvd:974:0.7+zv:1623:0.08"})
@@ -582,47 +607,6 @@ def test_profile_kind_with_shaper_cuts_residual() -> None:
     assert shaped["residual"] < plain["residual"] / 100
     with pytest.raises(ConfigError, match=r"\[options\] key 'shaper'|unknown family 'zq'"):
         _cfg("profile", grid={"distance": [1.0]}, options={"shaper": "zq:1:0"})
-
-
-# ----------------------------------------------------------------- dask engine
-
-
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
-def test_local_cluster_equals_serial(tmp_path: Path) -> None:
-    pytest.importorskip("distributed")
-    cfg = _cfg(
-        "simulate",
-        grid={"variant": [0, 2, 4], "width": [15, 40]},
-        options={"n_samples": 600, "noise": 0.01},
-        seed=7,
-    )
-    r = run_sweep(cfg, store=tmp_path / "d", n_workers=2)
-    assert (r.n_run, r.n_failed, r.n_lost, r.scheduler) == (6, 0, 0, "local:2")
-    rows = read_records(tmp_path / "d")
-    assert [row["seq"] for row in rows] == list(range(6))
-    outputs = task_kinds()["simulate"].outputs
-    for task, row in zip(cfg.tasks(), rows):
-        assert row["task_id"] == task.task_id
-        serial = run_task("simulate", task.params, seed=7)
-        assert {k: row[k] for k in outputs} == serial  # bit-identical, noise included
-    assert len({row["worker"] for row in rows}) >= 1
-
-
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
-def test_local_cluster_seek_tasks(tmp_path: Path) -> None:
-    pytest.importorskip("distributed")
-    cfg = _cfg("seek", grid={"distance": [1.0, 3.0]}, options=_SEEK)
-    r = run_sweep(cfg, store=tmp_path / "k", n_workers=1, durable=False)
-    assert (r.n_run, r.n_failed, r.n_lost, r.scheduler) == (2, 0, 0, "local:1")
-    rows = read_records(tmp_path / "k")
-    assert {row["worker"].rsplit(":", 1)[1] for row in rows} != {str(os.getpid())}
-    for task, row in zip(cfg.tasks(), rows):
-        serial = run_task("seek", task.params)
-        assert row["feasible"] is serial["feasible"] is True
-        for key in ("k_star_used", "settle_samples", "worst_settle_samples", "solver_used"):
-            assert row[key] == serial[key]
-        assert_allclose(row["energy"], serial["energy"], rtol=1e-9)
-        assert_allclose(row["peak_u"], serial["peak_u"], rtol=1e-9)
 
 
 _EXAMPLES = Path(__file__).parents[1] / "examples"
