@@ -1,4 +1,4 @@
-"""Tests of ``servoshape sweep``: CLI, SIGKILL + resume, an external dask scheduler."""
+"""Tests of ``servoshape sweep``: CLI, fingerprints, damaged stores, signals, progress, dask."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from servoshape.cli import main
-from servoshape.sweep import load_config, read_records
+from servoshape.sweep import load_config, read_records, store_status
 
 pytest.importorskip("pyarrow")
 pytest.importorskip("distributed")
@@ -42,6 +42,203 @@ def _sleep_config(tmp_path: Path, n: int, seconds: float) -> Path:
 def _parts(store: Path) -> list[Path]:
     d = store / "parts"
     return sorted(d.glob("*.parquet")) if d.is_dir() else []
+
+
+def _table_config(tmp_path: Path, band: float, n: int = 5) -> Path:
+    return _write(
+        tmp_path / "table.toml",
+        '[sweep]\nname = "table"\nkind = "profile"\nstore = "table.sweep"\n'
+        f"[grid]\ndistance = {{ start = 1, stop = {n}, step = 1 }}\n"
+        f"[options]\ntail = 60\nresidual_delay = 5\nsettle_band = {band}\n",
+    )
+
+
+def _one_line(err: str) -> str:
+    assert err.count("\n") == 1, err
+    assert "Traceback" not in err
+    return err.strip()
+
+
+def test_cli_resume_with_changed_option_refused_force_new_replaces(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run = ["sweep", str(_table_config(tmp_path, 0.05)), "--workers", "0", "--no-fsync", "--json"]
+    assert main(run) == 0
+    capsys.readouterr()
+    store = tmp_path / "table.sweep"
+    before = sorted(p.name for p in _parts(store))
+    changed = ["sweep", str(_table_config(tmp_path, 0.5)), "--workers", "0", "--no-fsync", "--json"]
+    assert main([*changed, "--resume"]) == 2
+    captured = capsys.readouterr()
+    err = _one_line(captured.err)
+    assert captured.out == ""
+    assert err.startswith(f"error: store {store} was made with another configuration")
+    assert "(options.settle_band: 0.05 -> 0.5)" in err
+    assert sorted(p.name for p in _parts(store)) == before  # nothing written
+    assert main([*changed, "--resume", "--force-new"]) == 2
+    assert "exclude each other" in _one_line(capsys.readouterr().err)
+    assert main([*changed, "--force-new"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["n_run"], data["complete"]) == (5, True)
+    assert not set(before) & {p.name for p in _parts(store)}
+    out = tmp_path / "t.csv"
+    assert main(["sweep-export", str(store), "--out", str(out), "--json"]) == 0
+    exported = json.loads(capsys.readouterr().out)
+    assert (exported["rows"], exported["complete"]) == (5, True)
+    assert len([ln for ln in out.read_text().splitlines() if not ln.startswith("#")]) == 6
+
+
+def test_cli_damaged_store(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = ["sweep", str(_table_config(tmp_path, 0.05)), "--workers", "0", "--no-fsync", "--json"]
+    assert main(run) == 0
+    capsys.readouterr()
+    store = tmp_path / "table.sweep"
+    victim = _parts(store)[2]
+    victim.write_bytes(victim.read_bytes()[:100])  # truncated
+    assert main(["sweep-status", str(store), "--json"]) == 0
+    st = json.loads(capsys.readouterr().out)
+    assert (st["n_done"], st["n_damaged"], st["damaged"]) == (4, 1, [str(victim)])
+    out = tmp_path / "t.csv"
+    assert main(["sweep-export", str(store), "--out", str(out)]) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert "is not complete (4 of 5 tasks ok, 0 failed, 1 missing, 1 damaged parts (first" in err
+    assert str(victim) in err
+    assert not out.exists()
+    assert main(["sweep-export", str(store), "--out", str(out), "--partial", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["rows"] == 4
+    assert main([*run, "--resume"]) == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)
+    assert (data["n_skipped"], data["n_run"], data["complete"]) == (4, 1, True)
+    assert [Path(q).parent for q in data["quarantined"]] == [store / "quarantine"]
+    assert _one_line(captured.err).startswith("warning: 1 damaged parts moved to ")
+    (store / "sweep.json").write_text("{")
+    assert main(["sweep-status", str(store)]) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert err.startswith(f"error: {store / 'sweep.json'}: damaged sweep manifest (JSONDecodeError")
+
+
+def test_cli_grid_typo_over_budget(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = _write(
+        tmp_path / "typo.toml",
+        '[sweep]\nname = "t"\nkind = "profile"\n'
+        "[grid]\ndistance = { start = 1, stop = 5000000, step = 1 }\n",  # 5e6 tasks
+    )
+    assert main(["sweep", str(cfg), "--workers", "0"]) == 2
+    err = _one_line(capsys.readouterr().err)
+    assert "typo.toml: [grid]: the task count (distance 5e+06) would be 5e+06" in err
+    assert not (tmp_path / "t.sweep").exists()
+    nan = _write(
+        tmp_path / "nan.toml",
+        '[sweep]\nname = "n"\nkind = "profile"\n'
+        "[grid]\ndistance = { start = 1, stop = nan, num = 3 }\n",
+    )
+    assert main(["sweep", str(nan), "--workers", "0"]) == 2
+    assert "nan.toml: key 'grid.distance.stop': Input should be a finite number" in _one_line(
+        capsys.readouterr().err
+    )
+
+
+def test_progress_bar_only_on_a_terminal(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import pty
+
+    cfg = _sleep_config(tmp_path, 3, 0.0)
+    run = ["sweep", str(cfg), "--workers", "0", "--no-fsync", "--force-new"]
+    # not a terminal: nothing, even with --progress
+    assert main([*run, "--progress", "--json"]) == 0
+    assert capsys.readouterr().err == ""
+    assert main([*run, "--progress"]) == 0
+    assert capsys.readouterr().err == ""
+    # a terminal with --json: nothing either
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
+    assert main([*run, "--json"]) == 0
+    assert capsys.readouterr().err == ""
+    monkeypatch.undo()
+    # a real terminal: the bar
+    master, slave = pty.openpty()
+    try:
+        proc = subprocess.run(
+            [PY, "-c", _MAIN, *run],
+            stdout=subprocess.DEVNULL,
+            stderr=slave,
+            timeout=120,
+            cwd=tmp_path,
+            env={**os.environ, "COLUMNS": "100", "TERM": "xterm"},
+        )
+        os.close(slave)
+        text = b""
+        with contextlib.suppress(OSError):
+            while chunk := os.read(master, 4096):
+                text += chunk
+    finally:
+        os.close(master)
+    assert proc.returncode == 0
+    assert "sleepy" in text.decode(errors="replace")
+    assert "3/3" in text.decode(errors="replace")
+
+
+def _interrupt_run(
+    tmp_path: Path, sig: int, workers: int, n: int, seconds: float
+) -> tuple[subprocess.CompletedProcess[bytes], Path, Path]:
+    cfg = _sleep_config(tmp_path, n, seconds)
+    store = tmp_path / "sleepy.sweep"
+    proc = subprocess.Popen(
+        [PY, "-c", _MAIN, "sweep", str(cfg), "--workers", str(workers), "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        cwd=tmp_path,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while len(_parts(store)) < 2:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the sweep stored nothing within 120 s"
+            time.sleep(0.02)
+        os.killpg(proc.pid, sig)  # the whole group, as a terminal's Ctrl-C does
+        out, err = proc.communicate(timeout=60)
+    finally:
+        _kill_group(proc)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), cfg, store
+
+
+def _check_interrupted(res: subprocess.CompletedProcess[bytes], sig: int, store: Path) -> int:
+    name = signal.Signals(sig).name
+    assert res.returncode == 128 + sig, res.stderr
+    assert res.stdout == b""
+    err = _one_line(res.stderr.decode())
+    stored = len(_parts(store))
+    assert err.startswith(f"interrupted by {name}: {stored} of ")
+    assert err.endswith("--resume` finishes it")
+    assert not list((store / "parts").glob(".*"))  # no half-written part
+    assert not (store / ".lock").exists()
+    assert store_status(store)["n_done"] == stored
+    return stored
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupt_serial_then_resume(
+    tmp_path: Path, sig: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    res, cfg, store = _interrupt_run(tmp_path, sig, 0, 8, 0.15)
+    stored = _check_interrupted(res, sig, store)
+    assert stored < 8
+    assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["n_skipped"], data["n_run"], data["complete"]) == (stored, 8 - stored, True)
+
+
+@pytest.mark.slow
+def test_ctrl_c_on_a_local_cluster_prints_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    res, cfg, store = _interrupt_run(tmp_path, signal.SIGINT, 1, 10, 0.3)
+    stored = _check_interrupted(res, signal.SIGINT, store)  # no worker tracebacks
+    assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["n_skipped"], data["complete"]) == (stored, True)
 
 
 def test_cli_sweep_json_and_resume_rule(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -255,9 +452,9 @@ def test_sigkill_then_resume_loses_and_redoes_nothing(tmp_path: Path) -> None:
     assert set(starts) == set(ids)
     assert all(starts[t] == 1 for t in done_before)
     assert {p.name: p.stat().st_mtime_ns for p in _parts(store) if p.name in before} == before
-    # only tasks not yet stored at the kill ran twice: one running per worker, plus one
-    # finished result per worker still in flight to the client (never a stored one)
-    assert sum(c - 1 for c in starts.values()) <= 2 * 2
+    # only tasks not yet stored at the kill ran again, once (how many depends on how far
+    # the client, busy storing results, lagged behind the workers when it was killed)
+    assert all(starts[t] <= 2 for t in set(ids) - done_before)
     assert not (store / ".lock").exists()
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+import signal
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -21,6 +23,8 @@ def _table(title: str, data: dict[str, Any]) -> None:
     t.add_column("key", style="bold")
     t.add_column("value")
     for k, v in data.items():
+        if isinstance(v, list):
+            v = ", ".join(str(x) for x in v) or "-"
         t.add_row(k, f"{v:.3f}" if isinstance(v, float) else str(v))
     Console().print(t)
 
@@ -48,15 +52,34 @@ def sweep(
     ] = 2,
     resume: Annotated[
         bool,
-        typer.Option("--resume", help="Continue an existing store; only missing tasks run."),
+        typer.Option(
+            "--resume",
+            help="Continue an existing store made with the same configuration; only missing, "
+            "failed and damaged tasks run (damaged parts are moved to STORE/quarantine).",
+        ),
+    ] = False,
+    force_new: Annotated[
+        bool,
+        typer.Option(
+            "--force-new",
+            help="Replace an existing store (atomically) and start over.",
+        ),
     ] = False,
     out: Annotated[
         Path | None,
         typer.Option("--out", help="Result store directory (default: [sweep] store)."),
     ] = None,
     progress: Annotated[
-        bool, typer.Option("--progress/--no-progress", help="Progress bar on stderr.")
-    ] = True,
+        bool | None,
+        typer.Option(
+            "--progress/--no-progress",
+            help="Progress bar on stderr (default: when stderr is a terminal and not --json).",
+        ),
+    ] = None,
+    scheduler_timeout: Annotated[
+        float,
+        typer.Option("--scheduler-timeout", help="Seconds to wait for --scheduler to answer."),
+    ] = 20.0,
     fsync: Annotated[
         bool,
         typer.Option(
@@ -68,30 +91,57 @@ def sweep(
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> int:
-    """Run a parameter sweep; every finished task is stored at once (resumable)."""
-    from ..sweep import load_config, run_sweep
+    """Run a parameter sweep; every finished task is stored at once (resumable).
+
+    Exit status: 0 all tasks stored ok, 1 some failed or were lost, 2 a bad
+    sweep file or store (one line on stderr), 130 / 143 stopped by SIGINT /
+    SIGTERM (every finished task stored; --resume finishes the sweep).
+    """
+    from ..sweep import SweepInterrupted, load_config, run_sweep
 
     p = resolve_config(ctx, config, sweep)
     if p["workers"] < 0:
         msg = f"--workers must be >= 0 (0 = serial in this process); got {p['workers']}"
         raise ParameterError(msg)
+    if p["resume"] and p["force_new"]:
+        msg = "--resume and --force-new exclude each other: continue the store or replace it"
+        raise ParameterError(msg)
     cfg = load_config(p["spec"])
-    res = run_sweep(
-        cfg,
-        store=p["out"],
-        resume=p["resume"],
-        scheduler=p["scheduler"],
-        n_workers=p["workers"],
-        progress=p["progress"],
-        durable=p["fsync"],
-    )
+    again = f"servoshape sweep {shlex.quote(str(p['spec']))}"
+    if p["out"] is not None:
+        again += f" --out {shlex.quote(str(p['out']))}"
+    try:
+        res = run_sweep(
+            cfg,
+            store=p["out"],
+            resume=p["resume"],
+            force_new=p["force_new"],
+            scheduler=p["scheduler"],
+            n_workers=p["workers"],
+            progress=p["progress"] is not False and not p["json_out"],
+            durable=p["fsync"],
+            timeout=p["scheduler_timeout"],
+        )
+    except SweepInterrupted as exc:
+        name = signal.Signals(exc.signum).name
+        echo_err(
+            f"interrupted by {name}: {exc.n_stored} of {exc.n_tasks} tasks stored in "
+            f"{exc.store}; `{again} --resume` finishes it"
+        )
+        raise typer.Exit(exc.exit_code) from None
     data = res.to_dict()
     emit(data, p["json_out"], lambda: _table(f"sweep {res.name}", data))
+    if res.quarantined:
+        echo_err(
+            f"warning: {len(res.quarantined)} damaged parts moved to {res.store / 'quarantine'} "
+            f"and recomputed: {', '.join(Path(q).name for q in res.quarantined)}"
+        )
+    for note in res.notes:
+        echo_err(f"warning: {note}")
     if res.n_failed or res.n_lost:
         echo_err(
             f"warning: {res.n_failed} tasks failed (stored with status 'error') and "
-            f"{res.n_lost} were lost (worker died); `servoshape sweep {p['spec']} --resume` "
-            "reruns both"
+            f"{res.n_lost} were lost (worker died); `{again} --resume` reruns both"
         )
         return 1
     return 0
@@ -103,7 +153,7 @@ def sweep_status(
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> int:
-    """Show how many tasks of a sweep store are done, failed or missing."""
+    """Show how many tasks of a sweep store are done, failed, missing or damaged."""
     from ..sweep import store_status
 
     p = resolve_config(ctx, config, sweep_status)
@@ -121,16 +171,38 @@ def sweep_export(
     variant: Annotated[
         int | None, typer.Option("--variant", help="Only this plant variant.")
     ] = None,
+    partial: Annotated[
+        bool,
+        typer.Option(
+            "--partial",
+            help="Export the finished tasks of an incomplete store (missing, failed and "
+            "damaged tasks left out) instead of refusing it.",
+        ),
+    ] = False,
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> int:
-    """Export a finished profile sweep as a seek table (one row per seek length)."""
-    from ..sweep import export_seek_table, read_records
+    """Export a finished profile sweep as a seek table (one row per seek length).
+
+    Only results of the store's own configuration (its fingerprint) are
+    read; a store with missing, failed or damaged tasks is refused unless
+    --partial.
+    """
+    from ..sweep.export import write_seek_table
 
     p = resolve_config(ctx, config, sweep_export)
-    path = export_seek_table(p["store"], p["out"], variant=p["variant"])
-    rows = [r for r in read_records(p["store"]) if p["variant"] in (None, r["variant"])]
-    data = {"out": str(path), "rows": len(rows)}
+    path, n_rows, st = write_seek_table(
+        p["store"], p["out"], variant=p["variant"], partial=p["partial"]
+    )
+    data = {
+        "out": str(path),
+        "rows": n_rows,
+        "complete": st["complete"],
+        "n_missing": st["n_missing"],
+        "n_failed": st["n_failed"],
+        "n_damaged": st["n_damaged"],
+        "fingerprint": st["digest"],
+    }
     emit(data, p["json_out"], lambda: _table("seek table", data))
     return 0
 

@@ -481,9 +481,14 @@ def _run(
     path: Path = plan.store
     serial = scheduler is None and n_workers == 0
 
+    stored: set[str] = set()
+
     def record(row: dict[str, Any]) -> None:
+        if row["task_id"] in stored:
+            return
         with sig.deferred():  # a part is written whole, and counted
             write_part(path, row, durable)
+            stored.add(row["task_id"])
             counts["run"] += 1
             counts["failed"] += row["status"] != "ok"
 

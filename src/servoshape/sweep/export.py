@@ -46,7 +46,7 @@ def seek_table_rows(
         raise ParameterError(msg)
     if not status["complete"] and not partial:
         damaged = (
-            f", {status['n_damaged']} damaged (first {status['damaged'][0]})"
+            f", {status['n_damaged']} damaged parts (first {status['damaged'][0]})"
             if status["n_damaged"]
             else ""
         )
@@ -111,6 +111,17 @@ def export_seek_table(
     ConfigError
         If the store's manifest is damaged.
     """
+    return write_seek_table(store, out, variant=variant, partial=partial)[0]
+
+
+def write_seek_table(
+    store: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    variant: int | None = None,
+    partial: bool = False,
+) -> tuple[Path, int, dict[str, Any]]:
+    """:func:`export_seek_table`, also returning the row count and the store's status."""
     from ..export import export_arrays
 
     rows, status = seek_table_rows(store, variant=variant, partial=partial)
@@ -128,4 +139,5 @@ def export_seek_table(
     rows.sort(key=lambda r: (r["variant"], r["distance"]))
     table = {c: np.asarray([r[c] for r in rows]) for c in _COLUMNS}
     table["alpha"] = np.where(np.isnan(table["alpha"]), -1.0, table["alpha"])  # firmware: no NaN
-    return Path(export_arrays(Path(out), table, metadata=meta).path)
+    written = Path(export_arrays(Path(out), table, metadata=meta).path)
+    return written, len(rows), status
