@@ -11,10 +11,18 @@ the cluster start, as a user sees it:
   1..N tracks with its residual on the nominal plant (~2 ms per task, so
   per-task scheduling and store writes dominate).
 
+A second section (``--store``) times the store's safety checks on a
+1000-task seek-table store: validating the config and its fingerprint, the
+check a ``--resume`` makes (fingerprint compare and a read of every part),
+``sweep-status``, the export, and the refusal of a typo'd 5e6-task grid,
+which is now refused by the task budget before anything is built (before it
+ran silently for minutes).
+
 Usage::
 
     python benchmarks/sweep.py            # full run, writes benchmarks/RESULTS.md
     python benchmarks/sweep.py --quick --json   # small run, prints {"speedup", "t1_s", "t2_s"}
+    python benchmarks/sweep.py --store    # store checks only (section "sweep-store")
 """
 
 from __future__ import annotations
@@ -112,14 +120,98 @@ def _measure(cfg: SweepConfig, durable: bool, serial: bool, repeats: int) -> dic
     }
 
 
+def _median_time(fn: Any, repeats: int) -> float:
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def store_checks(repeats: int = 3, n: int = 1000) -> list[tuple[str, str, str, str]]:
+    """Rows (what, size, median time, check) of the store's safety checks."""
+    from servoshape.errors import BudgetError
+    from servoshape.sweep import export_seek_table, store_status
+
+    with tempfile.TemporaryDirectory(prefix="bench-store-") as d:
+        store = Path(d) / "s"
+        cfg = _seek_cfg(n)
+        t = time.perf_counter()
+        run_sweep(cfg, store=store, n_workers=0, durable=False)
+        build = time.perf_counter() - t
+        t_cfg = _median_time(lambda: _seek_cfg(n).digest, repeats)
+        res: dict[str, Any] = {}
+
+        def resume() -> None:
+            res["r"] = run_sweep(cfg, store=store, n_workers=0, resume=True)
+
+        t_resume = _median_time(resume, repeats)
+        t_status = _median_time(lambda: store_status(store), repeats)
+        t_export = _median_time(lambda: export_seek_table(store, Path(d) / "t.csv"), repeats)
+        rows_out = sum(1 for ln in (Path(d) / "t.csv").read_text().splitlines()
+                       if not ln.startswith("#")) - 1  # fmt: skip
+        typo = {
+            "sweep": {"name": "typo", "kind": "profile"},
+            "grid": {"distance": {"start": 1, "stop": 5, "step": 1e-6}},  # 5e6 tasks
+        }
+        refused = []
+
+        def refuse() -> None:
+            try:
+                SweepConfig.from_dict(typo, source="typo.toml")
+            except BudgetError as exc:
+                refused.append(str(exc))
+
+        t_refuse = _median_time(refuse, repeats)
+    r = res["r"]
+    return [
+        (f"run a {n}-task seek table, serial, --no-fsync (the store under test)", f"{n} parts",
+         f"{build:.2f} s", "complete"),
+        ("validate the config + fingerprint (every grid point)", f"{n} tasks",
+         f"{t_cfg * 1e3:.0f} ms", "digest stable"),
+        ("--resume of the complete store (fingerprint check + read every part)", f"{n} parts",
+         f"{t_resume:.2f} s", f"{r.n_skipped} skipped, {r.n_run} run"),
+        ("sweep-status (read every part)", f"{n} parts", f"{t_status:.2f} s", "counts"),
+        ("sweep-export to CSV (one configuration only)", f"{n} rows", f"{t_export:.2f} s",
+         f"{rows_out} rows"),
+        ("typo'd grid (step 1e-6 over 1..5 tracks) refused by the task budget", "5e6 tasks",
+         f"{t_refuse * 1e3:.2f} ms", "BudgetError" if len(refused) == repeats else "NOT REFUSED"),
+    ]  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run the benchmark; print a table (or JSON) and, unless --quick, update RESULTS.md."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="small sweep, RESULTS.md untouched")
     ap.add_argument("--json", action="store_true", help="print JSON")
     ap.add_argument("--repeats", type=int, default=3, help="runs per worker count (median)")
+    ap.add_argument("--store", action="store_true", help="only the store checks section")
     args = ap.parse_args(argv)
     load0 = os.getloadavg()[0]
+    if args.store:
+        t = time.perf_counter()
+        rows_s = store_checks(args.repeats)
+        notes_s = (
+            f"Median of {args.repeats} runs, serial (no dask), on one 1000-task `profile` store "
+            f"(1-min load average {load0:.1f} before, {os.getloadavg()[0]:.1f} after; "
+            f"{time.perf_counter() - t:.0f} s in all). Before the fingerprint a resume read the "
+            "same parts (no extra cost); the typo'd grid used to run silently (> 120 s)."
+        )
+        if not args.json:
+            update_section(
+                "sweep-store",
+                "Sweep store checks: fingerprint, resume, status, export, task budget",
+                rows_s,
+                "python benchmarks/sweep.py --store",
+                notes_s,
+                columns=("what", "size", "median time", "check"),
+            )
+            for row in rows_s:
+                print(" | ".join(row))
+        else:
+            print(json.dumps(rows_s))
+        return 0
     if args.quick:
         sim = _simulate_cfg(2, 60_000)  # 10 tasks of ~0.2 s
         m = _measure(sim, durable=True, serial=False, repeats=1)

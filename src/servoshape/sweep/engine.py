@@ -425,6 +425,7 @@ def run_sweep(
                         path, cfg, resume=resume, force_new=force_new, created=created
                     )
                     info["digest"] = plan.digest
+                    counts["skipped"] = sum(t.task_id in plan.done for t in tasks)
                     _run(
                         cfg,
                         kind,

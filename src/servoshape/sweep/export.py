@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import ParameterError
-from .store import read_records, store_status
+from .store import snapshot
 
 _COLUMNS = (
     "variant",
@@ -40,7 +40,7 @@ def seek_table_rows(
     with it, only the tasks stored with status ``ok`` are exported.
     """
     path = Path(store)
-    status = store_status(path)
+    status, stored = snapshot(path)
     if status["kind"] != "profile":
         msg = f"export_seek_table needs a 'profile' store; {path} holds kind {status['kind']!r}"
         raise ParameterError(msg)
@@ -57,9 +57,7 @@ def seek_table_rows(
         )
         raise ParameterError(msg)
     rows = [
-        r
-        for r in read_records(path, damaged="skip")
-        if r["status"] == "ok" and (variant is None or r["variant"] == variant)
+        r for r in stored if r["status"] == "ok" and (variant is None or r["variant"] == variant)
     ]
     if not rows:
         which = f"variant {variant}" if variant is not None else "any task"
