@@ -89,30 +89,38 @@ def lock(store: Path) -> Iterator[None]:
         try:
             fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
         except FileExistsError:
-            try:
-                owner = path.read_text().strip()
-            except FileNotFoundError:
-                continue
-            host, _, pid = owner.rpartition(":")
-            alive = True
-            if host == socket.gethostname() and pid.isdigit():
-                try:
-                    os.kill(int(pid), 0)
-                except ProcessLookupError:
-                    alive = False
-                except PermissionError:
-                    alive = True
-            if alive:
-                msg = (
-                    f"store {store} is in use by process {owner} (lock file {path}); "
-                    "wait for that sweep to end, or delete the lock file if it is gone"
-                )
-                raise ParameterError(msg) from None
-            path.unlink(missing_ok=True)  # stale: its sweep was killed
+            pass
+        except OSError as exc:
+            msg = (
+                f"store {store}: cannot create the lock file ({exc.strerror or exc}); "
+                "choose a writable --out / [sweep] store"
+            )
+            raise ParameterError(msg) from exc
+        else:
+            with os.fdopen(fd, "w") as fh:
+                fh.write(me)
+            break
+        # the lock exists: whose is it?
+        try:
+            owner = path.read_text().strip()
+        except FileNotFoundError:
             continue
-        with os.fdopen(fd, "w") as fh:
-            fh.write(me)
-        break
+        host, _, pid = owner.rpartition(":")
+        alive = True
+        if host == socket.gethostname() and pid.isdigit():
+            try:
+                os.kill(int(pid), 0)
+            except ProcessLookupError:
+                alive = False
+            except PermissionError:
+                alive = True
+        if alive:
+            msg = (
+                f"store {store} is in use by process {owner} (lock file {path}); "
+                "wait for that sweep to end, or delete the lock file if it is gone"
+            )
+            raise ParameterError(msg) from None
+        path.unlink(missing_ok=True)  # stale: its sweep was killed
     else:  # pragma: no cover - three races in a row
         msg = f"could not take the lock {path}; retry"
         raise ParameterError(msg)
@@ -555,7 +563,14 @@ def apply_plan(plan: StorePlan, cfg: SweepConfig) -> list[Path]:
     """Carry out a :class:`StorePlan` (replace, quarantine, manifest); return quarantined files."""
     path = plan.store
     if plan.replace:
-        _replace_store(path)
+        try:
+            _replace_store(path)
+        except OSError as exc:
+            msg = (
+                f"store {path}: cannot replace it ({exc.strerror or exc}); remove it yourself "
+                "or choose another --out / [sweep] store"
+            )
+            raise ParameterError(msg) from exc
     _parts(path).mkdir(parents=True, exist_ok=True)
     for tmp in [*_parts(path).glob(".*.tmp"), *path.glob(".sweep.json.*.tmp")]:
         tmp.unlink(missing_ok=True)  # temp files of a killed writer
