@@ -37,7 +37,7 @@ from typing import Any
 from ..errors import ParameterError
 from .config import SweepConfig, load_config
 from .registry import Scalar, Task, TaskContext, TaskKind, get_kind, make_task, missing_extra
-from .store import apply_plan, check_store_path, lock, plan_store, write_part
+from .store import StorePlan, apply_plan, check_store_path, lock, plan_store, write_part
 
 # ------------------------------------------------------------------ signals
 
@@ -468,7 +468,7 @@ def _run(
     cfg: SweepConfig,
     kind: TaskKind,
     tasks: list[Task],
-    plan: Any,
+    plan: StorePlan,
     sig: _Signals,
     counts: dict[str, int],
     info: dict[str, Any],
@@ -479,7 +479,7 @@ def _run(
     durable: bool,
     timeout: float,
 ) -> None:
-    path: Path = plan.store
+    path = plan.store
     serial = scheduler is None and n_workers == 0
 
     stored: set[str] = set()
