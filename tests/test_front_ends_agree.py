@@ -59,3 +59,14 @@ def test_robust_honours_the_variant(tmp_path: Path) -> None:
     a = plant_seek_setup(PLANT, variant=3, robust=True)
     assert a.variants[0] == 3
     assert sorted(a.variants) == list(range(18))
+
+
+def test_sweep_seek_task_gives_the_api_answer(api: SeekResult) -> None:
+    from servoshape.sweep import run_task
+
+    r = run_task("seek", {"plant": PLANT, "distance": TARGET, "settle_band": BAND})
+    assert r["k_star_used"] == api.k_star
+    assert r["control_horizon_used"] == api.control_horizon
+    # the energy is a function of the reference: equal to rounding
+    assert_allclose(r["energy"], api.energy, rtol=1e-9)
+    assert r["settle_samples"] == api.settle_samples

@@ -1,0 +1,180 @@
+"""Task kind ``seek``: a closed-/open-loop seek reference by :func:`servoshape.seek.seek`."""
+
+from __future__ import annotations
+
+__all__ = ["SeekParams"]
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+import pydantic
+
+from ..seek.solvers import SolverName
+from ._plant import check_plant
+from .registry import Params, TaskContext, register_task_kind
+
+
+@functools.lru_cache(maxsize=128)
+def _setup(
+    plant: str,
+    variant: int,
+    robust: bool,
+    u_max: float | None,
+    du_max: float | None,
+    settle_band: float,
+    horizon: int | None,
+    control_horizon: int | None,
+) -> Any:
+    """The plant's seek set-up (:func:`servoshape.seek.plant_seek_setup`), built once per process.
+
+    The same set-up ``servoshape seek --plant``, ``compare`` and the studies
+    use: the plant's limits, horizons and references unless a task option
+    overrides them.
+    """
+    from ..seek import plant_seek_setup
+
+    return plant_seek_setup(
+        plant,
+        variant=variant,
+        robust=robust,
+        u_max=u_max,
+        du_max=du_max,
+        settle_band=settle_band,
+        horizon=horizon,
+        control_horizon=control_horizon,
+    )
+
+
+class SeekParams(Params):
+    """Parameters of the ``seek`` kind: a closed-loop seek designed by :func:`servoshape.seek.seek`.
+
+    ``plant`` with a baseline controller (``boettcher2012``, ``nss-v1``, ...)
+    is seeked in closed loop (the set point ``r1`` is shaped); a plant
+    without one (``zhou2005``, ``nss-v2-seek``) in open loop (the plant input
+    is the reference).  ``distance`` is the target (tracks), ``settle_band``
+    the half-width ``eps`` of the settle band (tracks), ``u_max`` /
+    ``du_max`` the limits on the plant input and its rate per sample (plant
+    input units, e.g. DAC; ``u_max`` defaults to the plant's
+    ``limits["u_max"]``).  ``k_star = None`` is the minimum-time design
+    (LP bisection), an integer a fixed settle sample; both end with the
+    minimum-energy QP.  ``horizon`` (N) and ``control_horizon`` (M) default
+    to the plant's seek set-up (``Plant.seek_defaults``; ``boettcher2012``:
+    ``N = 300``, ``M = 100``), else :func:`~servoshape.seek.seek`'s automatic
+    choice.  ``smoothing`` is the reference-smoothness weight of
+    :func:`~servoshape.seek.seek`.  ``robust = true`` constrains every plant
+    variant with one reference (``variant`` is the nominal model whose
+    response is reported).  Times are samples of the controller period
+    ``plant.dt``.
+    """
+
+    plant: str = "boettcher2012"
+    variant: int = 0
+    distance: float
+    settle_band: float = pydantic.Field(gt=0)
+    u_max: float | None = pydantic.Field(default=None, gt=0)
+    du_max: float | None = pydantic.Field(default=None, gt=0)
+    k_star: int | None = pydantic.Field(default=None, ge=0)
+    horizon: int | None = pydantic.Field(default=None, ge=1)
+    control_horizon: int | None = pydantic.Field(default=None, ge=1)
+    robust: bool = False
+    solver: SolverName = "auto"
+    smoothing: float = pydantic.Field(default=0.1, ge=0)
+
+    @pydantic.model_validator(mode="after")
+    def _check(self) -> SeekParams:
+        check_plant(self.plant, self.variant)
+        if not math.isfinite(self.distance):
+            raise ValueError(f"distance must be finite (tracks); got {self.distance}")
+        from ..plants import resolve_plant
+
+        if self.u_max is None and resolve_plant(self.plant).seek_defaults.u_max is None:
+            msg = (
+                f"u_max is required: plant {self.plant!r} has no u_max in its seek set-up; "
+                "set u_max (plant input units) in [options]"
+            )
+            raise ValueError(msg)
+        N, M = self.horizon, self.control_horizon
+        if N is not None and M is not None and N < M:
+            msg = (
+                f"horizon N={N} must be >= control_horizon M={M}; lengthen horizon or "
+                "shorten control_horizon"
+            )
+            raise ValueError(msg)
+        if N is not None and self.k_star is not None and self.k_star >= N:
+            msg = f"k_star={self.k_star} must be below horizon N={N}; lengthen horizon"
+            raise ValueError(msg)
+        return self
+
+
+def _int_or(v: int | None, missing: int = -1) -> int:
+    return missing if v is None else int(v)
+
+
+@register_task_kind(
+    "seek",
+    SeekParams,
+    [
+        "feasible",
+        "k_star_used",
+        "k_star_minimal",
+        "settle_samples",
+        "settle_ms",
+        "worst_settle_samples",
+        "energy",
+        "peak_u",
+        "solve_ms",
+        "solver_used",
+        "seek_status",
+        "blocking",
+        "horizon_used",
+        "control_horizon_used",
+        "n_models",
+        "r_hf",
+        "overshoot",
+    ],
+    description="closed-/open-loop seek reference by LP bisection + QP (servoshape.seek)",
+)
+def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
+    """One seek; an infeasible design is a result (``feasible = False``), not an error.
+
+    Integers that do not exist (no ``k*``, never settles) are ``-1``, floats
+    ``NaN``; ``peak_u`` is the largest ``|u_G|`` over every model;
+    ``blocking`` names the blocking constraint group when infeasible.
+    """
+    setup = _setup(
+        p.plant,
+        p.variant,
+        p.robust,
+        p.u_max,
+        p.du_max,
+        p.settle_band,
+        p.horizon,
+        p.control_horizon,
+    )
+    res = setup.run(
+        p.distance, k_star=p.k_star, solver=p.solver, smoothing=p.smoothing, progress=False
+    )
+    models = setup.loops[1:]
+    settle = _int_or(res.settle_samples)
+    u_all = res.model_u if res.model_u.size else res.u
+    return {
+        "feasible": bool(res.feasible),
+        "k_star_used": _int_or(res.k_star),
+        "k_star_minimal": bool(res.k_star_minimal),
+        "settle_samples": settle,
+        "settle_ms": settle * setup.dt * 1e3 if settle >= 0 else math.nan,
+        "worst_settle_samples": _int_or(res.worst_settle_samples),
+        "energy": float(res.energy) if res.feasible else math.nan,
+        "peak_u": float(np.max(np.abs(u_all))) if u_all.size else math.nan,
+        "solve_ms": float(res.solve_ms),
+        "solver_used": res.solver,
+        "seek_status": res.status,
+        "blocking": res.blocking or "",
+        "horizon_used": int(res.horizon),
+        "control_horizon_used": int(res.control_horizon),
+        "n_models": 1 + len(models),
+        "r_hf": float(res.r_hf) if res.r_hf is not None else math.nan,
+        "overshoot": float(res.overshoot) if res.overshoot is not None else math.nan,
+    }
