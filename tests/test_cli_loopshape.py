@@ -126,7 +126,7 @@ def test_loopshape_many_bands_notch(capsys: pytest.CaptureFixture[str]) -> None:
         (["--band", "1000", "--alpha", "1.2"], "alpha must lie"),
         ([], "at least one band"),
         (["--band", "880", "--delay", "2", "--plant", "nss-v1"], "delay m=2 is too small"),
-        (["--band", "880", "--delay", "3", "--plant", "zhou2005"], "baseline loop for"),
+        (["--band", "880", "--delay", "3", "--plant", "zhou2005"], "has no feedback controller"),
         (["--band", "880", "--delay", "3", "--plant", "nss-v1", "--fs", "20000"], "pass --fs"),
         (["--band", "1000", "--band", "1000.0001", "--delay", "2"], "far inside the notch width"),
         (["--band", "2000", "--b0", "notch:2000:1", "--delay", "2"], "a fixed zero of B0"),
