@@ -214,6 +214,8 @@ class CompareResult:
         Method -> nominal position (tracks), for the figure.
     diagnostics : dict
         Robust-vs-nominal numbers, horizons, filter names.
+    unit : str
+        Output unit of the plant (``track``, ``um``, ...), for labels.
     """
 
     plant: str
@@ -230,6 +232,7 @@ class CompareResult:
     modes: tuple[tuple[float, float], ...]
     responses: dict[str, Array] = field(default_factory=dict, repr=False)
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    unit: str = "track"
 
     def row(self, method: str) -> CompareRow:
         """The row of ``method`` (a clear error naming the methods otherwise)."""
@@ -306,7 +309,8 @@ class CompareResult:
         ax1.invert_yaxis()
         ax1.set_xlabel("settle time (ms)")
         ax1.set_title(
-            f"{self.plant}: {self.distance:g}-track seek, +-{self.settle_band:g} track, "
+            f"{self.plant}: {self.distance:g} {self.unit} seek, ±{self.settle_band:g} "
+            f"{self.unit}, "
             f"bound {self.bound_settle_ms:.3f} ms"
         )
         finite = [v for v in nom + worst if np.isfinite(v)]
@@ -326,7 +330,7 @@ class CompareResult:
         ax2.set_ylim(-5 * self.settle_band, 5 * self.settle_band)
         ax2.set_xlim(0.6 * self.bound_settle_ms, 1.25 * max(t_max, self.bound_settle_ms))
         ax2.set_xlabel("time (ms)")
-        ax2.set_ylabel("position - target (track)")
+        ax2.set_ylabel(f"position - target ({self.unit})")
         ax2.set_title("nominal position near the target (band dotted, bound dashed)")
         ax2.legend(loc="upper right", ncol=2)
         if path is not None:
@@ -689,7 +693,7 @@ def compare(
     """
     dist = float(check_finite("distance", distance))
     if dist <= 0:
-        msg = f"distance must be > 0 tracks (a seek length); got {distance!r}"
+        msg = f"distance must be > 0 (a seek length, output units); got {distance!r}"
         raise ParameterError(msg)
     bench = _bench(plant, variants, quick)
     if settle_band is None:
@@ -785,6 +789,7 @@ def compare(
         modes=bench.modes,
         responses={m: rn.y[0] for m, rn in runs.items()},
         diagnostics=diag,
+        unit=bench.plant.units.get("output", "track"),
     )
 
 
