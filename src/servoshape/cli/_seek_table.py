@@ -124,8 +124,11 @@ def seek_table_command(
     ctx: typer.Context,
     lengths: Annotated[str, typer.Option("--lengths", help=_LENGTHS_HELP)],
     settle_band: Annotated[
-        float, typer.Option("--settle-band", help="Settle half-width eps (output units).")
-    ],
+        float | None,
+        typer.Option(
+            "--settle-band", help="Settle half-width eps (output units; default: the plant's)."
+        ),
+    ] = None,
     plant: Annotated[
         str | None, typer.Option("--plant", help="Built-in plant name or plant file (.toml).")
     ] = None,
@@ -193,7 +196,14 @@ def seek_table_command(
     if p["plant"] is not None:
         # the plant's seek horizons are not used: the table's horizon policy sets M
         ps = plant_seek_setup(
-            p["plant"], variant=int(p["variant"]), u_max=p["u_max"], robust=p["out"] is not None
+            p["plant"],
+            variant=int(p["variant"]),
+            u_max=p["u_max"],
+            du_max=p["du_max"],
+            r_max=p["r_max"],
+            dr_max=p["dr_max"],
+            settle_band=p["settle_band"],
+            robust=p["out"] is not None,
         )
         loop = ps.loops[0]
         others = list(ps.loops[1:])  # verify the exported table on every variant
@@ -204,6 +214,13 @@ def seek_table_command(
     else:
         loop = _loop_from_model(p["model"])
         name = Path(p["model"]).stem
+    eps = p["settle_band"] if p["settle_band"] is not None else limits.get("settle_band")
+    if eps is None:
+        msg = (
+            "seek-table: --settle-band is required (output units, > 0); the plant has no "
+            "default settle band"
+        )
+        raise ParameterError(msg)
     prefix = p["prefix"] if p["prefix"] is not None else _default_prefix(name)
     if p["out"] is not None:
         c_identifier("r", prefix)  # a bad --prefix fails before any solve
@@ -216,9 +233,9 @@ def seek_table_command(
         "control_horizon": p["control_horizon"],
         "energy": bool(p["energy"]),
         "u_max": u_max_v,
-        "du_max": p["du_max"],
-        "r_max": p["r_max"],
-        "dr_max": p["dr_max"],
+        "du_max": limits.get("du_max", p["du_max"]),
+        "r_max": limits.get("r_max", p["r_max"]),
+        "dr_max": limits.get("dr_max", p["dr_max"]),
     }
     header = p["out"] is not None and Path(p["out"]).suffix.lower() == ".h"
     check: SeekTableCheck | None = None
@@ -226,16 +243,16 @@ def seek_table_command(
     if header:
         try:
             ideal, check, tab = firmware_seek_table(
-                loop, L, p["settle_band"], loops=others, scaling=p["scaling"], **opts
+                loop, L, eps, loops=others, scaling=p["scaling"], **opts
             )
         except InfeasibleError as exc:  # an infeasible row or int16 too coarse
-            tab = seek_table(loop, L, p["settle_band"], **opts)
+            tab = seek_table(loop, L, eps, **opts)
             ideal, failure = tab, str(exc)
     else:
-        tab = seek_table(loop, L, p["settle_band"], **opts)
+        tab = seek_table(loop, L, eps, **opts)
         ideal = tab
         if p["out"] is not None and tab.feasible_count == tab.lengths.size:
-            check = verify_seek_table(tab, [loop, *others], p["settle_band"])
+            check = verify_seek_table(tab, [loop, *others], eps)
     dt = float(loop.model.dt)
     feasible, certified = ideal.feasible_count, int(np.sum(ideal.minimal))
     n = ideal.lengths.size
@@ -243,7 +260,7 @@ def seek_table_command(
         i = int(np.flatnonzero(ideal.k_star < 0)[0])
         failure = failure or (
             f"seek-table: row {i} (length {ideal.lengths[i]:g}) does not settle within "
-            f"±{p['settle_band']:g} inside the horizon M = {ideal.control_horizon}, N = "
+            f"±{eps:g} inside the horizon M = {ideal.control_horizon}, N = "
             f"{ideal.horizon} ({n - feasible}/{n} rows infeasible); widen --settle-band, relax "
             "the limits or pass a longer --control-horizon/--horizon"
         )
@@ -298,7 +315,7 @@ def seek_table_command(
         from rich.table import Table
 
         con = Console()
-        t = Table(title=f"seek table, band ±{p['settle_band']:g}, M = {ideal.control_horizon}")
+        t = Table(title=f"seek table, band ±{eps:g}, M = {ideal.control_horizon}")
         t.add_column("length", justify="right")
         t.add_column("k*", justify="right")
         t.add_column("time (ms)", justify="right")
