@@ -145,3 +145,70 @@ def test_human_output(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["shaper", "ei:1000:0.05:0.05", "--dt", "2e-5"]) == 0
     out, _ = capsys.readouterr()
     assert "ei(1000Hz" in out
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["shaper", "zv:1e-300:0.1", "--dt", "2e-5"], "freq: zv taps"),
+        (["shaper", "zv:1000:1e-300", "--dt", "1e-300"], "freq: zv taps"),
+        (["shaper", "zv:nan:0.1", "--dt", "2e-5"], "freq must be finite"),
+        (["shaper", "zv:inf:0.1", "--dt", "2e-5"], "freq must be finite"),
+        (["shaper", "zv:-5:0.1", "--dt", "2e-5"], "freq must be finite and > 0"),
+        (["shaper", "zv:1e300:0.1", "--dt", "2e-5"], "Nyquist"),
+        (["shaper", "zv:1000:nan", "--dt", "2e-5"], "zeta must be finite"),
+        (["shaper", "zv:1000:-0.1", "--dt", "2e-5"], "zeta must satisfy"),
+        (["shaper", "neg:974:0.995", "--dt", "2e-5"], "zeta must satisfy 0 <= zeta <= 0.99"),
+        (["shaper", "ei:1000:0.5:0.05", "--dt", "2e-5"], "zeta must satisfy 0 <= zeta <= 0.4"),
+        (["shaper", "ei3:1000:0.2:0.3", "--dt", "2e-5"], "no damped ei3 design"),
+        (["shaper", "ei:1000:0.1:nan", "--dt", "2e-5"], "v_tol must be finite"),
+        (["shaper", "ei2:1000:0.1:1e-300", "--dt", "2e-5"], "v_tol"),
+        (["shaper", "ei2:1000:0.1:0.7", "--dt", "2e-5"], "v_tol must be in"),
+        (["shaper", "si:1000:0.1:0.05:inf", "--dt", "2e-5"], "width must be finite"),
+        (["shaper", "si:1000:0.1:0.05:3", "--dt", "2e-5"], "width must be in"),
+        (["shaper", "rect:1000:0.1:1e12", "--dt", "2e-5"], "freq: rect taps"),
+        (["shaper", "rect:1000:0.1:nan", "--dt", "2e-5"], "ORDER"),
+        (["shaper", "zv:1000:0.1", "--dt", "nan"], "dt must be finite"),
+        (["shaper", "zv:1000:0.1", "--dt", "-1"], "dt must be finite and > 0"),
+        (["shaper", "zv:1000:0.1", "--dt", "0"], "dt must be finite and > 0"),
+        (["shaper", "zv:1000", "--dt", "2e-5"], "expected zv:FREQ:ZETA"),
+        (["shaper", "zv:1000:0.1:", "--dt", "2e-5"], "expected zv:FREQ:ZETA"),
+        (["shaper", "zv::0.1", "--dt", "2e-5"], "must be a number"),
+        (["shaper", "zv:1000:0.1+", "--dt", "2e-5"], "unknown family ''"),
+        ([*PAPER[:2], "1e300", *PAPER[3:]], "distance: the optimal profile would be"),
+        (["profile", "--distance", "2e4", "--a-max", "1e-300", "--v-max", "100", "--gain", "1.3"],
+         "a_max: the optimal profile would be"),
+        ([*PAPER, "--gain", "1e-300"], "the optimal profile would be"),
+        ([*PAPER, "--dt", "1e-300", "--shaper", "zv:1000:0.1"], "--dt 1e-300 s"),
+        ([*PAPER, "--dt", "1e-100", "--shaper", "zv:1000:0.1"], "freq: zv taps"),
+        ([*PAPER, "--a-max", "nan"], "a_max must be finite"),
+        ([*PAPER, "--distance", "inf"], "distance must be finite"),
+    ],
+)  # fmt: skip
+def test_bad_inputs_one_line(
+    args: list[str], match: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc = main(args)
+    _, err = capsys.readouterr()
+    assert rc == 2, err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert match in lines[0]
+    assert "Traceback" not in err
+
+
+@pytest.mark.parametrize("zeta", ["0.7", "0.9", "0.99"])
+def test_negative_shaper_high_damping(zeta: str, capsys: pytest.CaptureFixture[str]) -> None:
+    d = _json(["shaper", f"neg:974:{zeta}", "--dt", "2e-5"], capsys)
+    assert d["residual_at_design"][0] < 1e-10
+    assert_allclose(sum(d["taps"]), 1.0, atol=1e-13)
+
+
+def test_shaped_mzv_limits_ok(capsys: pytest.CaptureFixture[str]) -> None:
+    d = _json(
+        [*PAPER, "--method", "zhou2005", "--dt", "2.7269480563217678e-05", "--shaper",
+         "mzv:1623:0.08"],
+        capsys,
+    )  # fmt: skip
+    assert d["limits_ok"] is True
+    assert d["peak_u"] <= 1.0

@@ -226,3 +226,87 @@ def test_shape_profile_errors() -> None:
         shape_profile(p)
     with pytest.raises(ParameterError, match="design the filter at the profile's sample period"):
         shape_profile(p, zvd(0.05, 0.0, dt=0.5))
+
+
+# ------------------------------------------------------------------ shaped: property grid
+from servoshape.budget import budget  # noqa: E402
+from servoshape.errors import BudgetError  # noqa: E402
+from servoshape.shapers import ei, ei_hump, mzv, oatf, zv, zvdd  # noqa: E402
+
+
+def test_mzv_shaped_seek_keeps_current_limit_issue10() -> None:
+    dt = 2.7269480563217678e-05
+    p = time_optimal_profile(2e4, 1.0, 100.0, gain=1.3 / dt**2, dt=dt, velocity_gain=1.3,
+                             method="zhou2005")  # fmt: skip
+    sp_ = shape_profile(p, mzv(1623.0, 0.08, dt=dt))
+    assert sp_.limits_ok
+    assert sp_.peak_u <= 1.0 * (1 + 1e-15)
+    e2 = ei_hump(60.0, 0.05, 0.05, humps=2, dt=4.1125e-06)
+    q = time_optimal_profile(2e4, 1.0, 100.0, gain=1.3 / 4.1125e-06**2, dt=4.1125e-06,
+                             velocity_gain=1.3)  # fmt: skip
+    assert shape_profile(q, e2).peak_u <= 1.0 * (1 + 1e-15)
+
+
+_SHAPERS = {
+    "zv": lambda f, z, dt: zv(f, z, dt=dt),
+    "zvdd": lambda f, z, dt: zvdd(f, z, dt=dt),
+    "mzv": lambda f, z, dt: mzv(f, z, dt=dt),
+    "ei": lambda f, z, dt: ei(f, min(z, 0.4), 0.05, dt=dt),
+    "ei2": lambda f, z, dt: ei_hump(f, min(z, 0.3), 0.05, humps=2, dt=dt),
+    "ei3": lambda f, z, dt: ei_hump(f, min(z, 0.2), 0.05, humps=3, dt=dt),
+    "oatf": lambda f, z, dt: oatf(f, z, dt=dt),
+    "rect": lambda f, z, dt: rect(f, z, dt=dt),
+}
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    kind=st.sampled_from(sorted(_SHAPERS)),
+    dist=st.floats(0.5, 3e4),
+    vmax=st.floats(5.0, 150.0),
+    spp=st.floats(5.0, 300.0),
+    z=st.floats(0.0, 0.9),
+    method=st.sampled_from(["optimal", "zhou2005"]),
+)
+def test_shaped_profile_properties(
+    kind: str, dist: float, vmax: float, spp: float, z: float, method: str
+) -> None:
+    # samples units (dt = 1): the mode at 1/spp cycles per sample
+    k, a = 1.3, 1.0
+    if method == "zhou2005" and vmax / (k * a) < 1:
+        return
+    p = time_optimal_profile(dist, a, vmax, gain=k, method=method)  # type: ignore[arg-type]
+    fl = _SHAPERS[kind](1.0 / spp, z, 1.0)
+    s = shape_profile(p, fl)
+    assert fl.taps.min() >= 0.0
+    assert s.limits_ok
+    assert s.peak_u <= a * (1 + 1e-14)
+    assert s.peak_v <= vmax * (1 + 1e-14)
+    assert_allclose(s.final_position, dist, rtol=1e-11)
+    assert abs(s.final_velocity) <= 1e-11 * vmax
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "name"),
+    [
+        ({"distance": 1e300}, "distance"),
+        ({"a_max": 1e-300}, "a_max"),
+        ({"v_max": 1e-300, "method": "optimal"}, "distance"),
+        ({"gain": 1e-300}, "distance"),
+        ({"dt": 1e-300}, "distance"),
+    ],
+)
+def test_profile_size_checked_before_allocating(kwargs: dict, name: str) -> None:
+    args = {"distance": 2e4, "a_max": 1.0, "v_max": 100.0, "gain": 1.3, **kwargs}
+    with pytest.raises(BudgetError, match=rf"^{name}: the \w+ profile would be"):
+        time_optimal_profile(**args)
+
+
+def test_profile_budget_is_configurable() -> None:
+    with budget(samples=200), pytest.raises(BudgetError, match="over the budget of 200"):
+        time_optimal_profile(2e4, 1.0, 100.0, gain=1.3)
+    p = time_optimal_profile(2e4, 1.0, 100.0, gain=1.3)
+    with budget(samples=300), pytest.raises(BudgetError, match="filters: the shaped profile"):
+        shape_profile(p, zvd(0.005, 0.0, dt=1.0))
+    with pytest.raises(BudgetError, match="samples: max_distance"):
+        max_distance(10**12, 1.0, 100.0)

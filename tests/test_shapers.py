@@ -116,12 +116,13 @@ def test_zero_at_design_mode(kind: str, dt: float) -> None:
 def test_ei_residual_at_design(kind: str, dt: float, z: float) -> None:
     f0 = 973.9
     fl = _make(kind, f0, z, dt)
-    if kind == "ei2":  # a zero at the design mode: exact in the taps, ~0 in the fit
-        assert float(fl.residual(f0)) < 2e-3
+    if kind == "ei2":  # a zero at the design mode: exact in the design and in the taps
+        assert float(fl.residual(f0)) < 1e-10
         assert float(fl.residual_sampled(f0)) < 1e-10
-    else:  # V = v_tol at the design mode: exact in the taps, ~v_tol in the fit
-        assert abs(float(fl.residual(f0)) - 0.05) < 4e-3
+    else:  # V = v_tol at the design mode (a hump): exact in the design and in the taps
+        assert abs(float(fl.residual(f0)) - 0.05) < 1e-10
         assert abs(float(fl.residual_sampled(f0)) - 0.05) < 1e-9
+    assert fl.taps.min() >= 0.0
     assert_allclose(fl.dc_gain, 1.0, atol=1e-13)
 
 
@@ -254,7 +255,7 @@ def test_exact_zero_property(f: float, z: float, dt: float, kind: str) -> None:
         ("rect:100:0.1:1.5", 1e-4, "ORDER must be a whole number"),
         ("zv:abc:0", 1e-4, "must be a number"),
         ("zv:6000:0", 1e-4, "Nyquist"),
-        ("zv:100:1.2", 1e-4, "0 <= zeta < 1"),
+        ("zv:100:1.2", 1e-4, "0 <= zeta <= 0.99"),
         ("ei:100:0.05:0.7", 1e-4, "v_tol must be in"),
     ],
 )
@@ -282,3 +283,166 @@ def test_spec_forms() -> None:
         "residual_at_design",
         "insensitivity_5pct",
     }
+
+
+# ----------------------------------------------------------------------------- EI family
+# Klipper's damped fits at V_tol = 5 % (reference section 1.2): times in 1/f, amplitudes
+# unnormalised; the solved designs must agree with them to the fits' accuracy.
+_KLIPPER_HUMP_FIT = {
+    2: (
+        [(0.49890, 0.16270, -0.54262, 6.16180), (0.99748, 0.18382, -1.58270, 8.17120),
+         (1.49920, -0.09297, -0.28338, 1.85710)],
+        [(0.16054, 0.76699, 2.26560, -1.22750), (0.33911, 0.45081, -2.58080, 1.73650),
+         (0.34089, -0.61533, -0.68765, 0.42261), (0.15997, -0.60246, 1.00280, -0.93145)],
+    ),
+    3: (
+        [(0.49974, 0.23834, 0.44559, 12.4720), (0.99849, 0.29808, -2.36460, 23.3990),
+         (1.49870, 0.10306, -2.01390, 17.0320), (1.99960, -0.28231, 0.61536, 5.40450)],
+        [(0.11275, 0.76632, 3.29160, -1.44380), (0.23698, 0.61164, -2.57850, 4.85220),
+         (0.30008, -0.19062, -2.14560, 0.13744), (0.23775, -0.73297, 0.46885, -2.08650),
+         (0.11244, -0.45439, 0.96382, -1.46000)],
+    ),
+}  # fmt: skip
+
+
+def _klipper_ei(z: float, v: float) -> tuple[np.ndarray, np.ndarray]:
+    a1 = (0.24968 + 0.24961 * v) + (0.80008 + 1.23328 * v) * z + (0.49599 + 3.17316 * v) * z**2
+    a3 = (0.25149 + 0.21474 * v) + (-0.83249 + 1.41498 * v) * z + (0.85181 - 4.90094 * v) * z**2
+    t2 = 0.4999 + z * (
+        (0.46159 + 8.57843 * v) * v
+        + z * ((4.26169 - 108.644 * v) * v + z * (1.75601 + 336.989 * v) * v)
+    )
+    amps = np.array([a1, 1 - a1 - a3, a3])
+    return amps / amps.sum(), np.array([0.0, t2, 1.0]) / math.sqrt(1 - z * z)
+
+
+@pytest.mark.parametrize(("humps", "z"), [(1, 0.05), (1, 0.1), (1, 0.2), (2, 0.05), (2, 0.1),
+                                          (2, 0.2), (3, 0.05), (3, 0.1)])  # fmt: skip
+def test_solved_ei_matches_klipper_fit(humps: int, z: float) -> None:
+    fl = ei(1.0, z, 0.05, dt=1e-4) if humps == 1 else ei_hump(1.0, z, 0.05, humps=humps, dt=1e-4)
+    assert fl.amplitudes is not None
+    assert fl.times is not None
+    if humps == 1:
+        a_ref, t_ref = _klipper_ei(z, 0.05)
+    else:
+        tc, ac = _KLIPPER_HUMP_FIT[humps]
+        t_ref = np.array([0.0] + [np.polyval(c[::-1], z) for c in tc])
+        a_ref = np.array([np.polyval(c[::-1], z) for c in ac])
+        a_ref = a_ref / a_ref.sum()
+    # the fits are cubic/quadratic approximations (the 3-hump fit's humps reach 4.6-5.5 %
+    # at zeta 0.1): measured agreement 1e-3 in amplitudes, 1.2e-2 periods in the last time
+    assert_allclose(fl.amplitudes, a_ref, atol=3e-3)
+    assert_allclose(fl.times, t_ref, atol=1.2e-2 if humps < 3 else 2e-2)
+
+
+@pytest.mark.parametrize("humps", [1, 2, 3])
+@pytest.mark.parametrize("v", [0.02, 0.05, 0.1])
+@pytest.mark.parametrize("z", [0.0, 0.07, 0.15])
+def test_ei_design_equations_hold(humps: int, v: float, z: float) -> None:
+    f0 = 50.0
+    fl = ei(f0, z, v, dt=1e-5) if humps == 1 else ei_hump(f0, z, v, humps=humps, dt=1e-5)
+    r = np.linspace(0.3, 1.7, 20001)
+    V = fl.residual(r * f0)
+    # every hump inside the band sits at v_tol, every dip at zero
+    i = np.arange(1, r.size - 1)
+    peaks = i[(V[i] > V[i - 1]) & (V[i] >= V[i + 1])]
+    dips = i[(V[i] < V[i - 1]) & (V[i] <= V[i + 1])]
+    inside = peaks[V[peaks] < 0.5]
+    assert inside.size == humps
+    assert_allclose(V[inside], v, rtol=1e-5)
+    assert np.all(V[dips] < 5e-4 * max(1.0, 1e4 * (r[1] - r[0])))
+    if humps != 2:
+        assert_allclose(float(fl.residual(f0)), v, rtol=1e-10)
+    else:
+        assert float(fl.residual(f0)) < 1e-10
+
+
+def _band_error(fl: ShapeFilter, f0: float, z: float, lo: float, hi: float) -> float:
+    f = np.linspace(lo * f0, hi * f0, 241)
+    return float(np.max(np.abs(fl.residual_sampled(f, z) - fl.residual(f, z))))
+
+
+@pytest.mark.parametrize(
+    ("kind", "lo", "hi"), [("ei", 0.8, 1.2), ("ei2", 0.64, 1.36), ("ei3", 0.52, 1.48)]
+)
+@pytest.mark.parametrize(
+    ("z", "v", "spp"),
+    [(0.0, 0.05, 400), (0.05, 0.05, 400), (0.2, 0.05, 400), (0.1, 0.03, 400), (0.2, 0.03, 400),
+     (0.2, 0.05, 4000), (0.1, 0.03, 4000)],
+)  # fmt: skip
+def test_sampled_ei_converges_to_continuous(
+    kind: str, lo: float, hi: float, z: float, v: float, spp: int
+) -> None:
+    f0 = 45.0
+    fl = (
+        _make(kind, f0, z, 1.0 / (f0 * spp))
+        if v == 0.05
+        else parse_shaper_spec(f"{kind}:{f0}:{z}:{v}", 1.0 / (f0 * spp))
+    )
+    assert _band_error(fl, f0, z, lo, hi) < 1e-3
+    assert fl.taps.min() >= 0.0
+    # the 3-hump design at 45 Hz, zeta 0.2 peaks at v_tol over 0.8-1.2 f0 (issue 10)
+    if kind == "ei3":
+        f = np.linspace(0.8 * f0, 1.2 * f0, 161)
+        assert float(np.max(fl.residual_sampled(f, z))) <= v + 1e-3
+
+
+def test_ei_without_design_refuses() -> None:
+    with pytest.raises(ParameterError, match=r"no damped ei3 design with v_tol=0.3"):
+        ei_hump(100.0, 0.2, 0.3, humps=3, dt=1e-5)
+
+
+# ----------------------------------------------------------------------------- known failures
+def test_mzv_taps_nonnegative_issue10() -> None:
+    fl = mzv(1623.0, 0.08, dt=2.7269480563217678e-05)
+    assert fl.taps.min() >= 0.0
+    assert abs(math.fsum(fl.taps) - 1.0) < 1e-14
+    assert float(fl.residual_sampled(1623.0)) < 1e-12
+
+
+def test_ei2_taps_nonnegative_issue10() -> None:
+    fl = ei_hump(60.0, 0.05, 0.05, humps=2, dt=4.1125e-06)
+    assert fl.taps.min() >= 0.0
+    assert abs(math.fsum(fl.taps) - 1.0) < 1e-14
+
+
+@pytest.mark.parametrize("z", [0.0, 0.3, 0.5, 0.7, 0.8, 0.9, 0.95, 0.99])
+def test_negative_whole_damping_range(z: float) -> None:
+    fl = negative(974.0, z, dt=2e-5)
+    assert fl.times is not None
+    assert 0 < fl.times[1] < fl.times[2] < 0.5 / (974.0 * math.sqrt(1 - z * z))
+    assert float(fl.residual(974.0)) < 1e-9
+    assert float(fl.residual_sampled(974.0)) < 1e-10
+    assert_allclose(fl.dc_gain, 1.0, atol=1e-13)
+
+
+# ----------------------------------------------------------------------------- property grid
+POSITIVE = ["zv", "zvd", "zvdd", "mzv", "ei", "ei2", "ei3", "oatf", "rect", "rect2"]
+
+
+def _positive(kind: str, f: float, z: float, dt: float) -> ShapeFilter:
+    if kind == "rect2":
+        return rect(f, z, dt=dt, order=2)
+    if kind in ("ei2", "ei3"):
+        return ei_hump(f, min(z, 0.2), 0.05, humps=int(kind[-1]), dt=dt)
+    if kind == "ei":
+        return ei(f, min(z, 0.4), 0.05, dt=dt)
+    return _make(kind, f, z, dt)
+
+
+@settings(max_examples=120, deadline=None)
+@given(
+    kind=st.sampled_from(POSITIVE),
+    f=st.floats(20.0, 5000.0),
+    z=st.floats(0.0, 0.99),
+    spp=st.floats(4.5, 2000.0),
+)
+def test_positive_shaper_properties(kind: str, f: float, z: float, spp: float) -> None:
+    dt = 1.0 / (f * spp)
+    fl = _positive(kind, f, z, dt)
+    zd = fl.modes[0][1]
+    assert fl.taps.min() >= 0.0
+    assert abs(math.fsum(fl.taps) - 1.0) < 1e-13
+    target = fl.v_tol if kind in ("ei", "ei3") else 0.0
+    assert target is not None
+    assert abs(float(fl.residual_sampled(f, zd)) - target) < 1e-9

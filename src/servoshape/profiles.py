@@ -33,6 +33,7 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
+from .budget import check_samples
 from .errors import ParameterError, check_finite, check_positive
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -251,9 +252,14 @@ def max_distance(
     4.0
     """
     a, d, smax, kb, _ = _limits(a_max, v_max, gain, dt, decel_max, velocity_gain)
-    n = int(samples)
+    try:
+        n = int(samples)
+    except (TypeError, ValueError, OverflowError) as exc:
+        msg = f"samples must be a whole number; got {samples!r}"
+        raise ParameterError(msg) from exc
     if n <= 0:
         return 0.0
+    check_samples("samples", n, what="max_distance envelope")
     return float(kb * dt * dt * np.sum(_envelope(n, a, d, smax)))
 
 
@@ -272,6 +278,25 @@ def _limits(
     dt = check_positive("dt", dt, unit="s")
     ka = kb * dt if velocity_gain is None else check_positive("velocity_gain", velocity_gain)
     return a, d, v / ka, kb, ka
+
+
+def _sample_estimate(target: float, a: float, d: float, smax: float) -> tuple[float, str]:
+    """Continuous-time minimum number of samples (within 3 of the discrete one) and its driver.
+
+    The envelope's area is ``q s_p^2`` for a triangle of peak ``s_p`` and
+    ``smax N - q smax^2`` with a cruise (``q = (1/a + 1/d) / 2``); the
+    parameter named is the one whose term dominates (for a budget message).
+    """
+    with np.errstate(over="ignore", invalid="ignore"):
+        q = 0.5 * (1.0 / a + 1.0 / d)
+        if target <= q * smax * smax:
+            n = 2.0 * math.sqrt(q * target)
+            driver = "distance" if target >= q else ("a_max" if a <= d else "decel_max")
+        else:
+            cruise, ramps = target / smax, q * smax
+            n = cruise + ramps
+            driver = "distance" if cruise >= ramps else ("a_max" if a <= d else "decel_max")
+    return (n + 3.0 if math.isfinite(n) else math.inf), driver
 
 
 def _min_samples(target: float, a: float, d: float, smax: float) -> int:
@@ -409,7 +434,17 @@ def time_optimal_profile(
         msg = f"method must be 'optimal' or 'zhou2005'; got {method!r}"
         raise ParameterError(msg)
     sign = 1.0 if dist >= 0 else -1.0
-    target = abs(dist) / (kb * dt * dt)  # required sum_{k=1}^{N-1} s[k]
+    scale = kb * dt * dt
+    # required sum_{k=1}^{N-1} s[k]; an underflowing scale means an unbounded profile
+    target = abs(dist) / scale if scale > 0 else (math.inf if dist else 0.0)
+    if target > 0.0:
+        n_est, driver = _sample_estimate(target, a, d, smax)
+        check_samples(
+            driver,
+            n_est,
+            what=f"the {method} profile",
+            fix="shorten distance or raise a_max, v_max, gain or dt",
+        )
     m1: int | None = None
     n1: int | None = None
     alpha: float | None = None
@@ -486,6 +521,12 @@ def shape_profile(profile: Profile, *filters: ShapeFilter) -> ShapedProfile:
     if not filters:
         msg = "shape_profile needs at least one filter; pass e.g. shapers.zv(freq, zeta, dt=...)"
         raise ParameterError(msg)
+    check_samples(
+        "filters",
+        profile.samples + sum(f.samples - 1 for f in filters),
+        what="the shaped profile",
+        fix="use shorter filters or a shorter move",
+    )
     u = profile.u.copy()
     names = []
     for f in filters:

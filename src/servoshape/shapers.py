@@ -46,12 +46,14 @@ __all__ = [
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy.optimize import brentq
 
+from .budget import check_bytes, check_samples
 from .errors import InfeasibleError, ParameterError, SolverError, check_finite, check_positive
 
 Array = np.ndarray
@@ -312,25 +314,78 @@ class ShapeFilter:
 
 
 # --------------------------------------------------------------------------- realisation
-def _check_mode(freq: float, zeta: float, dt: float) -> tuple[float, float, float]:
-    f = check_positive("freq", freq, unit="Hz")
-    z = float(check_finite("zeta", zeta))
-    if not 0.0 <= z < 1.0:
-        msg = f"zeta must satisfy 0 <= zeta < 1 (an oscillating mode); got {z}"
+ZETA_MAX = 0.99
+"""Largest damping ratio any family accepts (as Klipper's ``max_damping_ratio``)."""
+
+
+def _num(name: str, value: Any) -> float:
+    """``value`` as a finite float, or a one-line ParameterError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError, OverflowError) as exc:
+        msg = f"{name} must be a finite number; got {value!r}; pass a number"
+        raise ParameterError(msg) from exc
+    if not math.isfinite(v):
+        msg = f"{name} must be finite (no NaN or inf); got {v!r}; pass a finite number"
         raise ParameterError(msg)
-    d = check_positive("dt", dt, unit="s")
+    return v
+
+
+def _count(name: str, value: Any, lo: int, hi: int | None = None) -> int:
+    """``value`` as a whole number in ``[lo, hi]``, or a ParameterError naming ``name``."""
+    v = _num(name, value)
+    if v != math.floor(v) or v < lo or (hi is not None and v > hi):
+        rng = f">= {lo}" if hi is None else f"in {lo}..{hi}"
+        msg = f"{name} must be a whole number {rng}; got {value!r}"
+        raise ParameterError(msg)
+    return int(v)
+
+
+def _check_mode(
+    freq: float,
+    zeta: float,
+    dt: float,
+    *,
+    family: str,
+    periods: float,
+    zeta_max: float = ZETA_MAX,
+) -> tuple[float, float, float]:
+    """Validate a design mode and sample period; check the filter's size before building it.
+
+    ``periods`` bounds the filter's length in damped periods, so the number
+    of taps ``periods T_d / dt`` is checked against the samples budget
+    (:func:`servoshape.budget.check_samples`) before anything is allocated.
+    """
+    f = check_positive("freq", _num("freq", freq), unit="Hz")
+    z = _num("zeta", zeta)
+    if not 0.0 <= z <= zeta_max:
+        msg = (
+            f"zeta must satisfy 0 <= zeta <= {zeta_max:g} for {family} (damping ratio of the "
+            f"mode); got {z!r}; pass a damping ratio in that range"
+        )
+        raise ParameterError(msg)
+    d = check_positive("dt", _num("dt", dt), unit="s")
     if f * d >= 0.5:
         msg = (
             f"freq={f:g} Hz is at or above the Nyquist frequency {0.5 / d:g} Hz for dt={d:g} s; "
             "use a smaller dt or a lower mode"
         )
         raise ParameterError(msg)
+    with np.errstate(over="ignore"):
+        n = periods / (f * math.sqrt(1.0 - z * z)) / d + 3.0
+    check_samples(
+        "freq",
+        n,
+        what=f"{family} taps ({periods:g} damped periods at dt={d:g} s)",
+        fix="raise freq or dt",
+    )
     return f, z, d
 
 
-def _constraint_rows(
-    n: int, dt: float, zeros: list[tuple[complex, int, complex]]
-) -> tuple[Array, Array]:
+_Zero = tuple[complex, int, complex]  # discrete pole exponent s_p, multiplicity, target
+
+
+def _constraint_rows(n: int, dt: float, zeros: list[_Zero]) -> tuple[Array, Array]:
     """Rows M, b of ``sum h = 1`` and the zero conditions, as real equations."""
     k = np.arange(n)
     rows = [np.ones(n)]
@@ -346,27 +401,94 @@ def _constraint_rows(
     return np.array(rows), np.array(rhs)
 
 
-def _correct(
-    h0: Array, support: Array, dt: float, zeros: list[tuple[complex, int, complex]]
+_EQ_TOL = 1e-12  # constraint error accepted after the exact polish (rows are O(1))
+
+
+def _eq_ls(h0: Array, M: Array, b: Array) -> Array:
+    """Closest point to ``h0`` (2-norm) on ``M x = b`` (minimum-norm correction)."""
+    delta, *_ = np.linalg.lstsq(M, b - M @ h0, rcond=None)
+    return np.asarray(h0 + delta)
+
+
+def _nn_eq_ls(h0: Array, M: Array, b: Array) -> Array | None:
+    """``argmin ||x - h0||`` subject to ``M x = b`` and ``x >= 0`` (DAQP), polished exactly.
+
+    DAQP (dual active set) finds the active set; the free taps are then
+    recomputed by an exact equality-constrained least-squares step, so the
+    equations hold to round-off.  ``None`` if infeasible.
+    """
+    import daqp
+
+    n, m = h0.size, M.shape[0]
+    bu = np.concatenate([np.full(n, 1e30), b])
+    bl = np.concatenate([np.zeros(n), b])
+    sense = np.concatenate([np.zeros(n, dtype=np.int32), np.full(m, 5, dtype=np.int32)])
+    x, _f, flag, _info = daqp.solve(
+        np.eye(n),
+        np.ascontiguousarray(-h0),
+        np.ascontiguousarray(M),
+        bu,
+        bl,
+        sense,
+        primal_tol=1e-12,
+        iter_limit=20000,
+    )
+    if flag not in (1, 2):
+        return None
+    x = np.asarray(x, dtype=float)
+    free = x > 1e-14 * max(1.0, float(np.max(np.abs(x))))
+    for _ in range(2 * n):
+        out = np.zeros(n)
+        if not free.any():
+            return None
+        out[free] = _eq_ls(h0[free], M[:, free], b)
+        if out.min() >= 0.0:
+            return out if float(np.max(np.abs(M @ out - b))) < _EQ_TOL else None
+        free &= out > 0.0
+    return None
+
+
+def _fit_taps(
+    h0: Array, support: Array, dt: float, zeros: list[_Zero], *, nonneg: bool = True
 ) -> Array:
-    """Minimum-norm correction of ``h0`` on ``support`` so the constraints hold exactly."""
-    h = h0.copy()
+    """Taps closest to ``h0`` on ``support`` with ``sum h = 1`` and the zero conditions exact.
+
+    The minimum-norm correction is tried first (it is the answer whenever it
+    keeps every tap >= 0); for a positive shaper (``nonneg``) whose correction
+    would make a tap negative the fit is the non-negative least-squares
+    problem with the sum and the zero conditions as equality constraints.
+    Without enough free taps the support grows: first the neighbours of the
+    taps in use, then one more tap at the end.
+    """
+    h = np.asarray(h0, dtype=float).copy()
     n = h.size
-    sup = np.array(sorted(set(int(i) for i in support)))
-    for _ in range(8):
+    sup = np.array(sorted({int(i) for i in support}))
+    err = math.inf
+    for _ in range(12):
         M, b = _constraint_rows(n, dt, zeros)
-        res = b - M @ h
-        delta, *_ = np.linalg.lstsq(M[:, sup], res, rcond=None)
         trial = h.copy()
-        trial[sup] += delta
+        trial[sup] = _eq_ls(h[sup], M[:, sup], b)
         err = float(np.max(np.abs(M @ trial - b)))
-        if err < 1e-11:
+        if err < _EQ_TOL and (not nonneg or trial.min() >= 0.0):
             return trial
-        # not enough freedom: widen the support by one more tap at the end
+        if err < _EQ_TOL:
+            x = _nn_eq_ls(h[sup], M[:, sup], b)
+            if x is not None:
+                out = h.copy()
+                out[sup] = x
+                return out
+            grown = np.union1d(sup, np.clip(np.concatenate([sup - 1, sup + 1]), 0, n - 1))
+            if grown.size > sup.size:
+                sup = grown
+                continue
+        # not enough freedom: one more tap at the end
         h = np.concatenate([h, [0.0]])
         n += 1
         sup = np.concatenate([sup, [n - 1]])
-    msg = f"could not place the sampled zero exactly (constraint error {err:.2e}); use a smaller dt"
+    msg = (
+        f"could not place the sampled zero exactly with non-negative taps (constraint error "
+        f"{err:.2e}); use a smaller dt"
+    )
     raise SolverError(msg)
 
 
@@ -380,8 +502,16 @@ def _from_impulses(
     *,
     match_residual: bool = False,
     v_tol: float | None = None,
+    nonneg: bool = True,
 ) -> ShapeFilter:
-    """Build a ShapeFilter from an impulse design: split, then correct exactly."""
+    """Build a ShapeFilter from an impulse design: split, then fit exactly.
+
+    Each impulse is split linearly between its two neighbouring samples;
+    :func:`_fit_taps` then makes the DC gain 1 and puts the sampled residual
+    at each design mode on the continuous design's (zero for zero-placing
+    designs, with the zero's multiplicity; the design's complex residual
+    with ``match_residual``), keeping the taps >= 0 for positive shapers.
+    """
     amps = np.asarray(amps, dtype=float)
     amps = amps / amps.sum()
     times = np.asarray(times, dtype=float)
@@ -400,18 +530,18 @@ def _from_impulses(
             h0[k + 1] += a * f
             support.append(int(k + 1))
     comp = _Impulses(amps, times)
-    zc: list[tuple[complex, int, complex]] = []
+    zc: list[_Zero] = []
     for f0, z0, mult in zeros:
         target = 0j
         if match_residual:
+            # the taps reproduce the continuous design's residual at the mode:
+            # same modulus (V), phase moved to the sampled end time
             sp = _sp(f0, z0)
             t = times
             q = complex(np.sum(amps * np.exp(sp * (t[-1] - t))))
-            if v_tol is not None and abs(q) > 0:
-                q = q / abs(q) * v_tol  # the taps meet the design's V_tol exactly
             target = q * complex(np.exp(1j * sp.imag * ((n - 1) * dt - t[-1])))
         zc.append((_sp(f0, z0), mult, target))
-    h = _correct(h0, np.array(support), dt, zc)
+    h = _fit_taps(h0, np.array(support), dt, zc, nonneg=nonneg)
     return ShapeFilter(
         name=name,
         dt=dt,
@@ -431,6 +561,10 @@ def _from_impulses(
 
 
 # --------------------------------------------------------------------------- families
+ZVD_N_MAX = 10
+"""Most derivative constraints :func:`zvd_n` accepts (the zero's multiplicity is ``n + 1``)."""
+
+
 def zvd_n(freq: float, zeta: float, n: int, *, dt: float) -> ShapeFilter:
     """ZV followed by ``n`` derivative constraints: ZV (n=0), ZVD (1), ZVDD (2), ...
 
@@ -444,7 +578,7 @@ def zvd_n(freq: float, zeta: float, n: int, *, dt: float) -> ShapeFilter:
     zeta : float
         Damping ratio (0 <= zeta < 1).
     n : int
-        Number of D (derivative) constraints, >= 0.
+        Number of D (derivative) constraints, ``0 <= n <= ZVD_N_MAX`` (10).
     dt : float
         Sample period (s).
 
@@ -454,11 +588,8 @@ def zvd_n(freq: float, zeta: float, n: int, *, dt: float) -> ShapeFilter:
     >>> f.amplitudes.round(3).tolist(), round(f.duration * 1000, 6)
     ([0.125, 0.375, 0.375, 0.125], 1.5)
     """
-    f, z, d = _check_mode(freq, zeta, dt)
-    n = int(n)
-    if n < 0:
-        msg = f"n (number of D constraints) must be >= 0; got {n}"
-        raise ParameterError(msg)
+    n = _count("n (number of D constraints)", n, 0, ZVD_N_MAX)
+    f, z, d = _check_mode(freq, zeta, dt, family=f"zv{'d' * n}", periods=(n + 1) / 2)
     df = math.sqrt(1 - z * z)
     K = math.exp(-z * math.pi / df)
     td = 1.0 / (f * df)
@@ -513,7 +644,7 @@ def mzv(freq: float, zeta: float, *, dt: float) -> ShapeFilter:
     >>> round(mzv(100.0, 0.0, dt=1e-5).duration * 100, 6)
     0.75
     """
-    f, z, d = _check_mode(freq, zeta, dt)
+    f, z, d = _check_mode(freq, zeta, dt, family="mzv", periods=0.75)
     df = math.sqrt(1 - z * z)
     K = math.exp(-0.75 * z * math.pi / df)
     r = 1 - 1 / math.sqrt(2)
@@ -524,49 +655,230 @@ def mzv(freq: float, zeta: float, *, dt: float) -> ShapeFilter:
     )
 
 
+V_TOL_MIN = 1e-3
+"""Smallest tolerated residual of the EI and SI families (0.1 %)."""
+
+
 def _check_vtol(v_tol: float) -> float:
-    v = float(check_finite("v_tol", v_tol))
-    if not 0.0 < v < 0.5:
-        msg = f"v_tol must be in (0, 0.5) (a fraction, 0.05 = 5 %); got {v}"
+    v = _num("v_tol", v_tol)
+    if not V_TOL_MIN <= v < 0.5:
+        msg = f"v_tol must be in [{V_TOL_MIN:g}, 0.5) (a fraction, 0.05 = 5 %); got {v}"
         raise ParameterError(msg)
     return v
 
 
-def ei(freq: float, zeta: float, v_tol: float = 0.05, *, dt: float) -> ShapeFilter:
-    """Extra-insensitive shaper (3 impulses) with ``V(freq) = v_tol``.
+EI_ZETA_MAX = {1: 0.4, 2: 0.3, 3: 0.2}
+"""Largest damping ratio of the EI (1 hump), 2-hump and 3-hump EI designs."""
 
-    ``zeta = 0``: the analytic ``[(1+V)/4, (1-V)/2, (1+V)/4]`` at ``[0, T/2, T]``;
-    ``zeta > 0`` (up to 0.4): the damped polynomial fit used by Klipper and
-    Vaughan's toolbox (reference section 1.2), times in ``T_d``.  The sampled
-    taps have ``V(freq) = v_tol`` exactly (the fit itself is within ~1e-3).
+_EI_ZEROS = {1: 2, 2: 2, 3: 4}  # frequencies where V = 0 (the 2-hump design's own zero aside)
+_EI_SIDE_HUMPS = {1: 0, 2: 2, 3: 2}  # humps away from the design frequency
+
+
+def _ei_undamped(humps: int, v: float) -> Array:
+    """Singhose's undamped EI-family amplitudes (impulses every half period)."""
+    if humps == 1:
+        return np.array([(1 + v) / 4, (1 - v) / 2, (1 + v) / 4])
+    if humps == 2:
+        X = (v * v * (math.sqrt(1 - v * v) + 1)) ** (1.0 / 3.0)
+        a1 = (3 * X * X + 2 * X + 3 * v * v) / (16 * X)
+        return np.array([a1, 0.5 - a1, 0.5 - a1, a1])
+    a1 = (1 + 3 * v + 2 * math.sqrt(2 * v * (v + 1))) / 16
+    a2 = (1 - v) / 4
+    return np.array([a1, a2, 1 - 2 * (a1 + a2), a2, a1])
+
+
+def _ei_equations(x: Array, humps: int, v: float, z: float) -> tuple[Array, Array]:
+    """Residual equations of the damped EI-family design and their Jacobian.
+
+    Unknowns (frequency 1 Hz, times in s = periods of ``1/f``): amplitudes
+    ``A_0..A_{n-1}``, times ``t_1..t_{n-1}`` (``t_0 = 0``), the frequencies
+    (in units of ``f``) of the zeros and of the side humps.  Equations:
+    ``sum A = 1``; ``P(r) = 0`` (real and imaginary part) at each zero;
+    ``|P(r)| = v`` and ``d|P|^2/dr = 0`` at each hump (the design frequency
+    is a hump of EI and 3-hump EI, a zero of 2-hump EI); ``P(r) =
+    sum A_i exp(2 pi r (zeta (t_i - t_n) + j sqrt(1 - zeta^2) t_i))`` is the
+    residual of section 6.1 at the design damping.
+    """
+    n = humps + 2
+    nz = _EI_ZEROS[humps]
+    A = x[:n]
+    t = np.concatenate([[0.0], x[n : 2 * n - 1]])
+    rz = x[2 * n - 1 : 2 * n - 1 + nz]
+    rh = x[2 * n - 1 + nz :]
+    nv = x.size
+    w0 = 2 * math.pi
+    df = math.sqrt(1 - z * z)
+    c = w0 * (z * (t - t[-1]) + 1j * df * t)
+    dc = np.zeros((n, n - 1), dtype=complex)  # d c_i / d t_k, k = 1..n-1
+    dc[np.arange(1, n), np.arange(n - 1)] += w0 * (z + 1j * df)
+    dc[:, n - 2] += -w0 * z
+
+    def block(r: Array, cols: Array | None) -> tuple[Array, Array, Array, Array]:
+        E = np.exp(np.outer(r, c))
+        P, D = E @ A, (E * c) @ A
+        m = r.size
+        dP = np.zeros((m, nv), dtype=complex)
+        dD = np.zeros((m, nv), dtype=complex)
+        dP[:, :n], dD[:, :n] = E, E * c
+        dP[:, n : 2 * n - 1] = (E * A * r[:, None]) @ dc
+        dD[:, n : 2 * n - 1] = (E * A * (1 + np.outer(r, c))) @ dc
+        if cols is not None:
+            dP[np.arange(m), cols] = D
+            dD[np.arange(m), cols] = (E * c * c) @ A
+        return P, D, dP, dD
+
+    F: list[Array] = [np.array([A.sum() - 1.0])]
+    J: list[Array] = [np.concatenate([np.ones(n), np.zeros(nv - n)])[None, :]]
+    zc = 2 * n - 1 + np.arange(nz)
+    hc = 2 * n - 1 + nz + np.arange(rh.size)
+    r_zero, c_zero = rz, zc
+    r_hump, c_hump = rh, hc
+    if humps == 2:
+        r_zero, c_zero = np.concatenate([rz, [1.0]]), np.concatenate([zc, [-1]])
+    else:
+        r_hump, c_hump = np.concatenate([rh, [1.0]]), np.concatenate([hc, [-1]])
+    for r, cols, kind in ((r_zero, c_zero, "zero"), (r_hump, c_hump, "hump")):
+        P, D, dP, dD = block(r, None)
+        rows = np.nonzero(cols >= 0)[0]
+        E = np.exp(np.outer(r[rows], c))
+        dP[rows, cols[rows]] = D[rows]
+        dD[rows, cols[rows]] = (E * c * c) @ A
+        if kind == "zero":
+            F += [P.real, P.imag]
+            J += [dP.real, dP.imag]
+        else:
+            aP = np.abs(P)
+            F += [aP - v, (np.conj(P) * D).real]
+            J += [
+                (np.conj(P)[:, None] * dP).real / aP[:, None],
+                (np.conj(dP) * D[:, None] + np.conj(P)[:, None] * dD).real,
+            ]
+    return np.concatenate(F), np.vstack(J)
+
+
+def _ei_start(humps: int, v: float) -> Array:
+    """Unknowns of the undamped design: analytic amplitudes, zeros and humps located on a grid."""
+    A = _ei_undamped(humps, v)
+    t = 0.5 * np.arange(A.size)
+    r = np.linspace(0.2, 1.8, 8001)
+    P = np.exp(np.outer(r, 2j * math.pi * t)) @ A
+    a = np.abs(P)
+    i = np.arange(1, r.size - 1)
+    mins = r[i[(a[i] < a[i - 1]) & (a[i] <= a[i + 1]) & (a[i] < 1e-3)]]
+    maxs = r[i[(a[i] > a[i - 1]) & (a[i] >= a[i + 1])]]
+    maxs = maxs[np.abs(maxs - 1.0) > 1e-3]
+    mins = mins[np.abs(mins - 1.0) > 1e-3]
+    maxs = maxs[np.argsort(np.abs(maxs - 1.0))][: _EI_SIDE_HUMPS[humps]]
+    mins = mins[np.argsort(np.abs(mins - 1.0))][: _EI_ZEROS[humps]]
+    return np.concatenate([A, t[1:], np.sort(mins), np.sort(maxs)])
+
+
+def _ei_newton(x: Array, humps: int, v: float, z: float) -> Array | None:
+    """Gauss-Newton (least-squares steps, halving line search); ``None`` if it stalls."""
+    with np.errstate(all="ignore"):
+        F, J = _ei_equations(x, humps, v, z)
+        nf = float(np.linalg.norm(F))
+        for _ in range(12):
+            if nf < 1e-13:
+                return x
+            if not np.all(np.isfinite(J)):
+                return None
+            dx = np.linalg.lstsq(J, -F, rcond=None)[0]
+            step = 1.0
+            while True:
+                xn = x + step * dx
+                Fn, Jn = _ei_equations(xn, humps, v, z)
+                nn = float(np.linalg.norm(Fn))
+                if math.isfinite(nn) and nn < nf:
+                    break
+                step /= 2
+                if step < 1.0 / 64:
+                    return None
+            x, F, J, nf = xn, Fn, Jn, nn
+    return x if nf < 1e-12 else None
+
+
+@lru_cache(maxsize=256)
+def _ei_design(
+    humps: int, v: float, z: float
+) -> tuple[tuple[float, ...], tuple[float, ...], float]:
+    """Damped EI-family design at 1 Hz: (amplitudes, times in s, zeta reached).
+
+    Continuation in zeta from the undamped analytic design (Newton with a
+    secant predictor, adaptive steps).  If the branch ends before ``z`` (two
+    zeros merge, or an amplitude or time order breaks) the last zeta reached
+    is returned with the design there.
+    """
+    n = humps + 2
+    x = _ei_start(humps, v)
+    zc, step = 0.0, min(0.05, z)
+    xp: Array | None = None
+    zp = 0.0
+    while zc < z:
+        zn = min(z, zc + step)
+        x0 = x if xp is None else x + (x - xp) * (zn - zc) / (zc - zp)
+        xn = _ei_newton(x0, humps, v, zn)
+        ok = (
+            xn is not None
+            and float(xn[:n].min()) > 0
+            and bool(np.all(np.diff(xn[n - 1 : 2 * n - 1]) > 0))
+        )
+        if ok and xn is not None:
+            xp, zp, x, zc = x, zc, xn, zn
+            step = min(1.5 * step, 0.1)
+        else:
+            step /= 2
+            if step < 1e-3:
+                break
+    t = np.concatenate([[0.0], x[n : 2 * n - 1]])
+    return tuple(float(a) for a in x[:n]), tuple(float(s) for s in t), zc
+
+
+def _ei_family(humps: int, f: float, z: float, v: float) -> tuple[Array, Array]:
+    """Amplitudes and times (s) of the damped EI-family design, or a ParameterError."""
+    if z == 0.0:
+        A = _ei_undamped(humps, v)
+        return A, 0.5 * np.arange(A.size) / f
+    amps, times, reached = _ei_design(humps, v, z)
+    if reached < z:
+        name = "ei" if humps == 1 else f"ei{humps}"
+        msg = (
+            f"zeta={z:g}: no damped {name} design with v_tol={v:g} (the design's zeros merge "
+            f"near zeta {reached:.3g}); lower zeta or v_tol, or use si(...)"
+        )
+        raise ParameterError(msg)
+    return np.array(amps), np.array(times) / f
+
+
+def ei(freq: float, zeta: float, v_tol: float = 0.05, *, dt: float) -> ShapeFilter:
+    """Extra-insensitive shaper (3 impulses): ``V(freq) = v_tol`` at a hump, zeros either side.
+
+    ``zeta = 0``: the analytic ``[(1+V)/4, (1-V)/2, (1+V)/4]`` at ``[0, T/2, T]``.
+    ``zeta > 0`` (up to 0.4): the damped design solved from its residual
+    equations (``sum A = 1``, ``V(freq) = v_tol`` with ``dV/df = 0`` there,
+    ``V = 0`` at two frequencies), by continuation in zeta from the undamped
+    design; Klipper's and Vaughan's polynomial fit (reference section 1.2)
+    approximates it to ~2e-3 in the times.  The sampled taps are >= 0,
+    sum to 1 and have ``V(freq) = v_tol`` exactly; over the 0.8-1.2 freq band
+    their ``V`` is within 1e-3 of the continuous design's from 400 samples
+    per period on.
 
     Examples
     --------
     >>> f = ei(500.0, 0.0, 0.05, dt=1e-5)
     >>> round(float(f.residual_sampled(500.0)), 9)
     0.05
+    >>> g = ei(500.0, 0.1, 0.05, dt=1e-5)
+    >>> round(float(g.residual(500.0)), 9), round(float(g.residual_sampled(500.0)), 9)
+    (0.05, 0.05)
     """
-    f, z, d = _check_mode(freq, zeta, dt)
+    f, z, d = _check_mode(freq, zeta, dt, family="ei", periods=1.25, zeta_max=EI_ZETA_MAX[1])
     V = _check_vtol(v_tol)
-    if z > 0.4:
-        msg = f"ei: the damped EI fit holds for zeta <= 0.4; got zeta={z}; use si(...) instead"
-        raise ParameterError(msg)
-    td = 1.0 / (f * math.sqrt(1 - z * z))
-    if z == 0.0:
-        amps = np.array([(1 + V) / 4, (1 - V) / 2, (1 + V) / 4])
-        t2 = 0.5
-    else:
-        a1 = (0.24968 + 0.24961 * V) + (0.80008 + 1.23328 * V) * z + (0.49599 + 3.17316 * V) * z**2
-        a3 = (0.25149 + 0.21474 * V) + (-0.83249 + 1.41498 * V) * z + (0.85181 - 4.90094 * V) * z**2
-        amps = np.array([a1, 1 - a1 - a3, a3])
-        t2 = 0.4999 + z * (
-            (0.46159 + 8.57843 * V) * V
-            + z * ((4.26169 - 108.644 * V) * V + z * (1.75601 + 336.989 * V) * V)
-        )
+    amps, times = _ei_family(1, f, z, V)
     return _from_impulses(
         f"ei({f:g}Hz,{z:g},{V:g})",
         amps,
-        np.array([0.0, t2, 1.0]) * td,
+        times,
         d,
         ((f, z),),
         [(f, z, 1)],
@@ -575,69 +887,39 @@ def ei(freq: float, zeta: float, v_tol: float = 0.05, *, dt: float) -> ShapeFilt
     )
 
 
-_HUMP_FIT = {
-    2: (
-        [(0.49890, 0.16270, -0.54262, 6.16180), (0.99748, 0.18382, -1.58270, 8.17120),
-         (1.49920, -0.09297, -0.28338, 1.85710)],
-        [(0.16054, 0.76699, 2.26560, -1.22750), (0.33911, 0.45081, -2.58080, 1.73650),
-         (0.34089, -0.61533, -0.68765, 0.42261), (0.15997, -0.60246, 1.00280, -0.93145)],
-    ),
-    3: (
-        [(0.49974, 0.23834, 0.44559, 12.4720), (0.99849, 0.29808, -2.36460, 23.3990),
-         (1.49870, 0.10306, -2.01390, 17.0320), (1.99960, -0.28231, 0.61536, 5.40450)],
-        [(0.11275, 0.76632, 3.29160, -1.44380), (0.23698, 0.61164, -2.57850, 4.85220),
-         (0.30008, -0.19062, -2.14560, 0.13744), (0.23775, -0.73297, 0.46885, -2.08650),
-         (0.11244, -0.45439, 0.96382, -1.46000)],
-    ),
-}  # fmt: skip
-
-
 def ei_hump(
     freq: float, zeta: float, v_tol: float = 0.05, *, humps: int = 2, dt: float
 ) -> ShapeFilter:
-    """Two- or three-hump EI shaper (4 or 5 impulses over 1.5 or 2 periods).
+    """Two- or three-hump EI shaper (4 or 5 impulses over about 1.5 or 2 periods).
 
-    ``zeta = 0``: Singhose's analytic solution for any ``v_tol``;
-    ``zeta > 0`` with ``v_tol = 0.05``: the damped cubic fits (reference
-    section 1.2; valid to zeta 0.3 / 0.2); ``zeta > 0`` with another
-    ``v_tol``: the analytic solution with damped amplitudes ``A_j K^j`` and
-    times in ``T_d`` (zero at ``freq`` kept, humps approximate).  The sampled
-    taps of the 2-hump shaper have an exact zero at ``freq``; those of the
-    3-hump shaper have ``V(freq) = v_tol`` exactly.
+    ``zeta = 0``: Singhose's analytic solution for any ``v_tol``.  ``zeta > 0``
+    (up to 0.3 for 2 humps, 0.2 for 3): the damped design solved from its
+    residual equations for any ``v_tol`` -- every hump exactly at ``v_tol``
+    with zero slope, ``V = 0`` between and outside the humps (2-hump EI: also
+    at ``freq``; 3-hump EI: ``freq`` is the middle hump) -- by continuation in
+    zeta from the undamped design.  At ``v_tol = 0.05`` Klipper's cubic fits
+    (reference section 1.2) approximate it.  Where no design exists (a large
+    ``v_tol`` at a large zeta: two zeros merge) a ParameterError says so.
+    The sampled taps are >= 0, sum to 1 and reproduce ``V(freq)`` (0 or
+    ``v_tol``) exactly; their ``V`` is within 1e-3 of the continuous design's
+    over the band from 400 samples per period on.
 
     Examples
     --------
     >>> f = ei_hump(1000.0, 0.0, 0.05, humps=3, dt=1e-6)
     >>> round(f.duration * 1000, 6), round(float(f.residual(1000.0)), 9)
     (2.0, 0.05)
+    >>> g = ei_hump(1000.0, 0.1, 0.03, humps=2, dt=1e-5)
+    >>> v = g.residual(np.linspace(700.0, 1300.0, 4001))
+    >>> float(g.residual(1000.0)) < 1e-12, round(float(v.max()), 6)
+    (True, 0.03)
     """
-    f, z, d = _check_mode(freq, zeta, dt)
+    humps = _count("humps", humps, 2, 3)
+    f, z, d = _check_mode(
+        freq, zeta, dt, family=f"ei{humps}", periods=humps + 0.5, zeta_max=EI_ZETA_MAX[humps]
+    )
     V = _check_vtol(v_tol)
-    if humps not in (2, 3):
-        msg = f"humps must be 2 or 3; got {humps}"
-        raise ParameterError(msg)
-    df = math.sqrt(1 - z * z)
-    if z > 0 and math.isclose(V, 0.05, rel_tol=1e-12):
-        zmax = 0.3 if humps == 2 else 0.2
-        if z > zmax:
-            msg = f"ei{humps}: the damped fit holds for zeta <= {zmax}; got {z}; use si(...)"
-            raise ParameterError(msg)
-        tc, ac = _HUMP_FIT[humps]
-        times = np.array([0.0] + [np.polyval(c[::-1], z) for c in tc]) / f
-        amps = np.array([np.polyval(c[::-1], z) for c in ac])
-    else:
-        if humps == 2:
-            X = (V * V * (math.sqrt(1 - V * V) + 1)) ** (1.0 / 3.0)
-            a1 = (3 * X * X + 2 * X + 3 * V * V) / (16 * X)
-            amps0 = np.array([a1, 0.5 - a1, 0.5 - a1, a1])
-        else:
-            a1 = (1 + 3 * V + 2 * math.sqrt(2 * V * (V + 1))) / 16
-            a2 = (1 - V) / 4
-            amps0 = np.array([a1, a2, 1 - 2 * (a1 + a2), a2, a1])
-        K = math.exp(-z * math.pi / df)
-        j = np.arange(amps0.size)
-        amps = np.asarray(amps0 * K**j, dtype=float)
-        times = np.asarray(j * 0.5 / (f * df), dtype=float)
+    amps, times = _ei_family(humps, f, z, V)
     return _from_impulses(
         f"ei{humps}({f:g}Hz,{z:g},{V:g})",
         amps,
@@ -645,7 +927,7 @@ def ei_hump(
         d,
         ((f, z),),
         [(f, z, 1)],
-        match_residual=humps == 3,
+        match_residual=True,
         v_tol=V,
     )
 
@@ -653,8 +935,13 @@ def ei_hump(
 def negative(freq: float, zeta: float, *, dt: float) -> ShapeFilter:
     """Negative unity-magnitude shaper UM-ZV: ``[1, -1, 1]`` at ``[0, t2, t3]``.
 
-    ``t2, t3`` solve ``1 - e^{-s_p t2} + e^{-s_p t3} = 0`` exactly (Newton from
-    the undamped ``T/6, T/3``), ``s_p = -zeta w + j w_d``.  Shorter than ZV
+    ``t2, t3`` solve ``1 - e^{-s_p t2} + e^{-s_p t3} = 0`` exactly,
+    ``s_p = -zeta w + j w_d``.  With ``tau = w_d t`` and ``b = zeta / sqrt(1 - zeta^2)``,
+    ``y = e^{(b - j) tau2} - 1`` fixes ``tau3 = -arg y`` and the condition is the scalar
+    ``ln|y| = b tau3``, which has exactly one root ``tau2`` in ``(0, pi)`` for every
+    ``0 <= zeta <= 0.99`` (Brent; the undamped ``T/6, T/3`` at zeta 0).  As zeta grows the
+    ``-1`` and ``+1`` impulses close up (``t3 - t2`` is 0.04 T_d at zeta 0.5,
+    3e-4 T_d at 0.9): the filter tends to a single impulse.  Shorter than ZV
     (duration ``T/3`` at zeta 0) but the command may exceed the base limits.
 
     Examples
@@ -663,22 +950,36 @@ def negative(freq: float, zeta: float, *, dt: float) -> ShapeFilter:
     >>> f.amplitudes.tolist(), round(f.duration * 100 * 3, 9)
     ([1.0, -1.0, 1.0], 1.0)
     """
-    f, z, d = _check_mode(freq, zeta, dt)
-    sp = _sp(f, z)
-    T = 1.0 / f
-    x = np.array([T / 6, T / 3])
-    for _ in range(50):
-        e2, e3 = np.exp(-sp * x[0]), np.exp(-sp * x[1])
-        r = 1 - e2 + e3
-        J = np.array([[sp * e2, -sp * e3]])
-        Jr = np.array([[J[0, 0].real, J[0, 1].real], [J[0, 0].imag, J[0, 1].imag]])
-        step = np.linalg.solve(Jr, [-r.real, -r.imag])
-        x = x + step
-        if np.max(np.abs(step)) < 1e-15 * T:
-            break
-    times = np.array([0.0, x[0], x[1]])
+    f, z, d = _check_mode(freq, zeta, dt, family="neg", periods=0.5)
+    _, wd = _wd(f, z)
+    b = z / math.sqrt(1.0 - z * z)
+
+    def parts(tau2: float) -> tuple[float, float]:
+        y = complex(np.exp(complex(b, -1.0) * tau2)) - 1.0
+        return math.log(abs(y)), -math.atan2(y.imag, y.real)
+
+    def g(tau2: float) -> float:
+        lny, tau3 = parts(tau2)
+        return lny - b * tau3
+
+    eps = 1e-9
+    tau2 = float(brentq(g, eps, math.pi - eps, xtol=1e-15, rtol=4 * np.finfo(float).eps))
+    tau3 = parts(tau2)[1]
+    if not tau3 > tau2:  # pragma: no cover - only if round-off merges the impulses
+        msg = (
+            f"zeta={z:g}: the negative shaper's -1 and +1 impulses merge in round-off; "
+            "pass a smaller zeta or use zv(...)"
+        )
+        raise ParameterError(msg)
+    times = np.array([0.0, tau2 / wd, tau3 / wd])
     return _from_impulses(
-        f"neg({f:g}Hz,{z:g})", np.array([1.0, -1.0, 1.0]), times, d, ((f, z),), [(f, z, 1)]
+        f"neg({f:g}Hz,{z:g})",
+        np.array([1.0, -1.0, 1.0]),
+        times,
+        d,
+        ((f, z),),
+        [(f, z, 1)],
+        nonneg=False,
     )
 
 
@@ -696,15 +997,13 @@ def oatf(freq: float, zeta: float, *, dt: float, delay_samples: int | None = Non
     >>> f.taps.round(12).tolist()
     [0.5, 0.0, 0.5]
     """
-    f, z, d = _check_mode(freq, zeta, dt)
+    f, z, d = _check_mode(freq, zeta, dt, family="oatf", periods=0.5)
     w, wd = _wd(f, z)
     if delay_samples is None:
         D = max(1, math.ceil((2 * math.pi / wd) / 4 / d - 1e-9))
     else:
-        D = int(delay_samples)
-        if D < 1:
-            msg = f"delay_samples must be >= 1; got {delay_samples}"
-            raise ParameterError(msg)
+        D = _count("delay_samples", delay_samples, 1)
+        check_samples("delay_samples", 2.0 * D + 1, what="oatf taps")
     K = math.exp(-z * w * D * d)
     c = math.cos(wd * D * d)
     norm = 1 - 2 * K * c + K * K
@@ -739,11 +1038,8 @@ def rect(freq: float, zeta: float, *, dt: float, order: int = 1) -> ShapeFilter:
     >>> f.samples, float(f.residual_sampled(974.0)) < 1e-2
     (72, True)
     """
-    f, z, d = _check_mode(freq, zeta, dt)
-    order = int(order)
-    if order < 1:
-        msg = f"order must be >= 1 (number of rectangles convolved); got {order}"
-        raise ParameterError(msg)
+    order = _count("order (number of rectangles convolved)", order, 1)
+    f, z, d = _check_mode(freq, zeta, dt, family="rect", periods=float(order))
     comp = _Rect(f, z, 1)
     T = comp.period
     c = 2 * math.pi * f * z
@@ -754,7 +1050,7 @@ def rect(freq: float, zeta: float, *, dt: float, order: int = 1) -> ShapeFilter:
 
     h0 = np.diff(prim(edges))
     h0 = h0 / h0.sum()
-    h1 = _correct(h0, np.arange(h0.size), d, [(_sp(f, z), 1, 0j)])
+    h1 = _fit_taps(h0, np.arange(h0.size), d, [(_sp(f, z), 1, 0j)])
     taps = h1
     for _ in range(order - 1):
         taps = np.convolve(taps, h1)
@@ -771,6 +1067,10 @@ def rect(freq: float, zeta: float, *, dt: float, order: int = 1) -> ShapeFilter:
             "min_tap": float(taps.min()),
         },
     )
+
+
+SI_MAX_PERIODS = 20.0
+"""Longest specified-insensitivity filter searched (damped periods)."""
 
 
 def si(
@@ -811,20 +1111,24 @@ def si(
     >>> lo <= 800.5 and hi >= 1199.5
     True
     """
-    f, z, d = _check_mode(freq, zeta, dt)
+    f, z, d = _check_mode(freq, zeta, dt, family="si", periods=SI_MAX_PERIODS)
     V = _check_vtol(v_tol)
-    W = float(check_finite("width", width))
+    W = _num("width", width)
     if not 0.0 < W < 2.0:
         msg = f"width must be in (0, 2) (fraction of freq); got {W}"
         raise ParameterError(msg)
+    nf = _count("n_freq", n_freq, 2)
+    nd = _count("n_dir", n_dir, 3)
+    n_max = SI_MAX_PERIODS / (f * math.sqrt(1 - z * z)) / d + 3
+    check_bytes("n_freq", 8.0 * nf * nd * n_max, what="si LP constraint matrix")
     from scipy.optimize import linprog
 
-    fb = np.linspace(f * (1 - W / 2), f * (1 + W / 2), int(n_freq))
+    fb = np.linspace(f * (1 - W / 2), f * (1 + W / 2), nf)
     if fb[-1] * d >= 0.5:
         msg = f"si: the band reaches {fb[-1]:g} Hz, above Nyquist {0.5 / d:g} Hz; narrow width"
         raise ParameterError(msg)
-    th = 2 * np.pi * np.arange(n_dir) / n_dir
-    bound = 0.995 * V * math.cos(math.pi / n_dir)
+    th = 2 * np.pi * np.arange(nd) / nd
+    bound = 0.995 * V * math.cos(math.pi / nd)
 
     def solve(n: int) -> Array | None:
         k = np.arange(n)
@@ -857,7 +1161,7 @@ def si(
     sol = solve(hi)
     while sol is None:
         lo, hi = hi, 2 * hi
-        if hi * d > 20 * td:
+        if hi * d > SI_MAX_PERIODS * td:
             msg = f"si: no filter up to {hi} taps meets V <= {V} over width {W}"
             raise InfeasibleError(msg, blocking="band", suggestion="raise v_tol or narrow width")
         sol = solve(hi)
@@ -870,7 +1174,7 @@ def si(
         else:
             hi, best = mid, s_mid
     h = np.where(best > 1e-12, best, 0.0)
-    h = _correct(h, np.nonzero(h)[0], d, [(_sp(f, z), 1, 0j)])
+    h = _fit_taps(h, np.nonzero(h)[0], d, [(_sp(f, z), 1, 0j)])
     return ShapeFilter(
         name=f"si({f:g}Hz,{z:g},{V:g},{W:g})",
         dt=d,
@@ -904,12 +1208,21 @@ def convolve(*filters: ShapeFilter) -> ShapeFilter:
         if not math.isclose(fl.dt, dt, rel_tol=1e-9):
             msg = f"convolve: all filters need the same dt; got {dt:g} and {fl.dt:g} s"
             raise ParameterError(msg)
+    check_samples(
+        "filters", sum(fl.samples - 1 for fl in filters) + 1.0, what="convolved filter taps"
+    )
     taps = filters[0].taps
     for fl in filters[1:]:
         taps = np.convolve(taps, fl.taps)
     amps: Array | None = None
     times: Array | None = None
     if all(fl.amplitudes is not None for fl in filters):
+        check_samples(
+            "filters",
+            math.prod(fl.amplitudes.size for fl in filters if fl.amplitudes is not None),
+            what="convolved impulses",
+            fix="convolve fewer filters",
+        )
         a_acc, t_acc = np.array([1.0]), np.array([0.0])
         for fl in filters:
             assert fl.amplitudes is not None
@@ -1015,7 +1328,7 @@ def parse_shaper_spec(spec: str, dt: float | None) -> ShapeFilter:
         return negative(fq, z, dt=dt)
     order = 1
     if len(nums) == 3:
-        if nums[2] != int(nums[2]) or nums[2] < 1:
+        if not (math.isfinite(nums[2]) and nums[2] == math.floor(nums[2]) and nums[2] >= 1):
             msg = f"shaper spec {spec!r}: ORDER must be a whole number >= 1; got {parts[3]!r}"
             raise ParameterError(msg)
         order = int(nums[2])

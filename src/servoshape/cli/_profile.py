@@ -9,6 +9,7 @@ FREQ in Hz, which needs ``--dt``).  ``shaper`` prints one filter.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -94,11 +95,18 @@ def profile_cmd(
         )
         raise ParameterError(msg)
     # samples units at any dt: Kb = K/dt^2 with Ka = K keeps v in tracks/sample
+    kb = k / step**2 if step * step > 0 else math.inf
+    if not math.isfinite(kb):
+        msg = (
+            f"--dt {step!r} s: the position gain --gain/dt^2 = {k:g}/{step:g}^2 overflows; "
+            "pass a larger --dt"
+        )
+        raise ParameterError(msg)
     base = time_optimal_profile(
         p["distance"],
         p["a_max"],
         p["v_max"],
-        gain=k / step**2,
+        gain=kb,
         dt=step,
         velocity_gain=k,
         decel_max=p["decel_max"],
