@@ -457,14 +457,17 @@ def _fit_taps(
     keeps every tap >= 0); for a positive shaper (``nonneg``) whose correction
     would make a tap negative the fit is the non-negative least-squares
     problem with the sum and the zero conditions as equality constraints.
-    Without enough free taps the support grows: first the neighbours of the
-    taps in use, then one more tap at the end.
+    Without enough free taps the support grows: first to every tap of the
+    filter's length, then one more tap at the end at a time (a non-negative
+    filter with a zero of multiplicity ``m`` on a damped pole needs about
+    ``m / 2`` damped periods, so the shortest sampled one can be a few taps
+    longer than the continuous design).
     """
     h = np.asarray(h0, dtype=float).copy()
     n = h.size
     sup = np.array(sorted({int(i) for i in support}))
     err = math.inf
-    for _ in range(12):
+    for _ in range(40):
         M, b = _constraint_rows(n, dt, zeros)
         trial = h.copy()
         trial[sup] = _eq_ls(h[sup], M[:, sup], b)
@@ -477,9 +480,8 @@ def _fit_taps(
                 out = h.copy()
                 out[sup] = x
                 return out
-            grown = np.union1d(sup, np.clip(np.concatenate([sup - 1, sup + 1]), 0, n - 1))
-            if grown.size > sup.size:
-                sup = grown
+            if sup.size < n:  # free every tap of the filter's length
+                sup = np.arange(n)
                 continue
         # not enough freedom: one more tap at the end
         h = np.concatenate([h, [0.0]])
@@ -1006,6 +1008,8 @@ def oatf(freq: float, zeta: float, *, dt: float, delay_samples: int | None = Non
         check_samples("delay_samples", 2.0 * D + 1, what="oatf taps")
     K = math.exp(-z * w * D * d)
     c = math.cos(wd * D * d)
+    if delay_samples is None:  # D dt >= T_d/4, so cos <= 0: drop the round-off of cos(pi/2)
+        c = min(c, 0.0)
     norm = 1 - 2 * K * c + K * K
     taps = np.zeros(2 * D + 1)
     taps[0], taps[D], taps[2 * D] = 1 / norm, -2 * K * c / norm, K * K / norm
