@@ -446,3 +446,49 @@ def test_positive_shaper_properties(kind: str, f: float, z: float, spp: float) -
     target = fl.v_tol if kind in ("ei", "ei3") else 0.0
     assert target is not None
     assert abs(float(fl.residual_sampled(f, zd)) - target) < 1e-9
+
+
+def test_si_fine_sampling_realises_its_impulse_design() -> None:
+    # above SI_GRID samples per period the LP runs on a T_d/128 grid: an impulse design
+    f0, z = 45.0, 0.08
+    fl = si(f0, z, 0.05, 0.4, dt=1.0 / (f0 * 400))
+    assert fl.amplitudes is not None
+    assert fl.times is not None
+    assert fl.taps.min() >= 0.0
+    assert abs(math.fsum(fl.taps) - 1.0) < 1e-13
+    f = np.linspace(0.8 * f0, 1.2 * f0, 241)
+    assert float(np.max(fl.residual(f))) <= 0.05
+    assert _band_error(fl, f0, z, 0.8, 1.2) < 1e-3
+    assert float(fl.residual_sampled(f0)) < 1e-12
+
+
+# ----------------------------------------------------------------------------- hostile specs
+_EXTREME = ["nan", "inf", "-inf", "-1", "0", "1e-300", "1e300", "0.05", "0.3", "0.99", "1", "2",
+            "974", "", "abc", "1e-5"]  # fmt: skip
+_KINDS = sorted(
+    {"zv", "zvd", "zvdd", "zvddd", "mzv", "ei", "ei2", "ei3", "oatf", "rect", "neg", "si"}
+)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    kind=st.sampled_from(_KINDS),
+    fields=st.lists(st.sampled_from(_EXTREME), min_size=0, max_size=5),
+    dt=st.sampled_from([2e-5, 1e-300, 1e300, 1.0, 3.7e-5]),
+)
+def test_any_spec_builds_or_refuses_in_one_line(kind: str, fields: list[str], dt: float) -> None:
+    from servoshape.budget import budget
+
+    spec = ":".join([kind, *fields])
+    with budget(samples=20_000, memory=2**28):
+        try:
+            fl = parse_shaper_spec(spec, dt)
+        except ParameterError as exc:
+            text = str(exc)
+            assert text
+            assert "\n" not in text
+            return
+    assert np.all(np.isfinite(fl.taps))
+    assert abs(math.fsum(fl.taps) - 1.0) < 1e-12
+    if kind != "neg":
+        assert fl.taps.min() >= 0.0

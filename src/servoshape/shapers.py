@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -1076,6 +1076,9 @@ def rect(freq: float, zeta: float, *, dt: float, order: int = 1) -> ShapeFilter:
 SI_MAX_PERIODS = 20.0
 """Longest specified-insensitivity filter searched (damped periods)."""
 
+SI_GRID = 128
+"""Finest LP grid of :func:`si` (points per damped period); finer sampling realises the design."""
+
 
 def si(
     freq: float,
@@ -1094,6 +1097,14 @@ def si(
     grid over ``freq (1 +- width/2)`` (the modulus bounded by an inscribed
     ``n_dir``-gon, so the bound holds on the grid); the length is the smallest
     feasible one (bisection), the objective the centroid (least delay).
+    Up to ``SI_GRID`` (128) samples per damped period the LP runs on the sample
+    grid itself (the sampled ``V`` meets the bound on the band grid) and the
+    taps are the design (``residual`` is ``residual_sampled``).  At finer
+    sampling the LP runs on a grid of ``T_d / 128`` -- an impulse design, the
+    filter's continuous form -- which is then realised at ``dt`` like every
+    impulse shaper (non-negative fit, exact zero): its sampled ``V`` is within
+    1e-3 of the design's over the band from 400 samples per period on, and the
+    LP's size no longer grows with the sampling rate.
 
     Parameters
     ----------
@@ -1123,7 +1134,10 @@ def si(
         raise ParameterError(msg)
     nf = _count("n_freq", n_freq, 2)
     nd = _count("n_dir", n_dir, 3)
-    n_max = SI_MAX_PERIODS / (f * math.sqrt(1 - z * z)) / d + 3
+    td = 1.0 / (f * math.sqrt(1 - z * z))
+    on_grid = td / d <= SI_GRID
+    g = d if on_grid else td / SI_GRID  # the LP's time grid (s)
+    n_max = SI_MAX_PERIODS * td / g + 3
     check_bytes("n_freq", 8.0 * nf * nd * n_max, what="si LP constraint matrix")
     from scipy.optimize import linprog
 
@@ -1138,11 +1152,11 @@ def si(
         k = np.arange(n)
         w = 2 * np.pi * fb[:, None]
         s = -z * w + 1j * w * math.sqrt(1 - z * z)
-        R = np.exp(s * (n - 1 - k) * d)  # (nf, n)
+        R = np.exp(s * (n - 1 - k) * g)  # (nf, n)
         A_ub = (np.cos(th)[:, None, None] * R.real + np.sin(th)[:, None, None] * R.imag).reshape(
             -1, n
         )
-        Meq, beq = _constraint_rows(n, d, [(_sp(f, z), 1, 0j)])
+        Meq, beq = _constraint_rows(n, g, [(_sp(f, z), 1, 0j)])
         res = linprog(
             c=k / n,
             A_ub=A_ub,
@@ -1159,13 +1173,12 @@ def si(
         msg = f"si: HiGHS failed ({res.message}) at {n} taps"
         raise SolverError(msg)
 
-    td = 1.0 / (f * math.sqrt(1 - z * z))
-    lo = max(2, math.floor(0.5 * td / d))
-    hi = max(lo + 1, math.ceil(td / d) + 1)
+    lo = max(2, math.floor(0.5 * td / g))
+    hi = max(lo + 1, math.ceil(td / g) + 1)
     sol = solve(hi)
     while sol is None:
         lo, hi = hi, 2 * hi
-        if hi * d > SI_MAX_PERIODS * td:
+        if hi * g > SI_MAX_PERIODS * td:
             msg = f"si: no filter up to {hi} taps meets V <= {V} over width {W}"
             raise InfeasibleError(msg, blocking="band", suggestion="raise v_tol or narrow width")
         sol = solve(hi)
@@ -1178,9 +1191,15 @@ def si(
         else:
             hi, best = mid, s_mid
     h = np.where(best > 1e-12, best, 0.0)
+    name = f"si({f:g}Hz,{z:g},{V:g},{W:g})"
+    band = (float(fb[0]), float(fb[-1]))
+    if not on_grid:  # an impulse design on the fine grid, realised like every impulse shaper
+        k = np.nonzero(h)[0]
+        fl = _from_impulses(name, h[k], k * g, d, ((f, z),), [(f, z, 1)], v_tol=V)
+        return replace(fl, diagnostics={**fl.diagnostics, "band": band, "design_grid": g})
     h = _fit_taps(h, np.nonzero(h)[0], d, [(_sp(f, z), 1, 0j)])
     return ShapeFilter(
-        name=f"si({f:g}Hz,{z:g},{V:g},{W:g})",
+        name=name,
         dt=d,
         taps=h,
         amplitudes=None,
@@ -1188,7 +1207,7 @@ def si(
         modes=((f, z),),
         components=(),
         v_tol=V,
-        diagnostics={"band": (float(fb[0]), float(fb[-1])), "min_tap": float(h.min())},
+        diagnostics={"band": band, "min_tap": float(h.min()), "design_grid": d},
     )
 
 
