@@ -492,3 +492,42 @@ def test_any_spec_builds_or_refuses_in_one_line(kind: str, fields: list[str], dt
     assert abs(math.fsum(fl.taps) - 1.0) < 1e-12
     if kind != "neg":
         assert fl.taps.min() >= 0.0
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda f: f.residual(100.0, float("nan")), "zeta must satisfy"),
+        (lambda f: f.residual_sampled(100.0, 1.0), "zeta must satisfy"),
+        (lambda f: f.residual([100.0, float("inf")]), "freq must be finite"),
+        (lambda f: f.insensitivity(float("nan")), "v_tol must be finite"),
+        (lambda f: f.insensitivity(1.5), "v_tol must be in"),
+        (lambda f: f.insensitivity(0.05, hump_tol=-1.0), "hump_tol must be >= 0"),
+        (lambda f: f.insensitivity(0.05, mode=3), "mode must be a whole number in 0..0"),
+    ],
+)
+def test_filter_methods_refuse_bad_input(call: object, match: str) -> None:
+    fl = zvd(100.0, 0.05, dt=1e-4)
+    with pytest.raises(ParameterError, match=match):
+        call(fl)  # type: ignore[operator]
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (lambda: zvd_n(100.0, 0.0, 11, dt=1e-4), "n \\(number of D constraints\\)"),
+        (lambda: zvd_n(100.0, 0.0, 1.5, dt=1e-4), "n \\(number of D constraints\\)"),  # type: ignore[arg-type]
+        (lambda: ei_hump(100.0, 0.0, humps=4, dt=1e-4), "humps must be a whole number in 2..3"),
+        (lambda: oatf(100.0, 0.0, dt=1e-4, delay_samples=0), "delay_samples must be"),
+        (lambda: oatf(100.0, 0.0, dt=1e-4, delay_samples=10**12), "delay_samples: oatf taps"),
+        (lambda: rect(100.0, 0.1, dt=1e-4, order=0), "order"),
+        (lambda: si(100.0, 0.1, dt=1e-4, n_dir=2), "n_dir must be"),
+        (lambda: si(100.0, 0.1, dt=1e-4, n_freq=float("nan")), "n_freq must be finite"),  # type: ignore[arg-type]
+        (lambda: zv("abc", 0.0, dt=1e-4), "freq must be a finite number"),  # type: ignore[arg-type]
+        (lambda: ei(100.0, 0.1, 1e-5, dt=1e-4), "v_tol must be in \\[0.001, 0.5\\)"),
+        (lambda: convolve(), "at least one filter"),
+    ],
+)
+def test_api_parameters_refused_by_name(call: object, match: str) -> None:
+    with pytest.raises(ParameterError, match=match):
+        call()  # type: ignore[operator]

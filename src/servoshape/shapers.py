@@ -107,6 +107,19 @@ class _Rect:
 _Component = _Impulses | _Rect
 
 
+def _true_zeta(zeta: Any) -> float:
+    """A true damping ratio for evaluating ``V``: finite, ``0 <= zeta < 1``."""
+    try:
+        z = float(zeta)
+    except (TypeError, ValueError) as exc:
+        msg = f"zeta must be a number in [0, 1); got {zeta!r}"
+        raise ParameterError(msg) from exc
+    if not (math.isfinite(z) and 0.0 <= z < 1.0):
+        msg = f"zeta must satisfy 0 <= zeta < 1 (damping ratio of the mode); got {zeta!r}"
+        raise ParameterError(msg)
+    return z
+
+
 def _wd(freq: float, zeta: float) -> tuple[float, float]:
     w = 2 * math.pi * freq
     return w, w * math.sqrt(1.0 - zeta * zeta)
@@ -192,7 +205,7 @@ class ShapeFilter:
         >>> float(f.residual(100.0)) < 1e-12
         True
         """
-        z = self.modes[0][1] if zeta is None else float(zeta)
+        z = self.modes[0][1] if zeta is None else _true_zeta(zeta)
         fr = np.asarray(check_finite("freq", freq), dtype=float)
         if not self.components:
             return self.residual_sampled(fr, z)
@@ -210,7 +223,7 @@ class ShapeFilter:
         >>> float(f.residual_sampled(123.0)) < 1e-12
         True
         """
-        z = self.modes[0][1] if zeta is None else float(zeta)
+        z = self.modes[0][1] if zeta is None else _true_zeta(zeta)
         fr = np.asarray(check_finite("freq", freq), dtype=float)
         w = 2 * np.pi * fr[..., None]
         s = -z * w + 1j * w * math.sqrt(1.0 - z * z)
@@ -238,9 +251,18 @@ class ShapeFilter:
         >>> round(lo), round(hi)
         (856, 1144)
         """
-        f0, z0 = self.modes[mode]
-        z = z0 if zeta is None else float(zeta)
-        thr = v_tol * (1.0 + hump_tol)
+        m = _count("mode", mode, 0, len(self.modes) - 1)
+        f0, z0 = self.modes[m]
+        z = z0 if zeta is None else _true_zeta(zeta)
+        vt = _num("v_tol", v_tol)
+        if not 0.0 < vt < 1.0:
+            msg = f"v_tol must be in (0, 1) (a fraction, 0.05 = 5 %); got {vt!r}"
+            raise ParameterError(msg)
+        ht = _num("hump_tol", hump_tol)
+        if ht < 0.0:
+            msg = f"hump_tol must be >= 0 (relative allowance above v_tol); got {ht!r}"
+            raise ParameterError(msg)
+        thr = vt * (1.0 + ht)
 
         def g(x: float) -> float:
             fn = self.residual_sampled if sampled else self.residual
