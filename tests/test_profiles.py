@@ -240,11 +240,11 @@ def test_mzv_shaped_seek_keeps_current_limit_issue10() -> None:
                              method="zhou2005")  # fmt: skip
     sp_ = shape_profile(p, mzv(1623.0, 0.08, dt=dt))
     assert sp_.limits_ok
-    assert sp_.peak_u <= 1.0 * (1 + 1e-15)
+    assert sp_.peak_u <= 1.0
     e2 = ei_hump(60.0, 0.05, 0.05, humps=2, dt=4.1125e-06)
     q = time_optimal_profile(2e4, 1.0, 100.0, gain=1.3 / 4.1125e-06**2, dt=4.1125e-06,
                              velocity_gain=1.3)  # fmt: skip
-    assert shape_profile(q, e2).peak_u <= 1.0 * (1 + 1e-15)
+    assert shape_profile(q, e2).peak_u <= 1.0
 
 
 _SHAPERS = {
@@ -280,7 +280,7 @@ def test_shaped_profile_properties(
     s = shape_profile(p, fl)
     assert fl.taps.min() >= 0.0
     assert s.limits_ok
-    assert s.peak_u <= a * (1 + 1e-14)
+    assert s.peak_u <= a  # exactly: the shaped samples stay in the base command's hull
     assert s.peak_v <= vmax * (1 + 1e-14)
     assert_allclose(s.final_position, dist, rtol=1e-11)
     assert abs(s.final_velocity) <= 1e-11 * vmax

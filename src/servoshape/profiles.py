@@ -538,6 +538,13 @@ def shape_profile(profile: Profile, *filters: ShapeFilter) -> ShapedProfile:
             raise ParameterError(msg)
         u = np.convolve(u, f.taps)
         names.append(f.name)
+    if u.size and all(float(np.min(f.taps)) >= 0.0 for f in filters):
+        # taps >= 0 summing to 1: each shaped sample is a convex combination of the
+        # base samples (and the zeros around them), so it lies in their hull; clipping
+        # to the hull only removes the round-off (~1 ulp) that could touch a limit
+        lo = min(0.0, float(np.min(profile.u))) if profile.u.size else 0.0
+        hi = max(0.0, float(np.max(profile.u))) if profile.u.size else 0.0
+        u = np.clip(u, lo, hi)
     p, v = rigid_response(u, gain=profile.gain, dt=profile.dt, velocity_gain=profile.velocity_gain)
     peak_u = float(np.max(np.abs(u))) if u.size else 0.0
     peak_v = float(np.max(np.abs(v)))

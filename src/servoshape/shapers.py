@@ -14,10 +14,20 @@ Families (``shared/reference/input-shaping.md`` sections 1.2, 4, 6):
 
 Every filter carries its continuous form (impulses, or a rectangle) and its
 sampled taps at ``dt``.  An impulse between two samples is split linearly
-between the neighbouring taps and then corrected by a minimum-norm
-least-squares step so that the taps have DC gain exactly 1 and the sampled
-residual at the design mode equals the continuous design's (exactly zero for
-zero-placing designs, with the zero's multiplicity for ZV-D^n).
+between the neighbouring taps; the taps are then the closest (2-norm) to
+that split with DC gain exactly 1 and the sampled residual at the design
+mode equal to the continuous design's (exactly zero for zero-placing designs,
+with the zero's multiplicity for ZV-D^n; ``v_tol`` for EI and 3-hump EI).
+For every positive family the fit is constrained: a non-negative
+least-squares problem with those conditions as equality constraints (DAQP,
+then an exact polish on the free taps), so the taps are >= 0 and a shaped
+command never leaves the limits of the command it shapes.  Only
+:func:`negative` (and :func:`oatf` with a short ``delay_samples``) has
+negative taps.  The EI family is solved from its residual equations, so the
+sampled taps converge to it (``V`` within 1e-3 over the band from 400
+samples per period on).  Tap counts are checked against the samples budget
+(:mod:`servoshape.budget`) before anything is built; every parameter error is
+a one-line :class:`~servoshape.errors.ParameterError` naming the parameter.
 
 Residual vibration (reference section 6.1): for impulses ``(A_i, t_i)``,
 ``V = e^{-zeta w t_n} |sum A_i e^{zeta w t_i} e^{j w_d t_i}| / sum A``; for taps
@@ -142,7 +152,8 @@ class ShapeFilter:
     dt : float
         Sample period of the taps (s).
     taps : ndarray, shape (L,)
-        FIR taps at ``k dt``; ``sum(taps) == 1``.
+        FIR taps at ``k dt``; ``sum(taps) == 1`` (to round-off), every tap >= 0
+        except for the negative shaper.
     amplitudes, times : ndarray or None
         Impulse form (amplitudes summing to 1, times in s) where one exists
         (``None`` for filters containing a rectangle or designed on the grid).
