@@ -156,3 +156,20 @@ def test_tables_are_not_plant_files(tmp_path: Path) -> None:
         resolve_plant(str(tmp_path / "frf.csv"))
     with pytest.raises(ParameterError, match="does not exist"):
         resolve_plant(str(tmp_path / "nope.toml"))
+
+
+def test_profile_and_shaper_take_a_plant_file(capsys: pytest.CaptureFixture[str]) -> None:
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    drive = resolve_plant(EXAMPLE_DRIVE)
+    rc = main(["profile", "--plant", str(EXAMPLE_DRIVE), "--distance", "5", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["dt"] == drive.input_dt
+    assert out["peak_u"] <= 1.0 + 1e-12  # the file's [seek] u_max
+    rows = out["plant"]["variants"]
+    assert [r["variant"] for r in rows] == list(drive.variant_labels)
+    assert all(r["settle_samples"] >= out["samples"] for r in rows)
+    rc = main(["shaper", "zv:3200:0.03", "--plant", str(EXAMPLE_DRIVE), "--json"])
+    assert rc == 0
+    assert json.loads(capsys.readouterr().out)["dt"] == drive.input_dt

@@ -72,10 +72,43 @@ def profile_cmd(
         Path | None, typer.Option("--out", help="Write u, position, velocity (.csv/.npz/.json/.h).")
     ] = None,
     config: ConfigOpt = None,
+    plant: Annotated[
+        str | None,
+        typer.Option(
+            "--plant",
+            help="Built-in plant or plant file: limits, gain and dt from its seek set-up; "
+            "the profile is then simulated on every variant.",
+        ),
+    ] = None,
     json_out: JsonOpt = False,
 ) -> None:
     """Time-optimal seek command under current and velocity limits, optionally shaped."""
     p = resolve_config(ctx, config, profile_cmd)
+    drive = None
+    if p["plant"] is not None:
+        from ..plants import resolve_plant
+
+        drive = resolve_plant(str(p["plant"]))
+        sd = drive.seek_defaults
+        defaults = {
+            "a_max": sd.u_max,
+            "v_max": sd.v_max,
+            "gain": drive.accel_gain(),
+            "dt": drive.input_dt,
+        }
+        for key, val in defaults.items():
+            if p[key] is None:
+                p[key] = val
+        if p["gain"] is None:
+            msg = (
+                f"--plant {drive.name!r}: no rigid-body mode, so no acceleration gain; "
+                "pass --gain (output units / sample^2 per input unit)"
+            )
+            raise ParameterError(msg)
+        if p["v_max"] is None and p["distance"] is not None and p["a_max"] is not None:
+            # no velocity limit in the set-up: one the bang-bang seek never reaches
+            reach = math.sqrt(abs(float(p["gain"]) * float(p["a_max"]) * float(p["distance"])))
+            p["v_max"] = 10.0 * reach + 1.0
     missing = [
         f"--{k.replace('_', '-')}" for k in ("distance", "a_max", "v_max", "gain") if p[k] is None
     ]
@@ -128,25 +161,63 @@ def profile_cmd(
             metadata={"samples": res.samples, "method": base.method, "dt": step},
         )
         data["out"] = str(p["out"])
+    if drive is not None:
+        data["plant"] = _simulate_on(drive, res.u, float(p["distance"]))
+    unit = drive.units.get("output", "track") if drive is not None else "tracks"
 
     def human() -> None:
         _print_table(
-            f"{base.method} profile, {p['distance']:g} tracks",
+            f"{base.method} profile, {p['distance']:g} {unit}",
             [
                 ("samples", res.samples),
                 ("duration (ms)", res.samples * step * 1e3 if p["dt"] else None),
                 ("m1", base.m1),
                 ("n1", base.n1),
                 ("alpha", base.alpha),
-                ("final position (tracks)", res.final_position),
-                ("final velocity (tracks/sample)", res.final_velocity),
+                (f"final position ({unit})", res.final_position),
+                (f"final velocity ({unit}/sample)", res.final_velocity),
                 ("peak |u|", res.peak_u),
-                ("peak |v| (tracks/sample)", res.peak_v),
+                (f"peak |v| ({unit}/sample)", res.peak_v),
                 ("shapers", ", ".join(data["shapers"]) or None),
+                *(
+                    (f"settle on {row['variant']} (samples)", row["settle_samples"])
+                    for row in (data.get("plant") or {}).get("variants", [])
+                ),
             ],
         )
 
     emit(data, p["json_out"], human)
+
+
+def _simulate_on(drive: Any, u: Any, distance: float) -> dict[str, Any]:
+    """The command applied open loop to every variant: settle sample and residual p-p."""
+    from ..metrics import settle_time
+    from ..sim import simulate
+
+    cmd = np.asarray(u, dtype=float)
+    n = cmd.size
+    uu = np.concatenate([cmd, np.zeros(max(2000, 2 * n))])
+    eps = drive.seek_defaults.settle_band
+    rows = []
+    for i, label in enumerate(drive.variant_labels):
+        y = np.asarray(simulate(drive.discrete(i), uu))[:, 0]
+        tail = y[n:]
+        row: dict[str, Any] = {
+            "variant": label,
+            "residual_pp": float(tail.max() - tail.min()),
+            "final_position": float(y[-1]),
+        }
+        if eps is not None:
+            k, _ = settle_time(y, distance, float(eps))
+            row["settle_samples"] = int(max(k, n))
+            row["settle_ms"] = row["settle_samples"] * drive.input_dt * 1e3
+        rows.append(row)
+    return {
+        "name": drive.name,
+        "settle_band": eps,
+        "units": dict(drive.units),
+        "variants": rows,
+    }
 
 
 def shaper_cmd(
@@ -159,13 +230,22 @@ def shaper_cmd(
     out: Annotated[
         Path | None, typer.Option("--out", help="Write the taps (.csv/.npz/.json/.h).")
     ] = None,
+    plant: Annotated[
+        str | None,
+        typer.Option("--plant", help="Built-in plant or plant file: dt = its plant-input period."),
+    ] = None,
     config: ConfigOpt = None,
     json_out: JsonOpt = False,
 ) -> None:
     """One shape filter realised exactly at the sample rate: taps, residual, insensitivity."""
     p = resolve_config(ctx, config, shaper_cmd)
+    if p["plant"] is not None and p["dt"] is None:
+        from ..plants import resolve_plant
+
+        p["dt"] = resolve_plant(str(p["plant"])).input_dt
     fl = parse_shaper_spec(p["spec"], p["dt"])
     data = fl.to_dict()
+    data["dt"] = fl.dt
     if p["plot"] is not None:
         if Path(p["plot"]).suffix.lower() != ".png":
             msg = f"--plot must name a .png file; got {str(p['plot'])!r}"

@@ -229,6 +229,27 @@ class Plant:
             G = DiscreteModel(G.A, G.B * loop_gain, G.C, G.D * loop_gain, G.dt, G.inputs, G.outputs)
         return G.select(outputs=[0]) if G.n_outputs > 1 else G
 
+    def accel_gain(self) -> float | None:
+        """Rigid-body gain per sample^2 per input unit at ``input_dt`` (``None``: no rigid body).
+
+        Zhou's ``Kc`` (output units / sample^2 / input unit): the seek set-up's
+        ``accel_gain`` if given, else ``gain * sum(rigid residues) * input_dt^2``
+        from the modal table.
+
+        Examples
+        --------
+        >>> get_plant("zhou2005").accel_gain()
+        1.3
+        """
+        sd = self.seek_defaults
+        if sd.accel_gain is not None:
+            return float(sd.accel_gain)
+        nom = self.nominal
+        rigid = [m for m in nom.modes if m.freq == 0.0]
+        if not rigid:
+            return None
+        return float(nom.gain * sum(m.residue for m in rigid)) * self.input_dt**2
+
     def cases(self) -> list[tuple[int, float]]:
         """All evaluation cases as ``(variant, loop_gain)`` pairs, gain loop inner."""
         return [(v, g) for v in range(self.n_variants) for g in self.loop_gains]

@@ -147,18 +147,6 @@ class PlantSeek:
         }
 
 
-def _rigid_accel_gain(plant: Plant, dt: float) -> float | None:
-    """Rigid-body gain per sample^2 at ``dt`` (output units / input unit), if any."""
-    sd = plant.seek_defaults
-    if sd.accel_gain is not None:
-        return float(sd.accel_gain)
-    nom = plant.nominal
-    rigid = [m for m in nom.modes if m.freq == 0.0]
-    if not rigid:
-        return None
-    return float(nom.gain * sum(m.residue for m in rigid)) * dt**2
-
-
 def _plant_model(plant: Plant, variant: int, closed_loop: bool) -> DiscreteModel:
     """The plant the seek sees: at ``dt`` in closed loop, at ``input_dt`` in open loop."""
     if closed_loop:
@@ -256,7 +244,7 @@ def plant_seek_setup(
     dt = p.dt if closed else p.input_dt
     loops: list[ClosedLoop] = []
     bounds: dict[str, Any] = {}
-    ka = None if closed else _rigid_accel_gain(p, dt)
+    ka = None if closed else p.accel_gain()
     if not closed and options["v_max"] is not None and ka is None:
         msg = (
             f"v_max: plant {p.name!r} has no rigid-body mode, so its velocity cannot be "
