@@ -239,7 +239,7 @@ def test_header_compiles_and_reads_back_the_verified_int16(
         loops=loops[1:],
         horizon=120,
         control_horizon=40,
-        energy=False,
+        energy=True,  # the CLI default for a .h export
         u_max=limits["u_max"],
     )
     assert_allclose(got[:, 1], chk.r_q[:, :, 0].ravel(), atol=0)  # the Python int16 values

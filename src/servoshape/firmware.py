@@ -53,6 +53,7 @@ import numpy as np
 from ._io import atomic_write_text
 from .errors import InfeasibleError, ParameterError
 from .export import Scaling, c_identifier, dequantise, export_arrays, quantise_int16
+from .metrics import in_band
 
 Array = np.ndarray
 ScalingChoice = Literal["auto", "array", "row"]
@@ -177,8 +178,8 @@ def _batch_sim(loop: Any, R: Array) -> tuple[Array, Array]:
 
 
 def _settle(y: Array, targets: Array, eps: float) -> Array:
-    """Settle sample per row of ``y`` (L, K): after the last sample with ``|y - t| >= eps``."""
-    out = np.abs(y - targets[:, None]) >= eps * (1.0 + 1e-9)
+    """Settle sample per row of ``y`` (L, K), the one band rule (:func:`metrics.in_band`)."""
+    out = ~in_band(y, targets[:, None], eps)
     K = y.shape[1]
     last = K - np.argmax(out[:, ::-1], axis=1)  # index after the last outside sample
     return np.where(out.any(axis=1), last, 0).astype(int)
@@ -359,7 +360,12 @@ def verify_seek_table(
         sq = np.stack(
             [_settle(_batch_sim(lp, _full(lp, rb, lengths, N))[0], lengths, eps) for lp in loops]
         )
-        late = np.flatnonzero(np.any(sq > sf + int(tolerance), axis=0))
+        # quantisation must not break what the float design achieves: on the design
+        # loop always; on another variant where the float row settles by k* (a
+        # variant the float design does not hold is reported, not judged)
+        held = sf <= ks[None, :] + int(tolerance)
+        held[0] = True
+        late = np.flatnonzero(np.any((sq > sf + int(tolerance)) & held, axis=0))
         tried[mode] = late.tolist()
         result = (mode, r_q, r_shift, rb, sq, late)
         if not late.size:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -128,7 +129,7 @@ def loopshape(
             fw = addon_firmware(
                 q,
                 loop.inverse,
-                prefix=str(opts["plant"]).replace("-", "_"),
+                prefix=re.sub(r"[^0-9A-Za-z_]", "_", base.name).strip("_").lower() or "addon",
                 plant=loop.plant,
                 controller=loop.controller,
             )

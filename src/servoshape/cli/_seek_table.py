@@ -154,9 +154,13 @@ def seek_table_command(
         ),
     ] = None,
     energy: Annotated[
-        bool,
-        typer.Option("--energy/--no-energy", help="Minimum-energy QP per length (slow)."),
-    ] = False,
+        bool | None,
+        typer.Option(
+            "--energy/--no-energy",
+            help="Minimum-energy QP per length (smooth references; slower). Default: on for a "
+            ".h firmware export, off otherwise.",
+        ),
+    ] = None,
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
     prefix: Annotated[
         str | None,
@@ -231,7 +235,7 @@ def seek_table_command(
     opts: dict[str, Any] = {
         "horizon": p["horizon"],
         "control_horizon": p["control_horizon"],
-        "energy": bool(p["energy"]),
+        "energy": bool(p["energy"]) if p["energy"] is not None else _is_header(p["out"]),
         "u_max": u_max_v,
         "du_max": limits.get("du_max", p["du_max"]),
         "r_max": limits.get("r_max", p["r_max"]),
@@ -354,6 +358,10 @@ def _default_prefix(name: str) -> str:
     """A C prefix from a plant or model name (``my-vcm`` -> ``my_vcm``)."""
     ident = re.sub(r"[^0-9A-Za-z_]", "_", name).strip("_").lower() or "seek"
     return ident if not ident[0].isdigit() else "s_" + ident
+
+
+def _is_header(out: Path | None) -> bool:
+    return out is not None and Path(out).suffix.lower() == ".h"
 
 
 def register(app: typer.Typer) -> None:
