@@ -52,6 +52,7 @@ from .lti import (
 )
 from .metrics import PESMetrics, overshoot, pes_metrics, residual_pp, settle_time, sigma3, spectrum
 from .plants import Plant, get_plant, list_plants
+from .plants.atsumi_loop import AtsumiEvaluation, dual_stage_loop, evaluate_atsumi
 from .plants.files import load_plant_file
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
 from .report import build_report
@@ -85,6 +86,7 @@ __version__ = "0.1.0"
 
 __all__ = (
     "AddOnLoop",
+    "AtsumiEvaluation",
     "ClosedLoop",
     "ConfigError",
     "ContinuousModel",
@@ -121,8 +123,10 @@ __all__ = (
     "delay_line",
     "design_q",
     "design_q_robust",
+    "dual_stage_loop",
     "ei",
     "ei_hump",
+    "evaluate_atsumi",
     "evaluate_track_following",
     "export_arrays",
     "fit_percent",

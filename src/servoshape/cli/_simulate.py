@@ -13,7 +13,9 @@ from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 def simulate_cmd(
     ctx: typer.Context,
-    plant: Annotated[str, typer.Argument(help="Plant name with a baseline controller (nss-v1).")],
+    plant: Annotated[
+        str, typer.Argument(help="Plant name with a baseline controller (nss-v1, atsumi2022).")
+    ],
     revolutions: Annotated[
         int, typer.Option("--revolutions", help="Disk revolutions simulated (220 samples each).")
     ] = 50,
@@ -21,7 +23,11 @@ def simulate_cmd(
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> None:
-    """Closed-loop PES simulation with all NSS disturbances: NRPE 3σ, RPE p-p, PES 3σ per case."""
+    """Closed-loop PES simulation with all NSS disturbances: NRPE 3σ, RPE p-p, PES 3σ per case.
+
+    For the dual-stage atsumi2022 plant: the benchmark's own evaluation (3σ of the
+    head position y_c and the PZT stroke per case).
+    """
     from ..plants import get_plant
     from ..sim import evaluate_track_following
 
@@ -33,6 +39,9 @@ def simulate_cmd(
             "choose a track-following plant such as nss-v1"
         )
         raise ParameterError(msg)
+    if "pzt_controller" in p.extras:  # dual-stage (atsumi2022): both paths closed
+        _simulate_dual(p, bool(params["json_out"]) if "json_out" in params else json_out)
+        return
     revs = int(params["revolutions"])
     if revs < 3:
         msg = f"--revolutions must be >= 3; got {revs}; pass e.g. --revolutions 50"
@@ -65,6 +74,41 @@ def simulate_cmd(
         )
 
     emit(data, bool(params["json_out"]) if "json_out" in params else json_out, human)
+
+
+def _simulate_dual(p: Any, json_out: bool) -> None:
+    """The atsumi2022 benchmark evaluation: 3 sigma of y_c and PZT stroke per case."""
+    from ..plants.atsumi_loop import evaluate_atsumi
+
+    res = evaluate_atsumi(p)
+    data: dict[str, Any] = {"plant": p.name, **res.summary()}
+
+    def human() -> None:
+        from rich.console import Console
+        from rich.table import Table
+
+        t = Table(title=f"{p.name}: {res.t_sim:g} s, first {res.t_discard:g} s discarded")
+        for col in ("case", "3σ y_c (%TP)", "max |y_cp| (nm)", "stable"):
+            t.add_column(col, justify="right")
+        for row in data["cases"]:
+            t.add_row(
+                str(row["case"]),
+                f"{row['sigma3_pct']:.4f}",
+                f"{row['pzt_stroke_nm']:.3f}",
+                "yes" if row["stable"] else "NO",
+            )
+        c = Console()
+        c.print(t)
+        w = data["worst"]
+        if data["all_stable"]:
+            c.print(
+                f"worst case {w['case']}: 3σ {w['sigma3_pct']:.4f} %TP; max PZT stroke "
+                f"{w['pzt_stroke_nm']:.3f} nm (limit {data['pzt_limit_nm']:g} nm)"
+            )
+        else:
+            c.print("some case is unstable")
+
+    emit(data, json_out, human)
 
 
 def register(app: typer.Typer) -> None:
