@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +13,7 @@ from numpy.testing import assert_allclose
 from typer.testing import CliRunner
 
 from servoshape.errors import ParameterError, UnstableError
-from servoshape.lti import ContinuousModel, c2d
+from servoshape.lti import ContinuousModel, c2d, lift
 from servoshape.plants import atsumi as at
 from servoshape.plants import atsumi_loop as al
 from servoshape.plants import get_plant
@@ -197,3 +198,48 @@ def test_cli_simulate_atsumi_json(
     assert [row["case"] for row in data["cases"]] == list(range(1, 10))
     got = [row["sigma3_pct"] for row in data["cases"]]
     assert_allclose(got, OURS_SIGMA3, atol=6e-5)
+
+
+def test_addon_controller_is_chen_s_formula() -> None:
+    # u = C e - v, v = Q (M (-e) - z^-m u), M = z^-m P^-1  =>  u/e = (C + Q M)/(1 - z^-m Q)
+    from servoshape.loopshape import design_q, stable_inverse
+
+    c = at.atsumi_controllers()
+    Gp = lift(c["fm_pzt"].series(c2d(at.atsumi_pzt(2), at.TS / 2)), 2)
+    inv = stable_inverse(Gp, 1)
+    q = design_q([5850.0, 6660.0], (0.96, 0.985), 1, 1 / at.TS)
+    K = al.addon_controller(c["cd_pzt"], q.to_model(), inv.model, 1)
+    f = np.array([100.0, 2000.0, 5000.0, 6300.0, 8000.0, 15000.0])  # off the bands (S = 0)
+    zm = np.exp(-2j * np.pi * f * at.TS)
+    Cf = c["cd_pzt"].freqresp(f)[:, 0, 0]
+    Qf, Mf = q.q(f), inv.freqresp(f)
+    want = (Cf + Qf * Mf) / (1 - zm * Qf)
+    got = K.freqresp(f)[:, 0, 0]
+    # pointwise formula vs the realisation: rounding only (|1 - z^-m Q| >= 0.1 here)
+    assert_allclose(got, want, rtol=1e-8)
+    assert K.n_states == c["cd_pzt"].n_states + inv.model.n_states + 1 + q.to_model().n_states
+    with pytest.raises(ParameterError, match="delay must be an integer >= 1"):
+        al.addon_controller(c["cd_pzt"], q.to_model(), inv.model, 0)
+
+
+def test_other_seed_is_another_realisation() -> None:
+    a = al.atsumi_disturbances(0.002, seed=1)
+    b = al.atsumi_disturbances(0.002)
+    assert not np.allclose(a.w_rv, b.w_rv)
+    assert_allclose(a.w_rv, np.random.RandomState([1, 1]).rand(a.w_rv.size) - 0.5, rtol=0)
+    with pytest.raises(ParameterError, match="seed must be None"):
+        al.atsumi_disturbances(0.002, seed=-1)
+
+
+@pytest.mark.slow
+def test_q_study_quick(tmp_path: Path) -> None:
+    from servoshape.studies import get_study
+
+    s = get_study("atsumi2022")(tmp_path, quick=True)
+    assert s["baseline"]["all_stable"] is True
+    assert s["q_filter"]["all_stable"] is True
+    assert s["q_filter"]["pzt_within_limit"] is True
+    # the fan peaks dominate above the servo bandwidth: the add-on must lower the worst case
+    assert s["q_filter"]["sigma3_pct"] < 0.9 * s["baseline"]["sigma3_pct"]
+    assert (tmp_path / "candidates.csv").read_text().startswith("alpha_5850,")
+    assert len((tmp_path / "cases.csv").read_text().splitlines()) == 10

@@ -34,6 +34,7 @@ from __future__ import annotations
 __all__ = [
     "AtsumiDisturbances",
     "AtsumiEvaluation",
+    "addon_controller",
     "atsumi_disturbances",
     "dual_stage_loop",
     "evaluate_atsumi",
@@ -50,7 +51,7 @@ from scipy.signal import lfilter
 
 from ..budget import check_bytes, check_samples
 from ..errors import DimensionError, ParameterError
-from ..lti import ContinuousModel, DiscreteModel, c2d, lift
+from ..lti import ContinuousModel, DiscreteModel, c2d, delay_line, lift
 from .atsumi import (
     CASE_ORDER,
     FAN_MODES,
@@ -202,6 +203,78 @@ def dual_stage_loop(
     return DiscreteModel(Acl, Bcl, Ccl, Dcl, ts, ("d",), outs)
 
 
+def addon_controller(
+    controller: DiscreteModel, q: DiscreteModel, inverse: DiscreteModel, delay: int
+) -> DiscreteModel:
+    """Fold Chen's add-on (``Q``, ``z^-m P^-1``) into one controller acting on ``e``.
+
+    ``u = C e - v``, ``v = Q (z^-m P^-1 y_m - z^-m u)`` with the measured
+    position ``y_m = -e``; i.e. ``u = (C + z^-m Q P^-1 ... ) e`` realised in
+    state space (states: ``C``, the inverse, the ``m``-sample delay of ``u``,
+    ``Q``).  With ``P`` the path this controller drives, the loop sensitivity
+    gets the factor ``1 - z^-m Q`` where the model is exact.
+
+    Parameters
+    ----------
+    controller : DiscreteModel
+        Baseline controller (error in, command out).
+    q : DiscreteModel
+        ``Q`` (e.g. ``QDesign.to_model()``), same period.
+    inverse : DiscreteModel
+        ``z^-m P^-1`` (e.g. ``stable_inverse(P, m).model``), input position.
+    delay : int
+        ``m >= 1`` (the delay in ``inverse``).
+
+    Returns
+    -------
+    DiscreteModel
+        SISO, ``controller.n_states + inverse.n_states + m + q.n_states`` states.
+
+    Examples
+    --------
+    >>> one = DiscreteModel([[0.0]], [[0.0]], [[0.0]], [[1.0]], 1.0)
+    >>> zero = DiscreteModel([[0.0]], [[0.0]], [[0.0]], [[0.0]], 1.0)
+    >>> addon_controller(one, zero, one, 1).D  # Q = 0: the baseline
+    array([[1.]])
+    """
+    m = int(delay)
+    if m != delay or m < 1:
+        msg = f"delay must be an integer >= 1 (samples); got {delay!r}"
+        raise ParameterError(msg)
+    for name, mdl in (("controller", controller), ("q", q), ("inverse", inverse)):
+        _siso(name, mdl)
+        if not math.isclose(mdl.dt, controller.dt, rel_tol=1e-9):
+            msg = f"{name}.dt = {mdl.dt:g} s must equal controller.dt = {controller.dt:g} s"
+            raise ParameterError(msg)
+    dl = delay_line(1, m, controller.dt)
+    blocks = (controller, inverse, dl, q)
+    A = sla.block_diag(*[b.A for b in blocks])
+    offs = np.cumsum([0, *[b.n_states for b in blocks]])
+    sc, si, sd, sq = (slice(int(offs[i]), int(offs[i + 1])) for i in range(4))
+    n = int(offs[-1])
+    # every signal as (coefficients on the states, coefficient on e)
+    c_x = np.zeros(n)
+    c_x[sc] = controller.C[0]
+    yh_x = np.zeros(n)
+    yh_x[si] = inverse.C[0]
+    yh_e = -float(inverse.D[0, 0])  # the inverse sees y_m = -e
+    ud_x = np.zeros(n)
+    ud_x[sd] = dl.C[0]  # u delayed m samples (no feedthrough, m >= 1)
+    qi_x, qi_e = yh_x - ud_x, yh_e
+    dq = float(q.D[0, 0])
+    v_x = dq * qi_x
+    v_x[sq] += q.C[0]
+    u_x, u_e = c_x - v_x, float(controller.D[0, 0]) - dq * qi_e
+    B = np.zeros((n, 1))
+    B[sc, 0] = controller.B[:, 0]
+    B[si, 0] = -inverse.B[:, 0]
+    A[sd] += np.outer(dl.B[:, 0], u_x)
+    B[sd, 0] = dl.B[:, 0] * u_e
+    A[sq] += np.outer(q.B[:, 0], qi_x)
+    B[sq, 0] = q.B[:, 0] * qi_e
+    return DiscreteModel(A, B, u_x[None, :], np.array([[u_e]]), controller.dt, ("e",), ("u",))
+
+
 @dataclass(frozen=True)
 class AtsumiDisturbances:
     """The benchmark's disturbances on the fine grid ``Ts/20`` (and RRO at ``Ts``).
@@ -227,9 +300,13 @@ class AtsumiDisturbances:
     w_rv: Array
 
 
-def _noise(seed: int, n: int) -> Array:
-    """``rand - 0.5`` of MATLAB's ``rng(seed, 'twister')`` (numpy's legacy MT19937)."""
-    return np.random.RandomState(seed).rand(n) - 0.5
+def _noise(stream: int, n: int, seed: int | None = None) -> Array:
+    """``rand - 0.5`` of MATLAB's ``rng(stream, 'twister')`` (numpy's legacy MT19937).
+
+    With ``seed``, an independent realisation: ``RandomState([seed, stream])``.
+    """
+    rs = np.random.RandomState(stream if seed is None else [int(seed), stream])
+    return rs.rand(n) - 0.5
 
 
 def _strictly_proper(model: DiscreteModel) -> DiscreteModel:
@@ -239,7 +316,7 @@ def _strictly_proper(model: DiscreteModel) -> DiscreteModel:
 
 
 def atsumi_disturbances(
-    t_sim: float = T_SIM, *, sources: dict[str, float] | None = None
+    t_sim: float = T_SIM, *, sources: dict[str, float] | None = None, seed: int | None = None
 ) -> AtsumiDisturbances:
     """Generate the benchmark's disturbances exactly as ``Function_simulation.m`` does.
 
@@ -254,6 +331,10 @@ def atsumi_disturbances(
         Simulated time in s (benchmark: 1.1).
     sources : dict, optional
         Scale per source ``{"rv": ..., "fan": ..., "rro": ...}`` (default 1 each).
+    seed : int, optional
+        ``None`` (default): the benchmark's streams.  An integer ``>= 0``: an
+        independent realisation of the same processes (for designing on other
+        data than the evaluation's).
 
     Returns
     -------
@@ -274,10 +355,13 @@ def atsumi_disturbances(
     from ..sim import simulate
 
     rv = _strictly_proper(c2d(atsumi_rv_model(), dt))
-    w_rv = _noise(1, n) * scale["rv"]
+    if seed is not None and (int(seed) != seed or seed < 0):
+        msg = f"seed must be None (the benchmark's streams) or an integer >= 0; got {seed!r}"
+        raise ParameterError(msg)
+    w_rv = _noise(1, n, seed) * scale["rv"]
     df = simulate(rv, w_rv)[:, 0]
     fan = _fan_model()
-    W = np.column_stack([_noise(k, n) for k in range(2, 2 + len(FAN_MODES))])
+    W = np.column_stack([_noise(k, n, seed) for k in range(2, 2 + len(FAN_MODES))])
     dp = simulate(_strictly_proper(c2d(fan, dt)), W)[:, 0] * scale["fan"]
     n_slow = (n + FINE - 1) // FINE
     rro = np.resize(atsumi_rro(), n_slow) * scale["rro"]
@@ -525,6 +609,7 @@ def evaluate_atsumi(
     t_sim: float = T_SIM,
     t_discard: float = T_DISCARD,
     sources: dict[str, float] | None = None,
+    seed: int | None = None,
 ) -> AtsumiEvaluation:
     """Run the atsumi2022 benchmark evaluation of a dual-stage controller.
 
@@ -548,6 +633,9 @@ def evaluate_atsumi(
         Simulated and discarded time in s (benchmark 1.1 and 0.1).
     sources : dict, optional
         Disturbance scales ``{"rv", "fan", "rro"}`` (default all 1).
+    seed : int, optional
+        Another noise realisation (see :func:`atsumi_disturbances`); default the
+        benchmark's streams.
 
     Returns
     -------
@@ -581,7 +669,7 @@ def evaluate_atsumi(
     if not 0.0 <= td < ts_:
         msg = f"t_discard must lie in [0, t_sim) = [0, {ts_:g}) s; got {td!r}"
         raise ParameterError(msg)
-    dist = atsumi_disturbances(ts_, sources=sources)
+    dist = atsumi_disturbances(ts_, sources=sources, seed=seed)
     n = dist.df.size
     dt = dist.dt
     t = dt * (np.arange(n) - 1.0)  # the benchmark's time stamps t[n] = Tsc (n - 1)

@@ -26,6 +26,7 @@ STUDIES: dict[str, str] = {
     "zhou2005": "zhou2005",
     "boettcher2012": "boettcher2012",
     "chen2013": "chen2013",
+    "atsumi2022": "atsumi2022",
     "compare": "compare",
 }
 

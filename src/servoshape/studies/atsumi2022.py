@@ -1,0 +1,218 @@
+"""atsumi2022: the benchmark's own evaluation, then Chen's Q filter on the fan vibration.
+
+Evaluation (the benchmark's)
+    :func:`servoshape.plants.atsumi_loop.evaluate_atsumi` with the example
+    "Dual: VCM + Micro." controllers: worst case over the nine cases of 3 sigma
+    of the continuous head position ``y_c`` (% of track), and the PZT stroke
+    ``max |y_cp|`` (limit 50 nm).
+
+Q filter on the fan-induced vibration (beyond the benchmark)
+    The two strongest fan modes, 5850 Hz (zeta 0.04) and 6660 Hz (zeta
+    0.008), lie above the servo bandwidth.  Chen, Oshima & Tomizuka's
+    add-on (:mod:`servoshape.loopshape`: ``Q`` from the Diophantine equation
+    with bands at 5850 and 6660 Hz, fixed zeros ``B_0 = 1``, gain ``k``) is
+    wrapped around the **PZT** controller: ``u_p = C_dp e - v``, ``v =
+    Q (z^-m P_p^-1 (-e) - z^-m u_p)`` with ``P_p`` the nominal (case 2) PZT
+    path ``F_mp`` + PZT lifted to ``Ts`` (26 states, minimum phase, relative
+    degree 1, so the exact inverse with ``m = 1``).  With the exact model the
+    sensitivity becomes ``S = (1 - z^-m Q) / (1 + L - z^-m Q L_v)`` (``L =
+    L_v + L_p``): zero at both bands whatever the VCM path does.
+
+    Design: the pole radii ``alpha`` per band and ``k`` on a small grid; a
+    candidate must keep all nine cases stable; it is ranked by its
+    worst-case 3 sigma on an independent noise realisation (``seed=1``), with
+    the PZT stroke under the limit; the winner is then evaluated on the
+    benchmark's own streams (the figures reported).
+"""
+
+from __future__ import annotations
+
+__all__ = ["ALPHAS_5850", "ALPHAS_6660", "BANDS_HZ", "GAINS", "design_candidates", "run"]
+
+import csv
+import itertools
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .._io import atomic_open
+from ..loopshape import design_q, stable_inverse
+from ..lti import DiscreteModel, c2d, lift
+from ..plants import get_plant
+from ..plants.atsumi import TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
+from ..plants.atsumi_loop import addon_controller, dual_stage_loop, evaluate_atsumi
+
+BANDS_HZ = (5850.0, 6660.0)
+ALPHAS_5850 = (0.93, 0.95, 0.96, 0.97)
+ALPHAS_6660 = (0.975, 0.985, 0.99)
+GAINS = (0.7, 1.0)
+DELAY = 1
+SELECT_SEED = 1
+
+
+def _pzt_path(case: int = 2) -> DiscreteModel:
+    """The PZT path at ``Ts``: ``F_mp`` then the PZT (ZOH at ``Ts/2``), lifted (input held)."""
+    c = atsumi_controllers()
+    return lift(c["fm_pzt"].series(c2d(atsumi_pzt(case), TS / 2)), 2)
+
+
+def design_candidates(
+    alphas_a: tuple[float, ...] = ALPHAS_5850,
+    alphas_b: tuple[float, ...] = ALPHAS_6660,
+    gains: tuple[float, ...] = GAINS,
+) -> list[dict[str, Any]]:
+    """The Q add-on PZT controllers of the grid, with their worst pole radius over 9 cases.
+
+    Examples
+    --------
+    >>> rows = design_candidates((0.96,), (0.985,), (1.0,))
+    >>> rows[0]["stable"], rows[0]["controller"].n_states
+    (True, 37)
+    """
+    c = atsumi_controllers()
+    inv = stable_inverse(_pzt_path(2), DELAY)
+    fs = 1.0 / TS
+    rows = []
+    for a1, a2, k in itertools.product(alphas_a, alphas_b, gains):
+        q = design_q(list(BANDS_HZ), (a1, a2), DELAY, fs, gain=k)
+        C = addon_controller(c["cd_pzt"], q.to_model(), inv.model, DELAY)
+        ctl = {**c, "cd_pzt": C}
+        rad = max(
+            float(np.max(np.abs(dual_stage_loop(atsumi_vcm(n), atsumi_pzt(n), **ctl).poles())))
+            for n in range(1, 10)
+        )
+        rows.append(
+            {
+                "alpha_5850": a1,
+                "alpha_6660": a2,
+                "k": k,
+                "m": DELAY,
+                "q": q,
+                "controller": C,
+                "max_pole_radius": rad,
+                "stable": rad < 1.0,
+            }
+        )
+    return rows
+
+
+def _case_rows(before: Any, after: Any) -> list[dict[str, Any]]:
+    return [
+        {
+            "case": c,
+            "sigma3_before_pct": float(before.sigma3[i]),
+            "sigma3_after_pct": float(after.sigma3[i]),
+            "pzt_before_nm": float(before.pzt_stroke[i] * 1e9),
+            "pzt_after_nm": float(after.pzt_stroke[i] * 1e9),
+        }
+        for i, c in enumerate(before.cases)
+    ]
+
+
+def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
+    """Evaluate the atsumi2022 baseline and the Q add-on; write CSVs into ``out``.
+
+    Parameters
+    ----------
+    out : pathlib.Path
+        Output directory (created).
+    quick : bool
+        Short records (0.2 s) and a 2-point grid (for tests); the full run uses
+        the benchmark's 1.1 s and the whole grid.
+
+    Returns
+    -------
+    dict
+        ``baseline``/``q_filter`` worst-case figures, per-case rows, the chosen
+        design, timings and ``claims`` for the report.
+    """
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    p = get_plant("atsumi2022")
+    t_sim, t_discard = (0.2, 0.05) if quick else (1.1, 0.1)
+    t_sel = 0.2 if quick else 0.5
+    t0 = time.perf_counter()
+    base = evaluate_atsumi(p, t_sim=t_sim, t_discard=t_discard)
+    t_eval = time.perf_counter() - t0
+    grid = (ALPHAS_5850[1:3], ALPHAS_6660[1:2], GAINS[1:]) if quick else ()
+    t0 = time.perf_counter()
+    cands = design_candidates(*grid)
+    limit = float(p.limits["pzt_stroke"])
+    for row in cands:
+        row["select_worst_pct"] = float("inf")
+        row["select_pzt_nm"] = float("nan")
+        if row["stable"]:
+            ev = evaluate_atsumi(
+                p, cd_pzt=row["controller"], t_sim=t_sel, t_discard=0.05, seed=SELECT_SEED
+            )
+            row["select_worst_pct"] = ev.worst_sigma3
+            row["select_pzt_nm"] = float(np.max(ev.pzt_stroke) * 1e9)
+    ok = [r for r in cands if r["stable"] and r["select_pzt_nm"] < limit * 1e9]
+    best = min(ok, key=lambda r: r["select_worst_pct"])
+    t_design = time.perf_counter() - t0
+    after = evaluate_atsumi(p, cd_pzt=best["controller"], t_sim=t_sim, t_discard=t_discard)
+    with atomic_open(out / "candidates.csv", "w") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["alpha_5850", "alpha_6660", "k", "m", "max_pole_radius", "worst_pct_seed1"])
+        for r in cands:
+            w.writerow(
+                [
+                    r["alpha_5850"],
+                    r["alpha_6660"],
+                    r["k"],
+                    r["m"],
+                    f"{r['max_pole_radius']:.6f}",
+                    f"{r['select_worst_pct']:.4f}",
+                ]
+            )
+    rows = _case_rows(base, after)
+    with atomic_open(out / "cases.csv", "w") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(list(rows[0]))
+        for row in rows:
+            w.writerow([f"{v:.4f}" if isinstance(v, float) else v for v in row.values()])
+    wb = best["q"].attenuation_db()
+    b_sum, a_sum = base.summary(), after.summary()
+    red = 100.0 * (1.0 - after.worst_sigma3 / base.worst_sigma3)
+    return {
+        "plant": p.name,
+        "quick": quick,
+        "t_sim": t_sim,
+        "baseline": b_sum["worst"] | {"all_stable": b_sum["all_stable"]},
+        "q_filter": a_sum["worst"]
+        | {"all_stable": a_sum["all_stable"], "pzt_within_limit": a_sum["pzt_within_limit"]},
+        "reduction_pct": red,
+        "design": {
+            "bands_hz": list(BANDS_HZ),
+            "alpha": [best["alpha_5850"], best["alpha_6660"]],
+            "k": best["k"],
+            "m": DELAY,
+            "b0": "1",
+            "inverse": "exact z^-1 P_pzt^-1 (case 2, 26 states)",
+            "one_minus_zmq_db_at_bands": [float(x) for x in np.atleast_1d(wb)],
+            "candidates": len(cands),
+            "stable_candidates": sum(bool(r["stable"]) for r in cands),
+            "max_pole_radius": best["max_pole_radius"],
+            "selected_on": f"seed {SELECT_SEED}, {t_sel:g} s",
+        },
+        "cases": rows,
+        "timing_s": {"evaluate_9_cases": t_eval, "design_grid": t_design},
+        "figures": [],
+        "claims": [
+            {
+                "claim": "atsumi2022 worst-case 3σ(y_c), example controllers",
+                "paper": "≈ 14.5 %TP (manual); port 14.5424",
+                "ours": f"{base.worst_sigma3:.4f} %TP",
+                "plant": p.name,
+            },
+            {
+                "claim": "… with the Q add-on on the PZT path (5850/6660 Hz)",
+                "paper": "—",
+                "ours": f"{after.worst_sigma3:.4f} %TP ({red:.1f} % lower), "
+                f"PZT {a_sum['worst']['pzt_stroke_nm']:.1f} nm",
+                "plant": p.name,
+            },
+        ],
+    }
