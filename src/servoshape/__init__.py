@@ -52,7 +52,12 @@ from .lti import (
 )
 from .metrics import PESMetrics, overshoot, pes_metrics, residual_pp, settle_time, sigma3, spectrum
 from .plants import Plant, get_plant, list_plants
-from .plants.atsumi_loop import AtsumiEvaluation, dual_stage_loop, evaluate_atsumi
+from .plants.atsumi_loop import (
+    AtsumiEvaluation,
+    addon_controller,
+    dual_stage_loop,
+    evaluate_atsumi,
+)
 from .plants.files import load_plant_file
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
 from .report import build_report
@@ -115,6 +120,7 @@ __all__ = (
     "SweepConfig",
     "UnstableError",
     "__version__",
+    "addon_controller",
     "as_discrete",
     "assemble_loop",
     "build_report",

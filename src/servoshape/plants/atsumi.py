@@ -37,6 +37,10 @@ controller's (dimensionless) command.
   = F_m,pzt (10 states).  Both paths see the same error ``e = -y + d_RRO``;
   head position ``y_c = y_vcm + y_pzt + d_p``.  Their sample periods are the
   exact ``Ts`` and ``Ts/2`` (the port writes 1.9841e-05 and 9.9206e-06).
+  **Close both paths** (:func:`servoshape.plants.atsumi_loop.dual_stage_loop`,
+  evaluation :func:`~servoshape.plants.atsumi_loop.evaluate_atsumi`): the
+  single-path NSS loop (``sim.closed_loop_cases``) closes only ``controller`` /
+  ``input_filter`` on the VCM, which is unstable (pole modulus 1.1135).
 * Limits: PZT stroke ``|y_pzt| < 50 nm`` (``limits["pzt_stroke"]``, m).
 * Disturbances (``extras``): rotational vibration ``rv_model`` (added to the VCM
   input), the 13 fan-induced modes ``fan_modes`` (added to the head position,

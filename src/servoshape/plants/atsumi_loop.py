@@ -20,13 +20,16 @@ benchmark's evaluation (3 sigma of the continuous head position ``y_c``,
 simulated at ``Ts/20``, over 1 s after 0.1 s, and the PZT stroke
 ``max |y_cp|``) for the nine cases with the benchmark's own random streams.
 
-Exact and fast.  The loop is linear, so the fine-rate simulation is split
-without approximation: ``d_f`` and ``d_p`` are filtered once at ``Ts/20``;
-the VCM response to ``d_f`` alone, sampled at ``Ts``, joins ``d_p`` and
-``d_RRO`` as one output disturbance of the loop at ``Ts``; the loop gives the
-actuator commands at ``Ts/2``; the actuators are then simulated at ``Ts/20``
-from those commands (held) plus ``d_f``.  Every part is run by the modal
-engine of :mod:`servoshape.sim`.
+Exact and fast.  The whole benchmark loop (RV filter, VCM and PZT at
+``Ts/20``, multirate filters at ``Ts/2``, controllers at ``Ts``) is lifted to
+``Ts``: its inputs are the twenty RV-noise samples of the period and the
+measured-output disturbance ``d_p - d_RRO`` at the sample, its outputs the
+head position (without ``d_p``) and the PZT displacement at all twenty fine
+steps.  That stable closed loop is run in its own modal coordinates, one
+first-order recursion per pole by :func:`scipy.signal.lfilter`; ``d_p`` is
+filtered once.  (Superposing the open-loop VCM response to ``d_f`` instead
+is not usable: the rigid body turns rounding in the commands into nm of
+drift; the loop's own coordinates keep it corrected.)
 """
 
 from __future__ import annotations

@@ -45,9 +45,9 @@ from ..plants.atsumi import TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
 from ..plants.atsumi_loop import addon_controller, dual_stage_loop, evaluate_atsumi
 
 BANDS_HZ = (5850.0, 6660.0)
-ALPHAS_5850 = (0.93, 0.95, 0.96, 0.97)
-ALPHAS_6660 = (0.975, 0.985, 0.99)
-GAINS = (0.7, 1.0)
+ALPHAS_5850 = (0.7, 0.775, 0.85, 0.9, 0.93)
+ALPHAS_6660 = (0.95, 0.965, 0.975)
+GAINS = (0.5, 0.7, 1.0)
 DELAY = 1
 SELECT_SEED = 1
 
@@ -120,7 +120,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         Output directory (created).
     quick : bool
         Short records (0.2 s) and a 2-point grid (for tests); the full run uses
-        the benchmark's 1.1 s and the whole grid.
+        the benchmark's 1.1 s and the whole grid (45 candidates).
 
     Returns
     -------
@@ -136,7 +136,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     t0 = time.perf_counter()
     base = evaluate_atsumi(p, t_sim=t_sim, t_discard=t_discard)
     t_eval = time.perf_counter() - t0
-    grid = (ALPHAS_5850[1:3], ALPHAS_6660[1:2], GAINS[1:]) if quick else ()
+    grid = ((0.93,), (0.975,), (0.7, 1.0)) if quick else ()
     t0 = time.perf_counter()
     cands = design_candidates(*grid)
     limit = float(p.limits["pzt_stroke"])
