@@ -94,21 +94,21 @@ def rows_of(r: dict[str, Any]) -> list[list[str]]:
     src = "measured here" if r["port_measured_here"] else "reference sec. 2.6"
     rows = [
         [
-            "atsumi2022 evaluation, 9 cases (3σ y_c, max |y_cp|)",
+            "atsumi2022 evaluation, 9 cases (3σ y_c, max abs y_cp)",
             "9 x 1.1 s at Ts/20 (1.1e6 steps)",
             f"{r['ours_s']:.2f} s",
             f"port Function_simulation, 9 x one case ({src})",
             f"{r['port_nine_cases_s']:.0f} s",
             f"{r['speedup']:.0f}x",
-            f"worst {r['worst_pct']:.4f} %TP (case 9); max |Δ| vs port's 9 figures "
+            f"worst {r['worst_pct']:.4f} %TP (case 9); max abs Δ vs port's 9 figures "
             f"{r['max_dev_vs_port_pct']:.4f} %TP",
         ],
         [
             f"case {c} against the port run",
             "1.1 s",
-            f"3σ {r['sigma3_pct'][c - 1]:.4f} %TP, |y_cp| {r['pzt_stroke_nm'][c - 1]:.3f} nm",
+            f"3σ {r['sigma3_pct'][c - 1]:.4f} %TP, max abs y_cp {r['pzt_stroke_nm'][c - 1]:.3f} nm",
             "port, same case",
-            f"3σ {r['port_case_sigma3_pct']:.4f} %TP, |y_cp| {r['port_case_ycp_nm']:.3f} nm",
+            f"3σ {r['port_case_sigma3_pct']:.4f} %TP, max abs y_cp {r['port_case_ycp_nm']:.3f} nm",
             "—",
             f"Δ {abs(r['sigma3_pct'][c - 1] - r['port_case_sigma3_pct']):.4f} %TP "
             "(the port's PZT DC normalisation)",
@@ -152,12 +152,16 @@ def main() -> None:
     if not a.no_write:
         notes = (
             "Ours: exact lifted dual-stage loop at Ts, run per pole by lfilter, outputs at every "
-            "Ts/20 step; BLAS single-threaded; the machine was shared (load ~10 on 2 cores), so "
-            "wall times of both sides are inflated.  The port (liuzd1997/PyHDDBenchmark 8c508f5, "
-            "MIT) steps every matrix product in Python; its 9 cases are 9 runs of one case.  "
-            "Its figures differ from ours by <= 0.0013 %TP only through its PZT DC "
-            "normalisation (with its gains ours match its 4 printed decimals; "
-            "tests/test_plant_atsumi.py)."
+            "Ts/20 step; BLAS single-threaded.  The machine is shared: the port's one case "
+            "(benchmarks/atsumi_port_case1.json) ran while the load was ~10 on 2 cores, so its "
+            "time is inflated; on a quieter machine it took 337-414 s per case "
+            "(shared/reference/hdd-models.md 2.6), i.e. >= 3000 s for 9 cases, still >1000x "
+            "ours.  The port (liuzd1997/PyHDDBenchmark 8c508f5, MIT) steps every matrix "
+            "product in Python; its 9 cases are 9 runs of one case.  Its figures differ from "
+            "ours by <= 0.0013 %TP only through its PZT DC normalisation (with its gains ours "
+            "match its 4 printed decimals; tests/test_plant_atsumi.py).  Q row: "
+            "servoshape.studies.atsumi2022 (grid over alpha and k, every candidate checked on "
+            "all 9 cases, ranked on noise seed 1, reported on the benchmark's streams)."
         )
         update_section(
             "atsumi",

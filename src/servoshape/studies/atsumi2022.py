@@ -22,7 +22,12 @@ Q filter on the fan-induced vibration (beyond the benchmark)
     candidate must keep all nine cases stable; it is ranked by its
     worst-case 3 sigma on an independent noise realisation (``seed=1``), with
     the PZT stroke under the limit; the winner is then evaluated on the
-    benchmark's own streams (the figures reported).
+    benchmark's own streams (the figures reported).  The 5850 Hz mode is
+    broad (zeta 0.04) and sits beside 5370 and 6660 Hz: the best designs open
+    that band wide (``alpha`` 0.4 at 5850 Hz, 0.975 at 6660 Hz, ``k = 0.7``),
+    so ``|1 - z^-m Q|`` is below -3 dB from 3.2 to 9.2 kHz (-10.5 dB at the
+    bands) and at most +4.7 dB (towards Nyquist); smaller ``alpha``
+    or larger ``k`` destabilise some of the nine cases (candidates.csv).
 """
 
 from __future__ import annotations
@@ -45,9 +50,9 @@ from ..plants.atsumi import TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
 from ..plants.atsumi_loop import addon_controller, dual_stage_loop, evaluate_atsumi
 
 BANDS_HZ = (5850.0, 6660.0)
-ALPHAS_5850 = (0.7, 0.775, 0.85, 0.9, 0.93)
+ALPHAS_5850 = (0.3, 0.4, 0.5, 0.6)
 ALPHAS_6660 = (0.95, 0.965, 0.975)
-GAINS = (0.5, 0.7, 1.0)
+GAINS = (0.5, 0.7, 0.85, 1.0)
 DELAY = 1
 SELECT_SEED = 1
 
@@ -69,7 +74,7 @@ def design_candidates(
     --------
     >>> rows = design_candidates((0.96,), (0.985,), (1.0,))
     >>> rows[0]["stable"], rows[0]["controller"].n_states
-    (True, 37)
+    (True, 36)
     """
     c = atsumi_controllers()
     inv = stable_inverse(_pzt_path(2), DELAY)
@@ -120,7 +125,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         Output directory (created).
     quick : bool
         Short records (0.2 s) and a 2-point grid (for tests); the full run uses
-        the benchmark's 1.1 s and the whole grid (45 candidates).
+        the benchmark's 1.1 s and the whole grid (48 candidates).
 
     Returns
     -------
