@@ -64,6 +64,12 @@ from .lti import (
 )
 from .metrics import PESMetrics, overshoot, pes_metrics, residual_pp, settle_time, sigma3, spectrum
 from .plants import Plant, get_plant, list_plants
+from .plants.atsumi_loop import (
+    AtsumiEvaluation,
+    addon_controller,
+    dual_stage_loop,
+    evaluate_atsumi,
+)
 from .plants.files import load_plant_file
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
 from .report import build_report
@@ -94,6 +100,7 @@ __all__ = (
     "FRF",
     "AddOnFirmware",
     "AddOnLoop",
+    "AtsumiEvaluation",
     "ClosedLoop",
     "ConfigError",
     "ContinuousModel",
@@ -127,6 +134,7 @@ __all__ = (
     "SweepConfig",
     "UnstableError",
     "__version__",
+    "addon_controller",
     "addon_firmware",
     "as_discrete",
     "assemble_loop",
@@ -136,8 +144,10 @@ __all__ = (
     "delay_line",
     "design_q",
     "design_q_robust",
+    "dual_stage_loop",
     "ei",
     "ei_hump",
+    "evaluate_atsumi",
     "evaluate_track_following",
     "export_arrays",
     "export_seek_table",
