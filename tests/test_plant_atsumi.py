@@ -17,7 +17,7 @@ from servoshape.lti import ContinuousModel, c2d, lift
 from servoshape.plants import atsumi as at
 from servoshape.plants import atsumi_loop as al
 from servoshape.plants import get_plant
-from servoshape.sim import closed_loop_cases
+from servoshape.track_following import closed_loop_cases
 
 # The public Python port (liuzd1997/PyHDDBenchmark 8c508f5, MIT), Function_simulation
 # unchanged, 3 std(y_c)/Tp*100 per case (shared/reference/hdd-models.md sec. 2.6).
