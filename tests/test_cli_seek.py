@@ -60,7 +60,7 @@ def test_model_min_time_json(
     assert (tmp_path / "out" / "seek.csv").read_text().startswith("k,r,y,u")
 
 
-def test_infeasible_json_exit0_and_plain_exit2(
+def test_infeasible_exits_2_with_and_without_json(
     tmp_path: Path, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     path = loop_model_file
@@ -81,10 +81,13 @@ def test_infeasible_json_exit0_and_plain_exit2(
         "--control-horizon",
         "20",
     ]
-    assert main([*args, "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
+    assert main([*args, "--json", "--out", str(tmp_path / "o")]) == 2
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
     assert out["feasible"] is False
     assert "block" in out["diagnosis"]
+    assert captured.err.startswith("error: seek infeasible")
+    assert not (tmp_path / "o").exists()  # no header-only seek.csv
     assert main(args) == 2
     assert "error:" in capsys.readouterr().err
 

@@ -30,8 +30,8 @@ PLANT = [
 ]
 
 
-def _json(args: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, object]:
-    assert main(["seek-table", *args, "--json"]) == 0
+def _json(args: list[str], capsys: pytest.CaptureFixture[str], rc: int = 0) -> dict[str, object]:
+    assert main(["seek-table", *args, "--json"]) == rc
     out: dict[str, object] = json.loads(capsys.readouterr().out)
     return out
 
@@ -172,8 +172,11 @@ def test_none_feasible(
         "--control-horizon",
         "10",
     ]
-    out = _json(args, capsys)
+    # the same exit status with and without --json; the JSON still printed, with status
+    out = _json([*args, "--out", str(tmp_path / "t.csv")], capsys, rc=2)
     assert out["feasible"] == 0
+    assert out["status"] == "failed"
     assert out["k_star"] == [-1, -1]
+    assert not (tmp_path / "t.csv").exists()  # no NaN-only table
     assert main(["seek-table", *args]) == 2
     assert "no length" in capsys.readouterr().err

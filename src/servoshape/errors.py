@@ -16,6 +16,7 @@ __all__ = [
     "DimensionError",
     "InfeasibleError",
     "ParameterError",
+    "PathError",
     "ServoshapeError",
     "ServoshapeWarning",
     "SolverError",
@@ -47,6 +48,14 @@ class DimensionError(ParameterError):
 
 class ConfigError(ParameterError):
     """A plant, model or configuration file is invalid (names file and field)."""
+
+
+class PathError(ConfigError):
+    """A file or directory cannot be read or written (names the path, the reason, the fix)."""
+
+    def __init__(self, message: str, *, path: str | None = None) -> None:
+        super().__init__(message)
+        self.path = path
 
 
 class UnstableError(ServoshapeError, RuntimeError):

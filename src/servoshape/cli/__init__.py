@@ -1,13 +1,36 @@
 """The ``servoshape`` command line (typer).
 
 Each command group lives in its own module with a ``register(app)`` function;
-this module only assembles them and turns servoshape errors into one-line
-messages with a non-zero exit status.
+this module only assembles them and turns every way a command can end into
+one line on stderr and a documented exit status:
+
+====  ==============================================================
+code  meaning
+====  ==============================================================
+0     success; the result is feasible / valid
+2     bad input (the line names the parameter or file), or a failed
+      or infeasible result -- with ``--json`` the JSON is still
+      printed on stdout (with ``"status"``), the exit status is the
+      same as without ``--json``
+1     internal error (``SERVOSHAPE_DEBUG=1`` re-raises it with its
+      traceback)
+130   interrupted (Ctrl-C / SIGINT)
+143   terminated (SIGTERM)
+====  ==============================================================
+
+Output files are all-or-nothing: a failing command leaves none of its
+outputs behind (:func:`servoshape._io.output_set`).
 """
 
 from __future__ import annotations
 
 import os
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+from typing import Any
 
 import typer
 
@@ -24,14 +47,27 @@ from . import (
     _simulate,
     _sweep,
 )
-from ._common import CLICK_ERRORS, echo_err
+from ._common import (
+    CLICK_ERRORS,
+    EXIT_FAILED,
+    EXIT_INTERNAL,
+    EXIT_INTERRUPTED,
+    EXIT_TERMINATED,
+    ResultFailed,
+    Terminated,
+    echo_err,
+    ensure_encodable_streams,
+)
 
 __all__ = ["app", "main"]
 
 app = typer.Typer(
     name="servoshape",
     help="Vibration-free motion for precision servos: seek profiles, shape filters, "
-    "closed-loop reference shaping, local loop shaping, on public HDD benchmark plants.",
+    "closed-loop reference shaping, local loop shaping, on public HDD benchmark plants.\n\n"
+    "Exit status: 0 success / feasible; 2 bad input or a failed / infeasible result "
+    "(--json still prints the JSON, with its status); 1 internal error; "
+    "130 interrupted (Ctrl-C); 143 terminated (SIGTERM).",
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
@@ -52,32 +88,95 @@ for _mod in (
     _mod.register(app)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the CLI and return its exit status.
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise Terminated
 
-    Servoshape errors print one line (``error: ...``) and return 2; usage
-    errors print typer's message and return its code; any other failure
-    prints one line and returns 1 (``SERVOSHAPE_DEBUG=1`` re-raises it).
+
+@contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """Turn SIGTERM into :class:`Terminated` while a command runs (main thread only)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt_code(exc: BaseException) -> int:
+    if isinstance(exc, Terminated):
+        echo_err("terminated")
+        return EXIT_TERMINATED
+    echo_err("interrupted")
+    return EXIT_INTERRUPTED
+
+
+def _cause(exc: BaseException) -> BaseException | None:
+    seen: BaseException | None = exc.__cause__ or exc.__context__
+    while seen is not None:
+        if isinstance(seen, KeyboardInterrupt):
+            return seen
+        seen = seen.__cause__ or seen.__context__
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the CLI and return its exit status (see the module docstring for the codes).
+
+    Servoshape errors print one line (``error: ...``) and return 2, as does a
+    failed result (:class:`~servoshape.cli._common.ResultFailed`); usage
+    errors print typer's message and return its code; OS errors on a file
+    print one line naming it and return 2; Ctrl-C returns 130 and SIGTERM
+    143 with one line; any other failure prints one line and returns 1
+    (``SERVOSHAPE_DEBUG=1`` re-raises it).
     """
+    ensure_encodable_streams()
+    try:
+        with _sigterm_raises():
+            return _run(argv)
+    except KeyboardInterrupt as exc:  # a signal that arrived outside the command
+        return _interrupt_code(exc)
+
+
+def _run(argv: list[str] | None) -> int:
+    result: Any = None
     try:
         result = app(args=argv, standalone_mode=False)
+    except ResultFailed as exc:
+        echo_err(f"error: {exc}")
+        return exc.code
     except ServoshapeError as exc:
         echo_err(f"error: {exc}")
-        return 2
+        return EXIT_FAILED
     except typer.Exit as exc:
+        interrupt = _cause(exc)
+        if interrupt is not None:  # typer turns KeyboardInterrupt into Exit(130)
+            return _interrupt_code(interrupt)
         return int(getattr(exc, "exit_code", 0) or 0)
-    except typer.Abort:
-        echo_err("aborted")
-        return 130
+    except typer.Abort as exc:
+        interrupt = _cause(exc)
+        return _interrupt_code(interrupt if interrupt is not None else KeyboardInterrupt())
     except CLICK_ERRORS as exc:
         exc.show()  # type: ignore[attr-defined]
         return int(getattr(exc, "exit_code", 2))
-    except KeyboardInterrupt:
-        echo_err("interrupted")
-        return 130
+    except KeyboardInterrupt as exc:
+        return _interrupt_code(exc)
+    except OSError as exc:
+        if os.environ.get("SERVOSHAPE_DEBUG"):
+            raise
+        from .._io import os_error_message
+
+        if exc.filename is not None:
+            echo_err(f"error: {os_error_message(exc.filename, exc, 'use')}")
+            return EXIT_FAILED
+        echo_err(f"error: {type(exc).__name__}: {exc} (set SERVOSHAPE_DEBUG=1 for a traceback)")
+        return EXIT_INTERNAL
     except Exception as exc:
         if os.environ.get("SERVOSHAPE_DEBUG"):
             raise
-        echo_err(f"error: {type(exc).__name__}: {exc} (set SERVOSHAPE_DEBUG=1 for a traceback)")
-        return 1
+        text = " ".join(str(exc).split())
+        echo_err(f"error: {type(exc).__name__}: {text} (set SERVOSHAPE_DEBUG=1 for a traceback)")
+        return EXIT_INTERNAL
     return result if isinstance(result, int) else 0

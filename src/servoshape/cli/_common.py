@@ -1,7 +1,34 @@
-"""Shared pieces of the CLI: ``--json`` output, ``--config`` files, error helpers."""
+"""Shared pieces of the CLI: ``--json`` output, exit status, ``--config`` files, errors.
+
+Exit status
+-----------
+Every command ends with one of these codes (:data:`EXIT_CODES`), with or
+without ``--json``:
+
+====  ===========================================================
+code  meaning
+====  ===========================================================
+0     success; the result is feasible / valid
+2     bad input (one line on stderr naming the parameter or file),
+      or the command ran but its result failed (infeasible seek,
+      ...): with ``--json`` the JSON is still printed, with
+      ``"status"``, and the reason goes to stderr in one line
+1     internal error (a bug; ``SERVOSHAPE_DEBUG=1`` shows the traceback)
+130   interrupted (Ctrl-C, SIGINT)
+143   terminated (SIGTERM)
+====  ===========================================================
+
+A command reports a failed result with ``emit(data, as_json, human, ok=False,
+failure="why")``: the data are printed as usual, then :class:`ResultFailed`
+is raised, which :func:`servoshape.cli.main` turns into the one-line reason
+and the exit code.  Outputs (``--out``) are written only for a result that
+succeeded: stage them in :func:`servoshape._io.output_set` and emit the
+failure before committing.
+"""
 
 from __future__ import annotations
 
+import codecs
 import json
 import sys
 import tomllib
@@ -13,10 +40,67 @@ from typing import Annotated, Any
 import pydantic
 import typer
 
-from .._io import to_jsonable
+from .._io import read_text, to_jsonable
 from ..errors import ConfigError
 
-__all__ = ["CLICK_ERRORS", "ConfigOpt", "JsonOpt", "echo_err", "emit", "resolve_config"]
+__all__ = [
+    "CLICK_ERRORS",
+    "EXIT_CODES",
+    "EXIT_FAILED",
+    "EXIT_INTERNAL",
+    "EXIT_INTERRUPTED",
+    "EXIT_OK",
+    "EXIT_TERMINATED",
+    "ConfigOpt",
+    "JsonOpt",
+    "ResultFailed",
+    "Terminated",
+    "echo_err",
+    "emit",
+    "ensure_encodable_streams",
+    "resolve_config",
+]
+
+EXIT_OK = 0
+EXIT_INTERNAL = 1
+EXIT_FAILED = 2
+EXIT_INTERRUPTED = 130
+EXIT_TERMINATED = 143
+
+EXIT_CODES: dict[int, str] = {
+    EXIT_OK: "success: the result is feasible / valid",
+    EXIT_FAILED: "bad input, or a failed / infeasible result (JSON still printed with status)",
+    EXIT_INTERNAL: "internal error (SERVOSHAPE_DEBUG=1 shows the traceback)",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C / SIGINT)",
+    EXIT_TERMINATED: "terminated (SIGTERM)",
+}
+
+
+class ResultFailed(Exception):
+    """A command ran but its result is a failure; ``main`` prints ``message`` and exits ``code``.
+
+    Parameters
+    ----------
+    message : str
+        One line: what failed and the fix.
+    code : int, optional
+        Exit status (default :data:`EXIT_FAILED`, the same as a bad input).
+    data : object, optional
+        The result that was printed (for callers of the command functions).
+    """
+
+    def __init__(self, message: str, *, code: int = EXIT_FAILED, data: Any = None) -> None:
+        super().__init__(message)
+        self.code = int(code)
+        self.data = data
+
+
+class Terminated(KeyboardInterrupt):
+    """Raised by the SIGTERM handler of :func:`servoshape.cli.main` (exit 143).
+
+    A ``KeyboardInterrupt`` subclass so that every clean-up written for
+    Ctrl-C also runs on SIGTERM.
+    """
 
 
 def _click_errors() -> tuple[type[Exception], ...]:
@@ -41,8 +125,8 @@ CLICK_ERRORS = _click_errors()
 
 
 def echo_err(message: str) -> None:
-    """Print one line on stderr."""
-    sys.stderr.write(message.rstrip("\n") + "\n")
+    """Print ``message`` on stderr as one line (inner line breaks become spaces)."""
+    sys.stderr.write(" ".join(message.split("\n")).rstrip() + "\n")
     sys.stderr.flush()
 
 
@@ -58,13 +142,105 @@ ConfigOpt = Annotated[
 ]
 
 
-def emit(data: Any, as_json: bool, human: Callable[[], None] | None = None) -> None:
-    """Print ``data`` as JSON (``--json``) or call ``human()`` for the rich display."""
+def emit(
+    data: Any,
+    as_json: bool,
+    human: Callable[[], None] | None = None,
+    *,
+    ok: bool = True,
+    failure: str | None = None,
+    code: int = EXIT_FAILED,
+) -> None:
+    """Print ``data`` as JSON (``--json``) or call ``human()``; raise if the result failed.
+
+    Parameters
+    ----------
+    data : object
+        The command's result.  A failed result's dict without a ``"status"``
+        key gets ``"status": "failed"``.
+    as_json : bool
+        Print JSON on stdout instead of calling ``human``.
+    human : callable, optional
+        The rich display.
+    ok : bool, optional
+        False for a failed or infeasible result: after printing,
+        :class:`ResultFailed` (``failure``, ``code``) is raised, so the exit
+        status is the same with and without ``--json``.
+    failure : str, optional
+        One-line reason printed on stderr when ``ok`` is False.
+    code : int, optional
+        Exit status of a failed result.
+
+    Raises
+    ------
+    ResultFailed
+        When ``ok`` is False.
+    """
+    if not ok and isinstance(data, dict) and "status" not in data:
+        data = {**data, "status": "failed"}
     if as_json or human is None:
         sys.stdout.write(json.dumps(to_jsonable(data)) + "\n")
         sys.stdout.flush()
     else:
         human()
+    if not ok:
+        raise ResultFailed(failure or "the result failed (see its status)", code=code, data=data)
+
+
+_ASCII = {
+    "\u00b5": "u",  # micro sign
+    "\u03bc": "u",
+    "\u03c3": "sigma",
+    "\u00b1": "+-",
+    "\u2192": "->",
+    "\u2190": "<-",
+    "\u2264": "<=",
+    "\u2265": ">=",
+    "\u2248": "~",
+    "\u00d7": "x",
+    "\u2212": "-",
+    "\u2013": "-",
+    "\u2014": "--",
+    "\u2026": "...",
+    "\u00b0": "deg",
+    "\u03b6": "zeta",
+    "\u03c9": "omega",
+    "\u0394": "Delta",
+    "\u03b4": "delta",
+    "\u03b1": "alpha",
+    "\u2022": "*",
+}
+_ERRORS = "servoshape-ascii"
+
+
+def _ascii_fallback(exc: UnicodeError) -> tuple[str, int]:
+    if not isinstance(exc, UnicodeEncodeError):
+        raise exc
+    text = exc.object[exc.start : exc.end]
+    return "".join(_ASCII.get(ch, "?") for ch in text), exc.end
+
+
+codecs.register_error(_ERRORS, _ascii_fallback)
+
+
+def ensure_encodable_streams() -> None:
+    """Let stdout/stderr print servoshape's symbols (µ, σ, ±, →) under any locale.
+
+    A stream whose encoding cannot encode them (``LC_ALL=C`` with UTF-8 mode
+    off: ASCII) is reconfigured to write ASCII spellings (``u``, ``sigma``,
+    ``+-``, ``->``) instead of raising ``UnicodeEncodeError``.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        enc = getattr(stream, "encoding", None) or "ascii"
+        try:
+            "\u00b5\u03c3\u00b1\u2192\u2500".encode(enc)
+        except (UnicodeEncodeError, LookupError):
+            reconfigure = getattr(stream, "reconfigure", None)
+            if reconfigure is not None:
+                try:
+                    reconfigure(errors=_ERRORS)
+                except (ValueError, OSError):  # pragma: no cover - exotic streams
+                    pass
 
 
 def _strip(tp: Any) -> Any:
@@ -96,11 +272,12 @@ def resolve_config(
     if config is None:
         return params
     path = Path(config)
-    if not path.is_file():
+    if not path.exists():
         msg = f"--config: file {str(path)!r} does not exist; pass a TOML file"
         raise ConfigError(msg)
+    text = read_text(path, what="--config", allow_empty=True)
     try:
-        raw = tomllib.loads(path.read_text())
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         msg = f"--config {path}: not valid TOML ({exc})"
         raise ConfigError(msg) from exc

@@ -10,7 +10,7 @@ import numpy as np
 import typer
 
 from .._io import atomic_open, write_json
-from ..errors import ConfigError, InfeasibleError, ParameterError
+from ..errors import ConfigError, ParameterError
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 
@@ -193,7 +193,7 @@ def seek_command(
     if len(loops) > 1:
         data["worst_settle_samples"] = res.worst_settle_samples
         data["model_settle_samples"] = list(res.model_settle)
-    if p["out"] is not None:
+    if p["out"] is not None and res.feasible:  # no header-only files for a failed seek
         _write_out(p["out"], data)
 
     def human() -> None:
@@ -211,11 +211,13 @@ def seek_command(
         else:
             con.print(f"[bold red]infeasible[/bold red]: {res.diagnosis}")
 
-    emit(data, bool(p["json_out"]), human)
-    if not res.feasible and not p["json_out"]:
-        raise InfeasibleError(
-            res.diagnosis or "infeasible", blocking=res.blocking, suggestion=res.suggestion
-        )
+    emit(
+        data,
+        bool(p["json_out"]),
+        human,
+        ok=bool(res.feasible),
+        failure=f"seek infeasible: {res.diagnosis or res.status}",
+    )
 
 
 def register(app: typer.Typer) -> None:

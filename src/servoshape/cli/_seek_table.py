@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from ..errors import InfeasibleError, ParameterError
+from ..errors import ParameterError
 from ..export import export_arrays
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 from ._seek import _loop_from_model, _loops_from_plant
@@ -227,7 +227,7 @@ def seek_table_command(
         "lp_count": tab.lp_count,
         "out": None,
     }
-    if p["out"] is not None:
+    if p["out"] is not None and feasible > 0:  # no NaN-only table for a failed run
         meta: dict[str, Any] = {
             "dt": dt,
             "settle_band": float(p["settle_band"]),
@@ -271,14 +271,12 @@ def seek_table_command(
             f"{tab.solve_ms:.0f} ms" + (f"; written to {data['out']}" if data["out"] else "")
         )
 
-    emit(data, bool(p["json_out"]), human)
-    if feasible == 0 and not p["json_out"]:
-        msg = (
-            f"seek-table: no length of {p['lengths']!r} settles within ±{p['settle_band']:g} "
-            f"inside the horizon M = {tab.control_horizon}, N = {tab.horizon}; widen "
-            "--settle-band, relax the limits or pass a longer --control-horizon/--horizon"
-        )
-        raise InfeasibleError(msg, suggestion="widen --settle-band or lengthen the horizon")
+    msg = (
+        f"seek-table: no length of {p['lengths']!r} settles within ±{p['settle_band']:g} "
+        f"inside the horizon M = {tab.control_horizon}, N = {tab.horizon}; widen "
+        "--settle-band, relax the limits or pass a longer --control-horizon/--horizon"
+    )
+    emit(data, bool(p["json_out"]), human, ok=feasible > 0, failure=msg)
 
 
 def register(app: typer.Typer) -> None:
