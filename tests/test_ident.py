@@ -58,14 +58,14 @@ def test_exact_recovery_and_order(n: int, ny: int, seed: int, amp: float, method
     res = identify_step(y, DT, step=amp, method=method)
     assert isinstance(res, IdentResult)
     assert res.order == n
-    assert res.order_rule == "floor"
+    assert res.order_rule == "bic"
     assert _fr_err(res.model, G) < 1e-8
     assert_allclose(res.fit_pct, 100.0, atol=1e-6)
     assert res.stable
     assert res.balanced
 
 
-@pytest.mark.parametrize("rule", ["floor", "gap"])
+@pytest.mark.parametrize("rule", ["bic", "floor", "gap"])
 def test_order_selection_rules_exact(rule: str) -> None:
     G = _random_stable(6, 2, 7)
     res = identify_step(step_response(G, 300), DT, order_rule=rule)
@@ -223,3 +223,75 @@ def test_figures(tmp_path) -> None:
     assert len(fig2.axes) == 2
     assert (tmp_path / "step.png").stat().st_size > 1000
     assert res.summary()["order"] == 4
+
+
+# ---- order selection and closed-loop structure on the boettcher2012 loop (noise-free truth)
+
+
+def _boettcher_step(noise_scale: float, seed: int) -> tuple[DiscreteModel, np.ndarray, np.ndarray]:
+    from servoshape.plants.boettcher2012 import boettcher_closed_loop
+
+    true_cl = boettcher_closed_loop(0)
+    clean = step_response(true_cl, 600, step=10.0)  # as studies/boettcher2012.py
+    rng = np.random.default_rng(seed)
+    noisy = clean + noise_scale * rng.normal(size=clean.shape) * np.array([0.01, 2.0])
+    return true_cl, clean, noisy
+
+
+@pytest.mark.parametrize(("noise_scale", "seed"), [(1.0, 2012), (10.0, 7)])
+def test_auto_order_holds_on_noisy_data_against_the_noise_free_truth(
+    noise_scale: float, seed: int
+) -> None:
+    true_cl, clean, noisy = _boettcher_step(noise_scale, seed)
+    res = identify_step(noisy, true_cl.dt, step=10.0)
+    fit_truth = fit_percent(clean, res.fitted)
+    best_fixed = max(
+        float(
+            np.min(fit_percent(clean, identify_step(noisy, true_cl.dt, step=10.0, order=n).fitted))
+        )
+        for n in (4, 8, 12, 16, 20)
+    )
+    # neither the rigid-body pair (order 2) nor a noise-chasing order (24+)
+    assert 3 <= res.order <= 20
+    # the selected model predicts the noise-free response as well as the best fixed order
+    assert float(np.min(fit_truth)) >= best_fixed - 1.0
+    if noise_scale == 1.0:  # the paper's noise: the paper's order and an accurate model
+        assert res.order == 12
+        assert np.all(fit_truth > 99.5)
+
+
+def test_dc_gain_constraints_give_a_loop_with_integral_action() -> None:
+    true_cl, clean, noisy = _boettcher_step(1.0, 2012)
+    free = identify_step(noisy, true_cl.dt, step=10.0, order=12, outputs=("y", "u"))
+    fixed = identify_step(
+        noisy, true_cl.dt, step=10.0, order=12, outputs=("y", "u"), dc_gain={"u": 0.0, "y": 1.0}
+    )
+    # unconstrained, noise leaves a DC current at the end of a seek; constrained it is 0
+    assert abs(free.dc_gain[1]) > 1e-4
+    assert_allclose(fixed.dc_gain, [1.0, 0.0], atol=1e-9)
+    assert fixed.dc_constrained == ("y", "u")
+    assert np.all(fit_percent(clean, fixed.fitted) > fit_percent(clean, free.fitted) - 0.5)
+    # by index and as a list give the same model
+    by_list = identify_step(noisy, true_cl.dt, step=10.0, order=12, dc_gain=[1.0, 0.0])
+    assert_allclose(by_list.dc_gain, [1.0, 0.0], atol=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("dc_gain", "match"),
+    [
+        ({"v": 0.0}, "unknown output 'v'"),
+        ({5: 0.0}, "index 5"),
+        ([0.0], "one entry per output"),
+        ({"y0": float("nan")}, "finite"),
+    ],
+)
+def test_dc_gain_errors(dc_gain: object, match: str) -> None:
+    G = _random_stable(3, 2, 1)
+    with pytest.raises(ParameterError, match=match):
+        identify_step(step_response(G, 100), DT, dc_gain=dc_gain)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("level", [0.0, 3.5, -1e6])
+def test_constant_data_are_named_constant(level: float) -> None:
+    with pytest.raises(ParameterError, match="y is constant"):
+        identify_step(np.full((50, 2), level), DT)

@@ -41,10 +41,25 @@ Method ``"era"`` is the classical Ho-Kalman / ERA on Markov parameters
 obtained by differencing the step data (valid only from rest; kept for
 comparison with python-control's ``eigensys_realization``).
 
-Order selection (``order=None``) uses the singular values
-``s_1 >= s_2 >= ...`` of the projected Hankel matrix:
+Order selection (``order=None``):
 
-* ``order_rule="floor"`` (default): the noise floor ``f`` is the median of the
+* ``order_rule="bic"`` (default): for every order ``n <= max_order`` (and
+  below the numerical rank of the Hankel matrix) the order-``n`` truncation
+  of the realisation is completed with its least-squares ``B, D`` and scored
+  by the Bayesian information criterion of its step-response residual,
+  ``sum_i L log(RSS_i / L) + (n (1 + ny) + ny) log(L ny)`` (one Gaussian
+  noise variance per output; ``RSS_i`` floored at ``(1e-10 ||y_i||)^2`` so
+  exact data stop at their rank).  It weighs what an order adds to the fit
+  against what it costs, so it neither stops at the dominant rigid-body pair
+  when the noise is large nor keeps adding noise directions when the
+  singular values decay without a gap: on the ``boettcher2012`` closed loop
+  with 0.1 % to 3 % white noise the selected model fits the *noise-free*
+  response within 1 % of the best fixed order (``tests/test_ident.py``).
+
+The two rules below use only the singular values ``s_1 >= s_2 >= ...`` of
+the projected Hankel matrix:
+
+* ``order_rule="floor"``: the noise floor ``f`` is the median of the
   singular values beyond ``max_order`` (pure noise directions when
   ``max_order`` exceeds the true order; white noise gives a flat band of
   singular values there), and the order is the number of ``s_n``,
@@ -56,6 +71,12 @@ Order selection (``order=None``) uses the singular values
   clipped at ``1e-14 s_1``).  Simple, but a large gap between well-separated
   signal values (a dominant rigid-body response) can win over the gap to the
   noise floor.
+
+Known closed-loop structure can be imposed: ``dc_gain={"u": 0.0, "y": 1.0}``
+fixes the DC gain ``C_i (I - A)^{-1} B + D_i`` of the named outputs (a loop
+with integral action has ``r -> u`` gain 0 and ``r -> y`` gain 1), as linear
+equality constraints on the least-squares ``B, D``; a model identified with
+it ends a seek at rest instead of holding a current.
 
 The realisation is balanced (square-root method on the Gramians) when it is
 stable; unstable poles are reported and, with ``stabilize="reflect"``,
@@ -81,7 +102,7 @@ __all__ = [
     "step_response",
 ]
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -95,7 +116,7 @@ from .lti import DiscreteModel
 Array = np.ndarray
 
 _METHODS = ("gra", "era")
-_RULES = ("floor", "gap")
+_RULES = ("bic", "floor", "gap")
 _STABILIZE = ("reflect", "report", "error")
 _SV_CLIP = 1e-14
 _SV_REL = 1e-10
@@ -143,13 +164,18 @@ class IdentResult:
         True if the returned realisation is balanced.
     hankel_rows : int
         Block rows ``p`` of the Hankel matrix.
+    dc_gain : ndarray, shape (ny,)
+        DC gain ``C (I - A)^{-1} B + D`` of each output of ``model`` (inf with
+        a pole at z = 1).
+    dc_constrained : tuple of str
+        Outputs whose DC gain was imposed (``dc_gain`` argument).
 
     Examples
     --------
     >>> G = DiscreteModel([[0.5]], [[0.5]], [[1.0]], [[0.0]], dt=1e-3)
     >>> r = identify_step(step_response(G, 40), 1e-3)
     >>> r.order, r.stable, r.summary()["order_rule"]
-    (1, True, 'floor')
+    (1, True, 'bic')
     """
 
     model: DiscreteModel
@@ -168,6 +194,8 @@ class IdentResult:
     reflected: int
     balanced: bool
     hankel_rows: int
+    dc_gain: Array
+    dc_constrained: tuple[str, ...] = ()
 
     def summary(self) -> dict[str, Any]:
         """Plain-JSON summary ``{"order", "fit_pct", "singular_values", "stable", ...}``."""
@@ -182,6 +210,8 @@ class IdentResult:
             "max_pole": self.max_pole,
             "reflected": self.reflected,
             "balanced": self.balanced,
+            "dc_gain": [float(v) for v in self.dc_gain],
+            "dc_constrained": list(self.dc_constrained),
         }
 
     def plot_freqresp(
@@ -325,13 +355,23 @@ def _shift_realize(
     max_order: int,
     rule: str,
     noise_factor: float,
+    Ys: Array,
 ) -> tuple[Array, Array, Array, Array, int, float]:
     """Balanced ``A, C`` from a Hankel matrix ``H0`` and its one-step shift ``H1``.
 
     Returns ``A, C, s, Vt_n (n rows, scaled by sqrt(s)), n, noise floor``.
     """
     U, s, Vt = np.linalg.svd(H0, full_matrices=False)
-    if order is None:
+    _check_constant(s)
+    if order is None and rule == "bic":
+        floor = _select_order(s, max_order, "floor", noise_factor)[1]
+        rank = int(np.sum(s > _SV_REL * s[0]))
+        k = max(1, min(max_order, rank))
+        sq = np.sqrt(s[:k])
+        Af = (U[:, :k].T @ H1 @ Vt[:k].T) / sq[:, None] / sq[None, :]
+        Cf = U[:ny, :k] * sq
+        n = _bic_order(Af, Cf, Ys)
+    elif order is None:
         n, floor = _select_order(s, max_order, rule, noise_factor)
     else:
         n, floor = order, _select_order(s, max_order, rule, noise_factor)[1]
@@ -340,6 +380,33 @@ def _shift_realize(
     A = (U[:, :n].T @ H1 @ Vt[:n].T) / sq[:, None] / sq[None, :]
     C = U[:ny, :n] * sq
     return A, C, s, sq[:, None] * Vt[:n], n, floor
+
+
+def _check_constant(s: Array) -> None:
+    if s.size == 0 or not s[0] > 0:
+        msg = (
+            "y is constant: the step data do not move (every output stays at one value), "
+            "so there is no response to identify; check that the file holds the response "
+            "to the step and that the right columns are read"
+        )
+        raise ParameterError(msg)
+
+
+def _bic_order(Af: Array, Cf: Array, Ys: Array) -> int:
+    """Order 1..len(Af) minimising the BIC of the step-response residual (module docstring)."""
+    L, ny = Ys.shape
+    rss_floor = (1e-10 * np.linalg.norm(Ys, axis=0)) ** 2 + np.finfo(float).tiny
+    best, best_n = np.inf, 1
+    with np.errstate(all="ignore"):
+        for n in range(1, Af.shape[0] + 1):
+            _, _, rss = _bd_lstsq(Af[:n, :n], Cf[:, :n], Ys)
+            if not np.all(np.isfinite(rss)):
+                continue
+            crit = L * float(np.sum(np.log(np.maximum(rss / L, rss_floor / L))))
+            crit += (n * (1 + ny) + ny) * np.log(L * ny)
+            if crit < best:
+                best, best_n = crit, n
+    return best_n
 
 
 def _gra_ac(
@@ -352,7 +419,7 @@ def _gra_ac(
     # right-multiplication by Pi = I - 1 1^T / q: remove the row means
     Y0p = Y0 - Y0.mean(axis=1, keepdims=True)
     Y1p = Y1 - Y1.mean(axis=1, keepdims=True)
-    A, C, s, _, n, floor = _shift_realize(Y0p, Y1p, ny, order, max_order, rule, noise_factor)
+    A, C, s, _, n, floor = _shift_realize(Y0p, Y1p, ny, order, max_order, rule, noise_factor, Y)
     return A, C, s, n, floor
 
 
@@ -367,14 +434,19 @@ def _era_abcd(
     q = L - 1 - p
     H0 = _hankel(h, p, q, 1)
     H1 = _hankel(h, p, q, 2)
-    A, C, s, V, n, floor = _shift_realize(H0, H1, ny, order, max_order, rule, noise_factor)
+    A, C, s, V, n, floor = _shift_realize(H0, H1, ny, order, max_order, rule, noise_factor, Y)
     B = V[:, :1]
     D = h[0][:, None]
     return A, B, C, D, s, n, floor
 
 
-def _fit_bd(A: Array, C: Array, Y: Array) -> tuple[Array, Array]:
-    """Least squares for B (n, 1) and D (ny, 1) from a unit-step response from rest."""
+def _bd_lstsq(A: Array, C: Array, Y: Array, dc: Array | None = None) -> tuple[Array, Array, Array]:
+    """Least squares for B (n, 1) and D (ny, 1) from a unit-step response from rest.
+
+    ``dc`` (ny,) holds imposed DC gains (NaN = free), equality constraints
+    ``C_i (I - A)^{-1} B + D_i = dc_i``.  Returns ``B, D`` and the residual
+    sum of squares per output.
+    """
     L, ny = Y.shape
     n = A.shape[0]
     S = np.empty((L, ny, n))  # sum_{i<k} C A^i, by recurrence
@@ -385,10 +457,84 @@ def _fit_bd(A: Array, C: Array, Y: Array) -> tuple[Array, Array]:
         Sk = Sk + Ok
         Ok = Ok @ A
     Phi = np.hstack([S.reshape(L * ny, n), np.tile(np.eye(ny), (L, 1))])
+    y = Y.reshape(L * ny)
     norms = np.linalg.norm(Phi, axis=0)
     norms[norms == 0] = 1.0
-    theta = np.linalg.lstsq(Phi / norms, Y.reshape(L * ny), rcond=None)[0] / norms
-    return theta[:n, None], theta[n:, None]
+    Phs = Phi / norms
+    fixed = np.zeros(0, dtype=int) if dc is None else np.flatnonzero(np.isfinite(dc))
+    if fixed.size == 0:
+        theta = np.linalg.lstsq(Phs, y, rcond=None)[0]
+    else:
+        assert dc is not None
+        try:
+            G = np.linalg.solve(np.eye(n) - A, np.eye(n))
+        except np.linalg.LinAlgError:
+            G = np.full((n, n), np.inf)
+        E = np.hstack([C[fixed] @ G, np.eye(ny)[fixed]]) / norms
+        if not np.all(np.isfinite(E)):
+            msg = (
+                "dc_gain: the identified model has a pole at z = 1 (an integrator), so its "
+                "DC gain is not finite and cannot be imposed; drop dc_gain or change the order"
+            )
+            raise ParameterError(msg)
+        g = dc[fixed]
+        # theta = theta_p + N z with E theta_p = g and E N = 0 (null-space method)
+        theta_p = np.linalg.lstsq(E, g, rcond=None)[0]
+        _, sE, VtE = np.linalg.svd(E)
+        rankE = int(np.sum(sE > 1e-12 * sE[0])) if sE.size else 0
+        N = VtE[rankE:].T
+        z = np.linalg.lstsq(Phs @ N, y - Phs @ theta_p, rcond=None)[0]
+        theta = theta_p + N @ z
+    res = (Phs @ theta - y).reshape(L, ny)
+    theta = theta / norms
+    return theta[:n, None], theta[n:, None], np.sum(res**2, axis=0)
+
+
+def _fit_bd(A: Array, C: Array, Y: Array, dc: Array | None = None) -> tuple[Array, Array]:
+    """Least squares for B (n, 1) and D (ny, 1) from a unit-step response from rest."""
+    B, D, _ = _bd_lstsq(A, C, Y, dc)
+    return B, D
+
+
+def _dc_gain(A: Array, B: Array, C: Array, D: Array) -> Array:
+    n = A.shape[0]
+    try:
+        return np.asarray(C @ np.linalg.solve(np.eye(n) - A, B) + D, dtype=float)[:, 0]
+    except np.linalg.LinAlgError:
+        return np.full(C.shape[0], np.inf)
+
+
+def _resolve_dc(dc_gain: Any, names: tuple[str, ...]) -> tuple[Array, tuple[str, ...]]:
+    """Imposed DC gains per output (NaN = free) from a mapping name/index -> gain or a list."""
+    ny = len(names)
+    out = np.full(ny, np.nan)
+    if dc_gain is None:
+        return out, ()
+    items: list[tuple[Any, Any]]
+    if isinstance(dc_gain, Mapping):
+        items = list(dc_gain.items())
+    else:
+        vals = list(dc_gain)
+        if len(vals) != ny:
+            msg = (
+                f"dc_gain must have one entry per output ({ny}: {list(names)}; None = free) "
+                f"or be a mapping output -> gain; got {len(vals)} entries"
+            )
+            raise DimensionError(msg)
+        items = [(i, v) for i, v in enumerate(vals) if v is not None]
+    for key, val in items:
+        if isinstance(key, int | np.integer) and not isinstance(key, bool):
+            if not 0 <= int(key) < ny:
+                msg = f"dc_gain: output index {key} is not in 0..{ny - 1} ({list(names)})"
+                raise ParameterError(msg)
+            i = int(key)
+        elif str(key) in names:
+            i = names.index(str(key))
+        else:
+            msg = f"dc_gain: unknown output {key!r}; the outputs are {list(names)}"
+            raise ParameterError(msg)
+        out[i] = float(check_finite(f"dc_gain[{key!r}]", val))
+    return out, tuple(names[i] for i in np.flatnonzero(np.isfinite(out)))
 
 
 def _reflect(A: Array) -> tuple[Array, int]:
@@ -426,7 +572,7 @@ def identify_step(
     step: float = 1.0,
     order: int | None = None,
     max_order: int | None = None,
-    order_rule: str = "floor",
+    order_rule: str = "bic",
     noise_factor: float = 3.0,
     rows: int | None = None,
     method: str = "gra",
@@ -437,6 +583,7 @@ def identify_step(
     balance: bool = True,
     inputs: Sequence[str] = ("r",),
     outputs: Sequence[str] = (),
+    dc_gain: Mapping[Any, float] | Sequence[float | None] | None = None,
 ) -> IdentResult:
     """Identify a discrete model from sampled step responses (GRA / ERA family).
 
@@ -455,7 +602,7 @@ def identify_step(
     max_order : int, optional
         Largest order considered by the selection (default
         ``min(40, number of singular values // 2)``).
-    order_rule : {"floor", "gap"}
+    order_rule : {"bic", "floor", "gap"}
         Order selection rule (module docstring).
     noise_factor : float, optional
         Threshold of the ``"floor"`` rule relative to the noise floor.
@@ -481,6 +628,11 @@ def identify_step(
         Return a balanced realisation (when stable).
     inputs, outputs : sequence of str, optional
         Signal names of the model (default ``("r",)`` and ``y0, y1, ...``).
+    dc_gain : mapping or sequence, optional
+        Known DC gains (output units per input unit) imposed on the model:
+        ``{"u": 0.0, "y": 1.0}`` (by output name or index) or one entry per
+        output (``None`` = free).  A closed loop with integral action has
+        ``r -> u`` gain 0 and ``r -> y`` gain 1.
 
     Returns
     -------
@@ -503,6 +655,9 @@ def identify_step(
     (2, True)
     >>> bool(np.allclose(res.model.markov(6), G.markov(6)))
     True
+    >>> fixed = identify_step(step_response(G, 60), 1e-3, dc_gain=[1.0])
+    >>> round(float(fixed.dc_gain[0]), 12)
+    1.0
     """
     dt = check_positive("dt", dt, unit="s")
     Yall = _prepare_data(y)
@@ -524,6 +679,11 @@ def identify_step(
         msg = f"pre must be in 0..{Yall.shape[0] - 1} (samples before the step); got {pre}"
         raise ParameterError(msg)
     ny = Yall.shape[1]
+    names = tuple(outputs) if outputs else tuple(f"y{i}" for i in range(ny))
+    if len(names) != ny:
+        msg = f"outputs names {len(names)} signals but y has {ny} columns; pass one name each"
+        raise DimensionError(msg)
+    dc, dc_names = _resolve_dc(dc_gain, names)
     if offset is not None:
         off = np.broadcast_to(check_finite("offset", offset), (ny,)).astype(float)
     elif pre > 0:
@@ -545,12 +705,21 @@ def identify_step(
             f"{' for order ' + str(order) if order else ''}; record a longer step response"
         )
         raise ParameterError(msg)
+    spread = np.ptp(Y, axis=0)
+    if np.all(spread <= 1e-12 * np.maximum(np.max(np.abs(Y), axis=0), 1e-300)):
+        msg = (
+            f"y is constant: every output stays at one value over the {L} step samples "
+            f"({', '.join(f'{n} = {v:.6g}' for n, v in zip(names, Y[0]))}), so there is "
+            "no response to identify; check that the data hold the response to the step"
+        )
+        raise ParameterError(msg)
     Yc = (Y - off[None, :]) / step
     sc = np.ones(ny)
     if scale:
         rms = np.sqrt(np.mean((Yc - Yc.mean(axis=0)) ** 2, axis=0))
         sc = np.where(rms > 0, rms, 1.0)
     Ys = Yc / sc[None, :]
+    dcs = dc / sc if dc_names else None
     budget = L - 1 if method == "gra" else L - 2  # columns q = budget - p + 1
     if rows is None:
         p = min(100, L // 3)
@@ -579,11 +748,60 @@ def identify_step(
         msg = f"max_order must be in 1..{cap - 1} for this data; got {max_order}"
         raise ParameterError(msg)
 
+    from threadpoolctl import threadpool_limits
+
+    # small dense problems: one BLAS thread is faster than many beside other work
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _identify(
+            Y,
+            Ys,
+            sc,
+            off,
+            dcs,
+            dc_names,
+            dt,
+            step,
+            p,
+            order,
+            kmax,
+            order_rule,
+            noise_factor,
+            method,
+            stabilize,
+            balance,
+            tuple(inputs),
+            names,
+        )
+
+
+def _identify(
+    Y: Array,
+    Ys: Array,
+    sc: Array,
+    off: Array,
+    dcs: Array | None,
+    dc_names: tuple[str, ...],
+    dt: float,
+    step: float,
+    p: int,
+    order: int | None,
+    kmax: int,
+    order_rule: str,
+    noise_factor: float,
+    method: str,
+    stabilize: str,
+    balance: bool,
+    inputs: tuple[str, ...],
+    names: tuple[str, ...],
+) -> IdentResult:
+    L = Y.shape[0]
     if method == "gra":
         A, C, sv, n, floor = _gra_ac(Ys, p, order, kmax, order_rule, noise_factor)
-        B, D = _fit_bd(A, C, Ys)
+        B, D = _fit_bd(A, C, Ys, dcs)
     else:
         A, B, C, D, sv, n, floor = _era_abcd(Ys, p, order, kmax, order_rule, noise_factor)
+        if dcs is not None:
+            B, D = _fit_bd(A, C, Ys, dcs)
 
     reflected = 0
     lam_max = float(np.max(np.abs(np.linalg.eigvals(A))))
@@ -596,7 +814,7 @@ def identify_step(
             raise UnstableError(msg)
         if stabilize == "reflect":
             A, reflected = _reflect(A)
-            B, D = _fit_bd(A, C, Ys)
+            B, D = _fit_bd(A, C, Ys, dcs)
     C = C * sc[:, None]
     D = D * sc[:, None]
     stable = bool(np.max(np.abs(np.linalg.eigvals(A))) < 1.0)
@@ -607,8 +825,7 @@ def identify_step(
             T, Tinv = tr
             A, B, C = Tinv @ A @ T, Tinv @ B, C @ T
             balanced = True
-    names = tuple(outputs) if outputs else tuple(f"y{i}" for i in range(ny))
-    model = DiscreteModel(A, B, C, D, dt, tuple(inputs), names)
+    model = DiscreteModel(A, B, C, D, dt, inputs, names)
     fitted = step_response(model, L, step=step) + off[None, :]
     return IdentResult(
         model=model,
@@ -627,6 +844,8 @@ def identify_step(
         reflected=reflected,
         balanced=balanced,
         hankel_rows=p,
+        dc_gain=_dc_gain(A, B, C, D),
+        dc_constrained=dc_names,
     )
 
 
