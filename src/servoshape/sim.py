@@ -730,6 +730,13 @@ def simulate_many(models: Sequence[DiscreteModel], u: Any, *, x0: Any = None) ->
     if not models:
         msg = "models must hold at least one DiscreteModel; got an empty sequence"
         raise ParameterError(msg)
+    dts = sorted({float(m.dt) for m in models})
+    if dts[-1] - dts[0] > 1e-9 * dts[-1]:
+        msg = (
+            f"models must share one sample period to be simulated on one grid; got dt "
+            f"{dts} s; discretise them at one dt (lti.c2d) or simulate them separately"
+        )
+        raise DimensionError(msg)
     uu = np.asarray(u, dtype=float)
     per_model = uu.ndim == 3
     if per_model and uu.shape[0] != len(models):

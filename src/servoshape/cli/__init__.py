@@ -88,25 +88,49 @@ for _mod in (
     _mod.register(app)
 
 
+_SIGNALLED: list[int] = []  # the signals received during the current command
+
+
 def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    _SIGNALLED.append(signum)
     raise Terminated
 
 
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
+    _SIGNALLED.append(signum)
+    raise KeyboardInterrupt
+
+
 @contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """Turn SIGTERM into :class:`Terminated` while a command runs (main thread only)."""
+def _signals_raise() -> Iterator[None]:
+    """SIGTERM raises :class:`Terminated`, SIGINT ``KeyboardInterrupt``; both are recorded.
+
+    Typer turns a ``KeyboardInterrupt`` into a quiet exit 130, so the record
+    (not the exception) tells which signal ended the command.  Only in the
+    main thread; a SIGINT that is ignored stays ignored.
+    """
+    _SIGNALLED.clear()
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous_term = signal.signal(signal.SIGTERM, _on_sigterm)
+    previous_int = signal.getsignal(signal.SIGINT)
+    if previous_int is signal.default_int_handler:
+        signal.signal(signal.SIGINT, _on_sigint)
     try:
         yield
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, previous_term)
+        if previous_int is signal.default_int_handler:
+            signal.signal(signal.SIGINT, previous_int)
 
 
-def _interrupt_code(exc: BaseException) -> int:
-    if isinstance(exc, Terminated):
+def _interrupt_code(exc: BaseException | None = None) -> int:
+    term = isinstance(exc, Terminated) or (
+        exc is None and bool(_SIGNALLED) and _SIGNALLED[-1] == signal.SIGTERM
+    )
+    _SIGNALLED.clear()
+    if term:
         echo_err("terminated")
         return EXIT_TERMINATED
     echo_err("interrupted")
@@ -134,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     """
     ensure_encodable_streams()
     try:
-        with _sigterm_raises():
+        with _signals_raise():
             return _run(argv)
     except KeyboardInterrupt as exc:  # a signal that arrived outside the command
         return _interrupt_code(exc)
@@ -152,14 +176,17 @@ def _run(argv: list[str] | None) -> int:
         return EXIT_FAILED
     except typer.Exit as exc:
         interrupt = _cause(exc)
-        if interrupt is not None:  # typer turns KeyboardInterrupt into Exit(130)
+        if interrupt is not None or _SIGNALLED:  # typer turns KeyboardInterrupt into Exit(130)
             return _interrupt_code(interrupt)
         return int(getattr(exc, "exit_code", 0) or 0)
     except typer.Abort as exc:
-        interrupt = _cause(exc)
-        return _interrupt_code(interrupt if interrupt is not None else KeyboardInterrupt())
+        return _interrupt_code(_cause(exc))
     except CLICK_ERRORS as exc:
-        exc.show()  # type: ignore[attr-defined]
+        # one line: click's message (names the option), no usage block
+        text = exc.format_message()  # type: ignore[attr-defined]
+        ctx = getattr(exc, "ctx", None)
+        where = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+        echo_err(f"error: {text}{where}")
         return int(getattr(exc, "exit_code", 2))
     except KeyboardInterrupt as exc:
         return _interrupt_code(exc)
@@ -179,4 +206,6 @@ def _run(argv: list[str] | None) -> int:
         text = " ".join(str(exc).split())
         echo_err(f"error: {type(exc).__name__}: {text} (set SERVOSHAPE_DEBUG=1 for a traceback)")
         return EXIT_INTERNAL
+    if _SIGNALLED:  # typer swallowed the KeyboardInterrupt into exit 130
+        return _interrupt_code()
     return result if isinstance(result, int) else 0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -10,12 +11,49 @@ import typer
 from ..errors import ParameterError
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
+# float64 records held per closed-loop case and sample while simulating (PES, command,
+# feedback and the disturbance inputs), with margin for the filter states
+_RECORDS_PER_CASE = 8
+
+
+def min_revolutions(plant: Any) -> int:
+    """Fewest revolutions whose PES, after the discarded start, holds 2 full revolutions.
+
+    The same rule as :func:`servoshape.metrics.pes_metrics` (``k0 = ceil(discard /
+    dt)`` samples dropped, then ``2 * sectors`` needed).
+    """
+    sectors = int(plant.extras.get("sectors", 220))
+    discard = float(plant.extras.get("discard_s", 0.01))
+    k0 = math.ceil(discard / float(plant.dt) - 1e-9) if discard > 0 else 0
+    return max(3, math.ceil((k0 + 2 * sectors) / sectors))
+
+
+def _check_size(plant: Any, revs: int, sectors: int) -> None:
+    """Refuse a simulation over the sample or memory budget before anything is allocated."""
+    from ..budget import check_bytes, check_samples
+
+    n = float(revs) * sectors * max(1, int(getattr(plant, "multirate", 1) or 1))
+    fix = "lower --revolutions"
+    check_samples("--revolutions", n, what="PES samples per case", fix=fix)
+    n_cases = max(1, len(list(plant.cases())))
+    check_bytes(
+        "--revolutions",
+        n * n_cases * _RECORDS_PER_CASE * 8,
+        what=f"closed-loop records of {n_cases} cases",
+        fix=fix,
+    )
+
 
 def simulate_cmd(
     ctx: typer.Context,
     plant: Annotated[str, typer.Argument(help="Plant name with a baseline controller (nss-v1).")],
     revolutions: Annotated[
-        int, typer.Option("--revolutions", help="Disk revolutions simulated (220 samples each).")
+        int,
+        typer.Option(
+            "--revolutions",
+            help="Disk revolutions simulated (220 samples each; at least 4 for nss-v1, "
+            "so that 2 remain after the discarded start).",
+        ),
     ] = 50,
     seed: Annotated[int | None, typer.Option("--seed", help="Disturbance seed.")] = None,
     json_out: JsonOpt = False,
@@ -34,9 +72,17 @@ def simulate_cmd(
         )
         raise ParameterError(msg)
     revs = int(params["revolutions"])
-    if revs < 3:
-        msg = f"--revolutions must be >= 3; got {revs}; pass e.g. --revolutions 50"
+    sectors = int(p.extras.get("sectors", 220))
+    least = min_revolutions(p)
+    if revs < least:
+        discard = float(p.extras.get("discard_s", 0.01))
+        msg = (
+            f"--revolutions must be >= {least} for {p.name} (the PES metrics need 2 full "
+            f"revolutions of {sectors} sectors after the first {discard * 1e3:g} ms are "
+            f"discarded); got {revs}; pass e.g. --revolutions 50"
+        )
         raise ParameterError(msg)
+    _check_size(p, revs, sectors)
     res = evaluate_track_following(p, revolutions=revs, seed=params["seed"])
     data: dict[str, Any] = {"plant": p.name, **res.summary()}
 
