@@ -103,8 +103,8 @@ def _assert_refused(rc: int, err: str, names: list[str], before: set[str], root:
     assert _files(root) == before, "an output file or temporary was left behind"
 
 
-@pytest.fixture
-def model_file(tmp_path: Path) -> Path:
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A closed-loop model JSON (r -> y, u) of a delayed double integrator with a PD loop."""
     from servoshape.lti import DiscreteModel
     from servoshape.seek import ClosedLoop
@@ -115,19 +115,19 @@ def model_file(tmp_path: Path) -> Path:
     loop = ClosedLoop.from_plant(G, C, references="r1")
     data = loop.model.select(outputs=[0, 1]).to_dict()
     data["inputs"], data["outputs"] = ["r"], ["y", "u"]
-    path = tmp_path / "loop.json"
+    path = tmp_path_factory.mktemp("inputs") / "loop.json"
     path.write_text(json.dumps(data))
     return path
 
 
-@pytest.fixture
-def step_file(tmp_path: Path) -> Path:
+@pytest.fixture(scope="module")
+def step_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from servoshape.ident import step_response
     from servoshape.lti import DiscreteModel
 
     G = DiscreteModel([[0.9, 0.2], [-0.2, 0.9]], [[1.0], [0.0]], [[1.0, 0.5]], [[0.0]], 1e-3)
     y = step_response(G, 80)
-    path = tmp_path / "step.csv"
+    path = tmp_path_factory.mktemp("inputs") / "step.csv"
     path.write_text("k,y\n" + "".join(f"{k},{float(v)!r}\n" for k, v in enumerate(y[:, 0])))
     return path
 
