@@ -107,3 +107,93 @@ def test_usage_error_exit_code(demo_app, capsys):
     rc, _, err = _run(["demo", "--distance", "abc"], capsys)
     assert rc == 2
     assert "Invalid value" in err
+
+
+# ---- exit status: failed results, OS errors, interrupts
+
+
+@pytest.fixture
+def status_app(monkeypatch):
+    import errno
+    import os
+    import signal
+
+    app = typer.Typer()
+
+    @app.command("result")
+    def result(ok: bool = True, json_out: JsonOpt = False) -> None:
+        emit({"value": 1}, json_out, lambda: print("human"), ok=ok, failure="the result failed")
+
+    @app.command("oserr")
+    def oserr() -> None:
+        raise PermissionError(errno.EACCES, "Permission denied", "/ro/x.json")
+
+    @app.command("sigterm")
+    def sigterm() -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    @app.command("ctrlc")
+    def ctrlc() -> None:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "app", app)
+    return app
+
+
+@pytest.mark.parametrize("as_json", [False, True])
+def test_failed_result_exits_2_with_and_without_json(status_app, capsys, as_json):
+    rc, out, err = _run(["result", "--no-ok", *(["--json"] if as_json else [])], capsys)
+    assert rc == 2
+    assert err == "error: the result failed\n"
+    if as_json:
+        assert json.loads(out) == {"value": 1, "status": "failed"}
+    else:
+        assert out == "human\n"
+    rc, out, err = _run(["result", *(["--json"] if as_json else [])], capsys)
+    assert rc == 0
+    assert err == ""
+
+
+def test_os_error_is_one_line_naming_the_path(status_app, capsys):
+    rc, _, err = _run(["oserr"], capsys)
+    assert rc == 2
+    assert err == (
+        "error: cannot use '/ro/x.json': permission denied (read-only or not yours); "
+        "check the path and its permissions\n"
+    )
+
+
+def test_sigterm_and_ctrl_c_in_process(status_app, capsys):
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM)
+    assert _run(["sigterm"], capsys)[::2] == (143, "terminated\n")
+    assert signal.getsignal(signal.SIGTERM) is before  # the handler is restored
+    assert _run(["ctrlc"], capsys)[::2] == (130, "interrupted\n")
+
+
+def test_usage_error_is_one_line(demo_app, capsys):
+    rc, _, err = _run(["demo", "--distance", "abc"], capsys)
+    assert rc == 2
+    assert len(err.splitlines()) == 1
+    assert "'--distance'" in err
+
+
+def test_ascii_streams_get_ascii_spellings():
+    import io
+
+    from servoshape.cli._common import ensure_encodable_streams
+
+    buf = io.BytesIO()
+    stream = io.TextIOWrapper(buf, encoding="ascii")
+    import sys
+
+    saved = sys.stdout
+    sys.stdout = stream
+    try:
+        ensure_encodable_streams()
+        print("band ±0.1 µm, 3σ → ok")
+        stream.flush()
+    finally:
+        sys.stdout = saved
+    assert buf.getvalue() == b"band +-0.1 um, 3sigma -> ok\n"

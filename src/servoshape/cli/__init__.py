@@ -206,6 +206,6 @@ def _run(argv: list[str] | None) -> int:
         text = " ".join(str(exc).split())
         echo_err(f"error: {type(exc).__name__}: {text} (set SERVOSHAPE_DEBUG=1 for a traceback)")
         return EXIT_INTERNAL
-    if _SIGNALLED:  # typer swallowed the KeyboardInterrupt into exit 130
+    if _SIGNALLED or result == EXIT_INTERRUPTED:  # typer swallowed a KeyboardInterrupt
         return _interrupt_code()
     return result if isinstance(result, int) else 0
