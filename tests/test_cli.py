@@ -104,3 +104,27 @@ def test_loopshape_exports_q_filter_coefficients(tmp_path, capsys):
     header = (tmp_path / "q.h").read_text()
     assert "int16_t q_num_q" in header
     assert "max quantisation error" in header
+
+
+def test_simulate_revolutions_rule_and_message_agree(capsys):
+    import json
+    import re
+
+    from servoshape.cli._simulate import min_revolutions
+    from servoshape.plants import get_plant
+
+    least = min_revolutions(get_plant("nss-v1"))
+    assert main(["simulate", "nss-v1", "--revolutions", str(least - 1)]) == 2
+    err = capsys.readouterr().err
+    stated = int(re.search(r"--revolutions must be >= (\d+)", err).group(1))
+    assert stated == least
+    # the smallest number the message allows is accepted
+    assert main(["simulate", "nss-v1", "--revolutions", str(stated), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["plant"] == "nss-v1"
+
+
+def test_simulate_size_is_checked_before_allocating(capsys):
+    assert main(["simulate", "nss-v1", "--revolutions", str(10**9)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --revolutions: PES samples per case would be 4.4e+11")
+    assert "SERVOSHAPE_SAMPLES" in err

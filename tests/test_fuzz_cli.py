@@ -661,17 +661,15 @@ def _env(**extra: str) -> dict[str, str]:
 def test_signal_ends_with_one_line_and_its_exit_code(
     sig: int, code: int, word: str, tmp_path: Path
 ) -> None:
-    # a command that runs long enough to be interrupted: a long open-loop seek table
+    # a command that blocks until the signal: simulate, with a plant lookup that sleeps
     script = (
         "import sys, time\n"
         "import servoshape.cli as cli\n"
-        "from servoshape.cli import _simulate\n"
+        "import servoshape.plants\n"
         "def slow(*a, **k):\n"
         "    print('ready', flush=True)\n"
         "    time.sleep(60)\n"
-        "_simulate.evaluate_track_following = slow\n"
-        "import servoshape.sim\n"
-        "servoshape.sim.evaluate_track_following = slow\n"
+        "servoshape.plants.get_plant = slow\n"
         "sys.exit(cli.main(['simulate', 'nss-v1']))\n"
     )
     proc = subprocess.Popen(

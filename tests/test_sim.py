@@ -331,4 +331,4 @@ def test_cli_simulate_errors(capsys):
     assert main(["simulate", "nss-v2-seek"]) == 2
     assert "no baseline controller" in capsys.readouterr().err
     assert main(["simulate", "nss-v1", "--revolutions", "1"]) == 2
-    assert "--revolutions must be >= 3" in capsys.readouterr().err
+    assert "--revolutions must be >= 4" in capsys.readouterr().err
