@@ -2,7 +2,7 @@
 
 The public API is defined here, and only here.  Modules (``lti``, ``plants``,
 ``profiles``, ``shapers``, ``seek``, ``ident``, ``loopshape``, ``sim``,
-``metrics``, ``studies``, ``export``, ``report``, ``sweep``) hold the
+``track_following``, ``metrics``, ``studies``, ``export``, ``report``, ``sweep``) hold the
 implementations.  The closed-loop optimiser keeps its own namespace:
 ``servoshape.seek.seek(...)`` (the subpackage ``seek`` is exported as such).
 """
@@ -23,15 +23,27 @@ from .errors import (
     UnstableError,
 )
 from .export import ExportResult, export_arrays, to_c_header
+from .firmware import (
+    AddOnFirmware,
+    SeekTableCheck,
+    addon_firmware,
+    export_seek_table,
+    firmware_seek_table,
+    verify_seek_table,
+)
+from .frf import FRF, FRFFit, FRFVariantFit, fit_frf, read_frf
 from .ident import IdentResult, fit_percent, identify_step
 from .loopshape import (
     AddOnLoop,
+    LoopshapeAnalysis,
+    Margins,
     QDesign,
     RobustDesign,
     RobustFamily,
     assemble_loop,
     design_q,
     design_q_robust,
+    loop_margins,
     mv_bound_from_psd,
     mv_bound_from_signal,
     predict_pes_variance,
@@ -72,18 +84,15 @@ from .shapers import (
     zvd_n,
     zvdd,
 )
-from .sim import (
-    evaluate_track_following,
-    nss_closed_loop,
-    simulate,
-    simulate_closed_loop,
-    simulate_many,
-)
+from .sim import simulate, simulate_many
 from .sweep import SweepConfig, load_store, run_sweep
+from .track_following import evaluate_track_following, nss_closed_loop, simulate_closed_loop
 
 __version__ = "0.1.0"
 
 __all__ = (
+    "FRF",
+    "AddOnFirmware",
     "AddOnLoop",
     "ClosedLoop",
     "ConfigError",
@@ -92,8 +101,12 @@ __all__ = (
     "DimensionError",
     "DiscreteModel",
     "ExportResult",
+    "FRFFit",
+    "FRFVariantFit",
     "IdentResult",
     "InfeasibleError",
+    "LoopshapeAnalysis",
+    "Margins",
     "Mode",
     "NSSDisturbances",
     "PESMetrics",
@@ -105,6 +118,7 @@ __all__ = (
     "RobustFamily",
     "SeekResult",
     "SeekTable",
+    "SeekTableCheck",
     "ServoshapeError",
     "ServoshapeWarning",
     "ShapeFilter",
@@ -113,6 +127,7 @@ __all__ = (
     "SweepConfig",
     "UnstableError",
     "__version__",
+    "addon_firmware",
     "as_discrete",
     "assemble_loop",
     "build_report",
@@ -125,6 +140,9 @@ __all__ = (
     "ei_hump",
     "evaluate_track_following",
     "export_arrays",
+    "export_seek_table",
+    "firmware_seek_table",
+    "fit_frf",
     "fit_percent",
     "get_plant",
     "identify_step",
@@ -132,6 +150,7 @@ __all__ = (
     "list_plants",
     "load_plant_file",
     "load_store",
+    "loop_margins",
     "modal_form",
     "modal_sum",
     "mv_bound_from_psd",
@@ -145,6 +164,7 @@ __all__ = (
     "parse_shaper_spec",
     "pes_metrics",
     "predict_pes_variance",
+    "read_frf",
     "rect",
     "residual_pp",
     "robust_seek",
@@ -164,6 +184,7 @@ __all__ = (
     "spectrum",
     "time_optimal_profile",
     "to_c_header",
+    "verify_seek_table",
     "zv",
     "zvd",
     "zvd_n",

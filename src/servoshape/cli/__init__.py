@@ -41,6 +41,7 @@ from . import (
     _loopshape,
     _plants,
     _profile,
+    _report,
     _reproduce,
     _seek,
     _seek_table,
@@ -82,6 +83,7 @@ for _mod in (
     _identify,
     _loopshape,
     _reproduce,
+    _report,
     _compare,
     _sweep,
 ):

@@ -44,10 +44,11 @@ both cases every row's input lies in the bound's feasible set, so no row can
 settle before the bound (up to rounding).
 
 Settle time: the first sample from which ``|y - distance| <= settle_band``
-for good (the last sample outside plus one; 10 ppm of the band tolerated for
-solver round-off; not before the command end on plants without feedback, see
-above), simulated on the exact discrete plant well past the
-command end (:func:`servoshape.sim.simulate`, :func:`servoshape.metrics.settle_time`).
+for good (the last sample outside plus one; the band rule of
+:func:`servoshape.metrics.in_band`, edge tolerance ``SETTLE_RTOL``; not before
+the command end on plants without feedback, see above), simulated on the exact
+discrete plant well past the command end (:func:`servoshape.sim.simulate`,
+:func:`servoshape.metrics.settle_time`).
 
 Plant choices (documented here, used everywhere in this module):
 
@@ -86,7 +87,6 @@ __all__ = ["PLANTS", "CompareResult", "CompareRow", "compare", "run"]
 import csv
 import dataclasses
 import math
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -96,8 +96,8 @@ import numpy as np
 from .._io import atomic_open
 from ..errors import ParameterError, SolverError, check_finite, check_positive
 from ..lti import DiscreteModel, c2d
-from ..metrics import settle_time
-from ..plants import Plant, get_plant
+from ..metrics import in_band, settle_time
+from ..plants import Plant
 from ..profiles import Profile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, convolve, ei, rect, si, zv, zvd
 from ..sim import simulate
@@ -108,7 +108,6 @@ Array = np.ndarray
 PLANTS: dict[str, float] = {"zhou2005": 2e4, "nss-v2-seek": 10.0, "boettcher2012": 10.0}
 
 NSS_U_MAX = 0.03  # A, see the module docstring
-SETTLE_TOL = 1e-5  # relative tolerance on the band (solver round-off)
 TAIL = 3000  # samples simulated after the command
 _FAMILIES = ("zv", "zvd", "ei", "si", "rect")
 _KEYS = (
@@ -369,8 +368,7 @@ class _Bench:
     kb: float  # tracks/s^2 per input unit
     modes: tuple[tuple[float, float], ...]
     controller: DiscreteModel | None
-    horizon: int = 300
-    control_horizon: int = 100
+    variant_index: list[int] = field(default_factory=lambda: [0])
 
 
 def _rigid_gain(plant: Plant) -> float:
@@ -401,37 +399,36 @@ def _dominant(plant: Plant, n: int = 2) -> tuple[tuple[float, float], ...]:
     return tuple((float(m.freq), float(m.zeta)) for m in flex[:n])
 
 
-def _bench(name: str, variants: bool, quick: bool) -> _Bench:
-    if name not in PLANTS:
+def _bench(name: str | Plant, variants: bool, quick: bool) -> _Bench:
+    from ..plants import resolve_plant
+    from ..seek import plant_seek_setup
+
+    plant = resolve_plant(name)
+    setup = plant_seek_setup(plant)
+    u_max = setup.options["u_max"]
+    if u_max is None:
         msg = (
-            f"plant must be one of {sorted(PLANTS)} for compare; got {name!r}; other plants "
-            "have no seek set-up (limits, rigid-body gain) here"
+            f"plant {plant.name!r} has no seek set-up for compare: give it a current limit "
+            "(a plant file's [seek] u_max, or limits.u_max)"
         )
         raise ParameterError(msg)
-    plant = get_plant(name)
     dt = plant.input_dt
     idx = list(range(plant.n_variants)) if variants else [0]
     if quick and variants and len(idx) > 3:
         idx = _quick_variants(plant)
     models = [c2d(plant.variant(i), dt) for i in idx]
-    if name == "nss-v2-seek":
-        u_max = NSS_U_MAX
-    else:
-        u_max = float(plant.limits["u_max"])
-    v_max = float(plant.limits["v_max"]) if "v_max" in plant.limits else None
+    v_max = setup.options["v_max"]
     bench = _Bench(
         plant=plant,
         dt=dt,
         models=models,
-        u_max=u_max,
-        v_max=v_max,
+        u_max=float(u_max),
+        v_max=None if v_max is None else float(v_max),
         kb=_rigid_gain(plant),
         modes=_dominant(plant),
         controller=plant.controller,
+        variant_index=idx,
     )
-    if plant.controller is not None:
-        bench.horizon = int(plant.extras.get("seek_horizon", 300))
-        bench.control_horizon = int(plant.extras.get("seek_control_horizon", 100))
     return bench
 
 
@@ -448,7 +445,7 @@ def _quick_variants(plant: Plant) -> list[int]:
 
 # --------------------------------------------------------------------------- measurement
 def _settle(y: Array, target: float, eps: float) -> int:
-    n, _ = settle_time(y, target, eps * (1.0 + SETTLE_TOL))
+    n, _ = settle_time(y, target, eps)
     return int(n)
 
 
@@ -482,7 +479,7 @@ def _measure(bench: _Bench, method: str, run: _Run, distance: float, eps: float)
         settles.append(s)
     nom = settles[0]
     y0 = run.y[0]
-    inside = np.flatnonzero(np.abs(y0 - distance) <= eps)
+    inside = np.flatnonzero(in_band(y0, distance, eps))
     arrival = int(inside[0]) if inside.size else y0.size - 1
     start = min(max(run.command, arrival), y0.size - 1)
     seg = y0[start:]
@@ -554,179 +551,51 @@ def _profile(bench: _Bench, distance: float, method: str) -> Profile:
     return time_optimal_profile(distance, a, v, gain=kb, dt=dt, method=method)  # type: ignore[arg-type]
 
 
-# --------------------------------------------------------------------------- LP / QP
-class _OpenLoopLP:
-    """Condensed open-loop minimum-time LP over one or several models (HiGHS).
+# --------------------------------------------------------------------------- the bound
+def _bound(
+    bench: _Bench, distance: float, eps: float, *, hold: bool, robust: bool = False
+) -> tuple[int, Array, Any]:
+    """Minimum-time open-loop seek of the flexible plant through :func:`seek.seek`.
 
-    Variables ``u[0..M-1]`` (zero afterwards), ``|u| <= u_max``; rows per
-    model: ``|y(k) - d| <= eps`` for ``k0 <= k < N`` (freed below ``k*``),
-    final position ``-a sum_i i u_i`` within the band (``a`` the slope of the
-    impulse response, the rigid body); shared rows: ``sum u = 0`` (final
-    rigid-body velocity zero) and ``|K sum_{i<k} u_i| <= v_max``.  ``ended``:
-    the columns from ``k*`` on are fixed to 0.  Rows are scaled to unit
-    infinity norm; the Toeplitz rows come from Markov parameters by recurrence.
+    The plant without its controller (the physical limit: the best any input
+    within ``|u| <= u_max`` -- and the velocity limit where the plant has one --
+    can do), automatic horizons, ``k*`` proved minimal by ``seek``.  ``hold``:
+    the command ends by ``k*`` (``hold_from_settle``).  ``robust``: one input
+    for every evaluated variant.  Returns ``(k*, input, result)``.
     """
+    from ..seek import plant_seek_setup
 
-    def __init__(
-        self,
-        models: Sequence[DiscreteModel],
-        distance: float,
-        eps: float,
-        u_max: float,
-        v_cap: float | None,
-        M: int,
-        N: int,
-        k0: int,
-        ended: bool,
-    ) -> None:
-        from ..seek.solvers import HighsLP
-
-        self.M, self.N, self.k0, self.ended, self.u_max = M, N, k0, ended, u_max
-        rows, lo, hi, isy, kk = [], [], [], [], []
-        d = float(distance)
-        for G in models:
-            h = G.markov(N)[:, 0, 0]
-            idx = (k0 + np.arange(N - k0))[:, None] - np.arange(M)[None, :]
-            T = np.where(idx >= 0, h[np.clip(idx, 0, None)], 0.0)
-            rows.append(T)
-            lo.append(np.full(N - k0, d - eps))
-            hi.append(np.full(N - k0, d + eps))
-            isy.append(np.ones(N - k0, dtype=bool))
-            kk.append(np.arange(k0, N))
-            a = _slope(G, N)
-            rows.append((-a * np.arange(M, dtype=float))[None, :])
-            lo.append(np.array([d - eps]))
-            hi.append(np.array([d + eps]))
-            isy.append(np.zeros(1, dtype=bool))
-            kk.append(np.zeros(1, dtype=int))
-        if v_cap is not None and M > 1:
-            rows.append(np.tril(np.ones((M - 1, M))))
-            lo.append(np.full(M - 1, -v_cap))
-            hi.append(np.full(M - 1, v_cap))
-            isy.append(np.zeros(M - 1, dtype=bool))
-            kk.append(np.zeros(M - 1, dtype=int))
-        rows.append(np.ones((1, M)))
-        lo.append(np.zeros(1))
-        hi.append(np.zeros(1))
-        isy.append(np.zeros(1, dtype=bool))
-        kk.append(np.zeros(1, dtype=int))
-        G_all = np.vstack(rows)
-        scale = np.max(np.abs(G_all), axis=1)
-        scale[scale == 0] = 1.0
-        self.G = G_all / scale[:, None]
-        self.lo = np.concatenate(lo) / scale
-        self.hi = np.concatenate(hi) / scale
-        self.is_y = np.concatenate(isy)
-        self.k = np.concatenate(kk)
-        self.lp = HighsLP(self.G)
-
-    def bounds(self, k: int) -> tuple[Array, Array, Array, Array]:
-        lo, hi = self.lo.copy(), self.hi.copy()
-        off = self.is_y & (self.k < k)
-        lo[off], hi[off] = -np.inf, np.inf
-        clo = np.full(self.M, -self.u_max)
-        chi = np.full(self.M, self.u_max)
-        if self.ended:
-            clo[k:] = 0.0
-            chi[k:] = 0.0
-        return lo, hi, clo, chi
-
-    def feasible(self, k: int) -> tuple[str, Array | None]:
-        return self.lp.solve(*self.bounds(k))
-
-    def min_energy(self, k: int, fallback: Array) -> Array:
-        """Minimum ``sum u^2`` input settling at ``k`` (DAQP; the LP point if it fails)."""
-        from ..seek.solvers import qp_daqp
-
-        lo, hi, clo, chi = self.bounds(k)
-        H = np.eye(self.M)
-        res = qp_daqp(H, np.zeros(self.M), self.G, lo, hi, clo, chi)
-        if res.status == "optimal" and res.x is not None:
-            g = self.G @ res.x
-            ok = np.all(g >= lo - 1e-7) and np.all(g <= hi + 1e-7)
-            if ok:
-                return np.clip(res.x, clo, chi)
-        return fallback
-
-
-def _slope(G: DiscreteModel, N: int) -> float:
-    """Asymptotic slope of the impulse response (the rigid body's, per sample)."""
-    L = max(N + 1, 6000)
-    h = G.markov(L)[:, 0, 0]
-    a = float(h[-1] - h[-2])
-    b = float(h[-2] - h[-3])
-    if a == 0.0 or abs(a - b) > 1e-6 * abs(a):
+    sd = bench.plant.seek_defaults
+    open_plant = dataclasses.replace(
+        bench.plant,
+        controller=None,
+        seek=dataclasses.replace(sd, horizon=None, control_horizon=None),
+    )
+    setup = plant_seek_setup(open_plant, u_max=bench.u_max, robust=robust)
+    extra: dict[str, Any] = {"hold_from_settle": hold}
+    if robust:
+        loops = [setup.loops[setup.variants.index(i)] for i in bench.variant_index]
+        extra["models"] = loops[1:] or None
+    res = setup.run(distance, eps, **extra)
+    if not res.feasible or res.k_star is None:
         msg = (
-            "compare needs a plant with one rigid body whose flexible modes decay: the "
-            f"impulse-response slope did not converge in {L} samples ({b:.6g} -> {a:.6g})"
+            f"compare: the minimum-time bound for {distance:g} is infeasible: {res.diagnosis}; "
+            "pass a larger settle_band or a shorter distance"
         )
         raise SolverError(msg)
-    return a
-
-
-def _min_time(
-    bench: _Bench,
-    models: Sequence[DiscreteModel],
-    distance: float,
-    eps: float,
-    k_lo: int,
-    k_hi: int,
-    *,
-    ended: bool,
-    margin: int,
-    tail: int = 300,
-) -> tuple[int, Array]:
-    """Bisection over ``k*`` with one persistent LP; returns ``(k*_min, min-energy u)``.
-
-    ``k_lo`` must be infeasible (it is checked, and lowered if not); ``k_hi``
-    is raised until feasible.  The design is verified by simulation; on a
-    tail violation the horizon is doubled.
-    """
-    v_cap = None
-    if bench.v_max is not None:
-        v_cap = bench.v_max / (bench.kb * bench.dt**2)  # cap on sum u
-    k_lo = max(int(k_lo), 0)
-    for _attempt in range(4):
-        M = k_hi + margin
-        N = M + tail
-        pb = _OpenLoopLP(models, distance, eps, bench.u_max, v_cap, M, N, k_lo, ended)
-        state, x = pb.feasible(k_hi)
-        if state != "feasible":
-            k_lo, k_hi = k_hi, math.ceil(k_hi * 1.25) + 2
-            continue
-        if k_lo > 0 and pb.feasible(k_lo)[0] == "feasible":
-            k_hi, k_lo = k_lo, k_lo // 2
-            continue
-        best, bx = k_hi, x
-        lo = k_lo
-        while best - lo > 1:
-            mid = (best + lo) // 2
-            st, xm = pb.feasible(mid)
-            if st == "feasible":
-                best, bx = mid, xm
-            else:
-                lo = mid
-        assert bx is not None
-        u = pb.min_energy(best, bx)
-        uu = np.concatenate([u, np.zeros(max(TAIL, 2 * N))])
-        ok = all(_settle(simulate(m, uu)[:, 0], distance, eps) <= best for m in models)
-        if ok:
-            return best, u
-        tail *= 2
-        k_hi = best
-    msg = (
-        f"compare: the LP minimum-time search for {distance:g} tracks did not converge "
-        f"(k* range {k_lo}..{k_hi}); pass a larger settle_band or a shorter distance"
-    )
-    raise SolverError(msg)
+    k = int(res.k_star)
+    u = np.asarray(res.r, dtype=float)[:, 0]
+    return k, (u[:k] if hold else u), res
 
 
 # --------------------------------------------------------------------------- closed loop
 def _loops(bench: _Bench) -> list[Any]:
-    from ..seek import ClosedLoop
+    """The seek set-up's closed loops of the evaluated variants (nominal first)."""
+    from ..seek import plant_seek_setup
 
     assert bench.controller is not None
-    return [ClosedLoop.from_plant(m, bench.controller, references="r1") for m in bench.models]
+    rob = plant_seek_setup(bench.plant, u_max=bench.u_max, robust=True)
+    return [rob.loops[rob.variants.index(i)] for i in bench.variant_index]
 
 
 def _closed_run(bench: _Bench, loops: list[Any], r: Array, r_s: Array) -> _Run:
@@ -774,7 +643,7 @@ def _step_run(bench: _Bench, distance: float) -> _Run:
 
 # --------------------------------------------------------------------------- compare
 def compare(
-    plant: str,
+    plant: str | Plant,
     distance: float,
     *,
     settle_band: float | None = None,
@@ -785,12 +654,14 @@ def compare(
 
     Parameters
     ----------
-    plant : str
-        ``"zhou2005"``, ``"nss-v2-seek"`` or ``"boettcher2012"``.
+    plant : str or Plant
+        A plant with a seek set-up (a current limit): ``"zhou2005"``,
+        ``"nss-v2-seek"``, ``"boettcher2012"``, or a plant file / :class:`Plant`.
     distance : float
         Seek length in tracks (> 0).
     settle_band : float, optional
-        Half-width of the settle band in tracks (default 0.1).
+        Half-width of the settle band in output units (default: the plant's
+        ``seek_defaults.settle_band``).
     variants : bool
         Evaluate every plant variant (worst settle) and design the robust
         multi-model reference; ``False``: nominal only, no robust row.
@@ -820,8 +691,18 @@ def compare(
     if dist <= 0:
         msg = f"distance must be > 0 tracks (a seek length); got {distance!r}"
         raise ParameterError(msg)
-    eps = 0.1 if settle_band is None else check_positive("settle_band", settle_band)
     bench = _bench(plant, variants, quick)
+    if settle_band is None:
+        sb = bench.plant.seek_defaults.settle_band
+        if sb is None:
+            msg = (
+                f"settle_band: plant {bench.plant.name!r} has no default settle band; pass "
+                "settle_band (output units, > 0)"
+            )
+            raise ParameterError(msg)
+        eps = float(sb)
+    else:
+        eps = check_positive("settle_band", settle_band)
     dt = bench.dt
     runs: dict[str, _Run] = {}
     diag: dict[str, Any] = {}
@@ -838,71 +719,43 @@ def compare(
     f1, z1 = bench.modes[0]
     paper = shape_profile(base["zhou2005"], rect(f1, z1, dt=dt))
     runs["zhou2005+rect(mode 1)"] = _feedforward(bench, paper.u)
-    n0 = base["optimal"].samples
     ended = bench.controller is None
-    # the bound: nominal open-loop LP
-    margin = 0 if ended else 150
-    k_bound, u_bound = _min_time(
-        bench,
-        bench.models[:1],
-        dist,
-        eps,
-        max(n0 // 2, 0),
-        n0 + n0 // 8 + 10,
-        ended=ended,
-        margin=margin,
-    )
+    # the bound: the nominal open-loop minimum-time seek, through seek() (k* proved
+    # minimal); on a plant without feedback the command must end by k*
+    k_bound, u_bound, bound_res = _bound(bench, dist, eps, hold=ended)
     diag["bound_design_samples"] = int(u_bound.size)
+    diag["bound_k_star_minimal"] = bound_res.k_star_minimal
     if ended and not quick:
-        k_free, _ = _min_time(
-            bench,
-            bench.models[:1],
-            dist,
-            eps,
-            max(n0 // 2, 0),
-            k_bound,
-            ended=False,
-            margin=40,
-        )
+        k_free, _, _ = _bound(bench, dist, eps, hold=False)
         diag["bound_free_command_samples"] = int(k_free)
     if ended:
         runs["lp/qp min-time"] = _feedforward(bench, u_bound)
         if variants and len(bench.models) > 1:
-            k_rob, u_rob = _min_time(
-                bench,
-                bench.models,
-                dist,
-                eps,
-                k_bound - 1,
-                k_bound + k_bound // 8 + 10,
-                ended=True,
-                margin=0,
-            )
+            k_rob, u_rob, _ = _bound(bench, dist, eps, hold=True, robust=True)
             runs["robust lp/qp"] = _feedforward(bench, u_rob)
             diag["robust_k_star"] = k_rob
     else:
-        from ..seek import seek
+        from ..seek import plant_seek_setup
 
-        loops = _loops(bench)
-        opts: dict[str, Any] = {
-            "u_max": bench.u_max,
-            "horizon": bench.horizon,
-            "control_horizon": bench.control_horizon,
-        }
-        res = seek(loops[0], dist, eps, **opts)
+        nominal = plant_seek_setup(bench.plant, u_max=bench.u_max)
+        res = nominal.run(dist, eps)
         if not res.feasible:
             msg = f"compare: the closed-loop minimum-time seek is infeasible: {res.diagnosis}"
             raise SolverError(msg)
+        loops = _loops(bench)
         r_s = loops[0].residual(dist)
         runs["lp/qp min-time"] = _closed_run(bench, loops, res.r, r_s)
         diag["seek_k_star"] = res.k_star
+        diag["seek_reference"] = np.asarray(res.r).tolist()
+        diag["seek_setup"] = nominal.to_dict()
         if variants and len(loops) > 1:
-            rob = seek(loops[0], dist, eps, models=loops[1:], **opts)
-            if rob.feasible:
-                runs["robust lp/qp"] = _closed_run(bench, loops, rob.r, r_s)
-                diag["robust_k_star"] = rob.k_star
+            # the robust design constrains exactly the variants compare evaluates
+            rres = nominal.run(dist, eps, models=loops[1:])
+            if rres.feasible:
+                runs["robust lp/qp"] = _closed_run(bench, loops, rres.r, r_s)
+                diag["robust_k_star"] = rres.k_star
             else:
-                diag["robust_infeasible"] = rob.diagnosis
+                diag["robust_infeasible"] = rres.diagnosis
     ms = dt * 1e3
     bound_ms = k_bound * ms
     rows = []
