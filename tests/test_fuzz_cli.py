@@ -153,7 +153,13 @@ OWNER: dict[str, tuple[str, bool]] = {
     "plant show non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
     "loopshape --plot read_only": ("cli/_loopshape.py (plot directory left behind)", True),
     "plant show --out read_only": ("cli/_plants.py (output directory left behind)", True),
+    "compare non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
+    "loopshape non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
 }
+# commands merged from main after this table was made: checked, owners not yet known
+for _cmd in ("plant fit", "report"):
+    for _kind in ("missing", "empty", "non_utf8", "truncated", "garbage"):
+        OWNER.setdefault(f"{_cmd} {_kind}", (f"cli {_cmd} (not yet triaged)", True))
 
 
 def _case(cid: str, argv: list[str], names: list[str]) -> Any:
@@ -317,6 +323,8 @@ _FILE_COMMANDS: list[tuple[str, list[str]]] = [
     ("plant show", ["plant", "show", "{file}"]),
     ("compare", ["compare", "--plant", "{file}", "--distance", "2e4", "--quick"]),
     ("loopshape", ["loopshape", "--plant", "{file}", "--band", "880"]),
+    ("plant fit", ["plant", "fit", "{file}", "--out", "p.toml"]),
+    ("report", ["report", "--plant", "{file}", "--out", "rep"]),
 ]
 
 
@@ -324,7 +332,11 @@ def _file_cases() -> list[Any]:
     out = []
     for cmd, argv in _FILE_COMMANDS:
         for kind in _FILE_KINDS:
-            ext = ".csv" if cmd == "identify" else (".toml" if cmd == "sweep" else ".json")
+            ext = (
+                ".csv"
+                if cmd in ("identify", "plant fit")
+                else (".toml" if cmd == "sweep" else ".json")
+            )
             out.append(_case(f"{cmd} {kind}", [*argv, f"@{kind}{ext}"], []))
     return out
 
@@ -372,6 +384,7 @@ def test_bad_config_file_for_every_command(
         "plant show": ["nss-v1"],
         "plant export": ["nss-v1"],
         "seek": ["--target", "1", "--settle-band", "0.1"],
+        "plant fit": ["x.csv"],
         "seek-table": ["--lengths", "1", "--settle-band", "0.1"],
     }
     argv[len(cmd.split()) : len(cmd.split())] = positional.get(cmd, [])
@@ -670,6 +683,7 @@ def test_signal_ends_with_one_line_and_its_exit_code(
         "    print('ready', flush=True)\n"
         "    time.sleep(60)\n"
         "servoshape.plants.get_plant = slow\n"
+        "servoshape.plants.resolve_plant = slow\n"
         "sys.exit(cli.main(['simulate', 'nss-v1']))\n"
     )
     proc = subprocess.Popen(

@@ -50,6 +50,7 @@ from . import (
 )
 from ._common import (
     CLICK_ERRORS,
+    ERR_LINES,
     EXIT_FAILED,
     EXIT_INTERNAL,
     EXIT_INTERRUPTED,
@@ -127,11 +128,16 @@ def _signals_raise() -> Iterator[None]:
             signal.signal(signal.SIGINT, previous_int)
 
 
-def _interrupt_code(exc: BaseException | None = None) -> int:
+_START = [0]  # ERR_LINES when the command started
+
+
+def _interrupt_code(exc: BaseException | None = None, code: int | None = None) -> int:
     term = isinstance(exc, Terminated) or (
         exc is None and bool(_SIGNALLED) and _SIGNALLED[-1] == signal.SIGTERM
     )
     _SIGNALLED.clear()
+    if ERR_LINES[0] != _START[0] and code is not None:
+        return code  # the command said what happened (e.g. a sweep: what is stored)
     if term:
         echo_err("terminated")
         return EXIT_TERMINATED
@@ -168,6 +174,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _run(argv: list[str] | None) -> int:
     result: Any = None
+    _START[0] = ERR_LINES[0]
     try:
         result = app(args=argv, standalone_mode=False)
     except ResultFailed as exc:
@@ -179,7 +186,7 @@ def _run(argv: list[str] | None) -> int:
     except typer.Exit as exc:
         interrupt = _cause(exc)
         if interrupt is not None or _SIGNALLED:  # typer turns KeyboardInterrupt into Exit(130)
-            return _interrupt_code(interrupt)
+            return _interrupt_code(interrupt, int(getattr(exc, "exit_code", 0) or 0) or None)
         return int(getattr(exc, "exit_code", 0) or 0)
     except typer.Abort as exc:
         return _interrupt_code(_cause(exc))
@@ -209,5 +216,5 @@ def _run(argv: list[str] | None) -> int:
         echo_err(f"error: {type(exc).__name__}: {text} (set SERVOSHAPE_DEBUG=1 for a traceback)")
         return EXIT_INTERNAL
     if _SIGNALLED or result == EXIT_INTERRUPTED:  # typer swallowed a KeyboardInterrupt
-        return _interrupt_code()
+        return _interrupt_code(None, result if isinstance(result, int) and result else None)
     return result if isinstance(result, int) else 0

@@ -124,8 +124,12 @@ def _click_errors() -> tuple[type[Exception], ...]:
 CLICK_ERRORS = _click_errors()
 
 
+ERR_LINES = [0]  # lines written by echo_err (main prints no second line after an interrupt)
+
+
 def echo_err(message: str) -> None:
     """Print ``message`` on stderr as one line (inner line breaks become spaces)."""
+    ERR_LINES[0] += 1
     sys.stderr.write(" ".join(message.split("\n")).rstrip() + "\n")
     sys.stderr.flush()
 
