@@ -149,17 +149,16 @@ OWNER: dict[str, tuple[str, bool]] = {
     "shaper spec=neg:974:0.99": ("shapers (IndexError: index -35 out of bounds)", True),
     "seek non_utf8": ("cli/_seek.py _loop_from_model (UnicodeDecodeError, no file)", True),
     "seek-table non_utf8": ("cli/_seek.py _loop_from_model (UnicodeDecodeError)", True),
-    "sweep non_utf8": ("sweep load_config (UnicodeDecodeError, no file named)", True),
     "plant show non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
     "loopshape --plot read_only": ("cli/_loopshape.py (plot directory left behind)", True),
     "plant show --out read_only": ("cli/_plants.py (output directory left behind)", True),
     "compare non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
     "loopshape non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
 }
-# commands merged from main after this table was made: checked, owners not yet known
-for _cmd in ("plant fit", "report"):
-    for _kind in ("missing", "empty", "non_utf8", "truncated", "garbage"):
-        OWNER.setdefault(f"{_cmd} {_kind}", (f"cli {_cmd} (not yet triaged)", True))
+# commands merged from main after this table was made (failure messages not yet triaged)
+for _kind in ("missing", "empty", "non_utf8", "truncated", "garbage"):
+    OWNER[f"plant fit {_kind}"] = ("frf / cli plant fit (bad FRF file not refused cleanly)", True)
+OWNER["report non_utf8"] = ("plants/files load_plant_file via report (UnicodeDecodeError)", True)
 
 
 def _case(cid: str, argv: list[str], names: list[str]) -> Any:
