@@ -156,8 +156,6 @@ OWNER: dict[str, tuple[str, bool]] = {
     "loopshape non_utf8": ("plants/files load_plant_file (UnicodeDecodeError)", True),
 }
 # commands merged from main after this table was made (failure messages not yet triaged)
-for _kind in ("missing", "empty", "non_utf8", "truncated", "garbage"):
-    OWNER[f"plant fit {_kind}"] = ("frf / cli plant fit (bad FRF file not refused cleanly)", True)
 OWNER["report non_utf8"] = ("plants/files load_plant_file via report (UnicodeDecodeError)", True)
 
 
@@ -322,7 +320,7 @@ _FILE_COMMANDS: list[tuple[str, list[str]]] = [
     ("plant show", ["plant", "show", "{file}"]),
     ("compare", ["compare", "--plant", "{file}", "--distance", "2e4", "--quick"]),
     ("loopshape", ["loopshape", "--plant", "{file}", "--band", "880"]),
-    ("plant fit", ["plant", "fit", "{file}", "--out", "p.toml"]),
+    ("plant fit", ["plant", "fit", "{file}", "--dt", "5e-5", "--out", "p.toml"]),
     ("report", ["report", "--plant", "{file}", "--out", "rep"]),
 ]
 
