@@ -24,6 +24,7 @@ from servoshape.errors import (
     ServoshapeWarning,
 )
 from servoshape.loopshape import (
+    MAX_DELAY,
     AddOnLoop,
     InverseModel,
     QDesign,
@@ -295,12 +296,15 @@ def test_solve_diophantine_doc_case() -> None:
 
 
 def test_long_delay_is_cheap_and_checked() -> None:
-    # the Sylvester form needed (m + 2n)^2 floats (74.5 GiB for m = 100000)
-    q = design_q([1000.0], 0.945, 100_000, FS)
-    assert q.k_poly.size == 100_000
+    # the Sylvester form needed (m + 2n)^2 floats (74.5 GiB for m = 100000): the longest
+    # allowed m designs fast, a longer one is refused by the delay rule
+    q = design_q([1000.0], 0.945, MAX_DELAY, FS)
+    assert q.k_poly.size == MAX_DELAY
     assert q.verification["band_error"] <= 1e-6
-    with budget(samples=1000), pytest.raises(BudgetError, match="delay"):
+    with pytest.raises(ParameterError, match="delay must be <= 1000 samples"):
         design_q([1000.0], 0.945, 100_000, FS)
+    with budget(samples=100), pytest.raises(BudgetError, match="delay"):
+        design_q([1000.0], 0.945, MAX_DELAY, FS)
     P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1 / FS)
     with budget(memory=2**30), pytest.raises(BudgetError, match="delay"):
         stable_inverse(P, 100_000)

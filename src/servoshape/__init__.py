@@ -12,11 +12,13 @@ from __future__ import annotations
 from . import seek
 from .disturbances import NSSDisturbances, nss_disturbances
 from .errors import (
+    BudgetError,
     ConfigError,
     ConvergenceError,
     DimensionError,
     InfeasibleError,
     ParameterError,
+    PathError,
     ServoshapeError,
     ServoshapeWarning,
     SolverError,
@@ -101,6 +103,7 @@ __all__ = (
     "AddOnFirmware",
     "AddOnLoop",
     "AtsumiEvaluation",
+    "BudgetError",
     "ClosedLoop",
     "ConfigError",
     "ContinuousModel",
@@ -118,6 +121,7 @@ __all__ = (
     "NSSDisturbances",
     "PESMetrics",
     "ParameterError",
+    "PathError",
     "Plant",
     "Profile",
     "QDesign",

@@ -2080,10 +2080,22 @@ class MVBound:
         return 3.0 * math.sqrt(self.variance)
 
 
+MAX_DELAY = 1000
+"""Longest delay ``m`` (samples) of the add-on: Chen's designs use 1-3; a delay of
+thousands of samples is a unit mistake (seconds for samples) and would only build a
+useless, huge delay line."""
+
+
 def _check_delay(delay: int) -> int:
     m = int(delay) if isinstance(delay, int | np.integer) else -1
     if m < 1:
         msg = f"delay must be an integer >= 1 (samples); got {delay!r}"
+        raise ParameterError(msg)
+    if m > MAX_DELAY:
+        msg = (
+            f"delay must be <= {MAX_DELAY} samples (the add-on's z^-m); got {m}; give m in "
+            "samples of the controller period (Chen's designs use 1-3)"
+        )
         raise ParameterError(msg)
     return m
 

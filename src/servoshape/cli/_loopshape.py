@@ -23,15 +23,22 @@ def _plots(out: Path, q: QDesign, analysis: LoopshapeAnalysis | None) -> list[st
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..report.figures import save_figure
+    from .._io import output_set
 
     written = []
     ax = q.plot()
-    written.append(str(save_figure(ax[0].figure, out / "q_design.png", dpi=100)))
+    figs = [(ax[0].figure, out / "q_design.png")]
     if analysis is not None:
         _fig, ax1 = plt.subplots(figsize=(7, 3.5))
         analysis.plot(ax1)
-        written.append(str(save_figure(ax1.figure, out / "sensitivity_magnitude.png", dpi=100)))
+        figs.append((ax1.figure, out / "sensitivity_magnitude.png"))
+    try:
+        with output_set() as files:  # both figures or neither, no directory left on failure
+            for fig, path in figs:
+                written.append(str(files.save_figure(path, fig, dpi=100)))
+    finally:
+        for fig, _path in figs:
+            plt.close(fig)
     return written
 
 

@@ -72,7 +72,7 @@ def _bode_png(p: Plant, out: Path, highlight: int) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .._io import atomic_open
+    from .._io import output_set
 
     nyq = 0.5 / p.input_dt
     f = np.geomspace(max(1.0, nyq * 1e-4), nyq, 1500)
@@ -96,9 +96,11 @@ def _bode_png(p: Plant, out: Path, highlight: int) -> Path:
     for ax in (ax_m, ax_p):
         ax.grid(True, which="both", alpha=0.3)
     target = out / f"{p.name}_bode.png"
-    with atomic_open(target, "wb") as fh:
-        fig.savefig(fh, format="png", dpi=110)
-    plt.close(fig)
+    try:
+        with output_set() as files:  # nothing (not even the directory) is left on failure
+            files.save_figure(target, fig, dpi=110)
+    finally:
+        plt.close(fig)
     return target
 
 

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from .._io import atomic_open, write_json
+from .._io import atomic_open, read_text, write_json
 from ..errors import ConfigError, ParameterError
 from ..seek.solvers import SolverName
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
@@ -24,7 +24,7 @@ def _loop_from_model(path: Path) -> Any:
         msg = f"--model: file {str(p)!r} does not exist; pass a closed-loop model JSON file"
         raise ConfigError(msg)
     try:
-        data = json.loads(p.read_text())
+        data = json.loads(read_text(p, what="--model"))
     except json.JSONDecodeError as exc:
         msg = f"--model {p}: not valid JSON ({exc})"
         raise ConfigError(msg) from exc

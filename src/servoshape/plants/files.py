@@ -107,6 +107,7 @@ import pydantic
 import scipy.linalg as sla
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
+from .._io import read_text
 from ..errors import ConfigError
 from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum
 from ._base import Plant
@@ -302,7 +303,7 @@ def _read(path: Path, label: str) -> dict[str, Any]:
     if not path.is_file():
         msg = f"{label}: file does not exist; pass the path of a .toml or .json plant file"
         raise ConfigError(msg)
-    text = path.read_text(encoding="utf-8")
+    text = read_text(path, what="plant file")
     try:
         data = tomllib.loads(text) if ext == ".toml" else json.loads(text)
     except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
