@@ -200,7 +200,17 @@ def loopshape(
         elif not analysis.robust_all_variants:
             con.print("some cases are unstable with this Q (see the stable column)")
 
-    emit(data, opts["json_out"], human)
+    unstable = analysis is not None and not analysis.stable
+    emit(
+        data,
+        opts["json_out"],
+        human,
+        ok=not unstable,
+        failure=(
+            f"the nominal loop of {opts['plant']!r} with this Q is unstable; lower --gain, move "
+            "the band or change --alpha / --delay"
+        ),
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -186,7 +186,13 @@ def profile_cmd(
             ],
         )
 
-    emit(data, p["json_out"], human)
+    emit(
+        data,
+        p["json_out"],
+        human,
+        ok=bool(data.get("limits_ok", True)),
+        failure="the shaped command exceeds the profile's current or velocity limit",
+    )
 
 
 def _simulate_on(drive: Any, u: Any, distance: float) -> dict[str, Any]:

@@ -119,7 +119,16 @@ def simulate_cmd(
             f"worst {data['worst']['nrpe_3sigma_pct']:.2f} / {data['worst']['rpe_pp_pct']:.2f}"
         )
 
-    emit(data, bool(params["json_out"]) if "json_out" in params else json_out, human)
+    bad = [
+        f"variant {r['variant']} gain {r['loop_gain']:g}" for r in data["cases"] if not r["stable"]
+    ]
+    emit(
+        data,
+        bool(params["json_out"]) if "json_out" in params else json_out,
+        human,
+        ok=not bad,
+        failure=f"plant {p.name!r}: the closed loop is unstable for {', '.join(bad)}",
+    )
 
 
 def _simulate_dual(p: Any, json_out: bool) -> None:
@@ -154,7 +163,9 @@ def _simulate_dual(p: Any, json_out: bool) -> None:
         else:
             c.print("some case is unstable")
 
-    emit(data, json_out, human)
+    ok = bool(data["all_stable"]) and bool(data["pzt_within_limit"])
+    why = "a case is unstable" if not data["all_stable"] else "the PZT stroke limit is exceeded"
+    emit(data, json_out, human, ok=ok, failure=f"plant {p.name!r}: {why}")
 
 
 def register(app: typer.Typer) -> None:
