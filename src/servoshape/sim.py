@@ -99,7 +99,7 @@ def _close(lam: Array) -> Array:
         mag[:, None], mag[None, :]
     )
     np.fill_diagonal(near, False)
-    return near
+    return np.asarray(near, dtype=bool)
 
 
 def _clusters(lam: Array) -> list[list[int]]:
@@ -442,7 +442,7 @@ def _run_block(blk: _Block, U: Array, x0: Array | None) -> Array:
             rows = w + _delay((blk.A - tr * np.eye(2)) @ w, 1)
         if p < k:
             return np.asarray(lfilter([1.0], den, blk.C @ rows, axis=-1))
-        return blk.C @ np.asarray(lfilter([1.0], den, rows, axis=-1))
+        return np.asarray(blk.C @ np.asarray(lfilter([1.0], den, rows, axis=-1)))
     if blk.kind == "jordan":
         lam = blk.lam
         small = abs(lam) < 1e-14
@@ -453,7 +453,7 @@ def _run_block(blk: _Block, U: Array, x0: Array | None) -> Array:
             if not small:
                 r = np.asarray(lfilter([1.0], [1.0, -lam], r, axis=-1))
             total += r
-        return blk.C @ total
+        return np.asarray(blk.C @ total)
     # plain recursion (fallback for one awkward block)
     X = np.empty((k, N))
     x = np.zeros(k) if z0 is None else z0.copy()
