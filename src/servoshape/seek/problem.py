@@ -35,6 +35,7 @@ import numpy as np
 from ..budget import check_bytes
 from ..errors import DimensionError, InfeasibleError, ParameterError, ServoshapeWarning
 from ..lti import DiscreteModel
+from ..metrics import settle_index
 from ._progress import Progress
 from .closedloop import ClosedLoop
 from .constraints import ConstraintStack, Limit, as_limit
@@ -540,9 +541,9 @@ class _Problem:
             Y = np.vstack([Yhead, Ytail])
             ny, nu = lp.n_y, lp.n_u
             y, u, du = Y[:, :ny], Y[:, ny : ny + nu], Y[:, ny + nu :]
-            dev = np.abs(y - self.spec.target) - self.spec.eps * (1 + 1e-6) - 1e-9
-            bad = np.flatnonzero(np.any(dev > 0, axis=1))
-            settle = int(bad[-1] + 1) if bad.size else 0
+            # the one settle rule (metrics.in_band): what every front end reports
+            k_in = settle_index(y, self.spec.target, self.spec.eps)
+            settle = y.shape[0] if k_in is None else int(k_in)
             settles.append(settle)
             if settle > k:
                 ok = False
