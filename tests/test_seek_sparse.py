@@ -15,7 +15,10 @@ from servoshape.seek.sparse import SparseSeekLP, sparse_seek
 
 
 def _double_integrator() -> ClosedLoop:
-    G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    a = np.array
+    G = DiscreteModel(
+        a([[1.0, 1.0], [0.0, 1.0]]), a([[0.5], [1.0]]), a([[1.0, 0.0]]), a([[0.0]]), 1.0
+    )
     return ClosedLoop.from_plant(G)
 
 
@@ -31,6 +34,7 @@ def test_same_kstar_as_dense_double_integrator(block: int) -> None:
         assert k == d.k_star
         assert minimal is True
         assert R is not None
+        assert k is not None
         assert settle <= k
 
 
@@ -45,6 +49,7 @@ def test_same_kstar_as_dense_boettcher2012() -> None:
     assert minimal is True
     assert R is not None
     assert R.shape == (100, 1)
+    assert k is not None
     assert settle <= k  # verified by simulation well past N
 
 
@@ -82,9 +87,11 @@ def test_random_seeks_match_dense(target: float, u_max: float, block: int) -> No
     if d.feasible:
         assert k == d.k_star
         assert minimal is True
+        assert k is not None
+        assert k is not None
         assert settle <= k
     else:
-        assert k is None or k >= d.k_star
+        assert k is None or (d.k_star is not None and k >= d.k_star)
 
 
 def test_rows_match_simulation() -> None:
