@@ -140,7 +140,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--sample-step", type=int, default=0, help="also seek() every n-th length (minutes each)"
     )
+    ap.add_argument(
+        "--sparse-growth", action="store_true", help="only the sparse-vs-dense cost table"
+    )
+    ap.add_argument("--timeout", type=float, default=300.0, help="seconds per run (growth)")
     a = ap.parse_args(argv)
+    if a.sparse_growth:
+        return sparse_main(a.timeout)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
     res = run_pair(loop, u_max, 3 if a.quick else 7)
@@ -251,6 +257,117 @@ def main(argv: list[str] | None = None) -> int:
         "(per-length DAQP searches, horizons grown per length).",
     )
     print(json.dumps(res, default=float) if a.json else res)
+    return 0
+
+
+# -------------------------------------------------------------- sparse cost growth
+
+_GROWTH = (
+    (10.0, 300, 100),
+    (100.0, 500, 200),
+    (1000.0, 907, 358),
+    (1e4, 2000, 1200),
+    (1e5, 4500, 3500),
+)
+_CHILD = """
+import json, resource, sys, time
+from servoshape.errors import BudgetError
+from servoshape.seek import plant_seek_setup, seek
+from servoshape.seek.sparse import sparse_seek
+kind, T, N, M = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
+loop = plant_seek_setup("boettcher2012").loops[0]
+t = time.perf_counter()
+out = {}
+try:
+    if kind == "sparse":
+        k, R, ok, settle = sparse_seek(loop, T, 0.1, u_max=3000.0, horizon=N, control_horizon=M,
+                                       block=50)
+        out = {"k": k, "minimal": ok, "settle": settle}
+    else:
+        r = seek(loop, T, 0.1, u_max=3000.0, horizon=N, control_horizon=M, objective="feasible",
+                 solver="highs")
+        out = {"k": r.k_star, "minimal": r.k_star_minimal, "settle": r.settle_samples}
+except BudgetError as e:
+    out = {"refused": str(e)[:120]}
+out["s"] = time.perf_counter() - t
+out["maxrss_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(out))
+"""
+
+
+def sparse_growth(timeout: float, cases: Any = _GROWTH) -> list[dict[str, Any]]:
+    """Time and peak RSS of one seek (LP bisection, no QP) per (T, N, M), sparse vs dense.
+
+    Each run is a fresh subprocess (peak RSS is its own); a run over ``timeout``
+    seconds is stopped and reported as such.
+    """
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    rows = []
+    for T, N, M in cases:
+        row: dict[str, Any] = {"T": T, "N": N, "M": M}
+        for kind in ("sparse", "dense"):
+            try:
+                p = subprocess.run(
+                    [sys.executable, "-c", _CHILD, kind, str(T), str(N), str(M)],
+                    capture_output=True, text=True, timeout=timeout, env=env, check=False,
+                )  # fmt: skip
+                lines = p.stdout.strip().splitlines()
+                row[kind] = json.loads(lines[-1]) if lines else {"error": p.stderr[-200:]}
+            except subprocess.TimeoutExpired:
+                row[kind] = {"timeout": timeout}
+        print(json.dumps(row), flush=True)
+        rows.append(row)
+    return rows
+
+
+def _cell(d: dict[str, Any]) -> str:
+    if "timeout" in d:
+        return f"> {d['timeout']:.0f} s (stopped)"
+    if "refused" in d:
+        return "refused by budget"
+    if "error" in d:
+        return "error"
+    return f"{d['s']:.1f} s, {d['maxrss_MiB']:.0f} MiB, k*={d['k']}"
+
+
+def sparse_main(timeout: float) -> int:
+    from _results import update_section
+
+    rows = sparse_growth(timeout)
+    table = [
+        [
+            f"seek {r['T']:g} tracks, LP bisection (no QP)",
+            f"N={r['N']}, M={r['M']}",
+            _cell(r["sparse"]),
+            "dense Psi rows, HiGHS (seek solver='highs')",
+            _cell(r["dense"]),
+            (
+                f"{r['dense']['s'] / r['sparse']['s']:.2f}x"
+                if "s" in r["dense"] and "k" in r["dense"] and "k" in r["sparse"]
+                else "-"
+            ),
+            (
+                f"same k*: {r['sparse'].get('k') == r['dense'].get('k')}, sparse minimal "
+                f"{r['sparse'].get('minimal')}, simulated settle {r['sparse'].get('settle')}"
+            ),
+        ]
+        for r in rows
+    ]
+    update_section(
+        "seek-sparse",
+        "Seek cost growth with N: shooting-block sparse LP vs dense (boettcher2012)",
+        table,
+        "python benchmarks/seek.py --sparse-growth",
+        notes="One seek per row (bisection over k* with HiGHS, objective='feasible'), each in "
+        "a fresh subprocess; memory is the subprocess's peak RSS (ru_maxrss).  Sparse: "
+        "servoshape.seek.sparse.sparse_seek, states every 50 samples as variables (shooting "
+        "blocks), rows banded in time, balanced coordinates.  Not yet chosen automatically "
+        "by seek()/seek_table (see the report of h/sparse).",
+    )
     return 0
 
 
