@@ -144,9 +144,10 @@ def main(argv: list[str] | None = None) -> int:
         "--sparse-growth", action="store_true", help="only the sparse-vs-dense cost table"
     )
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per run (growth)")
+    ap.add_argument("--growth-json", default=None, help="render saved growth rows (JSON lines)")
     a = ap.parse_args(argv)
     if a.sparse_growth:
-        return sparse_main(a.timeout)
+        return sparse_main(a.timeout, a.growth_json)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
     res = run_pair(loop, u_max, 3 if a.quick else 7)
@@ -334,10 +335,21 @@ def _cell(d: dict[str, Any]) -> str:
     return f"{d['s']:.1f} s, {d['maxrss_MiB']:.0f} MiB, k*={d['k']}"
 
 
-def sparse_main(timeout: float) -> int:
+def _same(r: dict[str, Any]) -> str:
+    ks, kd = r["sparse"].get("k"), r["dense"].get("k")
+    if ks is None or kd is None:
+        return "k* compared: no (a run did not finish)"
+    return f"same k*: {ks == kd}"
+
+
+def sparse_main(timeout: float, saved: str | None = None) -> int:
     from _results import update_section
 
-    rows = sparse_growth(timeout)
+    if saved:  # re-render rows measured by an earlier run (its printed JSON lines)
+        with open(saved) as fh:
+            rows = [json.loads(x) for x in fh if x.startswith("{")]
+    else:
+        rows = sparse_growth(timeout)
     table = [
         [
             f"seek {r['T']:g} tracks, LP bisection (no QP)",
@@ -351,7 +363,7 @@ def sparse_main(timeout: float) -> int:
                 else "-"
             ),
             (
-                f"same k*: {r['sparse'].get('k') == r['dense'].get('k')}, sparse minimal "
+                f"{_same(r)}, sparse minimal "
                 f"{r['sparse'].get('minimal')}, simulated settle {r['sparse'].get('settle')}"
             ),
         ]
