@@ -15,3 +15,20 @@ _NEEDS = {
 }
 
 collect_ignore = [path for path, mod in _NEEDS.items() if importlib.util.find_spec(mod) is None]
+
+
+# doctests that call an optional extra: skipped (with the extra's name) when it is missing
+_DOCTEST_NEEDS = {
+    "servoshape.seek.solvers.conic.sdp_cvxpy": ("cvxpy", "conic"),
+    "servoshape.sweep.engine.run_sweep": ("pyarrow", "sweep"),
+}
+
+
+def pytest_collection_modifyitems(config: object, items: list[object]) -> None:
+    import pytest
+
+    for item in items:
+        need = _DOCTEST_NEEDS.get(getattr(item, "name", ""))
+        if need is not None and importlib.util.find_spec(need[0]) is None:
+            reason = f"needs {need[0]}: pip install servoshape[{need[1]}]"
+            item.add_marker(pytest.mark.skip(reason=reason))  # type: ignore[attr-defined]

@@ -19,10 +19,15 @@ from pathlib import Path
 
 import pytest
 
+from servoshape.errors import SolverError
+
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 _FENCE = re.compile(r"^```(\w*)\n(.*?)^```", re.S | re.M)
 _NUMBER = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
 PAGES = sorted(DOCS.glob("*.md"))
+# optional extras: a page that needs a missing one is skipped with the extra's name
+_EXTRAS = {"cvxpy": "conic", "clarabel": "conic", "dask": "sweep", "distributed": "sweep",
+           "pyarrow": "sweep", "pandas": "sweep"}  # fmt: skip
 
 
 def blocks(text: str) -> list[tuple[str, str, bool]]:
@@ -108,6 +113,15 @@ def test_guide_examples_run(page: Path, tmp_path: Path, monkeypatch: pytest.Monk
             try:
                 with contextlib.redirect_stdout(buf):
                     exec(compile(body, f"{page.name}[block {i}]", "exec"), namespace)
+            except ModuleNotFoundError as exc:
+                root = (exc.name or "").split(".")[0]
+                if root not in _EXTRAS:
+                    raise
+                pytest.skip(f"{page.name} needs {root}: pip install servoshape[{_EXTRAS[root]}]")
+            except SolverError as exc:
+                if "is not installed" not in str(exc):  # servoshape's missing-extra message
+                    raise
+                pytest.skip(f"{page.name}: {exc}")
             except Exception as exc:  # pragma: no cover - reported as a test failure
                 pytest.fail(f"{page.name} block {i} failed: {type(exc).__name__}: {exc}\n{body}")
             printed = buf.getvalue()

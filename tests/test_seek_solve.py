@@ -136,6 +136,8 @@ def qp_case() -> tuple[ClosedLoop, dict[str, object]]:
 
 @pytest.mark.parametrize("solver", ["piqp", "highs", "clarabel"])
 def test_qp_backends_agree(qp_case: tuple[ClosedLoop, dict[str, object]], solver: str) -> None:
+    if solver == "clarabel":
+        pytest.importorskip("cvxpy", reason="needs the conic extra: pip install servoshape[conic]")
     loop, opts = qp_case
     ref = seek(loop, 10.0, 0.1, solver="daqp", **opts)  # type: ignore[arg-type]
     other = seek(loop, 10.0, 0.1, solver=solver, **opts)  # type: ignore[arg-type]

@@ -54,6 +54,7 @@ def test_table_equals_independent_seeks(table: object) -> None:
 
 
 def test_one_sample_less_is_infeasible_by_an_independent_lp(table: object) -> None:
+    pytest.importorskip("cvxpy", reason="needs the conic extra: pip install servoshape[conic]")
     tab = table
     loop = _loop()
     for i, t in enumerate(LENGTHS):
