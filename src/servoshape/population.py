@@ -23,7 +23,15 @@ cluster of ``workers`` processes, or a ``scheduler`` address) in chunks.
 
 from __future__ import annotations
 
-__all__ = ["PlantFamily", "PopulationSeek", "scenario_epsilon", "scenario_seek"]
+__all__ = [
+    "PlantFamily",
+    "PopulationSeek",
+    "discretize_many",
+    "scenario_epsilon",
+    "scenario_seek",
+    "settle_samples",
+    "simulate_batch",
+]
 
 import dataclasses
 import math
@@ -35,10 +43,9 @@ from typing import Any
 import numpy as np
 from scipy import optimize, special
 
-from .budget import check_count
+from .budget import check_bytes, check_count, check_samples
 from .errors import ParameterError, check_finite
-from .lti import ContinuousModel, DiscreteModel, c2d, modal_sum
-from .metrics import settle_index
+from .lti import ContinuousModel, c2d, modal_sum
 from .plants import Plant, resolve_plant
 
 Array = np.ndarray
@@ -210,31 +217,35 @@ class PopulationSeek:
 
     Attributes
     ----------
-    k_star : int or None
-        Designed settle sample (minimum over the ``K`` scenarios).
+    k_star : int
+        Designed settle sample: every design scenario settles in the
+        tightened band by it.
     nominal_k_star : int
-        LP minimum time of the nominal drive alone (the bound).
+        Minimum time of the nominal drive alone (the bound; same LP, full band).
     ratio : float
         ``k_star / nominal_k_star``.
     n_design, n_verify : int
-        Scenarios designed on; fresh drives verified.
+        Drawn design scenarios (the pool ``K``); fresh drives verified.
     fraction_settled : float
-        Fresh drives that settle by ``k_star``.
+        Fresh drives that settle in the full band by ``k_star``.
     settle_samples : ndarray, shape (n_verify,)
-        Settle sample of each fresh drive (``-1``: never within the record).
+        Settle sample of each fresh drive (first sample from which it stays
+        in the band; ``-1``: never within the record).
     n_support : int
-        Upper bound on the support scenarios (active at the design).
+        Size of the compression set: the scenarios the LP was finally
+        solved on (the design on them is the design on the whole pool).
     epsilon, beta : float
-        Scenario bound: with confidence ``1 - beta``, violation probability ``<= epsilon``.
-    r : ndarray
-        The designed reference (plant input on an open-loop plant).
+        Scenario bound: with confidence ``1 - beta`` a fresh drive violates
+        the tightened band with probability ``<= epsilon``.
+    r : ndarray, shape (M,)
+        The designed plant input (zero after it).
     design_s, verify_s : float
-        Wall times.
+        Wall times of the design (cutting-plane rounds) and the verification.
     diagnostics : dict
-        Seed, spreads, the seek's status.
+        Seed, spreads, band, rounds, LP sizes.
     """
 
-    k_star: int | None
+    k_star: int
     nominal_k_star: int
     ratio: float
     n_design: int
@@ -270,21 +281,198 @@ class PopulationSeek:
         }
 
 
-def _settles(models: Sequence[DiscreteModel], u: Array, target: float, eps: float) -> list[int]:
-    from .sim import simulate
-
-    out = []
-    for m in models:
-        y = np.asarray(simulate(m, u))[:, 0]
-        k = settle_index(y, target, eps)
-        out.append(-1 if k is None else int(k))
-    return out
+# --------------------------------------------------------------------------- batched engine
 
 
-def _verify_chunk(
-    models: list[ContinuousModel], dt: float, u: Array, target: float, eps: float
+def discretize_many(models: Sequence[ContinuousModel], dt: float) -> tuple[Array, Array, Array]:
+    """Stacked exact ZOH models ``(A, B, C)`` of shapes (n, s, s), (n, s), (n, s).
+
+    Single-input single-output models with one state count (a family's
+    draws); ``D`` must be zero (a sampled plant with a strictly proper model).
+
+    Examples
+    --------
+    >>> fam = PlantFamily(resolve_plant("zhou2005"))
+    >>> A, B, C = discretize_many(fam.draw(2, seed=0), 2e-5)
+    >>> A.shape, B.shape
+    ((2, 12, 12), (2, 12))
+    """
+    ds = [c2d(m, dt) for m in models]
+    if not ds:
+        msg = "discretize_many: models is empty; pass at least one model"
+        raise ParameterError(msg)
+    n = ds[0].n_states
+    for d in ds:
+        if d.n_states != n or d.n_inputs != 1 or d.n_outputs != 1 or np.any(d.D != 0.0):
+            msg = (
+                "discretize_many: every model must be SISO, strictly proper and of one "
+                f"state count; got {d.n_outputs}x{d.n_inputs}, {d.n_states} states"
+            )
+            raise ParameterError(msg)
+    return (
+        np.stack([d.A for d in ds]),
+        np.stack([d.B[:, 0] for d in ds]),
+        np.stack([d.C[0] for d in ds]),
+    )
+
+
+def simulate_batch(A: Array, B: Array, C: Array, u: Array) -> Array:
+    """Outputs of ``n`` SISO models driven by one input, shape (n, len(u)).
+
+    ``y_i(k) = C_i x_i(k)``, ``x_i(k+1) = A_i x_i(k) + B_i u(k)``, ``x_i(0) = 0``;
+    one batched matrix-vector product per sample for all models.
+
+    Examples
+    --------
+    >>> A = np.array([[[1.0]], [[0.5]]]); B = np.ones((2, 1)); C = np.ones((2, 1))
+    >>> simulate_batch(A, B, C, np.ones(3))
+    array([[0. , 1. , 2. ],
+           [0. , 1. , 1.5]])
+    """
+    u = np.asarray(u, dtype=float)
+    n, s = B.shape
+    check_bytes("u", 8.0 * n * u.size, what="batched outputs")
+    Y = np.empty((n, u.size))
+    x = np.zeros((n, s))
+    At = np.ascontiguousarray(np.transpose(A, (0, 2, 1)))
+    for k in range(u.size):
+        Y[:, k] = np.einsum("ms,ms->m", C, x)
+        x = np.matmul(x[:, None, :], At)[:, 0, :] + B * u[k]
+    return Y
+
+
+def settle_samples(Y: Array, target: float, band: float) -> Array:
+    """Per row of ``Y``: first sample from which it stays within ``target +- band``.
+
+    ``-1`` where the last sample is outside.
+
+    Examples
+    --------
+    >>> settle_samples(np.array([[0.0, 0.9, 1.0], [0.0, 1.0, 0.0]]), 1.0, 0.2)
+    array([ 1, -1])
+    """
+    out = np.abs(Y - target) > band
+    L = Y.shape[1]
+    any_out = out.any(axis=1)
+    last = L - 1 - np.argmax(out[:, ::-1], axis=1)
+    res = np.where(any_out, last + 1, 0)
+    res[out[:, -1]] = -1
+    return res.astype(int)
+
+
+def _settle_chunk(
+    models: list[ContinuousModel], dt: float, u: Array, target: float, band: float
 ) -> list[int]:
-    return _settles([c2d(m, dt) for m in models], u, target, eps)
+    A, B, C = discretize_many(models, dt)
+    return [int(v) for v in settle_samples(simulate_batch(A, B, C, u), target, band)]
+
+
+# --------------------------------------------------------------------------- scenario LP
+
+
+class _ScenarioLP:
+    """Persistent HiGHS feasibility LP of an open-loop seek over a growing scenario set.
+
+    Variables: the plant input ``u`` (``M``), and ``p(k) = R u - target`` for
+    ``k0 <= k < N`` (``R``: the nominal rigid body, shared by every drive).
+    Scenario ``i`` adds rows ``|p(k) + F_i(k) u| <= band`` where ``F_i`` is its
+    flexible part (its Markov parameters minus the rigid body's): the drives'
+    rows differ in small entries only, so the LP stays well conditioned.
+    Rows with ``k < k*`` are freed by bounds, so the bisection over ``k*``
+    only changes row bounds (warm starts).
+    """
+
+    def __init__(
+        self,
+        h_rigid: Array,
+        M: int,
+        N: int,
+        k0: int,
+        target: float,
+        u_max: float,
+        v_max: float | None,
+        ka: float,
+        time_limit: float,
+    ) -> None:
+        from .seek.solvers.highs import quiet_highs
+
+        self.M, self.N, self.k0 = M, N, k0
+        self.hr = h_rigid
+        self.h = quiet_highs()
+        self.h.setOptionValue("output_flag", False)
+        self.h.setOptionValue("time_limit", float(time_limit))
+        import highspy
+
+        self.inf = float(highspy.kHighsInf)
+        self._optimal = highspy.HighsModelStatus.kOptimal
+        self._infeasible = highspy.HighsModelStatus.kInfeasible
+        h = self.h
+        h.addVars(M, np.full(M, -u_max), np.full(M, u_max))
+        nP = N - k0
+        h.addVars(nP, np.full(nP, -self.inf), np.full(nP, self.inf))
+        if v_max is not None:
+            V = np.tril(np.ones((M, M)), -1)[1:] * ka
+            self._add(V, np.full(M - 1, -v_max), np.full(M - 1, v_max))
+        self._add(np.ones((1, M)), np.zeros(1), np.zeros(1))  # the drive stops: sum u = 0
+        R = _toeplitz(h_rigid, N, M)[k0:]
+        self._add(np.hstack([R, -np.eye(nP)]), np.full(nP, target), np.full(nP, target))
+        self.base = int(h.getNumRow())
+        self.n_scen = 0
+        self.k: int | None = None
+        self.band = 0.0
+
+    def _add(self, A: Array, lo: Array, hi: Array) -> None:
+        nr, nc = A.shape
+        starts = (np.arange(nr) * nc).astype(np.int32)
+        idx = np.tile(np.arange(nc, dtype=np.int32), nr)
+        self.h.addRows(nr, lo, hi, nr * nc, starts, idx, np.ascontiguousarray(A).ravel())
+
+    def add(self, h_markov: Array) -> None:
+        nP = self.N - self.k0
+        F = _toeplitz(h_markov - self.hr, self.N, self.M)[self.k0 :]
+        self._add(np.hstack([F, np.eye(nP)]), np.full(nP, -self.inf), np.full(nP, self.inf))
+        self.n_scen += 1
+        self.k = None
+
+    def feasible(self, k: int, band: float) -> tuple[str, Array | None]:
+        nP = self.N - self.k0
+        if self.k != k or self.band != band:
+            on = np.arange(self.k0, self.N) >= k
+            lo = np.where(on, -band, -self.inf)
+            hi = np.where(on, band, self.inf)
+            for j in range(self.n_scen):
+                r0 = self.base + j * nP
+                rows = np.arange(r0, r0 + nP, dtype=np.int32)
+                self.h.changeRowsBounds(nP, rows, lo, hi)
+            self.k, self.band = k, band
+        self.h.run()
+        st = self.h.getModelStatus()
+        if st == self._optimal:
+            return "feasible", np.asarray(self.h.getSolution().col_value)[: self.M].copy()
+        if st == self._infeasible:
+            return "infeasible", None
+        return "unknown", None
+
+
+def _toeplitz(h: Array, N: int, M: int) -> Array:
+    idx = np.arange(N)[:, None] - np.arange(M)[None, :]
+    return np.where(idx >= 0, h[np.clip(idx, 0, None)], 0.0)
+
+
+def _min_k(lp: _ScenarioLP, lo: int, hi: int, band: float) -> tuple[int, Array] | None:
+    """Smallest ``k`` in ``(lo, hi]`` the LP finds feasible (bisection; monotone in ``k``)."""
+    state, x = lp.feasible(hi, band)
+    if state != "feasible" or x is None:
+        return None
+    best, best_x = hi, x
+    while best - lo > 1:
+        c = (lo + best) // 2
+        state, x = lp.feasible(c, band)
+        if state == "feasible" and x is not None:
+            best, best_x = c, x
+        else:  # infeasible, or unknown (taken as not shown feasible)
+            lo = c
+    return best, best_x
 
 
 def scenario_seek(
@@ -292,19 +480,34 @@ def scenario_seek(
     target: float,
     settle_band: float | None = None,
     *,
-    n_design: int = 40,
+    n_design: int = 200,
     n_verify: int = 1000,
+    margin: float = 0.3,
+    control_horizon: int | None = None,
+    tail_rows: int = 250,
+    add_per_round: int = 4,
+    max_rounds: int = 25,
     seed: int = 0,
     beta: float = 1e-3,
     workers: int = 1,
     scheduler: str | None = None,
-    tail: int = 4000,
-    **seek_options: Any,
+    tail: int = 3000,
+    lp_time_limit: float = 120.0,
 ) -> PopulationSeek:
-    """Design a seek on ``n_design`` drawn drives, verify it on ``n_verify`` fresh ones.
+    """Design one open-loop seek for a drive population; verify it on fresh drives.
 
-    Open-loop plants only for now (the reference is the plant input, as in
-    the Zhou study): a drive settles when its position stays in the band.
+    Sampling and discarding by cutting planes: a pool of ``n_design`` drawn
+    drives (the scenarios ``K``) is designed for with a persistent HiGHS LP
+    over a small working set (the nominal drive, then the worst violators of
+    each round); each round finds the minimum ``k*`` at which one input
+    (``|u| <= u_max``, rigid-body velocity ``<= v_max``, ``sum u = 0``) keeps
+    every working drive in the *tightened* band ``(1 - margin) * band`` from
+    ``k*`` on, simulates the whole pool, and adds the worst violators until
+    none is left.  The design on the working set is then the design on the
+    whole pool (adding constraints it meets changes neither ``k*`` nor the
+    point), so the working set is a compression set and Campi & Garatti's
+    bound with ``K = n_design`` and ``s`` = its size applies.  Finally the
+    input is simulated on ``n_verify`` fresh drives, judged in the full band.
 
     Parameters
     ----------
@@ -315,9 +518,17 @@ def scenario_seek(
     settle_band : float, optional
         Band half-width (default: the plant's).
     n_design, n_verify : int
-        Scenarios for the design; fresh drives for the verification.
+        Pool of design scenarios; fresh drives for the verification.
+    margin : float
+        Band tightening of the design, in ``[0, 1)``: slack fresh drives keep.
+    control_horizon : int, optional
+        ``M``, samples of the input (default ``1.5 x`` the nominal ``k*``).
+    tail_rows : int
+        Settle rows after ``M`` (``N = M + tail_rows``).
+    add_per_round, max_rounds : int
+        Violators added per round; rounds before giving up.
     seed : int
-        Draws are reproducible: design draws from ``seed``, fresh ones from ``seed + 1``.
+        Pool draws from ``seed``, fresh ones from ``seed + 1``.
     beta : float
         Confidence parameter of the scenario bound.
     workers : int
@@ -325,89 +536,191 @@ def scenario_seek(
     scheduler : str, optional
         Verify on this dask scheduler instead.
     tail : int
-        Samples simulated after the command.
-    **seek_options
-        Passed to :func:`servoshape.seek.plant_seek_setup` (limits, horizons).
+        Samples simulated after ``N`` to judge settling.
+    lp_time_limit : float
+        Seconds per LP solve (HiGHS).
 
     Examples
     --------
-    >>> fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.05, zeta_spread=0.1)
-    >>> res = scenario_seek(fam, 2000.0, 0.5, n_design=3, n_verify=20)
-    >>> res.fraction_settled >= 0.5, res.k_star >= res.nominal_k_star
+    >>> fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.02, zeta_spread=0.05)
+    >>> res = scenario_seek(fam, 200.0, 0.1, n_design=6, n_verify=10, margin=0.2,
+    ...                     control_horizon=110, tail_rows=120, tail=400)
+    >>> bool(res.k_star >= res.nominal_k_star), res.n_support <= 6
     (True, True)
     """
-    from .seek import plant_seek_setup
-
     fam = family if isinstance(family, PlantFamily) else PlantFamily(resolve_plant(family))
-    if fam.plant.controller is not None:
+    plant = fam.plant
+    if plant.controller is not None:
         msg = (
-            f"scenario_seek: plant {fam.plant.name!r} has a feedback controller; population "
+            f"scenario_seek: plant {plant.name!r} has a feedback controller; population "
             "seeks are open-loop only here (use seek(models=...) for closed loops)"
         )
         raise ParameterError(msg)
-    check_count("n_design", n_design, what="design scenarios")
-    check_count("n_verify", n_verify, what="verification drives")
+    n_design = check_count("n_design", n_design, what="design scenarios")
+    n_verify = check_count("n_verify", n_verify, what="verification drives")
+    if not 0.0 <= margin < 1.0:
+        msg = f"margin must be in [0, 1) (a band tightening); got {margin!r}"
+        raise ParameterError(msg)
+    sd = plant.seek_defaults
+    eps = float(settle_band if settle_band is not None else (sd.settle_band or 0.0))
+    if eps <= 0.0:
+        msg = "settle_band: the plant has no default settle band; pass settle_band (> 0)"
+        raise ParameterError(msg)
+    if sd.u_max is None or sd.accel_gain is None:
+        msg = (
+            f"scenario_seek: plant {plant.name!r} needs seek defaults u_max and accel_gain "
+            "(a rigid-body plant)"
+        )
+        raise ParameterError(msg)
+    u_max = float(np.max(np.abs(sd.u_max)))
+    v_max = None if sd.v_max is None else float(sd.v_max)
+    ka = float(sd.accel_gain)
+    dt = float(plant.input_dt)
+    target = float(target)
     t0 = time.perf_counter()
-    nominal = plant_seek_setup(fam.plant, settle_band=settle_band, **seek_options)
-    eps = nominal.settle_band
-    if eps is None:
-        msg = "settle_band: the plant has no default settle band; pass settle_band"
+    # a generous horizon from the rigid-body bang-bang time, refined by the nominal LP
+    vm = v_max if v_max is not None else math.inf
+    t_acc = min(math.sqrt(abs(target) / (ka * u_max)), vm / (ka * u_max))
+    k_rigid = int(2 * t_acc + max(0.0, abs(target) / vm - t_acc)) if vm < math.inf else 0
+    k_rigid = max(k_rigid, int(2 * math.sqrt(abs(target) / (ka * u_max))))
+    M = int(control_horizon) if control_horizon is not None else int(1.5 * k_rigid) + 40
+    N = M + int(tail_rows)
+    check_samples("control_horizon", float(M) * N, what="scenario LP matrix")
+    h_rigid = np.zeros(N)
+    h_rigid[1:] = ka * (np.arange(1, N) - 0.5)
+    k0 = max(0, min(k_rigid - 40, M - 1))
+
+    def markov(A: Array, B: Array, C: Array) -> Array:
+        out = np.zeros((A.shape[0], N))
+        x = B.copy()
+        for k in range(1, N):
+            out[:, k] = np.einsum("ms,ms->m", C, x)
+            x = np.einsum("mij,mj->mi", A, x)
+        return out
+
+    A0, B0, C0 = discretize_many([plant.nominal], dt)
+    h_nom = markov(A0, B0, C0)[0]
+    lp_nom = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit)
+    lp_nom.add(h_nom)
+    got = _min_k(lp_nom, k0, M, eps)
+    if got is None:
+        msg = (
+            f"scenario_seek: the nominal seek of {target:g} is not feasible within "
+            f"control_horizon={M}; pass a longer control_horizon"
+        )
         raise ParameterError(msg)
-    nom = nominal.run(target)
-    if not nom.feasible or nom.k_star is None:
-        msg = f"scenario_seek: the nominal seek is infeasible: {nom.diagnosis}"
+    k_nom = got[0]
+    pool = fam.draw(n_design, seed=seed)
+    Ap, Bp, Cp = discretize_many(pool, dt)
+    Hp = markov(Ap, Bp, Cp)
+    band_d = (1.0 - margin) * eps
+    working: list[int] = []
+    lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit)
+    lp.add(h_nom)
+    lo = k_nom - 1
+    rounds: list[dict[str, Any]] = []
+    k = k_nom
+    n_tail = int(tail_rows)
+    longer = False
+    for _ in range(int(max_rounds)):
+        got = _min_k(lp, lo, M, band_d) if not longer else None
+        while (got is None and control_horizon is None and M < 4 * k_nom) or longer:
+            # no k* <= M: a longer input (x1.5); a working drive leaving the band after
+            # N: more settle rows; the working set is re-added
+            if longer:
+                if n_tail >= 8 * int(tail_rows):
+                    msg = (
+                        "scenario_seek: working drives leave the band after "
+                        f"{n_tail} settle rows past M; pass a larger tail_rows"
+                    )
+                    raise ParameterError(msg)
+                n_tail = 2 * n_tail
+            else:
+                lo = M - 1
+                M = int(1.5 * M)
+            longer = False
+            N = M + n_tail
+            check_samples("control_horizon", float(M) * N, what="scenario LP matrix")
+            h_rigid = np.zeros(N)
+            h_rigid[1:] = ka * (np.arange(1, N) - 0.5)
+            Hn = markov(A0, B0, C0)
+            Hp = markov(Ap, Bp, Cp)
+            lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit)
+            lp.add(Hn[0])
+            for i in working:
+                lp.add(Hp[i])
+            got = _min_k(lp, lo, M, band_d)
+        if got is None:
+            msg = (
+                f"scenario_seek: no input of {M} samples keeps the {len(working)} working "
+                f"scenarios in the band {band_d:g}; pass a longer control_horizon or a "
+                "smaller margin"
+            )
+            raise ParameterError(msg)
+        L = N + int(tail)
+        u = np.zeros(L)
+        k, x = got
+        u[:M] = x
+        # LP rows hold to its feasibility tolerance: judge with a hair above band_d
+        s_pool = settle_samples(simulate_batch(Ap, Bp, Cp, u), target, band_d + 1e-6 * eps)
+        bad_all = np.flatnonzero((s_pool < 0) | (s_pool > k))
+        bad = np.array([i for i in bad_all if i not in working], dtype=int)
+        rounds.append({"k_star": k, "working": len(working), "violators": int(bad_all.size)})
+        if bad_all.size == 0:
+            break
+        if bad.size == 0:  # only working drives, after the rows end: a longer tail
+            longer = True
+            lo = k - 1
+            continue
+        Y = simulate_batch(Ap[bad], Bp[bad], Cp[bad], u)
+        dev = np.abs(Y[:, k:] - target).max(axis=1)
+        for i in bad[np.argsort(-dev)][: int(add_per_round)]:
+            lp.add(Hp[int(i)])
+            working.append(int(i))
+        lo = k - 1
+    else:
+        msg = (
+            f"scenario_seek: {rounds[-1]['violators']} pool drives still violate the design "
+            f"after max_rounds={max_rounds}; raise max_rounds or add_per_round"
+        )
         raise ParameterError(msg)
-    design = fam.draw(n_design, seed=seed)
-    setup = plant_seek_setup(fam.plant_with(design), robust=True, settle_band=eps, **seek_options)
-    res = setup.run(target)
     design_s = time.perf_counter() - t0
-    if not res.feasible or res.k_star is None:
-        msg = f"scenario_seek: no reference settles all {n_design} drawn drives: {res.diagnosis}"
-        raise ParameterError(msg)
-    k = int(res.k_star)
-    # support scenarios: drives with a settle row active at the design (upper bound)
-    tol = 1e-6 * eps
-    active = 0
-    for y in res.model_y[1:]:
-        dev = np.abs(y[k:] - float(target))
-        if np.any(dev >= eps - tol):
-            active += 1
-    r = np.asarray(res.r, dtype=float)[:, 0]
-    u = np.concatenate([r, np.zeros(int(tail))])
     t1 = time.perf_counter()
     fresh = fam.draw(n_verify, seed=seed + 1)
-    dt = setup.dt
     if workers > 1 or scheduler is not None:
-        settles = _verify_dask(fresh, dt, u, float(target), eps, workers, scheduler)
+        settles = _verify_dask(fresh, dt, u, target, eps, workers, scheduler)
     else:
-        settles = _verify_chunk(fresh, dt, u, float(target), eps)
+        settles = _settle_chunk(fresh, dt, u, target, eps)
     verify_s = time.perf_counter() - t1
     s_arr = np.asarray(settles, dtype=int)
     ok = (s_arr >= 0) & (s_arr <= k)
+    n_s = len(working)
     return PopulationSeek(
-        k_star=k,
-        nominal_k_star=int(nom.k_star),
-        ratio=k / int(nom.k_star),
-        n_design=int(n_design),
-        n_verify=int(n_verify),
-        fraction_settled=float(np.mean(ok)) if ok.size else math.nan,
+        k_star=int(k),
+        nominal_k_star=int(k_nom),
+        ratio=k / k_nom,
+        n_design=n_design,
+        n_verify=n_verify,
+        fraction_settled=float(np.mean(ok)),
         settle_samples=s_arr,
-        n_support=active,
-        epsilon=scenario_epsilon(int(n_design), active, beta),
+        n_support=n_s,
+        epsilon=scenario_epsilon(n_design, n_s, beta),
         beta=float(beta),
-        r=r,
+        r=u[:M].copy(),
         design_s=design_s,
         verify_s=verify_s,
         diagnostics={
-            "plant": fam.plant.name,
+            "plant": plant.name,
             "seed": int(seed),
             "freq_spread": fam.freq_spread,
             "zeta_spread": fam.zeta_spread,
             "gain_spread": fam.gain_spread,
             "settle_band": eps,
-            "target": float(target),
-            "seek_status": res.status,
-            "k_star_minimal": res.k_star_minimal,
+            "design_band": band_d,
+            "target": target,
+            "control_horizon": M,
+            "horizon": N,
+            "rounds": rounds,
         },
     )
 
@@ -426,10 +739,11 @@ def _verify_dask(
     except ImportError as exc:  # pragma: no cover - optional extra
         msg = "dask.distributed is needed for workers > 1: pip install servoshape[sweep]"
         raise ParameterError(msg) from exc
-    chunks = [models[i : i + 50] for i in range(0, len(models), 50)]
+    size = max(1, math.ceil(len(models) / max(1, 4 * int(workers))))
+    chunks = [models[i : i + size] for i in range(0, len(models), size)]
     if scheduler is not None:
         with Client(scheduler) as client:
-            futs = client.map(_verify_chunk, chunks, dt=dt, u=u, target=target, eps=eps)
+            futs = client.map(_settle_chunk, chunks, dt=dt, u=u, target=target, band=eps)
             parts = client.gather(futs)
     else:
         with (
@@ -438,6 +752,6 @@ def _verify_dask(
             ) as cluster,
             Client(cluster) as client,
         ):
-            futs = client.map(_verify_chunk, chunks, dt=dt, u=u, target=target, eps=eps)
+            futs = client.map(_settle_chunk, chunks, dt=dt, u=u, target=target, band=eps)
             parts = client.gather(futs)
-    return [s for part in parts for s in part]
+    return [int(s) for part in parts for s in part]

@@ -1,0 +1,114 @@
+"""Drive populations: scenario bound, reproducible draws, a small scenario design."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from servoshape.errors import ParameterError
+from servoshape.plants import resolve_plant
+from servoshape.population import (
+    PlantFamily,
+    discretize_many,
+    scenario_epsilon,
+    scenario_seek,
+    settle_samples,
+    simulate_batch,
+)
+from servoshape.sim import simulate
+
+
+def _wait_and_judge(K: int, s: int, beta: float, t: float) -> float:
+    """Direct (not log-space) residual of the Campi-Garatti equation at ``t``."""
+    lhs = beta / (K + 1) * sum(math.comb(m, s) * t ** (m - s) for m in range(s, K + 1))
+    return lhs - math.comb(K, s) * t ** (K - s)
+
+
+@pytest.mark.parametrize(("K", "s", "beta"), [(50, 0, 1e-3), (50, 3, 1e-3), (200, 10, 1e-6)])
+def test_epsilon_solves_wait_and_judge(K: int, s: int, beta: float) -> None:
+    eps = scenario_epsilon(K, s, beta)
+    t = 1.0 - eps
+    scale = math.comb(K, s) * t ** (K - s)
+    assert abs(_wait_and_judge(K, s, beta, t)) <= 1e-8 * scale
+    # the root is the only sign change: just above t the rhs wins, just below the lhs
+    assert (
+        _wait_and_judge(K, s, beta, t * (1 - 1e-4))
+        > 0
+        > _wait_and_judge(K, s, beta, t + 1e-4 * eps)
+    )
+
+
+def test_epsilon_grows_with_support_and_shrinks_with_scenarios() -> None:
+    e = [scenario_epsilon(100, s) for s in (0, 2, 5, 10)]
+    assert all(a < b for a, b in itertools.pairwise(e))
+    assert scenario_epsilon(1000, 5) < scenario_epsilon(100, 5)
+    with pytest.raises(ParameterError, match="n_support"):
+        scenario_epsilon(10, 11)
+
+
+def test_draws_reproducible_and_scattered() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.1, zeta_spread=0.3)
+    a = fam.draw(4, seed=7)
+    b = fam.draw(4, seed=7)
+    c = fam.draw(4, seed=8)
+    for x, y in zip(a, b, strict=True):
+        assert_allclose(x.A, y.A, rtol=0, atol=0)
+    assert not np.allclose(a[0].A, c[0].A)
+    nom = np.array([m.freq for m in fam.plant.nominal.modes if m.freq > 0])
+    for m in a:
+        f = np.array([md.freq for md in m.modes if md.freq > 0])
+        assert np.all(np.abs(f / nom - 1.0) <= 0.1 + 1e-12)
+    with pytest.raises(ParameterError, match="freq_spread"):
+        PlantFamily(resolve_plant("zhou2005"), freq_spread=1.5)
+
+
+def test_batched_simulation_matches_engine() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"))
+    models = fam.draw(3, seed=2)
+    A, B, C = discretize_many(models, 2e-5)
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1, 1, 200)
+    Y = simulate_batch(A, B, C, u)
+    from servoshape.lti import c2d
+
+    for i, m in enumerate(models):
+        y = np.asarray(simulate(c2d(m, 2e-5), u))[:, 0]
+        scale = float(np.max(np.abs(y)))
+        assert_allclose(Y[i], y, rtol=0, atol=1e-9 * scale)
+
+
+def test_settle_samples_edges() -> None:
+    Y = np.array([[5.0, 1.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
+    assert settle_samples(Y, 1.0, 0.1).tolist() == [1, -1, 0]
+
+
+def test_small_scenario_design_settles_every_scenario() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.02, zeta_spread=0.05)
+    target = 200.0
+    res = scenario_seek(
+        fam,
+        target,
+        0.1,
+        n_design=6,
+        n_verify=10,
+        margin=0.2,
+        control_horizon=110,
+        tail_rows=120,
+        tail=400,
+    )
+    assert res.k_star >= res.nominal_k_star
+    assert 0 < res.n_support <= 6
+    assert 0.0 < res.epsilon <= 1.0
+    # every design scenario stays in the tightened band from k* on (re-simulated here)
+    pool = fam.draw(6, seed=0)
+    A, B, C = discretize_many(pool, fam.plant.input_dt)
+    u = np.concatenate([res.r, np.zeros(800)])
+    Y = simulate_batch(A, B, C, u)
+    for band in (0.1, res.diagnostics["design_band"] + 1e-6 * 0.1):  # LP row tolerance
+        s = settle_samples(Y, target, band)
+        assert np.all((s >= 0) & (s <= res.k_star))
+    assert np.all(np.abs(res.r) <= 1.0 + 1e-7)
