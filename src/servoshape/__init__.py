@@ -66,6 +66,7 @@ from .metrics import PESMetrics, overshoot, pes_metrics, residual_pp, settle_tim
 from .plants import Plant, get_plant, list_plants
 from .plants.files import load_plant_file
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
+from .qopt import OptimisedQ, optimise_q
 from .report import build_report
 from .seek import ClosedLoop, SeekResult, SeekTable, robust_seek, seek_table
 from .shapers import (
@@ -109,6 +110,7 @@ __all__ = (
     "Margins",
     "Mode",
     "NSSDisturbances",
+    "OptimisedQ",
     "PESMetrics",
     "ParameterError",
     "Plant",
@@ -160,6 +162,7 @@ __all__ = (
     "nss_closed_loop",
     "nss_disturbances",
     "oatf",
+    "optimise_q",
     "overshoot",
     "parse_shaper_spec",
     "pes_metrics",

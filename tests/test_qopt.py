@@ -1,0 +1,180 @@
+"""Tests of the convex (Youla-parameter) Q design."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from servoshape import OptimisedQ, optimise_q
+from servoshape.errors import ParameterError
+from servoshape.loopshape import (
+    _fixed_part,
+    assemble_loop,
+    design_q,
+    predict_pes_variance,
+    stable_inverse,
+)
+from servoshape.lti import DiscreteModel
+from servoshape.qopt import _loop_parts, addon_closed_loop, youla_sensitivity
+
+EPS = float(np.finfo(float).eps)
+
+
+def _toy() -> tuple[Any, Any, Any, list[DiscreteModel], np.ndarray]:
+    """First-order plant with a model error (P_hat = P without its fast pole), two variants."""
+    dt = 1e-3
+    P = DiscreteModel([[0.9, 0.0], [0.1, 0.3]], [[1.0], [0.0]], [[0.0, 0.7]], [[0.0]], dt)
+    P_hat = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt)
+    C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt)
+    inv = stable_inverse(P_hat, 2)
+    base = assemble_loop(P, C)
+    w = 2 * np.pi * np.arange(2048) / 2048
+    peak = np.abs(1 - 1.9 * math.cos(0.63) * np.exp(-1j * w) + 0.9025 * np.exp(-2j * w)) ** 2
+    psd = 0.2 + 1.0 / peak
+    return base, inv, P_hat, [P.scale_output(g) for g in (0.7, 1.3)], psd
+
+
+def _tol(*terms: np.ndarray) -> np.ndarray:
+    """Round-off allowance: a few hundred ulps of the largest term entering each value."""
+    return 256 * EPS * np.max(np.abs(np.vstack(terms)), axis=0)
+
+
+def test_affine_youla_sensitivity_equals_addon_loop_nss() -> None:
+    from servoshape.studies import chen2013
+
+    base = chen2013.nominal_loop()
+    inv = chen2013.hdd_inverse()
+    fs = 1.0 / base.plant.dt
+    f = np.linspace(1.0, fs / 2, 3001)
+    for q in chen2013.hdd_designs().values():
+        loop = assemble_loop(base.plant, base.controller, q, inv)
+        S_ref = loop.sensitivity(f)
+        Q = q.q(f)
+        S, R = youla_sensitivity(base, inv, Q, f)
+        S0, g0 = _loop_parts(base.plant, base.controller, inv, f)
+        # conditioning: S = S0 (1 - R h0) with R = Q/(1 + Q g0): relative error grows with
+        # |R h0| / |1 - R h0| and |Q g0| / |1 + Q g0|
+        kappa = (1 + np.abs(R * (g0 + 1))) / np.abs(1 - R * (g0 + 1)) + np.abs(Q * g0) / np.abs(
+            1 + Q * g0
+        )
+        assert np.all(np.abs(S - S_ref) <= 1e3 * EPS * (1 + kappa) * np.abs(S_ref) + 1e-300)
+        # the model error is not negligible: S is not S_o (1 - z^-m Q) (the affine form needs R)
+        zm = np.exp(-2j * np.pi * f / fs * q.delay)
+        assert np.max(np.abs(S0 * (1 - zm * Q) - S_ref)) > 1e-3
+
+
+def test_fixed_part_is_minus_g0() -> None:
+    base, inv, _P_hat, _plants, _psd = _toy()
+    f = np.array([3.0, 50.0, 170.0, 420.0])
+    st = _fixed_part(base.plant, base.controller, inv)
+    n = st.shape[0] - 1
+    F = DiscreteModel(st[:n, :n], st[:n, n:], st[n:, :n], st[n:, n:], base.plant.dt)
+    _S0, g0 = _loop_parts(base.plant, base.controller, inv, f)
+    Ff = F.freqresp(f)[:, 0, 0]
+    assert_allclose(Ff, -g0, rtol=0, atol=float(np.max(_tol(Ff, g0))) * 10)
+
+
+def test_small_case_design_is_stable_and_beats_diophantine() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    fs = 1.0 / base.plant.dt
+    fpk = 0.63 / (2 * np.pi) * fs
+    oq = optimise_q(base, inv, plants, psd, bands_hz=[fpk], radii=[0.9, 0.95], n_fir=8, delta=0.2)
+    assert isinstance(oq, OptimisedQ)
+    assert oq.all_stable
+    assert np.all(oq.certificate >= 0.2 - 1e-6)
+    # the Diophantine design at the peak, on the same spectrum (nominal proxy)
+    qd = design_q([fpk], 0.95, 2, fs, gain=0.8)
+    assert predict_pes_variance(base, inv, qd, psd) > oq.predicted_variance
+    assert oq.predicted_variance < oq.baseline_variance
+    assert oq.unconstrained_variance <= oq.predicted_variance * (1 + 1e-9)
+
+    # the state-space loop with the realised Q is S_o (1 - R h0) with R from the basis
+    f = np.linspace(0.5, fs / 2 - 0.5, 400)
+    S_cl = oq.closed_loop(base.plant).freqresp(f)[:, 0, 0]
+    S0, g0 = _loop_parts(base.plant, base.controller, inv, f)
+    zm = np.exp(-2j * np.pi * f / fs * inv.delay)
+    R = oq.r(f)
+    S_aff = S0 * (1 - R * (g0 + zm))
+    assert_allclose(S_cl, S_aff, rtol=0, atol=1e-9 * float(np.max(np.abs(S0))))
+    # ... and Q = R / (1 - R g0), so the same S as eq. (2) of AddOnLoop with this Q
+    Q = oq.q(f)
+    assert_allclose(Q, R / (1 - R * g0), rtol=1e-9)
+
+    # the predicted variance is the closed loop's |S/S_o|^2 weighting of the spectrum
+    N = psd.size
+    fk = np.arange(N // 2 + 1) * fs / N
+    fk[0] = 1e-6 * fs / N
+    S0k, _g = _loop_parts(base.plant, base.controller, inv, fk)
+    Sk = oq.closed_loop(base.plant).freqresp(fk)[:, 0, 0]
+    wts = np.full(fk.size, 2.0 / N)
+    wts[0] = wts[-1] = 1.0 / N
+    var = float(np.sum(wts * psd[: N // 2 + 1] * np.abs(Sk / S0k) ** 2))
+    assert_allclose(var, oq.predicted_variance, rtol=1e-8)
+
+    # every variant loop is stable by its poles, as reported
+    for Pv, r in zip(plants, oq.pole_radius, strict=True):
+        p = addon_closed_loop(Pv, base.controller, oq.q_model, inv).poles()
+        assert_allclose(float(np.max(np.abs(p))), r, rtol=1e-12)
+        assert r < 1.0
+    d = oq.to_dict()
+    assert d["all_stable"] is True
+    assert d["n_fir"] == 8
+
+
+def test_tighter_certificate_costs_variance() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    fpk = 0.63 / (2 * np.pi) / base.plant.dt
+    loose = optimise_q(base, inv, plants, psd, bands_hz=[fpk], radii=[0.9], n_fir=6, delta=0.1)
+    tight = optimise_q(base, inv, plants, psd, bands_hz=[fpk], radii=[0.9], n_fir=6, delta=0.9)
+    assert tight.predicted_variance >= loose.predicted_variance * (1 - 1e-9)
+    assert np.all(tight.certificate >= 0.9 - 1e-6)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"delta": 0.0}, "delta must lie in"),
+        ({"delta": 1.5}, "delta must lie in"),
+        ({"n_fir": 0, "bands_hz": ()}, "empty basis"),
+        ({"n_fir": -1}, "n_fir must be"),
+        ({"poles": [(600.0, 0.9)]}, "0 < freq < fs/2"),
+        ({"poles": [(100.0, 1.0)]}, "0 < radius < 1"),
+        ({"labels": ["only one"]}, "labels: expected 2"),
+    ],
+)
+def test_bad_arguments(kwargs: dict[str, Any], match: str) -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    with pytest.raises(ParameterError, match=match):
+        optimise_q(base, inv, plants, psd, **kwargs)
+
+
+def test_base_must_be_baseline() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    q = design_q([100.0], 0.9, 2, 1000.0)
+    with pytest.raises(ParameterError, match="baseline AddOnLoop"):
+        optimise_q(assemble_loop(base.plant, base.controller, q, inv), inv, plants, psd)
+
+
+@pytest.mark.slow
+def test_nss_design_stable_on_all_30_cases_and_beats_table2() -> None:
+    from servoshape.studies import chen2013
+
+    base = chen2013.nominal_loop()
+    inv = chen2013.hdd_inverse()
+    fs = 1.0 / base.plant.dt
+    filt = chen2013._audio_filters(base, fs)
+    sig = {"sensor": 1.5e-2, "force": 1e-4 * math.sqrt(2.0)}
+    psd = chen2013._pes_psd_full(base, filt, 0.03, sig, 1 << 14) * 1e4
+    bl = chen2013.notched_plant
+    cases = [bl(v, g) for v in range(10) for g in (1.0, 1.1, 0.9)]
+    oq = optimise_q(
+        base, inv, cases, psd, bands_hz=chen2013.HDD_BANDS, radii=(0.95, 0.98), n_fir=24
+    )
+    assert oq.all_stable
+    assert oq.pole_radius.size == 30
+    for q in chen2013.hdd_designs().values():
+        assert oq.predicted_variance < predict_pes_variance(base, inv, q, psd)
