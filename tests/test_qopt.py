@@ -91,6 +91,7 @@ def test_small_case_design_is_stable_and_beats_diophantine() -> None:
     assert predict_pes_variance(base, inv, qd, psd) > oq.predicted_variance
     assert oq.predicted_variance < oq.baseline_variance
     assert oq.unconstrained_variance <= oq.predicted_variance * (1 + 1e-9)
+    assert_allclose(oq.halfplane_variance, oq.predicted_variance, rtol=1e-12)  # no rotation
 
     # the state-space loop with the realised Q is S_o (1 - R h0) with R from the basis
     f = np.linspace(0.5, fs / 2 - 0.5, 400)
@@ -178,3 +179,15 @@ def test_nss_design_stable_on_all_30_cases_and_beats_table2() -> None:
     assert oq.pole_radius.size == 30
     for q in chen2013.hdd_designs().values():
         assert oq.predicted_variance < predict_pes_variance(base, inv, q, psd)
+
+
+def test_rotated_half_planes_do_not_increase_variance() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    fpk = 0.63 / (2 * np.pi) / base.plant.dt
+    kw: dict[str, Any] = {"bands_hz": [fpk], "radii": [0.9], "n_fir": 6, "delta": 0.5}
+    fixed = optimise_q(base, inv, plants, psd, **kw)
+    turned = optimise_q(base, inv, plants, psd, rotations=3, **kw)
+    assert_allclose(turned.halfplane_variance, fixed.predicted_variance, rtol=1e-9)
+    assert turned.predicted_variance <= fixed.predicted_variance * (1 + 1e-9)
+    assert turned.all_stable
+    assert np.all(turned.certificate >= 0.5 - 1e-6)

@@ -341,8 +341,13 @@ class OptimisedQ:
         Baseline PES variance of the spectrum.
     unconstrained_variance : float
         The basis optimum without the robustness rows (nominal plant only).
+    halfplane_variance : float
+        The exact optimum of the convex problem with the fixed half-plane rows
+        ``Re(1 + R Delta_g_i) >= delta`` (before any rotation): the best any
+        ``R`` of the basis does on all variants under that certificate.
     certificate : numpy.ndarray
-        ``min_w Re(1 + R Delta_g_i)`` on the grid per variant, shape (n,).
+        ``min_w Re(e^{-j phi_i} (1 + R Delta_g_i))`` on the grid per variant
+        (``phi_i = 0`` without rotations), shape (n,).
     pole_radius : numpy.ndarray
         Largest closed-loop pole modulus per variant, shape (n,).
     nominal_pole_radius : float
@@ -352,7 +357,9 @@ class OptimisedQ:
     n_rows : int
         Robustness rows in the final QP (of ``n_variants x n_freq`` on the grid).
     n_rounds : int
-        Cutting-plane rounds.
+        Cutting-plane rounds (all QP solves).
+    n_rotations : int
+        Half-plane rotations applied (see ``rotations`` of :func:`optimise_q`).
     solve_seconds : float
         Wall time of the design (responses, QP rounds, verification).
     """
@@ -371,12 +378,14 @@ class OptimisedQ:
     predicted_variance: float
     baseline_variance: float
     unconstrained_variance: float
+    halfplane_variance: float
     certificate: Array
     pole_radius: Array
     nominal_pole_radius: float
     labels: tuple[str, ...]
     n_rows: int
     n_rounds: int
+    n_rotations: int
     solve_seconds: float
 
     @property
@@ -424,12 +433,14 @@ class OptimisedQ:
             "predicted_three_sigma": self.predicted_three_sigma,
             "baseline_three_sigma": 3.0 * math.sqrt(self.baseline_variance),
             "unconstrained_three_sigma": self.unconstrained_three_sigma,
+            "halfplane_three_sigma": 3.0 * math.sqrt(self.halfplane_variance),
             "min_certificate": float(np.min(self.certificate)) if self.certificate.size else None,
             "worst_pole_radius": float(np.max(self.pole_radius, initial=0.0)),
             "nominal_pole_radius": self.nominal_pole_radius,
             "all_stable": self.all_stable,
             "n_rows": self.n_rows,
             "n_rounds": self.n_rounds,
+            "n_rotations": self.n_rotations,
             "solve_seconds": self.solve_seconds,
         }
 
@@ -461,6 +472,58 @@ def _qp(f: Array, A: Array, lo: Array) -> Array:
     return np.asarray(x)
 
 
+def _cutting_planes(
+    c: Array,
+    PhiT: Array,
+    G: Array,
+    rot: Array,
+    dl: float,
+    tol: float,
+    rows_i: Array,
+    rows_k: Array,
+    max_rounds: int,
+) -> tuple[Array, Array, Array, int]:
+    """QP rounds until ``Re(rot (1 + R G)) >= delta - tol`` on the whole grid for every plant."""
+    y = c.copy()
+    viol = np.zeros(0)
+    for n in range(1, max(max_rounds, 0) + 1):
+        if rows_i.size:
+            rg = rot[rows_i, rows_k]
+            M = (rg[:, None] * G[rows_i, rows_k][:, None] * PhiT[rows_k]).real
+            y = _qp(-c, M, dl + 10.0 * tol - rg.real)
+        viol = dl - (rot * (1.0 + G * (PhiT @ y)[None, :])).real
+        if float(np.max(viol, initial=-np.inf)) <= tol:
+            return y, rows_i, rows_k, n
+        new_i, new_k = [rows_i], [rows_k]
+        for i in range(G.shape[0]):
+            v = viol[i]
+            ks = np.flatnonzero((v > tol) & (v >= np.roll(v, 1)) & (v >= np.roll(v, -1)))
+            new_i.append(np.full(ks.size, i))
+            new_k.append(ks)
+        pairs = np.unique(np.column_stack([np.concatenate(new_i), np.concatenate(new_k)]), axis=0)
+        rows_i, rows_k = pairs[:, 0], pairs[:, 1]
+    msg = (
+        f"optimise_q: the cutting planes did not settle in the rounds left "
+        f"(largest violation {float(np.max(viol, initial=np.inf)):.3g}); raise max_rounds"
+    )
+    raise SolverError(msg)
+
+
+def _rotation(w: Array) -> Array | None:
+    """Half-planes turned to the phase of ``w = 1 + R G`` (per plant), or None if unsafe.
+
+    The unwrapped phase must start and end at 0 (``w`` real positive at DC and
+    Nyquist, zero winding) and change by less than 1.2 rad between grid points,
+    so the curve ``w`` stays in a continuously turning half-plane and the new
+    design keeps zero winding (the previous design stays feasible: its rows
+    are ``|w| >= delta``).
+    """
+    ph = np.unwrap(np.angle(w), axis=1)
+    if np.any(np.abs(ph[:, [0, -1]]) > 1e-6) or np.any(np.abs(np.diff(ph, axis=1)) > 1.2):
+        return None
+    return np.asarray(np.exp(-1j * ph))
+
+
 def optimise_q(
     base: AddOnLoop,
     inverse: InverseModel,
@@ -474,8 +537,9 @@ def optimise_q(
     b0: str | FixedZeros = "1",
     delta: float = 0.1,
     labels: Sequence[str] | None = None,
-    max_rounds: int = 60,
+    max_rounds: int = 200,
     tol: float = 1e-6,
+    rotations: int = 0,
 ) -> OptimisedQ:
     """Minimum predicted PES variance ``Q`` over a Youla basis, robust on every plant variant.
 
@@ -521,6 +585,12 @@ def optimise_q(
     tol : float
         Accepted violation of a robustness row on the grid (the QP imposes
         the rows ``10 tol`` tighter, above DAQP's primal tolerance).
+    rotations : int
+        Sequential-convex refinements: the half-plane of each row is turned to
+        the phase of the previous design's ``1 + R Delta_g_i`` (unwrapped, zero
+        winding) and the QP solved again; each step keeps the previous design
+        feasible, so the variance does not increase (0: the fixed half-plane
+        ``Re(1 + R Delta_g_i) >= delta``).
 
     Returns
     -------
@@ -610,39 +680,31 @@ def optimise_q(
     total = float(br @ br)
     PhiT = Phi @ T  # R on the grid = PhiT @ y
 
+    rot = np.ones((len(plants), nfreq), complex)  # e^{-j phi}: half-plane orientation
     rows_i = np.zeros(0, int)
     rows_k = np.zeros(0, int)
     y = c.copy()
     n_rounds = 0
-    for n_rounds in range(1, max_rounds + 1):  # noqa: B007 - reported
-        if rows_i.size:
-            M = (G[rows_i, rows_k][:, None] * PhiT[rows_k]).real
-            y = _qp(-c, M, np.full(rows_i.size, dl - 1.0 + 10.0 * tol))
-        viol = -((G * (PhiT @ y)[None, :]).real) - (1.0 - dl)
-        if float(np.max(viol, initial=-np.inf)) <= tol:
-            break
-        new_i, new_k = [], []
-        for i in range(len(plants)):
-            v = viol[i]
-            loc = (v > tol) & (v >= np.roll(v, 1)) & (v >= np.roll(v, -1))
-            ks = np.flatnonzero(loc)
-            new_i.append(np.full(ks.size, i))
-            new_k.append(ks)
-        rows_i = np.concatenate([rows_i, *new_i])
-        rows_k = np.concatenate([rows_k, *new_k])
-        pairs = np.unique(np.column_stack([rows_i, rows_k]), axis=0)
-        rows_i, rows_k = pairs[:, 0], pairs[:, 1]
-    else:
-        msg = (
-            f"optimise_q: the cutting planes did not settle in {max_rounds} rounds "
-            f"(largest violation {float(np.max(viol)):.3g}); raise max_rounds"
+    n_rot = 0
+    first = math.nan
+    while True:
+        y, rows_i, rows_k, used = _cutting_planes(
+            c, PhiT, G, rot, dl, tol, rows_i, rows_k, max_rounds - n_rounds
         )
-        raise SolverError(msg)
+        n_rounds += used
+        if n_rot == 0:
+            first = float(np.sum(np.abs(1.0 - (PhiT @ y) * h0) ** 2 * pes.wpsd))
+        if n_rot >= int(rotations):
+            break
+        nxt = _rotation(1.0 + G * (PhiT @ y)[None, :])
+        if nxt is None:
+            break
+        rot, n_rot = nxt, n_rot + 1
     theta = T @ y
     R = PhiT @ y
     var = float(np.sum(np.abs(1.0 - R * h0) ** 2 * pes.wpsd))
     unc = max(total - float(c @ c), 0.0)
-    cert = np.min((1.0 + G * R[None, :]).real, axis=1) if len(plants) else np.zeros(0)
+    cert = np.min((rot * (1.0 + G * R[None, :])).real, axis=1) if len(plants) else np.zeros(0)
 
     # realisation: R = B0 (theta' basis), Q = R (1 + F R)^-1 with F: v -> e_q (= -g_0)
     bm = _basis_model(nf_, pp, dt)
@@ -682,11 +744,13 @@ def optimise_q(
         predicted_variance=var,
         baseline_variance=pes.baseline,
         unconstrained_variance=unc,
+        halfplane_variance=first,
         certificate=np.asarray(cert),
         pole_radius=radii_v,
         nominal_pole_radius=nom_r,
         labels=labs,
         n_rows=int(rows_i.size),
         n_rounds=n_rounds,
+        n_rotations=n_rot,
         solve_seconds=time.perf_counter() - t0,
     )
