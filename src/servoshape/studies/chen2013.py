@@ -115,6 +115,7 @@ from ..plants.nss_loop import (
     nominal_loop,
     notched_plant,
 )
+from ..qopt import OptimisedQ, optimise_q
 from ..report.figures import save_figure
 
 __all__ = [
@@ -123,6 +124,10 @@ __all__ = [
     "HDD_BANDS",
     "HDD_DELAY",
     "HDD_GAIN",
+    "OPT_DELTA",
+    "OPT_N_FIR",
+    "OPT_RADII",
+    "OPT_ROTATIONS",
     "PAPER_TABLE2",
     "ROBUST_FAMILY",
     "ROBUST_GAIN_MARGIN",
@@ -135,6 +140,7 @@ __all__ = [
     "hdd_inverse",
     "nominal_loop",
     "notched_plant",
+    "optimised_design",
     "robust_design",
     "run",
 ]
@@ -178,6 +184,11 @@ ROBUST_FAMILY = RobustFamily(
 )
 ROBUST_MARGIN = 1e-4  # every closed-loop pole radius <= 1 - 1e-4, all 30 cases
 ROBUST_GAIN_MARGIN = 1.5  # ... also with Q scaled by 1.5
+# optimised Q (beyond the paper): Youla basis, certificate, sequential rotations (servoshape.qopt)
+OPT_N_FIR = 64
+OPT_RADII = (0.9, 0.95, 0.98, 0.99)
+OPT_DELTA = 0.1
+OPT_ROTATIONS = 8
 
 # synthetic audio vibration: target PES peaks, resonator -3 dB widths (Hz)
 _AUDIO_PEAKS = (880.0, 1600.0)
@@ -257,6 +268,59 @@ def robust_design(
         labels=[f"variant {v + 1}, gain {g:g}" for v, g in cases],
         margin=ROBUST_MARGIN,
         gain_margin=ROBUST_GAIN_MARGIN,
+    )
+
+
+def optimised_design(
+    baseline_psd: np.ndarray,
+    *,
+    variants: list[DiscreteModel] | None = None,
+    n_fir: int = OPT_N_FIR,
+    rotations: int = OPT_ROTATIONS,
+) -> OptimisedQ:
+    """The convex-optimised ``Q`` on ``nss-v1`` (beyond the paper; :mod:`servoshape.qopt`).
+
+    :func:`servoshape.qopt.optimise_q` with ``m = 3``: ``R`` = ``n_fir`` FIR
+    taps plus fixed pole pairs at the two audio bands (radii
+    :data:`OPT_RADII`), certificate ``Re(1 + R Delta_g_i) >= OPT_DELTA`` on
+    all 30 cases, ``rotations`` sequential half-plane rotations.
+
+    Parameters
+    ----------
+    baseline_psd : numpy.ndarray
+        Baseline PES spectrum on the full-circle grid (``var = mean``), shape (N,).
+    variants : list of DiscreteModel, optional
+        The 30 case plants (built when omitted).
+    n_fir : int
+        FIR taps of the basis.
+    rotations : int
+        Half-plane rotations.
+
+    Returns
+    -------
+    OptimisedQ
+
+    Examples
+    --------
+    >>> w = 2 * np.pi * np.arange(4096) / 4096
+    >>> oq = optimised_design(1.0 + 0.0 * w, n_fir=2, rotations=0)
+    >>> oq.all_stable, oq.pole_radius.size
+    (True, 30)
+    """
+    p = _plant()
+    cases = p.cases()
+    plants = [notched_plant(v, g) for v, g in cases] if variants is None else variants
+    return optimise_q(
+        nominal_loop(),
+        hdd_inverse(),
+        plants,
+        baseline_psd,
+        bands_hz=HDD_BANDS,
+        radii=OPT_RADII,
+        n_fir=n_fir,
+        delta=OPT_DELTA,
+        labels=[f"variant {v + 1}, gain {g:g}" for v, g in cases],
+        rotations=rotations,
     )
 
 
@@ -670,6 +734,58 @@ def _robust_figure(
     ]
 
 
+def _optimised_figure(
+    out: Path,
+    rows: list[dict[str, Any]],
+    opt: dict[str, Any],
+    pes: dict[str, np.ndarray],
+    bound: float,
+    s0: float,
+    fs: float,
+) -> list[dict[str, str]]:
+    """3 sigma of every design beside the bound, and the PES spectra (optimised vs the rest)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    labels = ["baseline", *(str(r["b0"]).split(":")[0] for r in rows), "optimised"]
+    vals = [s0, *(float(r["three_sigma_pct"]) for r in rows), float(opt["three_sigma_pct"])]
+    ok = [True, *(bool(r["stable_all_variants"]) for r in rows), bool(opt["stable_all_variants"])]
+    ax[0].bar(range(len(vals)), vals, color=["C0" if o else "C3" for o in ok])
+    ax[0].axhline(bound, color="k", ls="--", lw=1.0, label=f"MV bound {bound:.2f}")
+    ax[0].axhline(1.15 * bound, color="k", ls=":", lw=1.0, label="1.15 x bound")
+    ax[0].set_xticks(range(len(vals)))
+    ax[0].set_xticklabels(labels, rotation=30, fontsize=7)
+    ax[0].set_ylabel("PES 3 sigma (%TP)")
+    ax[0].legend(fontsize=7)
+    for key, lab in (
+        ("baseline", "baseline"),
+        ("1", "B0 = 1"),
+        ("robust", "grid search"),
+        ("optimised", "optimised"),
+    ):
+        fr, pxx = _welch(pes[key], fs)
+        ax[1].semilogy(fr, pxx, lw=0.8, label=lab)
+    ax[1].set_xlim(0, 4000)
+    ax[1].set_xlabel("frequency (Hz)")
+    ax[1].set_ylabel("PES PSD (%TP^2/Hz)")
+    ax[1].legend(fontsize=7)
+    name = "fig13_optimised_q.png"
+    save_figure(fig, _fig_path(out, name), dpi=110)
+    return [
+        {
+            "file": name,
+            "caption": (
+                "Beyond the paper: simulated PES 3 sigma of the Table 2 designs (red: unstable "
+                "on some of the 30 cases), the grid-searched robust Q and the convex-optimised "
+                "Q beside the minimum-variance bound; PES spectra on the nominal plant"
+            ),
+        }
+    ]
+
+
 # --------------------------------------------------------------------------- run
 
 
@@ -861,10 +977,40 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "simulated_three_sigma_pct": s_rob,
     }
 
+    # beyond the paper: Q by convex optimisation (Youla basis), verified by simulation
+    t0 = time.perf_counter()
+    oq = optimised_design(psd * tp_pct**2, variants=variants)
+    opt_s = time.perf_counter() - t0
+    pes["optimised"] = _simulate(oq.closed_loop(notched_plant()), w)[discard:, 0] * tp_pct
+    s_opt = sigma3(pes["optimised"])
+    opt_radius = [
+        float(np.max(np.abs(oq.closed_loop(Pv).poles()))) for Pv in (notched_plant(), *variants)
+    ]
+    optimised_summary = {
+        **oq.to_dict(),
+        "three_sigma_pct": s_opt,
+        "reduction_pct": 100.0 * (1.0 - s_opt / s0),
+        "ratio_to_mv_bound": s_opt / mv_spec.three_sigma,
+        "goal_three_sigma_pct": 1.15 * mv_spec.three_sigma,
+        "meets_goal": bool(s_opt <= 1.15 * mv_spec.three_sigma and max(opt_radius) < 1.0),
+        "stable_all_variants": bool(max(opt_radius[1:]) < 1.0),
+        "nominal_pole_radius_check": opt_radius[0],
+        "pole_radius_per_case": opt_radius[1:],
+        "case_labels": list(oq.labels),
+        "design_seconds": opt_s,
+        "grid_search_seconds": search_s,
+        "max_s_db_all_variants": float(
+            max(
+                _db(oq.closed_loop(Pv).freqresp(f_s)[:, 0, 0]).max()
+                for Pv in (notched_plant(), *variants)
+            )
+        ),
+    }
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         figs = _hdd_figures(out, designs, base, loops, pes, fs)
         figs += _robust_figure(out, designs["1"], rd, base, variants, inv, fs)
+        figs += _optimised_figure(out, rows, optimised_summary, pes, mv_spec.three_sigma, s0, fs)
     eps = _eps_study(out, quick, np.random.default_rng(_SEED + 1))
     figs += eps.pop("figures")
 
@@ -944,6 +1090,25 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     )
     claims.append(
         {
+            "claim": (
+                "beyond the paper: Q by convex optimisation (Youla basis, "
+                f"{oq.n_fir} FIR taps + {len(oq.poles)} pole pairs, certificate on all "
+                f"{len(variants)} cases): simulated 3 sigma %TP vs 1.15 x MV bound, design s"
+            ),
+            "paper": f"- (MV bound {mv_spec.three_sigma:.2f}; grid search {s_rob:.2f} "
+            f"in {search_s:.1f} s)",
+            "ours": (
+                f"{s_opt:.2f} (bound x {s_opt / mv_spec.three_sigma:.3f}; convex optimum of "
+                f"the basis, fixed half-planes {3 * math.sqrt(oq.halfplane_variance):.2f}, "
+                f"predicted {oq.predicted_three_sigma:.2f}), {opt_s:.1f} s"
+            ),
+            "plant": "nss-v1, 30 cases",
+            "tolerance": "goal <= 1.15 x bound, all 30 cases stable by their poles",
+            "ok": optimised_summary["meets_goal"],
+        }
+    )
+    claims.append(
+        {
             "claim": "EPS constant speed: 3 sigma reduction (%)",
             "paper": "74.77",
             "ours": f"{eps['constant_speed']['reduction_pct']:.2f}",
@@ -972,6 +1137,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "mv_bound_ar_three_sigma_pct": mv_ar.three_sigma,
         "mv_spectrum_total_three_sigma_pct": spec_var_check,
         "robust": robust_summary,
+        "optimised": optimised_summary,
         "baseline": {
             "controller": "PID P=4 I=0.05 D=120 (1/1665 units) x (1-0.4)/(1-0.4z^-1), "
             "gain set for 1.19 kHz crossover",
