@@ -74,6 +74,7 @@ from .plants.atsumi_loop import (
 )
 from .plants.files import load_plant_file
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
+from .qopt import OptimisedQ, optimise_q
 from .report import build_report
 from .seek import ClosedLoop, SeekResult, SeekTable, robust_seek, seek_table
 from .shapers import (
@@ -119,6 +120,7 @@ __all__ = (
     "Margins",
     "Mode",
     "NSSDisturbances",
+    "OptimisedQ",
     "PESMetrics",
     "ParameterError",
     "PathError",
@@ -174,6 +176,7 @@ __all__ = (
     "nss_closed_loop",
     "nss_disturbances",
     "oatf",
+    "optimise_q",
     "overshoot",
     "parse_shaper_spec",
     "pes_metrics",
