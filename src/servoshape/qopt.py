@@ -67,6 +67,7 @@ from .loopshape import (
     FixedZeros,
     InverseModel,
     _check_psd,
+    _fir_model,
     _fixed_part,
     _interconnect,
     _PESModel,
@@ -132,19 +133,6 @@ def _basis_model(n_fir: int, poles: Sequence[tuple[float, float]], dt: float) ->
         C[row, j], C[row, j + 1], D[row, 0] = a1, a2, 1.0
         C[row + 1, j] = 1.0
     return DiscreteModel(A, B, C, D, dt)
-
-
-def _fir(poly: Array, dt: float) -> DiscreteModel:
-    d = poly.size - 1
-    if d == 0:
-        return DiscreteModel(
-            np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), poly.reshape(1, 1), dt
-        )
-    A = np.zeros((d, d))
-    A[1:, :-1] = np.eye(d - 1)
-    B = np.zeros((d, 1))
-    B[0, 0] = 1.0
-    return DiscreteModel(A, B, poly[1:].reshape(1, d), poly[:1].reshape(1, 1), dt)
 
 
 # --------------------------------------------------------------------------- loops
@@ -708,7 +696,7 @@ def optimise_q(
 
     # realisation: R = B0 (theta' basis), Q = R (1 + F R)^-1 with F: v -> e_q (= -g_0)
     bm = _basis_model(nf_, pp, dt)
-    rm = _fir(fz.poly, dt).series(
+    rm = _fir_model(fz.poly, dt).series(
         DiscreteModel(bm.A, bm.B, theta[None, :] @ bm.C, theta[None, :] @ bm.D, dt)
     )
     r_model = DiscreteModel(rm.A, rm.B, rm.C, rm.D, dt, ("xi",), ("v",))
