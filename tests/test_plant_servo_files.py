@@ -173,3 +173,22 @@ def test_profile_and_shaper_take_a_plant_file(capsys: pytest.CaptureFixture[str]
     rc = main(["shaper", "zv:3200:0.03", "--plant", str(EXAMPLE_DRIVE), "--json"])
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["dt"] == drive.input_dt
+
+
+def test_profile_int16_export_is_simulated_before_it_is_written(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    out = tmp_path / "prof.h"
+    argv = ["profile", "--plant", str(EXAMPLE_DRIVE), "--distance", "5", "--out", str(out)]
+    assert main([*argv, "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert out.is_file()
+    for row in data["int16"]["variants"]:
+        assert row["settle_int16"] <= row["settle_float"] + 1
+    # error feedback: the integer command sums to zero like the float one (ends at rest)
+    text = out.read_text()
+    body = text.split("u_q[", 1)[1].split("{", 1)[1].split("}", 1)[0]
+    q = np.array([int(v) for v in body.split(",")])
+    assert int(q.sum()) == 0

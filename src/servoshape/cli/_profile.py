@@ -154,15 +154,27 @@ def profile_cmd(
     if isinstance(res, ShapedProfile):
         data["base_samples"] = base.samples
         data["limits_ok"] = res.limits_ok
-    if p["out"] is not None:
-        export_arrays(
-            p["out"],
-            {"u": res.u, "position": res.position, "velocity": res.velocity},
-            metadata={"samples": res.samples, "method": base.method, "dt": step},
-        )
-        data["out"] = str(p["out"])
     if drive is not None:
         data["plant"] = _simulate_on(drive, res.u, float(p["distance"]))
+    if p["out"] is not None:
+        meta: dict[str, Any] = {"samples": res.samples, "method": base.method, "dt": step}
+        if drive is not None and Path(p["out"]).suffix.lower() == ".h":
+            # the int16 command is what firmware plays: simulate it before writing
+            check = _verify_int16(drive, res.u, float(p["distance"]))
+            q_u = check.pop("q")
+            data["int16"] = check
+            meta["int16_settle_samples"] = [r["settle_int16"] for r in check["variants"]]
+            quantised = {"u": (q_u, check["shift"])}
+        else:
+            check, quantised = None, None
+        if check is None or check["ok"]:
+            export_arrays(
+                p["out"],
+                {"u": res.u, "position": res.position, "velocity": res.velocity},
+                metadata=meta,
+                quantised=quantised,
+            )
+            data["out"] = str(p["out"])
     unit = drive.units.get("output", "track") if drive is not None else "tracks"
 
     def human() -> None:
@@ -186,13 +198,54 @@ def profile_cmd(
             ],
         )
 
+    int16 = data.get("int16") or {}
     emit(
         data,
         p["json_out"],
         human,
-        ok=bool(data.get("limits_ok", True)),
-        failure="the shaped command exceeds the profile's current or velocity limit",
+        ok=bool(data.get("limits_ok", True)) and bool(int16.get("ok", True)),
+        failure=int16.get("message")
+        or "the shaped command exceeds the profile's current or velocity limit",
     )
+
+
+def _verify_int16(drive: Any, u: Any, distance: float) -> dict[str, Any]:
+    """Settle of the float and of the int16 command on every variant (within 1 sample)."""
+    from ..export import dequantise, quantise_int16
+
+    cmd = np.asarray(u, dtype=float)
+    _q, shift = quantise_int16(cmd, "array")
+    # first-order error feedback: each sample carries the rounding error so far, so the
+    # integer command sums exactly to the float one (the rigid body ends at rest) and the
+    # position error stays within n/2 LSB; every value is within one LSB of the float
+    x = cmd * 2.0 ** int(shift)
+    q = np.empty(x.size, dtype=np.int64)
+    carry = 0.0
+    for i, v in enumerate(x):
+        q[i] = int(np.clip(np.round(v + carry), -32767, 32767))
+        carry += v - q[i]
+    back = dequantise(q, shift)
+    fl = _simulate_on(drive, cmd, distance)["variants"]
+    qd = _simulate_on(drive, back, distance)["variants"]
+    rows = []
+    message = ""
+    for a, b in zip(fl, qd, strict=True):
+        sf, sq = a.get("settle_samples"), b.get("settle_samples")
+        rows.append({"variant": a["variant"], "settle_float": sf, "settle_int16": sq})
+        if sf is not None and sq is not None and sq > sf + 1 and not message:
+            message = (
+                f"--out: the int16 command (shift {int(shift)}) settles on {a['variant']!r} at "
+                f"sample {sq}, the float one at {sf} (more than 1 later); nothing written; "
+                "export float (.csv/.npz/.json) or widen the settle band"
+            )
+    return {
+        "ok": not message,
+        "message": message,
+        "q": q,
+        "shift": int(shift),
+        "max_error": float(np.max(np.abs(back - cmd))) if cmd.size else 0.0,
+        "variants": rows,
+    }
 
 
 def _simulate_on(drive: Any, u: Any, distance: float) -> dict[str, Any]:
