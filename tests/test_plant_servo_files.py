@@ -192,3 +192,14 @@ def test_profile_int16_export_is_simulated_before_it_is_written(
     body = text.split("u_q[", 1)[1].split("{", 1)[1].split("}", 1)[0]
     q = np.array([int(v) for v in body.split(",")])
     assert int(q.sum()) == 0
+
+
+def test_simulate_takes_a_plant_file(capsys: pytest.CaptureFixture[str]) -> None:
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    rc = main(["simulate", str(EXAMPLE_DRIVE), "--revolutions", "4", "--json"])
+    out = json.loads(capsys.readouterr().out)
+    assert rc == 0
+    assert out["plant"] == "example-drive"
+    assert len(out["cases"]) == 3 * 3  # variants x loop gains of the file
+    assert all(case["stable"] for case in out["cases"])
