@@ -43,7 +43,8 @@ class SeekDefaults:
         Velocity limit in output units per sample (open-loop seeks and profiles).
     accel_gain : float, optional
         Rigid-body gain in output units per sample^2 per input unit at the
-        seek's sample period (Zhou's ``Kc``); ``None``: from the modal table.
+        plant-input period ``input_dt`` (Zhou's ``Kc``); ``None``: from the modal
+        table (see :meth:`Plant.accel_gain`).
     settle_band : float, optional
         Default half-width of the settle band (output units).
     horizon, control_horizon : int, optional
