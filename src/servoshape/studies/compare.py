@@ -376,18 +376,15 @@ class _Bench:
 
 
 def _rigid_gain(plant: Plant) -> float:
-    """Rigid-body gain in tracks/s^2 per input unit (limits, or the modal table)."""
-    if "accel_gain" in plant.limits:
-        return float(plant.limits["accel_gain"]) / plant.input_dt**2
-    nom = plant.nominal
-    rigid = [m for m in nom.modes if m.freq == 0.0]
-    if not rigid:
+    """Rigid-body gain in tracks/s^2 per input unit (:meth:`Plant.accel_gain` / input_dt^2)."""
+    ka = plant.accel_gain()
+    if ka is None:
         msg = (
             f"plant {plant.name!r}: no rigid-body mode (freq 0) in its modal table and no "
-            "limits['accel_gain']; compare needs a rigid-body gain for the profiles"
+            "seek accel_gain; compare needs a rigid-body gain for the profiles"
         )
         raise ParameterError(msg)
-    return float(nom.gain * sum(m.residue for m in rigid))
+    return ka / plant.input_dt**2
 
 
 def _dominant(plant: Plant, n: int = 2) -> tuple[tuple[float, float], ...]:

@@ -23,7 +23,7 @@ from typing import Any, Literal
 
 import numpy as np
 
-from ._base import BIG, BackEnd, QPResult, SolverStatus, finite_rows, map_status
+from ._base import BackEnd, QPResult, SolverStatus, map_status
 
 Array = np.ndarray
 CVXPY_MODULES = ("cvxpy",)
@@ -101,20 +101,7 @@ def sdp_cvxpy(
             [cp.reshape(v, (n, 1), order="C"), np.eye(n)],
         ]
     )
-    cons = [0.5 * (Mopt + Mopt.T) >> 0]
-    Gf, lof, hif = finite_rows(G, lo, hi)
-    if Gf.shape[0]:
-        fin_u, fin_l = hif < BIG, lof > -BIG
-        if np.any(fin_u):
-            cons.append(Gf[fin_u] @ r <= hif[fin_u])
-        if np.any(fin_l):
-            cons.append(Gf[fin_l] @ r >= lof[fin_l])
-    if np.any(np.isfinite(chi)):
-        m = np.isfinite(chi)
-        cons.append(r[np.flatnonzero(m)] <= chi[m])
-    if np.any(np.isfinite(clo)):
-        m = np.isfinite(clo)
-        cons.append(r[np.flatnonzero(m)] >= clo[m])
+    cons = [0.5 * (Mopt + Mopt.T) >> 0, *_cvxpy_rows(cp, r, G, lo, hi, clo, chi)]
     prob = cp.Problem(cp.Minimize(gamma), cons)
     try:
         prob.solve(solver="CLARABEL", tol_gap_abs=1e-11, tol_gap_rel=1e-11, tol_feas=1e-11)
