@@ -4,10 +4,11 @@ On ``nss-v1`` with the chen2013 study's synthetic audio vibration (the full
 run's disturbance: 220 000 samples, baseline PES scaled to 33.54 %TP), in
 the same run:
 
-* ``optimised_design`` (Youla basis: 64 FIR taps + 8 pole pairs at the
-  audio bands, certificate ``Re(1 + R Delta_g) >= 0.1`` on all 30 cases,
-  8 half-plane rotations), and the same without rotations (the exact convex
-  optimum of the basis, the robust lower bound of the basis);
+* ``optimised_design`` (Youla basis: ``OPT_N_FIR`` FIR taps + 8 pole pairs at
+  the audio bands, certificate ``Re(1 + R Delta_g) >= 0.1`` on all 30 cases,
+  up to ``OPT_ROTATIONS`` half-plane rotations), and the same without
+  rotations (the exact convex optimum of the basis, the robust lower bound of
+  the basis);
 * the anchor: ``robust_design`` (the grid search over 9072 structured Q).
 
 Each design is then simulated in the time domain with the study's
@@ -126,7 +127,7 @@ def main() -> None:
 
     rows = [
         [
-            "optimised Q (Youla basis, 8 rotations)",
+            f"optimised Q (Youla basis, {oq.n_rotations} rotations)",
             f"{oq.theta.size} coefs, {oq.n_rows} rows, 30 cases",
             f"{t_opt:.2f} s",
             "grid search (robust_design)",

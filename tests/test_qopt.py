@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from servoshape import OptimisedQ, optimise_q
@@ -19,7 +21,7 @@ from servoshape.loopshape import (
     stable_inverse,
 )
 from servoshape.lti import DiscreteModel
-from servoshape.qopt import _loop_parts, addon_closed_loop, youla_sensitivity
+from servoshape.qopt import _loop_parts, _rotation, addon_closed_loop, youla_sensitivity
 
 EPS = float(np.finfo(float).eps)
 
@@ -191,3 +193,42 @@ def test_rotated_half_planes_do_not_increase_variance() -> None:
     assert turned.predicted_variance <= fixed.predicted_variance * (1 + 1e-9)
     assert turned.all_stable
     assert np.all(turned.certificate >= 0.5 - 1e-6)
+
+
+@given(
+    mag=st.lists(st.floats(0.1, 10.0), min_size=3, max_size=8),
+    phase=st.lists(st.floats(-math.pi, math.pi), min_size=3, max_size=8),
+)
+def test_rotation_keeps_the_present_design_feasible(mag: list[float], phase: list[float]) -> None:
+    """``Re(rot w) = |w|``: the present design meets the turned rows whenever ``|w| >= delta``."""
+    n = min(len(mag), len(phase))
+    w = (np.asarray(mag[:n]) * np.exp(1j * np.asarray(phase[:n])))[None, :]
+    rot = _rotation(w)
+    assert_allclose(np.abs(rot), 1.0, rtol=4 * EPS)
+    assert_allclose((rot * w).real, np.abs(w), rtol=16 * EPS)
+    assert_allclose((rot * w).imag, 0.0, atol=16 * EPS * float(np.max(np.abs(w))))
+
+
+def test_rotations_stop_when_they_stop_gaining() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    fpk = 0.63 / (2 * np.pi) / base.plant.dt
+    kw: dict[str, Any] = {"bands_hz": [fpk], "radii": [0.9], "n_fir": 6, "delta": 0.5}
+    few = optimise_q(base, inv, plants, psd, rotations=2, **kw)
+    many = optimise_q(base, inv, plants, psd, rotations=100, **kw)
+    assert few.n_rotations <= 2
+    assert many.n_rotations < 100  # the gain rule ended it
+    assert many.predicted_variance <= few.predicted_variance * (1 + 1e-9)
+    assert many.all_stable
+    assert np.all(many.certificate >= 0.5 - 1e-6)
+
+
+def test_sensitivity_from_youla_form_equals_closed_loop() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    fpk = 0.63 / (2 * np.pi) / base.plant.dt
+    oq = optimise_q(base, inv, plants, psd, bands_hz=[fpk], radii=[0.9], n_fir=6, delta=0.5)
+    f = np.linspace(1.0, 499.0, 37)
+    for P in (base.plant, *plants):
+        S_ss = oq.closed_loop(P).freqresp(f)[:, 0, 0]
+        S = oq.sensitivity(f, P)
+        assert_allclose(S, S_ss, rtol=1e-9, atol=1e-12)
+    assert_allclose(oq.sensitivity(f), oq.closed_loop(base.plant).freqresp(f)[:, 0, 0], rtol=1e-9)

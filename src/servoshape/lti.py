@@ -475,6 +475,9 @@ def _same_dt(a: DiscreteModel, b: DiscreteModel) -> None:
         raise ParameterError(msg)
 
 
+_EVAL_CHUNK_BYTES = 64e6
+
+
 def _eval_ss(A: Array, B: Array, C: Array, D: Array, x: Array) -> Array:
     """Evaluate ``C (xI - A)^-1 B + D`` at every point of ``x``; shape (nx, ny, nu)."""
     n = A.shape[0]
@@ -488,9 +491,13 @@ def _eval_ss(A: Array, B: Array, C: Array, D: Array, x: Array) -> Array:
         Bv = np.linalg.solve(V, B)
         out += np.einsum("in,fn,nj->fij", Cv, 1.0 / (x[:, None] - lam[None, :]), Bv)
         return out
+    # per point, in chunks of at most ~64 MB of stacked (xI - A) matrices
     eye = np.eye(n)
-    M = x[:, None, None] * eye[None] - A[None]
-    out += C[None] @ np.linalg.solve(M, np.broadcast_to(B, (x.size, *B.shape)))
+    step = max(1, int(_EVAL_CHUNK_BYTES // (16 * n * n)))
+    for i in range(0, x.size, step):
+        xs = x[i : i + step]
+        M = xs[:, None, None] * eye[None] - A[None]
+        out[i : i + step] += C[None] @ np.linalg.solve(M, np.broadcast_to(B, (xs.size, *B.shape)))
     return out
 
 

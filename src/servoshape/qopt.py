@@ -78,6 +78,7 @@ from .lti import DiscreteModel, delay_line
 Array = np.ndarray
 
 _DEFAULT_RADII = (0.9, 0.95, 0.98, 0.99)
+_ROTATION_GAIN = 1e-4  # a rotation gaining less (relative variance) ends the refinement
 
 
 # --------------------------------------------------------------------------- basis
@@ -321,6 +322,8 @@ class OptimisedQ:
         nominal ``v -> e_q`` map inside (the baseline loop and the inverse).
     controller : DiscreteModel
         The baseline controller it was designed with.
+    plant : DiscreteModel
+        The nominal plant it was designed on.
     inverse : InverseModel
         ``z^-m P_hat^-1``.
     predicted_variance : float
@@ -362,6 +365,7 @@ class OptimisedQ:
     r_model: DiscreteModel
     q_model: DiscreteModel
     controller: DiscreteModel
+    plant: DiscreteModel
     inverse: InverseModel
     predicted_variance: float
     baseline_variance: float
@@ -401,6 +405,36 @@ class OptimisedQ:
     def q(self, freq: Any) -> Array:
         """``Q(e^{-j w})`` at ``freq`` (Hz), shape (nf,), from :attr:`q_model`."""
         return np.asarray(self.q_model.freqresp(freq)[:, 0, 0])
+
+    def sensitivity(self, freq: Any, plant: DiscreteModel | None = None) -> Array:
+        """``S`` of the add-on loop on ``plant`` (nominal if omitted) at ``freq`` (Hz), shape (nf,).
+
+        From the Youla form ``S = S_o,i (1 - R h_0) / (1 + R Delta_g_i)``
+        (module notes): exact, and without the closed loop's state space,
+        whose FIR shift register makes a per-point solve necessary.
+
+        Examples
+        --------
+        >>> from servoshape.loopshape import assemble_loop, stable_inverse
+        >>> P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+        >>> C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+        >>> w = 2 * np.pi * np.arange(512) / 512
+        >>> oq = optimise_q(assemble_loop(P, C), stable_inverse(P, 1),
+        ...                 [P.scale_output(1.2)], 1.0 + 0.0 * w, n_fir=3)
+        >>> f = np.array([10.0, 100.0])
+        >>> Pv = P.scale_output(1.2)
+        >>> S_ss = oq.closed_loop(Pv).freqresp(f)[:, 0, 0]
+        >>> bool(np.allclose(oq.sensitivity(f, Pv), S_ss))
+        True
+        """
+        f = np.atleast_1d(check_finite("freq", freq)).astype(float)
+        P = self.plant if plant is None else plant
+        cache: dict[str, Array] = {}
+        _S0n, g0 = _loop_parts(self.plant, self.controller, self.inverse, f, cache=cache)
+        S0, g = _loop_parts(P, self.controller, self.inverse, f, cache=cache)
+        R = self.r(f)
+        zm = np.exp(-2j * np.pi * f / self.fs * self.delay)
+        return np.asarray(S0 * (1.0 - R * (g0 + zm)) / (1.0 + R * (g - g0)))
 
     def closed_loop(self, plant: DiscreteModel) -> DiscreteModel:
         """The add-on loop with ``plant`` (nominal or a variant): ``[d, w...] -> [pes, u]``."""
@@ -497,19 +531,19 @@ def _cutting_planes(
     raise SolverError(msg)
 
 
-def _rotation(w: Array) -> Array | None:
-    """Half-planes turned to the phase of ``w = 1 + R G`` (per plant), or None if unsafe.
+def _rotation(w: Array) -> Array:
+    """Half-planes turned to the phase of ``w = 1 + R G`` at each grid point (per plant).
 
-    The unwrapped phase must start and end at 0 (``w`` real positive at DC and
-    Nyquist, zero winding) and change by less than 1.2 rad between grid points,
-    so the curve ``w`` stays in a continuously turning half-plane and the new
-    design keeps zero winding (the previous design stays feasible: its rows
-    are ``|w| >= delta``).
+    The next design's rows are ``Re(w_new conj(w) / |w|) >= delta``: then
+    ``Re(w_new / w) > 0``, so ``w_new / w`` cannot encircle the origin and
+    ``w_new`` keeps the winding of ``w`` (zero: argument principle).  The
+    present design stays feasible (its rows read ``|w| >= delta``), so the
+    variance does not increase.  Between grid points the argument needs the
+    grid to resolve the phase of ``w``; :func:`optimise_q` therefore checks
+    every rotated design by its closed-loop poles and keeps the last one that
+    passes.
     """
-    ph = np.unwrap(np.angle(w), axis=1)
-    if np.any(np.abs(ph[:, [0, -1]]) > 1e-6) or np.any(np.abs(np.diff(ph, axis=1)) > 1.2):
-        return None
-    return np.asarray(np.exp(-1j * ph))
+    return np.asarray(np.exp(-1j * np.angle(w)))
 
 
 def optimise_q(
@@ -574,11 +608,13 @@ def optimise_q(
         Accepted violation of a robustness row on the grid (the QP imposes
         the rows ``10 tol`` tighter, above DAQP's primal tolerance).
     rotations : int
-        Sequential-convex refinements: the half-plane of each row is turned to
-        the phase of the previous design's ``1 + R Delta_g_i`` (unwrapped, zero
-        winding) and the QP solved again; each step keeps the previous design
-        feasible, so the variance does not increase (0: the fixed half-plane
-        ``Re(1 + R Delta_g_i) >= delta``).
+        Most sequential-convex refinements: the half-plane of each row is
+        turned to the phase of the previous design's ``1 + R Delta_g_i`` at
+        that frequency and the QP solved again.  Each step keeps the previous
+        design feasible, so the variance does not increase; a step is kept
+        only if its closed loops verify stable, and the refinement stops when
+        a step gains less than ``1e-4`` of the variance (0: the fixed
+        half-plane ``Re(1 + R Delta_g_i) >= delta``).
 
     Returns
     -------
@@ -660,7 +696,9 @@ def optimise_q(
     Ah = h0[:, None] * Phi
     Ar = np.vstack([sw[:, None] * Ah.real, sw[:, None] * Ah.imag])
     br = np.concatenate([sw, np.zeros_like(sw)])
-    U, s, Vt = sla.svd(Ar, full_matrices=False)
+    Qa, Ra = sla.qr(Ar, mode="economic")  # tall: QR first, then the small SVD
+    Ur, s, Vt = sla.svd(Ra)
+    U = Qa @ Ur
     keep = s > s[0] * 1e-10
     U, s, Vt = U[:, keep], s[keep], Vt[keep]
     T = Vt.T / s  # theta = T y
@@ -668,48 +706,57 @@ def optimise_q(
     total = float(br @ br)
     PhiT = Phi @ T  # R on the grid = PhiT @ y
 
-    rot = np.ones((len(plants), nfreq), complex)  # e^{-j phi}: half-plane orientation
-    rows_i = np.zeros(0, int)
-    rows_k = np.zeros(0, int)
-    y = c.copy()
-    n_rounds = 0
-    n_rot = 0
-    first = math.nan
-    while True:
-        y, rows_i, rows_k, used = _cutting_planes(
-            c, PhiT, G, rot, dl, tol, rows_i, rows_k, max_rounds - n_rounds
-        )
-        n_rounds += used
-        if n_rot == 0:
-            first = float(np.sum(np.abs(1.0 - (PhiT @ y) * h0) ** 2 * pes.wpsd))
-        if n_rot >= int(rotations):
-            break
-        nxt = _rotation(1.0 + G * (PhiT @ y)[None, :])
-        if nxt is None:
-            break
-        rot, n_rot = nxt, n_rot + 1
-    theta = T @ y
-    R = PhiT @ y
-    var = float(np.sum(np.abs(1.0 - R * h0) ** 2 * pes.wpsd))
-    unc = max(total - float(c @ c), 0.0)
-    cert = np.min((rot * (1.0 + G * R[None, :])).real, axis=1) if len(plants) else np.zeros(0)
-
-    # realisation: R = B0 (theta' basis), Q = R (1 + F R)^-1 with F: v -> e_q (= -g_0)
     bm = _basis_model(nf_, pp, dt)
-    rm = _fir_model(fz.poly, dt).series(
-        DiscreteModel(bm.A, bm.B, theta[None, :] @ bm.C, theta[None, :] @ bm.D, dt)
-    )
-    r_model = DiscreteModel(rm.A, rm.B, rm.C, rm.D, dt, ("xi",), ("v",))
+    fir0 = _fir_model(fz.poly, dt)
     fixed = _siso(_fixed_part(base.plant, base.controller, inverse), dt)
-    q_model = _q_from_r(r_model, fixed)
 
-    def radius(P: DiscreteModel) -> float:
-        p = addon_closed_loop(P, base.controller, q_model, inverse).poles()
-        return float(np.max(np.abs(p))) if p.size else 0.0
+    def realise(y: Array) -> tuple[DiscreteModel, DiscreteModel, float, Array]:
+        """``R`` and ``Q = R (1 + F R)^-1`` (``F``: ``v -> e_q``, ``= -g_0``), pole radii."""
+        th = T @ y
+        rm = fir0.series(DiscreteModel(bm.A, bm.B, th[None, :] @ bm.C, th[None, :] @ bm.D, dt))
+        r_m = DiscreteModel(rm.A, rm.B, rm.C, rm.D, dt, ("xi",), ("v",))
+        q_m = _q_from_r(r_m, fixed)
 
-    nom_r = radius(base.plant)
-    radii_v = np.array([radius(Pv) for Pv in plants])
-    if not (nom_r < 1.0 and np.all(radii_v < 1.0)):
+        def radius(P: DiscreteModel) -> float:
+            p = addon_closed_loop(P, base.controller, q_m, inverse).poles()
+            return float(np.max(np.abs(p))) if p.size else 0.0
+
+        return r_m, q_m, radius(base.plant), np.array([radius(Pv) for Pv in plants])
+
+    def stable(nom: float, rad: Array) -> bool:
+        return bool(nom < 1.0 and np.all(rad < 1.0))
+
+    def variance(y: Array) -> float:
+        return float(np.sum(np.abs(1.0 - (PhiT @ y) * h0) ** 2 * pes.wpsd))
+
+    rot = np.ones((len(plants), nfreq), complex)  # e^{-j phi}: half-plane orientation
+    y, rows_i, rows_k, n_rounds = _cutting_planes(
+        c, PhiT, G, rot, dl, tol, np.zeros(0, int), np.zeros(0, int), max_rounds
+    )
+    first = variance(y)
+    # sequential convex steps (see _rotation); the closed loops are verified at the
+    # end, walking back to the last step that verifies
+    steps = [(y, rot, int(rows_i.size))]
+    while len(steps) <= int(rotations):
+        nxt = _rotation(1.0 + G * (PhiT @ y)[None, :])
+        try:
+            y2, rows_i, rows_k, used = _cutting_planes(
+                c, PhiT, G, nxt, dl, tol, rows_i, rows_k, max_rounds - n_rounds
+            )
+        except (SolverError, InfeasibleError):
+            break
+        n_rounds += used
+        gain = 1.0 - variance(y2) / variance(y)
+        y = y2
+        steps.append((y, nxt, int(rows_i.size)))
+        if gain < _ROTATION_GAIN:
+            break
+    for n_rot in range(len(steps) - 1, -1, -1):
+        y, rot, n_rows = steps[n_rot]
+        r_model, q_model, nom_r, radii_v = realise(y)
+        if stable(nom_r, radii_v):
+            break
+    else:
         bad = [labs[i] for i in np.flatnonzero(~(radii_v < 1.0))]
         msg = (
             f"optimise_q: the design certified on the grid has closed-loop poles on or "
@@ -717,6 +764,11 @@ def optimise_q(
             "use a finer spectrum grid (larger N) or raise delta"
         )
         raise InfeasibleError(msg, blocking="robust stability", suggestion="finer grid")
+    theta = T @ y
+    R = PhiT @ y
+    var = float(np.sum(np.abs(1.0 - R * h0) ** 2 * pes.wpsd))
+    unc = max(total - float(c @ c), 0.0)
+    cert = np.min((rot * (1.0 + G * R[None, :])).real, axis=1) if len(plants) else np.zeros(0)
     return OptimisedQ(
         theta=np.asarray(theta),
         n_fir=nf_,
@@ -728,6 +780,7 @@ def optimise_q(
         r_model=r_model,
         q_model=q_model,
         controller=base.controller,
+        plant=base.plant,
         inverse=inverse,
         predicted_variance=var,
         baseline_variance=pes.baseline,
@@ -737,7 +790,7 @@ def optimise_q(
         pole_radius=radii_v,
         nominal_pole_radius=nom_r,
         labels=labs,
-        n_rows=int(rows_i.size),
+        n_rows=n_rows,
         n_rounds=n_rounds,
         n_rotations=n_rot,
         solve_seconds=time.perf_counter() - t0,

@@ -185,10 +185,10 @@ ROBUST_FAMILY = RobustFamily(
 ROBUST_MARGIN = 1e-4  # every closed-loop pole radius <= 1 - 1e-4, all 30 cases
 ROBUST_GAIN_MARGIN = 1.5  # ... also with Q scaled by 1.5
 # optimised Q (beyond the paper): Youla basis, certificate, sequential rotations (servoshape.qopt)
-OPT_N_FIR = 64
+OPT_N_FIR = 128
 OPT_RADII = (0.9, 0.95, 0.98, 0.99)
 OPT_DELTA = 0.1
-OPT_ROTATIONS = 8
+OPT_ROTATIONS = 10
 
 # synthetic audio vibration: target PES peaks, resonator -3 dB widths (Hz)
 _AUDIO_PEAKS = (880.0, 1600.0)
@@ -983,9 +983,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     opt_s = time.perf_counter() - t0
     pes["optimised"] = _simulate(oq.closed_loop(notched_plant()), w)[discard:, 0] * tp_pct
     s_opt = sigma3(pes["optimised"])
-    opt_radius = [
-        float(np.max(np.abs(oq.closed_loop(Pv).poles()))) for Pv in (notched_plant(), *variants)
-    ]
+    # the design's own verification: closed-loop poles of the nominal loop and every case
+    opt_radius = [oq.nominal_pole_radius, *(float(r) for r in oq.pole_radius)]
     optimised_summary = {
         **oq.to_dict(),
         "three_sigma_pct": s_opt,
@@ -1000,10 +999,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "design_seconds": opt_s,
         "grid_search_seconds": search_s,
         "max_s_db_all_variants": float(
-            max(
-                _db(oq.closed_loop(Pv).freqresp(f_s)[:, 0, 0]).max()
-                for Pv in (notched_plant(), *variants)
-            )
+            max(_db(oq.sensitivity(f_s, Pv)).max() for Pv in (notched_plant(), *variants))
         ),
     }
     with warnings.catch_warnings():
