@@ -7,8 +7,8 @@ the same run:
 * ``optimised_design`` (Youla basis: ``OPT_N_FIR`` FIR taps + 8 pole pairs at
   the audio bands, certificate ``Re(1 + R Delta_g) >= 0.1`` on all 30 cases,
   up to ``OPT_ROTATIONS`` half-plane rotations), and the same without
-  rotations (the exact convex optimum of the basis, the robust lower bound of
-  the basis);
+  rotations (the exact convex optimum of the basis under the fixed half-plane
+  certificate; the rotations leave that certificate for a pointwise one);
 * the anchor: ``robust_design`` (the grid search over 9072 structured Q).
 
 Each design is then simulated in the time domain with the study's
@@ -136,7 +136,7 @@ def main() -> None:
             check(s_opt, r_opt) + f"; predicted {oq.predicted_three_sigma:.2f}",
         ],
         [
-            "optimised Q, fixed half-planes (convex optimum = robust bound of the basis)",
+            "optimised Q, fixed half-planes (convex optimum under Re(1 + R Δg) >= δ)",
             f"{oq0.theta.size} coefs, {oq0.n_rows} rows, 30 cases",
             f"{t_opt0:.2f} s",
             "grid search (robust_design)",
@@ -158,7 +158,10 @@ def main() -> None:
         f"nss-v1, synthetic audio vibration of the chen2013 study (baseline {d['baseline']:.2f} "
         f"%TP 3σ), m = 3. The basis optimum without any robustness rows (nominal plant only) is "
         f"{oq.unconstrained_three_sigma:.2f} %TP predicted: the distance from it to the rows "
-        "above is the price of the certificate on the 30 cases."
+        "above is the price of the certificate on the 30 cases. Each rotation turns the "
+        "half-plane at every grid point to the phase of the previous design's 1 + R Δg_i "
+        "(the ratio of the two Nyquist curves stays in Re > 0, so neither winds); the "
+        "rotated design is kept only if its 31 closed loops verify by their poles."
     )
     if args.json:
         print(json.dumps(rows, indent=1))
