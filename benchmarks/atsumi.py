@@ -84,7 +84,8 @@ def run(repeats: int, port_json: str | None, with_q: bool) -> dict[str, Any]:
             t0 = time.perf_counter()
             s = study(Path(tmp))
             out["q_study_s"] = time.perf_counter() - t0
-        out["q"] = {k: s[k] for k in ("baseline", "q_filter", "reduction_pct", "design")}
+        keys = ("baseline", "q_filter", "reduction_pct", "design", "optimised_q")
+        out["q"] = {k: s[k] for k in keys}
         out["q"]["design_grid_s"] = s["timing_s"]["design_grid"]
     return out
 
@@ -129,6 +130,22 @@ def rows_of(r: dict[str, Any]) -> list[list[str]]:
                 f"{q['reduction_pct']:.1f} % lower; all 9 stable: {q['q_filter']['all_stable']}; "
                 f"PZT < 50 nm: {q['q_filter']['pzt_within_limit']}; "
                 f"design grid {q['design_grid_s']:.0f} s",
+            ]
+        )
+        o = q["optimised_q"]
+        rows.append(
+            [
+                "optimised Q (servoshape.optimise_q) on the PZT path, same bands",
+                f"{o['n_fir']} FIR taps + {o['pole_pairs']} pole pairs, δ {o['delta']:g}, "
+                f"{o['n_rotations']} rotations; certificate on all 9 cases",
+                f"worst {o['sigma3_pct']:.4f} %TP (case {o['case']}), "
+                f"PZT {o['pzt_stroke_nm']:.2f} nm; design {o['design_seconds']:.1f} s",
+                "Q add-on of the grid (row above)",
+                f"worst {q['q_filter']['sigma3_pct']:.4f} %TP; design {q['design_grid_s']:.0f} s",
+                f"{q['design_grid_s'] / o['design_seconds']:.1f}x faster",
+                f"{o['reduction_pct']:.1f} % below the example controllers; all 9 stable: "
+                f"{o['all_stable']}; PZT < 50 nm: {o['pzt_within_limit']}; predicted case 2 "
+                f"{o['predicted_case2_sigma3_pct']:.2f} %TP (sampled PES)",
             ]
         )
     return rows

@@ -243,3 +243,29 @@ def test_q_study_quick(tmp_path: Path) -> None:
     assert s["q_filter"]["sigma3_pct"] < 0.9 * s["baseline"]["sigma3_pct"]
     assert (tmp_path / "candidates.csv").read_text().startswith("alpha_5850,")
     assert len((tmp_path / "cases.csv").read_text().splitlines()) == 10
+    # the optimised Q (servoshape.qopt on the VCM-closed PZT path) beside the grid design
+    o = s["optimised_q"]
+    assert o["all_stable"] is True
+    assert o["pzt_within_limit"] is True
+    assert o["sigma3_pct"] < 0.9 * s["baseline"]["sigma3_pct"]
+    assert len((tmp_path / "cases.csv").read_text().splitlines()[0].split(",")) == 7
+
+
+@pytest.mark.parametrize("case", [2, 7])
+def test_pzt_equivalent_plant_has_the_dual_stage_poles(case: int) -> None:
+    """The add-on loop on ``P_eq = P_p/(1 + P_v C_v)`` is the dual-stage loop with the add-on."""
+    from servoshape.loopshape import design_q, stable_inverse
+    from servoshape.plants.atsumi import TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
+    from servoshape.qopt import addon_closed_loop
+    from servoshape.studies import atsumi2022 as st
+
+    c = atsumi_controllers()
+    inv = stable_inverse(st._pzt_path(2), 1)
+    q = design_q(list(st.BANDS_HZ), (0.93, 0.975), 1, 1.0 / TS, gain=0.7).to_model()
+    ours = addon_closed_loop(st.pzt_equivalent_plant(case), c["cd_pzt"], q, inv).poles()
+    ctl = {**c, "cd_pzt": al.addon_controller(c["cd_pzt"], q, inv.model, 1)}
+    ref = al.dual_stage_loop(atsumi_vcm(case), atsumi_pzt(case), **ctl).poles()
+    assert ours.size == ref.size
+    # lightly damped poles: compare the sorted moduli to the eigenvalue sensitivity of a
+    # non-normal matrix of this size (a few 1e-8)
+    assert_allclose(np.sort(np.abs(ours)), np.sort(np.abs(ref)), atol=1e-6)

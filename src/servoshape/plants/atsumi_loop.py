@@ -41,6 +41,7 @@ __all__ = [
     "atsumi_disturbances",
     "dual_stage_loop",
     "evaluate_atsumi",
+    "sampled_pes",
 ]
 
 import math
@@ -566,7 +567,15 @@ _MAX_COND = 1e9  # largest accepted eigenvector condition number for the modal r
 def _run_lifted(
     lp: _Lifted, W: Array, d: Array, dp: Array, fine_start: int, n_win: int
 ) -> tuple[float, float]:
-    """Simulate one lifted loop; 3 sigma of ``y_c`` (m) and max ``|y_pzt|`` in the window.
+    """Simulate one lifted loop; 3 sigma of ``y_c`` (m) and max ``|y_pzt|`` in the window."""
+    Y = _simulate_lifted(lp, W, d)
+    yc = (Y[:, :FINE] + dp).reshape(-1)[fine_start : fine_start + n_win]
+    yp = Y[:, FINE:].reshape(-1)[fine_start : fine_start + n_win]
+    return 3.0 * float(np.std(yc)), float(np.max(np.abs(yp)))
+
+
+def _simulate_lifted(lp: _Lifted, W: Array, d: Array) -> Array:
+    """The lifted loop's outputs per period, shape (K, 2 FINE): ``y`` then ``y_pzt`` fine steps.
 
     Exact: the stable closed loop is run in its own (modal) coordinates, one
     first-order recursion per pole by :func:`scipy.signal.lfilter` (no
@@ -596,9 +605,7 @@ def _run_lifted(
             x = lp.A @ x + drive[k]
         Y = X @ lp.C.T
     Y += W @ lp.Dw.T + d[:, None] * lp.Dd[None, :]
-    yc = (Y[:, :FINE] + dp).reshape(-1)[fine_start : fine_start + n_win]
-    yp = Y[:, FINE:].reshape(-1)[fine_start : fine_start + n_win]
-    return 3.0 * float(np.std(yc)), float(np.max(np.abs(yp)))
+    return np.asarray(Y)
 
 
 def evaluate_atsumi(
@@ -731,3 +738,55 @@ def evaluate_atsumi(
             "multirate": MULTIRATE,
         },
     )
+
+
+def sampled_pes(
+    case: int = 2,
+    *,
+    t_sim: float = T_SIM,
+    t_discard: float = T_DISCARD,
+    seed: int | None = None,
+) -> Array:
+    """The PES ``e = -(y_d + d_p) + d_RRO`` at ``Ts`` of one case with the example controllers (m).
+
+    The same exact lifted loop and streams as :func:`evaluate_atsumi`; the
+    samples before ``t_discard`` are dropped.  Its spectrum is the baseline
+    PES spectrum a ``Q`` design weights (every disturbance reaches the PES
+    through ``S``).
+
+    Parameters
+    ----------
+    case : int
+        Benchmark case number (1..9).
+    t_sim, t_discard : float
+        Simulated and discarded time in s.
+    seed : int, optional
+        Another noise realisation (see :func:`atsumi_disturbances`).
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (K,), one value per ``Ts`` after ``t_discard``.
+
+    Examples
+    --------
+    >>> e = sampled_pes(2, t_sim=0.03, t_discard=0.01)
+    >>> e.shape, bool(np.std(e) > 0.0)
+    ((1009,), True)
+    """
+    if case not in CASE_ORDER:
+        msg = f"case must be a benchmark case number among {sorted(CASE_ORDER)}; got {case!r}"
+        raise ParameterError(msg)
+    ts_, td = float(t_sim), float(t_discard)
+    if not 0.0 <= td < ts_:
+        msg = f"t_discard must lie in [0, t_sim) = [0, {ts_:g}) s; got {td!r}"
+        raise ParameterError(msg)
+    ctl = atsumi_controllers()
+    dist = atsumi_disturbances(ts_, seed=seed)
+    k_slow = dist.rro.size
+    pad = k_slow * FINE - dist.df.size
+    W = np.concatenate([dist.w_rv, np.zeros(pad)]).reshape(k_slow, FINE)
+    dpf = np.concatenate([dist.dp, np.zeros(pad)]).reshape(k_slow, FINE)
+    d = dpf[:, 0] - dist.rro
+    Y = _simulate_lifted(_lifted_loop(atsumi_vcm(case), atsumi_pzt(case), ctl), W, d)
+    return np.asarray(-(Y[:, 0] + d))[round(td / TS) :]

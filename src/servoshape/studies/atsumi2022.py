@@ -32,22 +32,39 @@ Q filter on the fan-induced vibration (beyond the benchmark)
 
 from __future__ import annotations
 
-__all__ = ["ALPHAS_5850", "ALPHAS_6660", "BANDS_HZ", "GAINS", "design_candidates", "run"]
+__all__ = [
+    "ALPHAS_5850",
+    "ALPHAS_6660",
+    "BANDS_HZ",
+    "GAINS",
+    "design_candidates",
+    "optimised_design",
+    "pzt_equivalent_plant",
+    "run",
+]
 
 import csv
 import itertools
+import math
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from scipy import signal
 
 from .._io import atomic_open
-from ..loopshape import design_q, stable_inverse
+from ..loopshape import _interconnect, assemble_loop, design_q, stable_inverse
 from ..lti import DiscreteModel, c2d, lift
 from ..plants import get_plant
-from ..plants.atsumi import TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
-from ..plants.atsumi_loop import addon_controller, dual_stage_loop, evaluate_atsumi
+from ..plants.atsumi import TRACK_PITCH, TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
+from ..plants.atsumi_loop import (
+    addon_controller,
+    dual_stage_loop,
+    evaluate_atsumi,
+    sampled_pes,
+)
+from ..qopt import OptimisedQ, optimise_q
 
 BANDS_HZ = (5850.0, 6660.0)
 ALPHAS_5850 = (0.3, 0.4, 0.5, 0.6)
@@ -55,12 +72,84 @@ ALPHAS_6660 = (0.95, 0.965, 0.975)
 GAINS = (0.5, 0.7, 0.85, 1.0)
 DELAY = 1
 SELECT_SEED = 1
+# optimised Q (servoshape.qopt) on the PZT path: basis and certificate
+OPT_N_FIR = 32
+OPT_RADII = (0.9, 0.95, 0.98, 0.99)
+OPT_DELTA = 0.1
+OPT_ROTATIONS = 10
+OPT_PSD_POINTS = 1 << 12  # Welch segment of the baseline PES spectrum
 
 
 def _pzt_path(case: int = 2) -> DiscreteModel:
     """The PZT path at ``Ts``: ``F_mp`` then the PZT (ZOH at ``Ts/2``), lifted (input held)."""
     c = atsumi_controllers()
     return lift(c["fm_pzt"].series(c2d(atsumi_pzt(case), TS / 2)), 2)
+
+
+def pzt_equivalent_plant(case: int = 2) -> DiscreteModel:
+    """The PZT path seen with the VCM loop closed: ``P_eq = P_p / (1 + P_v C_v)`` at ``Ts``.
+
+    The dual-stage loop is the single loop ``P_eq``, ``C_p`` with the
+    disturbance filtered by ``1/(1 + L_v)``, so ``1/(1 + P_eq C_p) (1 + L_v)^-1
+    = 1/(1 + L_v + L_p)``: the add-on theory (and :func:`servoshape.optimise_q`)
+    applies with ``P = P_eq`` and the PZT inverse ``z^-m P_p^-1`` (``g != 0``
+    even with an exact PZT model: the VCM path is part of it).  Realised as
+    the feedback interconnection (not reduced), so its closed loops have the
+    poles of the dual-stage loop; ``P_eq`` alone is unstable (the VCM loop is
+    unstable without the PZT path).
+
+    Examples
+    --------
+    >>> from servoshape.loopshape import assemble_loop
+    >>> c = atsumi_controllers()
+    >>> loop = assemble_loop(pzt_equivalent_plant(2), c["cd_pzt"])
+    >>> bool(np.max(np.abs(loop.poles())) < 1.0)
+    True
+    """
+    c = atsumi_controllers()
+    pp = _pzt_path(case)
+    pv = lift(c["fm_vcm"].series(c2d(atsumi_vcm(case), TS / 2)), 2)
+    # blocks [P_p, P_v, C_v]: P_p sees u, P_v sees C_v's output, C_v sees -(y_p + y_v)
+    mx = np.zeros((3, 3))
+    nx = np.zeros((3, 1))
+    nx[0, 0], mx[1, 2], mx[2, 0], mx[2, 1] = 1.0, 1.0, -1.0, -1.0
+    g = _interconnect([pp, pv, c["cd_vcm"]], mx, nx, np.array([[1.0, 1.0, 0.0]]), np.zeros((1, 1)))
+    return DiscreteModel(g.A, g.B, g.C, g.D, TS, ("u_pzt",), ("y",))
+
+
+def optimised_design(*, t_sim: float = 1.1, seed: int = SELECT_SEED) -> OptimisedQ:
+    """The convex-optimised ``Q`` (:func:`servoshape.optimise_q`) on the PZT path, all 9 cases.
+
+    Minimises the predicted case-2 PES variance under the baseline PES
+    spectrum (Welch, ``OPT_PSD_POINTS`` per segment, of :func:`sampled_pes` on
+    noise ``seed``, not the benchmark's streams the design is reported on),
+    with the certificate ``Re(1 + R Delta_g_i) >= OPT_DELTA`` on all nine
+    cases (trivial on case 2); FIR taps plus fixed pole pairs at the two fan
+    bands.  The closed loops of the nine cases are verified by their poles.
+
+    Examples
+    --------
+    >>> oq = optimised_design(t_sim=0.1)
+    >>> oq.all_stable, oq.pole_radius.size
+    (True, 9)
+    """
+    e = sampled_pes(2, t_sim=t_sim, t_discard=min(0.1, t_sim / 4), seed=seed)
+    nper = min(OPT_PSD_POINTS, 1 << int(math.log2(e.size // 4)))
+    _f, psd = signal.welch(e / TRACK_PITCH * 100.0, fs=1.0, nperseg=nper, return_onesided=False)
+    c = atsumi_controllers()
+    plants = [pzt_equivalent_plant(n) for n in range(1, 10)]
+    return optimise_q(
+        assemble_loop(plants[1], c["cd_pzt"]),
+        stable_inverse(_pzt_path(2), DELAY),
+        plants,
+        psd,
+        bands_hz=BANDS_HZ,
+        radii=OPT_RADII,
+        n_fir=OPT_N_FIR,
+        delta=OPT_DELTA,
+        labels=[f"case {n}" for n in range(1, 10)],
+        rotations=OPT_ROTATIONS,
+    )
 
 
 def design_candidates(
@@ -158,6 +247,12 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     best = min(ok, key=lambda r: r["select_worst_pct"])
     t_design = time.perf_counter() - t0
     after = evaluate_atsumi(p, cd_pzt=best["controller"], t_sim=t_sim, t_discard=t_discard)
+    t0 = time.perf_counter()
+    oq = optimised_design(t_sim=t_sel)
+    t_opt = time.perf_counter() - t0
+    c_opt = addon_controller(atsumi_controllers()["cd_pzt"], oq.q_model, oq.inverse.model, DELAY)
+    opt = evaluate_atsumi(p, cd_pzt=c_opt, t_sim=t_sim, t_discard=t_discard)
+    o_sum = opt.summary()
     with atomic_open(out / "candidates.csv", "w") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["alpha_5850", "alpha_6660", "k", "m", "max_pole_radius", "worst_pct_seed1"])
@@ -173,6 +268,9 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 ]
             )
     rows = _case_rows(base, after)
+    for row, s3, st in zip(rows, opt.sigma3, opt.pzt_stroke, strict=True):
+        row["sigma3_optimised_pct"] = float(s3)
+        row["pzt_optimised_nm"] = float(st * 1e9)
     with atomic_open(out / "cases.csv", "w") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(list(rows[0]))
@@ -189,6 +287,21 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         "q_filter": a_sum["worst"]
         | {"all_stable": a_sum["all_stable"], "pzt_within_limit": a_sum["pzt_within_limit"]},
         "reduction_pct": red,
+        "optimised_q": o_sum["worst"]
+        | {
+            "all_stable": o_sum["all_stable"],
+            "pzt_within_limit": o_sum["pzt_within_limit"],
+            "reduction_pct": 100.0 * (1.0 - opt.worst_sigma3 / base.worst_sigma3),
+            "predicted_case2_sigma3_pct": oq.predicted_three_sigma,
+            "baseline_case2_sigma3_pct": 3.0 * math.sqrt(oq.baseline_variance),
+            "n_fir": oq.n_fir,
+            "pole_pairs": len(oq.poles),
+            "delta": oq.delta,
+            "n_rotations": oq.n_rotations,
+            "design_seconds": t_opt,
+            "max_pole_radius": float(max(oq.nominal_pole_radius, *oq.pole_radius)),
+            "designed_on": f"case 2 PES spectrum, seed {SELECT_SEED}, {t_sel:g} s",
+        },
         "design": {
             "bands_hz": list(BANDS_HZ),
             "alpha": [best["alpha_5850"], best["alpha_6660"]],
@@ -203,7 +316,11 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "selected_on": f"seed {SELECT_SEED}, {t_sel:g} s",
         },
         "cases": rows,
-        "timing_s": {"evaluate_9_cases": t_eval, "design_grid": t_design},
+        "timing_s": {
+            "evaluate_9_cases": t_eval,
+            "design_grid": t_design,
+            "design_optimised": t_opt,
+        },
         "figures": [],
         "claims": [
             {
@@ -217,6 +334,14 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 "paper": "—",
                 "ours": f"{after.worst_sigma3:.4f} %TP ({red:.1f} % lower), "
                 f"PZT {a_sum['worst']['pzt_stroke_nm']:.1f} nm",
+                "plant": p.name,
+            },
+            {
+                "claim": "… with the optimised Q (Youla basis, certificate on all 9 cases)",
+                "paper": "—",
+                "ours": f"{opt.worst_sigma3:.4f} %TP "
+                f"({100.0 * (1.0 - opt.worst_sigma3 / base.worst_sigma3):.1f} % lower), "
+                f"PZT {o_sum['worst']['pzt_stroke_nm']:.1f} nm",
                 "plant": p.name,
             },
         ],
