@@ -137,7 +137,7 @@ def rows_of(r: dict[str, Any]) -> list[list[str]]:
             [
                 "optimised Q (servoshape.optimise_q) on the PZT path, same bands",
                 f"{o['n_fir']} FIR taps + {o['pole_pairs']} pole pairs, δ {o['delta']:g}, "
-                f"{o['n_rotations']} rotations; certificate on all 9 cases",
+                f"rotations {o['n_rotations']}; certificate on all 9 cases",
                 f"worst {o['sigma3_pct']:.4f} %TP (case {o['case']}), "
                 f"PZT {o['pzt_stroke_nm']:.2f} nm; design {o['design_seconds']:.1f} s",
                 "Q add-on of the grid (row above)",
@@ -178,7 +178,10 @@ def main() -> None:
             "ours by <= 0.0013 %TP only through its PZT DC normalisation (with its gains ours "
             "match its 4 printed decimals; tests/test_plant_atsumi.py).  Q row: "
             "servoshape.studies.atsumi2022 (grid over alpha and k, every candidate checked on "
-            "all 9 cases, ranked on noise seed 1, reported on the benchmark's streams)."
+            "all 9 cases, ranked on noise seed 1, reported on the benchmark's streams).  "
+            "Optimised-Q row: servoshape.studies.atsumi2022.optimised_design "
+            "(servoshape.optimise_q on the PZT path with the VCM loop closed, designed on the "
+            "case-2 PES spectrum of noise seed 1, reported on the benchmark's streams)."
         )
         update_section(
             "atsumi",
