@@ -47,6 +47,7 @@ import csv
 import itertools
 import math
 import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -117,7 +118,9 @@ def pzt_equivalent_plant(case: int = 2) -> DiscreteModel:
     return DiscreteModel(g.A, g.B, g.C, g.D, TS, ("u_pzt",), ("y",))
 
 
-def optimised_design(*, t_sim: float = 1.1, seed: int = SELECT_SEED) -> OptimisedQ:
+def optimised_design(
+    *, t_sim: float = 1.1, seed: int = SELECT_SEED, cases: Sequence[int] = tuple(range(1, 10))
+) -> OptimisedQ:
     """The convex-optimised ``Q`` (:func:`servoshape.optimise_q`) on the PZT path, all 9 cases.
 
     Minimises the predicted case-2 PES variance under the baseline PES
@@ -127,19 +130,33 @@ def optimised_design(*, t_sim: float = 1.1, seed: int = SELECT_SEED) -> Optimise
     cases (trivial on case 2); FIR taps plus fixed pole pairs at the two fan
     bands.  The closed loops of the nine cases are verified by their poles.
 
+    Parameters
+    ----------
+    t_sim : float
+        Simulated time of the spectrum's record (s; a quarter, at most 0.1 s, discarded).
+    seed : int
+        Noise realisation of the record
+        (:func:`servoshape.plants.atsumi_loop.atsumi_disturbances`).
+    cases : sequence of int
+        Benchmark cases carrying the certificate (case 2 is the nominal model).
+
+    Returns
+    -------
+    OptimisedQ
+
     Examples
     --------
-    >>> oq = optimised_design(t_sim=0.1)
-    >>> oq.all_stable, oq.pole_radius.size
-    (True, 9)
+    >>> oq = optimised_design(t_sim=0.1, cases=(2, 9))
+    >>> oq.all_stable, oq.pole_radius.size, oq.predicted_three_sigma < 10.0
+    (True, 2, True)
     """
     e = sampled_pes(2, t_sim=t_sim, t_discard=min(0.1, t_sim / 4), seed=seed)
     nper = min(OPT_PSD_POINTS, 1 << int(math.log2(e.size // 4)))
     _f, psd = signal.welch(e / TRACK_PITCH * 100.0, fs=1.0, nperseg=nper, return_onesided=False)
     c = atsumi_controllers()
-    plants = [pzt_equivalent_plant(n) for n in range(1, 10)]
+    plants = [pzt_equivalent_plant(n) for n in cases]
     return optimise_q(
-        assemble_loop(plants[1], c["cd_pzt"]),
+        assemble_loop(pzt_equivalent_plant(2), c["cd_pzt"]),
         stable_inverse(_pzt_path(2), DELAY),
         plants,
         psd,
@@ -147,7 +164,7 @@ def optimised_design(*, t_sim: float = 1.1, seed: int = SELECT_SEED) -> Optimise
         radii=OPT_RADII,
         n_fir=OPT_N_FIR,
         delta=OPT_DELTA,
-        labels=[f"case {n}" for n in range(1, 10)],
+        labels=[f"case {n}" for n in cases],
         rotations=OPT_ROTATIONS,
     )
 

@@ -979,7 +979,9 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
 
     # beyond the paper: Q by convex optimisation (Youla basis), verified by simulation
     t0 = time.perf_counter()
-    oq = optimised_design(psd * tp_pct**2, variants=variants)
+    # quick: a short basis (smoke test of the path; the full run is the measured design)
+    q_kw = {"n_fir": 24, "rotations": 2} if quick else {}
+    oq = optimised_design(psd * tp_pct**2, variants=variants, **q_kw)
     opt_s = time.perf_counter() - t0
     pes["optimised"] = _simulate(oq.closed_loop(notched_plant()), w)[discard:, 0] * tp_pct
     s_opt = sigma3(pes["optimised"])
