@@ -199,6 +199,17 @@ def _numeric_cases() -> list[Any]:
     cmp = ["compare", "--plant", "zhou2005", "--distance", "2e4", "--quick", "--no-variants"]
     add("compare", cmp, "--distance", [NAN, INF, "1e300", "0"])
     add("compare", cmp, "--settle-band", [NAN, "0", "-1"])
+    pop = ["population", "zhou2005", "--distance", "200", "--design", "2", "--verify", "2"]
+    pop += ["--workers", "1"]
+    add("population", pop, "--distance", [NAN, INF, "0", "1e300"], "target", "control_horizon")
+    add("population", pop, "--settle-band", [NAN, "0", "-1"])
+    add("population", pop, "--freq-scatter", [NAN, "-0.1", "1.5"], "freq_spread")
+    add("population", pop, "--damping-scatter", [NAN, "1"], "zeta_spread")
+    add("population", pop, "--design", ["0", "-1", "1000000000"], "n_design")
+    add("population", pop, "--verify", ["0", "1000000000"], "n_verify")
+    add("population", pop, "--margin", [NAN, "1", "-0.1"])
+    add("population", pop, "--workers", ["0"])
+    add("population", pop, "--bound-tuples", ["-1"])
     ident = ["identify", "{step}", "--dt", "1e-3", "--out", "m.json"]
     add("identify", ident, "--dt", [NAN, INF, "-1"])
     add("identify", ident, "--step", [NAN, INF, "0"])
@@ -361,6 +372,7 @@ def test_bad_config_file_for_every_command(
         "seek": ["--target", "1", "--settle-band", "0.1"],
         "plant fit": ["x.csv"],
         "seek-table": ["--lengths", "1", "--settle-band", "0.1"],
+        "population": ["zhou2005"],
     }
     argv[len(cmd.split()) : len(cmd.split())] = positional.get(cmd, [])
     before = _files(tmp_path)

@@ -112,3 +112,90 @@ def test_small_scenario_design_settles_every_scenario() -> None:
         s = settle_samples(Y, target, band)
         assert np.all((s >= 0) & (s <= res.k_star))
     assert np.all(np.abs(res.r) <= 1.0 + 1e-7)
+
+
+def test_hold_command_ends_by_k_star_and_free_is_no_later() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.02, zeta_spread=0.05)
+    kw = {"n_design": 4, "n_verify": 4, "margin": 0.2, "control_horizon": 110}
+    kw |= {"tail_rows": 120, "tail": 400}
+    hold = scenario_seek(fam, 200.0, 0.1, **kw)  # type: ignore[arg-type]
+    free = scenario_seek(fam, 200.0, 0.1, hold=False, **kw)  # type: ignore[arg-type]
+    assert np.all(hold.r[hold.k_star :] == 0.0)
+    # the free command relaxes the hold LP: its nominal bound is no later
+    assert free.nominal_k_star <= hold.nominal_k_star
+    assert free.k_star >= free.nominal_k_star
+
+
+def test_corners_are_the_box_vertices() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.1, zeta_spread=0.3)
+    nom = np.array([m.freq for m in fam.plant.nominal.modes if m.freq > 0])
+    zn = np.array([m.zeta for m in fam.plant.nominal.modes if m.freq > 0])
+    cs = fam.corners([0, 1])
+    assert len(cs) == 16
+    seen = set()
+    for c in cs:
+        f = np.array([m.freq for m in c.modes if m.freq > 0]) / nom
+        z = np.array([m.zeta for m in c.modes if m.freq > 0]) / zn
+        assert_allclose(f[2:], 1.0, rtol=1e-12)
+        assert_allclose(np.abs(f[:2] - 1.0), 0.1, rtol=1e-9)
+        assert_allclose(np.abs(z[:2] - 1.0), 0.3, rtol=1e-9)
+        seen.add(tuple(np.round(np.r_[f[:2], z[:2]], 6)))
+    assert len(seen) == 16
+    with pytest.raises(ParameterError, match="corner modes"):
+        fam.corners([0, 0])
+    with pytest.raises(ParameterError, match="corner modes"):
+        fam.corners([7])
+
+
+def test_corner_scenarios_are_met_in_the_design_band() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.05, zeta_spread=0.1)
+    res = scenario_seek(
+        fam, 200.0, 0.1, n_design=3, n_verify=3, margin=0.2, control_horizon=110,
+        tail_rows=120, tail=400, corners=[0],
+    )  # fmt: skip
+    assert res.diagnostics["n_corners"] == 4
+    A, B, C = discretize_many(fam.corners([0]), fam.plant.input_dt)
+    Y = simulate_batch(A, B, C, np.concatenate([res.r, np.zeros(800)]))
+    s = settle_samples(Y, 200.0, res.diagnostics["design_band"] + 1e-6 * 0.1)
+    assert np.all((s >= 0) & (s <= res.k_star))
+    with pytest.raises(ParameterError, match="corners"):
+        scenario_seek(fam, 200.0, 0.1, n_design=2, n_verify=2, corners="all")
+
+
+def test_population_bound_is_below_every_tuple_design() -> None:
+    from servoshape.population import population_bound
+
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.05, zeta_spread=0.1)
+    kw = {"tuple_size": 2, "n_tuples": 3, "control_horizon": 110, "tail_rows": 120}
+    hold = population_bound(fam, 200.0, 0.1, **kw)  # type: ignore[arg-type]
+    free = population_bound(fam, 200.0, 0.1, hold=False, **kw)  # type: ignore[arg-type]
+    # same tuples: the free command relaxes every tuple LP
+    assert np.all(free.tuple_k <= hold.tuple_k)
+    assert hold.tuple_k.min() <= hold.k_bound <= hold.tuple_k.max()
+    # 3 tuples at 0.99^2: k below the smallest tuple k* is ruled out (0 of 3 succeed)
+    assert hold.k_bound >= hold.tuple_k.min()
+    with pytest.raises(ParameterError, match="coverage"):
+        population_bound(fam, 200.0, 0.1, coverage=1.0)
+
+
+@pytest.mark.slow
+def test_dask_verification_matches_in_process() -> None:
+    from servoshape.population import _settle_chunk, _verify_dask
+
+    fam = PlantFamily(resolve_plant("zhou2005"))
+    models = fam.draw(4, seed=3)
+    u = np.zeros(300)
+    u[:20], u[20:40] = 1.0, -1.0
+    want = _settle_chunk(models, 2e-5, u, 520.0, 5.0)
+    got = _verify_dask(models, 2e-5, u, 520.0, 5.0, workers=1, scheduler=None)
+    assert got == want
+
+
+def test_scenario_seek_rejects_bad_counts_and_lengths() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"))
+    with pytest.raises(ParameterError, match="n_design"):
+        scenario_seek(fam, 200.0, 0.1, n_design=0)
+    with pytest.raises(ParameterError, match="target"):
+        scenario_seek(fam, float("nan"), 0.1)
+    with pytest.raises(ParameterError, match="settle_band"):
+        scenario_seek(fam, 200.0, -1.0)

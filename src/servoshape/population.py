@@ -25,8 +25,10 @@ from __future__ import annotations
 
 __all__ = [
     "PlantFamily",
+    "PopulationBound",
     "PopulationSeek",
     "discretize_many",
+    "population_bound",
     "scenario_epsilon",
     "scenario_seek",
     "settle_samples",
@@ -34,6 +36,8 @@ __all__ = [
 ]
 
 import dataclasses
+import itertools
+import logging
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -49,6 +53,7 @@ from .lti import ContinuousModel, c2d, modal_sum
 from .plants import Plant, resolve_plant
 
 Array = np.ndarray
+_log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -140,6 +145,36 @@ class PlantFamily:
             zs = rng.uniform(1.0 - self.zeta_spread, 1.0 + self.zeta_spread, k)
             g = float(rng.uniform(1.0 - self.gain_spread, 1.0 + self.gain_spread))
             out.append(build(fs, zs, g))
+        return out
+
+    def corners(self, modes: Sequence[int]) -> list[ContinuousModel]:
+        """The extreme drives of ``modes``: every mode's frequency and damping at ``1 +- s``.
+
+        ``modes`` index the flexible modes (0: the first); the other modes and
+        the gain stay nominal; ``4 ** len(modes)`` drives (fewer for a zero
+        spread).
+
+        Examples
+        --------
+        >>> fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.1, zeta_spread=0.3)
+        >>> len(fam.corners([0, 1]))
+        16
+        """
+        k = self.n_modes
+        idx = [int(i) for i in modes]
+        if any(not 0 <= i < k for i in idx) or len(set(idx)) != len(idx):
+            msg = f"corner modes must be distinct flexible-mode indices in [0, {k}); got {idx}"
+            raise ParameterError(msg)
+        check_count("modes", 4.0 ** len(idx), what="corner drives")
+        fv = sorted({1.0 - self.freq_spread, 1.0 + self.freq_spread})
+        zv = sorted({1.0 - self.zeta_spread, 1.0 + self.zeta_spread})
+        build = self._builder()
+        out = []
+        for combo in itertools.product(*[list(itertools.product(fv, zv)) for _ in idx]):
+            fs, zs = np.ones(k), np.ones(k)
+            for i, (f, z) in zip(idx, combo, strict=True):
+                fs[i], zs[i] = f, z
+            out.append(build(fs, zs, 1.0))
         return out
 
     def plant_with(self, models: Sequence[ContinuousModel]) -> Plant:
@@ -393,14 +428,16 @@ class _ScenarioLP:
         v_max: float | None,
         ka: float,
         time_limit: float,
+        hold: bool = False,
     ) -> None:
         from .seek.solvers.highs import quiet_highs
 
         self.M, self.N, self.k0 = M, N, k0
+        self.hold, self.u_max = bool(hold), float(u_max)
         self.hr = h_rigid
         self.h = quiet_highs()
         self.h.setOptionValue("output_flag", False)
-        self.h.setOptionValue("time_limit", float(time_limit))
+        self.time_limit = float(time_limit)
         import highspy
 
         self.inf = float(highspy.kHighsInf)
@@ -444,9 +481,24 @@ class _ScenarioLP:
                 r0 = self.base + j * nP
                 rows = np.arange(r0, r0 + nP, dtype=np.int32)
                 self.h.changeRowsBounds(nP, rows, lo, hi)
+            if self.hold:  # the command ends by k*: u(j) = 0 for j >= k
+                cols = np.arange(self.M, dtype=np.int32)
+                ub = np.where(cols < k, self.u_max, 0.0)
+                self.h.changeColsBounds(self.M, cols, -ub, ub)
             self.k, self.band = k, band
+        t0 = time.perf_counter()
+        # HiGHS's time limit counts the instance's whole run time: renew it per solve
+        self.h.setOptionValue("time_limit", self.h.getRunTime() + self.time_limit)
         self.h.run()
         st = self.h.getModelStatus()
+        _log.debug(
+            "scenario LP k=%d band=%g scenarios=%d: %s in %.2f s",
+            k,
+            band,
+            self.n_scen,
+            self.h.modelStatusToString(st),
+            time.perf_counter() - t0,
+        )
         if st == self._optimal:
             return "feasible", np.asarray(self.h.getSolution().col_value)[: self.M].copy()
         if st == self._infeasible:
@@ -454,24 +506,74 @@ class _ScenarioLP:
         return "unknown", None
 
 
+def _check_target(target: float, settle_band: float | None) -> None:
+    t = float(check_finite("target", target))
+    if t == 0.0:
+        msg = "target (the seek length) must be nonzero; got 0; pass the distance to seek"
+        raise ParameterError(msg)
+    if settle_band is not None:
+        b = float(check_finite("settle_band", settle_band))
+        if not b > 0.0:
+            msg = f"settle_band must be > 0 (a band half-width); got {b!r}; pass e.g. 0.1"
+            raise ParameterError(msg)
+
+
+def _markov(A: Array, B: Array, C: Array, N: int) -> Array:
+    """Markov parameters ``h_i(k) = C_i A_i^(k-1) B_i`` (``h_i(0) = 0``), shape (n, N)."""
+    out = np.zeros((A.shape[0], N))
+    x = B.copy()
+    for k in range(1, N):
+        out[:, k] = np.einsum("ms,ms->m", C, x)
+        x = np.einsum("mij,mj->mi", A, x)
+    return out
+
+
+def _rigid_samples(target: float, u_max: float, v_max: float | None, ka: float) -> int:
+    """Bang(-coast)-bang time of the rigid body, samples (the horizon's scale)."""
+    vm = v_max if v_max is not None else math.inf
+    t_acc = min(math.sqrt(abs(target) / (ka * u_max)), vm / (ka * u_max))
+    k_rigid = int(2 * t_acc + max(0.0, abs(target) / vm - t_acc)) if vm < math.inf else 0
+    return max(k_rigid, int(2 * math.sqrt(abs(target) / (ka * u_max))))
+
+
 def _toeplitz(h: Array, N: int, M: int) -> Array:
     idx = np.arange(N)[:, None] - np.arange(M)[None, :]
     return np.where(idx >= 0, h[np.clip(idx, 0, None)], 0.0)
 
 
-def _min_k(lp: _ScenarioLP, lo: int, hi: int, band: float) -> tuple[int, Array] | None:
-    """Smallest ``k`` in ``(lo, hi]`` the LP finds feasible (bisection; monotone in ``k``)."""
-    state, x = lp.feasible(hi, band)
-    if state != "feasible" or x is None:
-        return None
-    best, best_x = hi, x
-    while best - lo > 1:
-        c = (lo + best) // 2
+def _min_k(
+    lp: _ScenarioLP, lo: int, hi: int, band: float, *, unknown_feasible: bool = False
+) -> tuple[int, Array] | None:
+    """Smallest ``k`` in ``(lo, hi]`` the LP finds feasible (monotone in ``k``).
+
+    Gallops up from ``lo + 1`` (steps 1, 2, 4, ...: a round of the cutting
+    plane moves ``k*`` by a few samples), then bisects the last step.  An
+    unresolved solve counts as infeasible (a design must be shown feasible),
+    or with ``unknown_feasible`` as feasible (a lower bound must be proven;
+    ``x`` is then empty).
+    """
+    prev, step = lo, 1
+    empty = np.zeros(0)
+    while True:
+        c = min(lo + step, hi)
         state, x = lp.feasible(c, band)
+        if state == "unknown" and unknown_feasible:
+            state, x = "feasible", empty
+        if state == "feasible" and x is not None:
+            best, best_x = c, x
+            break
+        if c >= hi:
+            return None
+        prev, step = c, 2 * step
+    while best - prev > 1:
+        c = (prev + best) // 2
+        state, x = lp.feasible(c, band)
+        if state == "unknown" and unknown_feasible:
+            state, x = "feasible", empty
         if state == "feasible" and x is not None:
             best, best_x = c, x
         else:  # infeasible, or unknown (taken as not shown feasible)
-            lo = c
+            prev = c
     return best, best_x
 
 
@@ -493,6 +595,9 @@ def scenario_seek(
     scheduler: str | None = None,
     tail: int = 3000,
     lp_time_limit: float = 120.0,
+    hold: bool = True,
+    corners: Sequence[int] | str = (),
+    corner_threshold: float = 10.0,
 ) -> PopulationSeek:
     """Design one open-loop seek for a drive population; verify it on fresh drives.
 
@@ -539,6 +644,18 @@ def scenario_seek(
         Samples simulated after ``N`` to judge settling.
     lp_time_limit : float
         Seconds per LP solve (HiGHS).
+    hold : bool
+        The command ends by ``k*`` (``u(k) = 0`` for ``k >= k*``, as
+        ``seek(..., hold_from_settle=True)``): the seek is over at ``k*``.
+        ``False`` lets the input act after ``k*`` (the free-command bound).
+    corners : sequence of int or "auto"
+        Flexible modes whose extreme drives (:meth:`PlantFamily.corners`, all
+        ``4^p`` frequency/damping corners) join the design as fixed
+        constraints beside the random pool.  ``"auto"``: the modes whose
+        one-at-a-time corners leave the nominal design's output more than
+        ``corner_threshold`` bands off after its ``k*`` (at most 3, worst first).
+    corner_threshold : float
+        Bands of deviation that make a mode sensitive (``corners="auto"``).
 
     Examples
     --------
@@ -558,6 +675,11 @@ def scenario_seek(
         raise ParameterError(msg)
     n_design = check_count("n_design", n_design, what="design scenarios")
     n_verify = check_count("n_verify", n_verify, what="verification drives")
+    for name, v in (("n_design", n_design), ("n_verify", n_verify), ("workers", workers)):
+        if int(v) < 1:
+            msg = f"{name} must be >= 1; got {v!r}; pass a positive count"
+            raise ParameterError(msg)
+    _check_target(target, settle_band)
     if not 0.0 <= margin < 1.0:
         msg = f"margin must be in [0, 1) (a band tightening); got {margin!r}"
         raise ParameterError(msg)
@@ -579,10 +701,7 @@ def scenario_seek(
     target = float(target)
     t0 = time.perf_counter()
     # a generous horizon from the rigid-body bang-bang time, refined by the nominal LP
-    vm = v_max if v_max is not None else math.inf
-    t_acc = min(math.sqrt(abs(target) / (ka * u_max)), vm / (ka * u_max))
-    k_rigid = int(2 * t_acc + max(0.0, abs(target) / vm - t_acc)) if vm < math.inf else 0
-    k_rigid = max(k_rigid, int(2 * math.sqrt(abs(target) / (ka * u_max))))
+    k_rigid = _rigid_samples(target, u_max, v_max, ka)
     M = int(control_horizon) if control_horizon is not None else int(1.5 * k_rigid) + 40
     N = M + int(tail_rows)
     check_samples("control_horizon", float(M) * N, what="scenario LP matrix")
@@ -591,16 +710,11 @@ def scenario_seek(
     k0 = max(0, min(k_rigid - 40, M - 1))
 
     def markov(A: Array, B: Array, C: Array) -> Array:
-        out = np.zeros((A.shape[0], N))
-        x = B.copy()
-        for k in range(1, N):
-            out[:, k] = np.einsum("ms,ms->m", C, x)
-            x = np.einsum("mij,mj->mi", A, x)
-        return out
+        return _markov(A, B, C, N)
 
     A0, B0, C0 = discretize_many([plant.nominal], dt)
     h_nom = markov(A0, B0, C0)[0]
-    lp_nom = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit)
+    lp_nom = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit, hold)
     lp_nom.add(h_nom)
     got = _min_k(lp_nom, k0, M, eps)
     if got is None:
@@ -610,13 +724,26 @@ def scenario_seek(
         )
         raise ParameterError(msg)
     k_nom = got[0]
+    if isinstance(corners, str):
+        if corners != "auto":
+            msg = f"corners must be 'auto' or a list of mode indices; got {corners!r}"
+            raise ParameterError(msg)
+        corner_modes = _sensitive_modes(
+            fam, dt, got[1], k_nom, target, eps, N + int(tail), corner_threshold
+        )
+    else:
+        corner_modes = [int(i) for i in corners]
+    corner_models = fam.corners(corner_modes) if corner_modes else []
+    Hc = markov(*discretize_many(corner_models, dt)) if corner_models else np.zeros((0, N))
     pool = fam.draw(n_design, seed=seed)
     Ap, Bp, Cp = discretize_many(pool, dt)
     Hp = markov(Ap, Bp, Cp)
     band_d = (1.0 - margin) * eps
     working: list[int] = []
-    lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit)
+    lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit, hold)
     lp.add(h_nom)
+    for h in Hc:
+        lp.add(h)
     lo = k_nom - 1
     rounds: list[dict[str, Any]] = []
     k = k_nom
@@ -645,8 +772,12 @@ def scenario_seek(
             h_rigid[1:] = ka * (np.arange(1, N) - 0.5)
             Hn = markov(A0, B0, C0)
             Hp = markov(Ap, Bp, Cp)
-            lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit)
+            if corner_models:
+                Hc = markov(*discretize_many(corner_models, dt))
+            lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit, hold)
             lp.add(Hn[0])
+            for h in Hc:
+                lp.add(h)
             for i in working:
                 lp.add(Hp[i])
             got = _min_k(lp, lo, M, band_d)
@@ -665,7 +796,15 @@ def scenario_seek(
         s_pool = settle_samples(simulate_batch(Ap, Bp, Cp, u), target, band_d + 1e-6 * eps)
         bad_all = np.flatnonzero((s_pool < 0) | (s_pool > k))
         bad = np.array([i for i in bad_all if i not in working], dtype=int)
-        rounds.append({"k_star": k, "working": len(working), "violators": int(bad_all.size)})
+        rounds.append(
+            {
+                "k_star": k,
+                "working": len(working),
+                "violators": int(bad_all.size),
+                "s": round(time.perf_counter() - t0, 2),
+            }
+        )
+        _log.info("scenario_seek round %d: %s", len(rounds), rounds[-1])
         if bad_all.size == 0:
             break
         if bad.size == 0:  # only working drives, after the rows end: a longer tail
@@ -721,8 +860,200 @@ def scenario_seek(
             "control_horizon": M,
             "horizon": N,
             "rounds": rounds,
+            "corner_modes": corner_modes,
+            "n_corners": len(corner_models),
         },
     )
+
+
+@dataclass(frozen=True)
+class PopulationBound:
+    """Outcome of :func:`population_bound`: no input reaches the coverage sooner.
+
+    Attributes
+    ----------
+    k_bound : int
+        With confidence ``1 - beta``: no input of the LP's class (``|u| <=
+        u_max``, rigid velocity ``<= v_max``, ``sum u = 0``, ``M`` samples;
+        ending by ``k`` when ``hold``) settles a fraction ``coverage`` of the
+        population by any ``k < k_bound``.
+    tuple_k : ndarray, shape (n_tuples,)
+        Minimum settle sample of each drawn ``m``-tuple (one input for all
+        ``m`` drives, full band).
+    tuple_size, coverage, beta : int, float, float
+        ``m``, the fraction ``q``, the confidence parameter.
+    hold : bool
+        Whether the command had to end by ``k``.
+    seconds : float
+        Wall time.
+    """
+
+    k_bound: int
+    tuple_k: Array
+    tuple_size: int
+    coverage: float
+    beta: float
+    hold: bool
+    seconds: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "k_bound": self.k_bound,
+            "tuple_k": [int(v) for v in self.tuple_k],
+            "tuple_size": self.tuple_size,
+            "coverage": self.coverage,
+            "beta": self.beta,
+            "hold": self.hold,
+            "seconds": self.seconds,
+        }
+
+
+def population_bound(
+    family: PlantFamily | str,
+    target: float,
+    settle_band: float | None = None,
+    *,
+    tuple_size: int = 10,
+    n_tuples: int = 5,
+    coverage: float = 0.99,
+    beta: float = 0.05,
+    hold: bool = True,
+    seed: int = 2,
+    control_horizon: int | None = None,
+    tail_rows: int = 250,
+    lp_time_limit: float = 120.0,
+) -> PopulationBound:
+    """Lower bound on the settle sample any one input can reach on a fraction of drives.
+
+    If one input settles a fraction ``q`` of the population by ``k``, it
+    settles all ``m`` drives of an independently drawn ``m``-tuple with
+    probability ``q^m``, so the tuple's own minimum settle sample ``T`` (the
+    LP over those ``m`` drives, full band) satisfies ``P{T <= k} >= q^m``.
+    Drawing ``n_tuples`` tuples, every ``k`` whose Clopper-Pearson upper
+    confidence limit of ``P{T <= k}`` stays below ``q^m`` is ruled out.  An
+    LP solve that does not finish counts as feasible (the bound stays valid).
+
+    Parameters
+    ----------
+    family : PlantFamily or str
+        The population.
+    target, settle_band : float
+        Seek length and band half-width (output units; band default: the plant's).
+    tuple_size, n_tuples : int
+        ``m`` drives per tuple; tuples drawn.
+    coverage : float
+        The fraction ``q`` in ``(0, 1)``.
+    beta : float
+        Confidence parameter of the binomial limit.
+    hold : bool
+        The command ends by ``k`` (as :func:`scenario_seek`'s default).
+    seed : int
+        Tuple draws (distinct from the design's ``seed`` and ``seed + 1``).
+    control_horizon, tail_rows, lp_time_limit
+        As :func:`scenario_seek`.
+
+    Returns
+    -------
+    PopulationBound
+
+    Examples
+    --------
+    >>> fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.02, zeta_spread=0.05)
+    >>> b = population_bound(fam, 200.0, 0.1, tuple_size=2, n_tuples=2,
+    ...                      control_horizon=110, tail_rows=120)
+    >>> bool(b.tuple_k.min() <= b.k_bound <= b.tuple_k.max())
+    True
+    """
+    from scipy import stats
+
+    fam = family if isinstance(family, PlantFamily) else PlantFamily(resolve_plant(family))
+    plant = fam.plant
+    m = check_count("tuple_size", tuple_size, what="drives per tuple")
+    n = check_count("n_tuples", n_tuples, what="tuples")
+    for name, v in (("tuple_size", m), ("n_tuples", n)):
+        if v < 1:
+            msg = f"{name} must be >= 1; got {v!r}; pass a positive count"
+            raise ParameterError(msg)
+    _check_target(target, settle_band)
+    if not 0.0 < coverage < 1.0:
+        msg = f"coverage must be in (0, 1) (a fraction of drives); got {coverage!r}"
+        raise ParameterError(msg)
+    if not 0.0 < beta < 1.0:
+        msg = f"beta must be in (0, 1); got {beta!r}"
+        raise ParameterError(msg)
+    sd = plant.seek_defaults
+    eps = float(settle_band if settle_band is not None else (sd.settle_band or 0.0))
+    if eps <= 0.0 or sd.u_max is None or sd.accel_gain is None:
+        msg = (
+            f"population_bound: plant {plant.name!r} needs u_max, accel_gain and a settle "
+            "band (pass settle_band > 0)"
+        )
+        raise ParameterError(msg)
+    u_max = float(np.max(np.abs(sd.u_max)))
+    v_max = None if sd.v_max is None else float(sd.v_max)
+    ka = float(sd.accel_gain)
+    t0 = time.perf_counter()
+    k_rigid = _rigid_samples(float(target), u_max, v_max, ka)
+    M = int(control_horizon) if control_horizon is not None else int(1.5 * k_rigid) + 40
+    N = M + int(tail_rows)
+    check_samples("control_horizon", float(M) * N * m, what="tuple LP matrix")
+    h_rigid = np.zeros(N)
+    h_rigid[1:] = ka * (np.arange(1, N) - 0.5)
+    k0 = max(0, min(k_rigid - 40, M - 1))
+    draws = fam.draw(m * n, seed=seed)
+    H = _markov(*discretize_many(draws, float(plant.input_dt)), N)
+    ks = []
+    for j in range(n):
+        lp = _ScenarioLP(h_rigid, M, N, k0, float(target), u_max, v_max, ka, lp_time_limit, hold)
+        for h in H[j * m : (j + 1) * m]:
+            lp.add(h)
+        got = _min_k(lp, k0, M, eps, unknown_feasible=True)
+        # not settled within the horizon: at least M + 1 (a valid lower bound)
+        ks.append(M + 1 if got is None else got[0])
+        _log.info("population_bound tuple %d/%d: k = %d", j + 1, n, ks[-1])
+    T = np.sort(np.asarray(ks, dtype=int))
+    qm = float(coverage) ** m
+    k_bound = k0
+    for i, t in enumerate(T):
+        # k < t: at most i tuples have T <= k; upper confidence limit of P{T <= k}
+        upper = 1.0 if i >= n else float(stats.beta.ppf(1.0 - beta, i + 1, n - i))
+        if upper < qm:
+            k_bound = int(t)
+        else:
+            break
+    return PopulationBound(
+        k_bound=int(k_bound),
+        tuple_k=np.asarray(ks, dtype=int),
+        tuple_size=m,
+        coverage=float(coverage),
+        beta=float(beta),
+        hold=bool(hold),
+        seconds=time.perf_counter() - t0,
+    )
+
+
+def _sensitive_modes(
+    fam: PlantFamily,
+    dt: float,
+    u_nom: Array,
+    k: int,
+    target: float,
+    band: float,
+    L: int,
+    threshold: float = 10.0,
+) -> list[int]:
+    """Flexible modes whose one-at-a-time corners move the nominal design's output most."""
+    u = np.zeros(L)
+    u[: u_nom.size] = u_nom
+    worst = []
+    for i in range(fam.n_modes):
+        A, B, C = discretize_many(fam.corners([i]), dt)
+        Y = simulate_batch(A, B, C, u)
+        worst.append(float(np.abs(Y[:, k:] - target).max()))
+    order = [int(i) for i in np.argsort(worst)[::-1] if worst[i] > threshold * band]
+    _log.info("scenario_seek: corner deviations %s, corner modes %s", worst, order[:3])
+    return sorted(order[:3])
 
 
 def _verify_dask(

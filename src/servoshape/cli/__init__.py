@@ -40,6 +40,7 @@ from . import (
     _identify,
     _loopshape,
     _plants,
+    _population,
     _profile,
     _report,
     _reproduce,
@@ -86,6 +87,7 @@ for _mod in (
     _reproduce,
     _report,
     _compare,
+    _population,
     _sweep,
 ):
     _mod.register(app)

@@ -1,0 +1,33 @@
+"""Tests of the ``servoshape population`` command."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from servoshape.cli import main
+
+
+def test_population_json(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["population", "zhou2005", "--distance", "200", "--freq-scatter", "0.02"]
+    argv += ["--damping-scatter", "0.05", "--design", "3", "--verify", "5", "--workers", "1"]
+    argv += ["--margin", "0.2", "--corners", "none", "--json"]
+    rc = main(argv)
+    out = capsys.readouterr().out
+    assert rc == 0
+    data = json.loads(out)
+    assert data["k_star"] >= data["nominal_k_star"]
+    assert data["n_verify"] == 5
+    assert data["n_design"] == 3
+    assert 0.0 <= data["fraction_settled"] <= 1.0
+    assert data["freq_spread"] == 0.02
+    assert data["zeta_spread"] == 0.05
+    assert data["n_corners"] == 0
+
+
+def test_population_rejects_bad_corners(capsys: pytest.CaptureFixture[str]) -> None:
+    rc = main(["population", "zhou2005", "--distance", "200", "--corners", "x"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "--corners" in err
