@@ -53,6 +53,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--bound-tuples", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None)
+    ap.add_argument("--corners", choices=("auto", "none"), default="auto")
+    ap.add_argument("--add-per-round", type=int, default=4)
+    ap.add_argument("--free-bound-tuples", type=int, default=3)
     args = ap.parse_args(argv)
     n_design = 20 if args.quick else int(args.n_design)
     n_verify = 200 if args.quick else 1000
@@ -79,6 +82,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         scheduler=args.scheduler,
         hold=True,
         max_rounds=60,
+        corners=args.corners if args.corners == "auto" else [],
+        add_per_round=args.add_per_round,
     )
     # the anchors' fractions: the nominal inputs on the same fresh drives
     fresh = fam.draw(n_verify, seed=1)
@@ -94,6 +99,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     s_des = res.settle_samples
     k_99 = int(np.quantile(np.where(s_des < 0, 10**9, s_des), 0.99, method="higher"))
     bnd = population_bound(fam, target, band, tuple_size=10, n_tuples=n_tuples, hold=True)
+    n_free = 1 if args.quick else int(args.free_bound_tuples)
+    bnd_free = population_bound(fam, target, band, tuple_size=10, n_tuples=n_free, hold=False)
     out: dict[str, Any] = {
         **res.to_dict(),
         "rounds": len(res.diagnostics["rounds"]),
@@ -107,13 +114,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         "nominal_seek_s": nom_s,
         "nominal_hold_seek_s": hold_s,
         "bound": bnd.to_dict(),
+        "bound_free": bnd_free.to_dict(),
     }
     if args.json:
         print(json.dumps(out, default=str))
     if not args.quick:
         from _results import update_section
 
-        size = f"2e4 tracks, K={n_design}, margin {args.margin:g}, {n_verify} fresh"
+        size = (
+            f"2e4 tracks, K={n_design}, margin {args.margin:g}, "
+            f"{res.diagnostics['n_corners']} corners, {n_verify} fresh"
+        )
         ok_frac = res.fraction_settled >= 0.99
         ok_k = res.k_star / k_hold <= 1.10
         rows = [
@@ -142,7 +153,19 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
                 "tuple minimum k* (sorted)",
                 " ".join(str(int(v)) for v in np.sort(bnd.tuple_k)),
                 "-",
-                f"{bnd.seconds:.0f} s; design k* is {res.k_star / bnd.k_bound:.3f} x the bound",
+                f"{bnd.seconds:.0f} s; goal {1.1 * k_hold:.0f}: "
+                + ("out of reach" if bnd.k_bound > 1.1 * k_hold else "not ruled out")
+                + f"; design k* = {res.k_star / bnd.k_bound:.3f} x bound",
+            ],
+            [
+                "population bound, free command (input may act after k)",
+                f"{n_free} tuples of 10 drives, 95 % conf.",
+                f"k >= {bnd_free.k_bound} ({bnd_free.k_bound / k_free:.3f} x {k_free})",
+                "tuple minimum k* (sorted)",
+                " ".join(str(int(v)) for v in np.sort(bnd_free.tuple_k)),
+                "-",
+                f"{bnd_free.seconds:.0f} s; goal 1.10 x {k_free} = {1.1 * k_free:.0f}: "
+                + ("out of reach" if bnd_free.k_bound > 1.1 * k_free else "not ruled out"),
             ],
             [
                 "scenario seek: design time (all rounds)",

@@ -73,6 +73,14 @@ from .plants.atsumi_loop import (
     evaluate_atsumi,
 )
 from .plants.files import load_plant_file
+from .population import (
+    PlantFamily,
+    PopulationBound,
+    PopulationSeek,
+    population_bound,
+    scenario_epsilon,
+    scenario_seek,
+)
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
 from .qopt import OptimisedQ, optimise_q
 from .report import build_report
@@ -125,6 +133,9 @@ __all__ = (
     "ParameterError",
     "PathError",
     "Plant",
+    "PlantFamily",
+    "PopulationBound",
+    "PopulationSeek",
     "Profile",
     "QDesign",
     "RobustDesign",
@@ -180,6 +191,7 @@ __all__ = (
     "overshoot",
     "parse_shaper_spec",
     "pes_metrics",
+    "population_bound",
     "predict_pes_variance",
     "read_frf",
     "rect",
@@ -187,6 +199,8 @@ __all__ = (
     "robust_seek",
     "robust_stability",
     "run_sweep",
+    "scenario_epsilon",
+    "scenario_seek",
     "seek",
     "seek_table",
     "series",

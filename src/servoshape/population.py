@@ -18,7 +18,18 @@ row at the design (a support scenario must be active), so the reported
 ``epsilon`` is conservative.
 
 Verification runs in-process by default, or on dask.distributed (a local
-cluster of ``workers`` processes, or a ``scheduler`` address) in chunks.
+cluster of ``workers`` processes, or a ``scheduler`` address) in chunks; the
+CLI (``servoshape population``) and the benchmark use a local cluster.
+
+The designed command ends by ``k*`` by default (``hold``), as
+``seek(..., hold_from_settle=True)``.  ``corners`` adds the extreme drives of
+the sensitive modes as fixed scenarios.  :func:`population_bound` bounds from
+below the ``k*`` *any* command can reach on a fraction of the population
+(tuples of drawn drives, one LP each).
+
+HiGHS's ``time_limit`` counts an instance's whole run time, so it is renewed
+before every solve (without that, every solve after the first two minutes of a
+design returned "time limit reached" and ``k*`` ran to the horizon).
 """
 
 from __future__ import annotations
