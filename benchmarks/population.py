@@ -15,6 +15,9 @@ The family: every mode's frequency x U(0.9, 1.1) and damping x U(0.7, 1.3)
   k* (one LP per tuple, full band); with 95 % confidence no input settles
   99 % of the drives before ``k_bound`` (see ``population_bound``).
 
+Defaults (the RESULTS.md row): K = 100, margin 0.45, corners of the sensitive
+modes (``--corners auto``: modes 0 and 1 on zhou2005), 6 violators per
+round, 5 hold and 3 free-command bound tuples, 2 local dask workers.
 ``--quick``: K = 20, 200 fresh drives, 2 bound tuples, no RESULTS.md row;
 ``--json`` prints the summary.
 """
@@ -49,12 +52,12 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--n-design", type=int, default=100)
-    ap.add_argument("--margin", type=float, default=0.3)
+    ap.add_argument("--margin", type=float, default=0.45)
     ap.add_argument("--bound-tuples", type=int, default=5)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--corners", choices=("auto", "none"), default="auto")
-    ap.add_argument("--add-per-round", type=int, default=4)
+    ap.add_argument("--add-per-round", type=int, default=6)
     ap.add_argument("--free-bound-tuples", type=int, default=3)
     args = ap.parse_args(argv)
     n_design = 20 if args.quick else int(args.n_design)
