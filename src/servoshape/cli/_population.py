@@ -42,8 +42,12 @@ def population_cmd(
     verify: Annotated[int, typer.Option("--verify", help="Fresh drives simulated.")] = 1000,
     margin: Annotated[
         float,
-        typer.Option("--margin", help="Design band tightening in [0, 1): slack for fresh drives."),
-    ] = 0.3,
+        typer.Option(
+            "--margin",
+            help="Design band tightening in [0, 1): slack for fresh drives (0.45: the "
+            "benchmark's zhou2005 design).",
+        ),
+    ] = 0.45,
     free_command: Annotated[
         bool,
         typer.Option(
