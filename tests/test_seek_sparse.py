@@ -1,109 +1,155 @@
-"""The shooting-block (sparse) seek LP against the dense formulation."""
+"""The sparse (state-space) reach LP against the dense formulation."""
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from servoshape.errors import ParameterError
 from servoshape.lti import DiscreteModel
-from servoshape.seek import ClosedLoop, plant_seek_setup, seek
-from servoshape.seek.sparse import SparseSeekLP, sparse_seek
+from servoshape.seek import ClosedLoop, plant_seek_setup, seek, seek_table
+from servoshape.seek.sparse import (
+    SparseReachLP,
+    SparseScan,
+    sparse_lengths,
+    sparse_seek,
+    sparse_supported,
+)
 
 
-def _double_integrator() -> ClosedLoop:
+def _pd_loop(kp: float = 0.1, kd: float = 0.4) -> ClosedLoop:
+    """Double integrator (dt = 1) under a PD ``kp e + kd (e(k) - e(k-1))``: D_u != 0."""
     a = np.array
     G = DiscreteModel(
         a([[1.0, 1.0], [0.0, 1.0]]), a([[0.5], [1.0]]), a([[1.0, 0.0]]), a([[0.0]]), 1.0
     )
-    return ClosedLoop.from_plant(G)
+    K = DiscreteModel(a([[0.0]]), a([[1.0]]), a([[-kd]]), a([[kp + kd]]), 1.0)
+    return ClosedLoop.from_plant(G, K, references="r1")
 
 
-@pytest.mark.parametrize("block", [1, 3, 7])
-def test_same_kstar_as_dense_double_integrator(block: int) -> None:
-    loop = _double_integrator()
-    for target in (1.0, 4.0, 9.0, 30.0):
-        d = seek(loop, target, 0.05, u_max=1.0, horizon=40, control_horizon=20,
+def test_supported_names_the_reason() -> None:
+    loop = _pd_loop()
+    assert sparse_supported(loop, {"u_max": 1.0}) is None
+    assert sparse_supported(loop, {"r_max": 1.0}) == "r_max"
+    assert sparse_supported(loop, {"y_bounds": (0, 1)}) == "y_bounds"
+    G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    assert sparse_supported(ClosedLoop.from_plant(G), {}) == "marginally stable closed loop"
+    with pytest.raises(ParameterError, match="pose exactly"):
+        SparseReachLP(ClosedLoop.from_plant(G), 40, 20, 1.0, 0.05)
+
+
+@pytest.mark.parametrize(("kp", "kd"), [(0.1, 0.4), (0.05, 0.3)])
+def test_same_kstar_as_dense(kp: float, kd: float) -> None:
+    loop = _pd_loop(kp, kd)
+    for target in (0.5, 4.0, 9.0, 30.0, -12.0):
+        d = seek(loop, target, 0.05, u_max=1.0, horizon=60, control_horizon=30,
                  objective="feasible", solver="highs")  # fmt: skip
-        k, R, minimal, settle = sparse_seek(
-            loop, target, 0.05, u_max=1.0, horizon=40, control_horizon=20, block=block
-        )
-        assert k == d.k_star
-        assert minimal is True
-        assert R is not None
-        assert k is not None
-        assert settle <= k
+        s = sparse_seek(loop, target, 0.05, u_max=1.0, horizon=60, control_horizon=30)
+        assert s.k_star == d.k_star
+        assert s.minimal is True
+        assert d.k_star_minimal is True
+        assert s.r.shape == (30, 1)
 
 
 def test_same_kstar_as_dense_boettcher2012() -> None:
     loop = plant_seek_setup("boettcher2012").loops[0]
-    d = seek(loop, 10.0, 0.1, u_max=3000.0, horizon=300, control_horizon=100,
-             objective="feasible", solver="highs")  # fmt: skip
-    k, R, minimal, settle = sparse_seek(
-        loop, 10.0, 0.1, u_max=3000.0, horizon=300, control_horizon=100, block=25
-    )
-    assert k == d.k_star
-    assert minimal is True
-    assert R is not None
-    assert R.shape == (100, 1)
-    assert k is not None
-    assert settle <= k  # verified by simulation well past N
+    for target in (10.0, -3.0):
+        d = seek(loop, target, 0.1, u_max=3000.0, horizon=300, control_horizon=100,
+                 objective="feasible")  # fmt: skip
+        s = sparse_seek(loop, target, 0.1, u_max=3000.0, horizon=300, control_horizon=100)
+        assert s.k_star == d.k_star
+        assert s.minimal is True
+        sim = loop.simulate(s.r)  # the reference meets the limit and settles by k*
+        assert np.max(np.abs(sim["u"])) <= 3000.0 * (1 + 1e-6)
 
 
-def test_reach_certificate_excludes_beyond_kstar_minus_one() -> None:
-    """The checked dual bound of max t at k proves every longer length infeasible there."""
-    loop = _double_integrator()
-    lp = SparseSeekLP(loop, 40, 20, 0.05, u=(-1.0, 1.0), t_cap=100.0, block=4)
-    status, t, _r, dual = lp.extreme(5, 1.0)
-    assert status == "optimal"
-    assert dual is not None
-    for refine in (False, True):
-        b = lp.certify(dual, refine=refine, x_bound=1e3)
-        # a valid bound is above the LP optimum, and tight to the duals' accuracy
-        assert b >= t - 1e-7 * max(1.0, abs(t))
-        assert b <= t + 1e-3 * max(1.0, abs(t))
-    # 9 tracks need k* = 6 (dense and sparse): the bound at k = 5 excludes it
-    assert min(lp.certify(dual, refine=rf, x_bound=1e3) for rf in (False, True)) < 9.0
-    # the dense reach agrees on the end point
-    assert math.isfinite(t)
+def test_certificate_bounds_every_input_and_is_tight() -> None:
+    """The checked dual bound is above the LP optimum and within the duals' accuracy."""
+    lp = SparseReachLP(_pd_loop(), 60, 30, 10.0, 0.05, u_max=1.0)
+    for k in (3, 5, 8):
+        status, tau, z, dual = lp.extreme(k, 1.0)
+        assert status == "optimal"
+        assert z is not None
+        assert dual is not None
+        b = lp.certify(dual)
+        assert tau - 1e-7 <= b <= tau + 1e-6
+        # the LP's own point meets the rows of the original loop (simulated)
+        R = lp.reference(z)
+        assert lp.check(R * (tau / tau), tau, k)
 
 
-@settings(max_examples=15, deadline=None)
-@given(
-    target=st.floats(0.5, 40.0),
-    u_max=st.floats(0.3, 3.0),
-    block=st.integers(1, 9),
-)
-def test_random_seeks_match_dense(target: float, u_max: float, block: int) -> None:
-    loop = _double_integrator()
-    d = seek(loop, target, 0.05, u_max=u_max, horizon=60, control_horizon=30,
-             objective="feasible", solver="highs", raise_infeasible=False)  # fmt: skip
-    k, _R, minimal, settle = sparse_seek(
-        loop, target, 0.05, u_max=u_max, horizon=60, control_horizon=30, block=block
-    )
-    if d.feasible:
-        assert k == d.k_star
-        assert minimal is True
-        assert k is not None
-        assert k is not None
-        assert settle <= k
-    else:
-        assert k is None or (d.k_star is not None and k >= d.k_star)
-
-
-def test_rows_match_simulation() -> None:
-    """The shooting rows reproduce the simulated outputs of the LP's own reference."""
+def test_lp_rows_reproduce_the_simulated_loop() -> None:
     loop = plant_seek_setup("boettcher2012").loops[0]
-    lp = SparseSeekLP(loop, 200, 80, 0.1, u=(-3000.0, 3000.0), t_cap=100.0, block=16)
-    lp.fix_t(10.0)
-    state, r = lp.feasible(30)
-    assert state == "feasible"
-    assert r is not None
-    sol = np.asarray(lp.h.getSolution().col_value)
-    sim = loop.simulate(r.reshape(80, 1))
-    y_rows = lp.A_csr[lp.n_dyn : lp.n_dyn + 80] @ sol + 10.0  # y(k) - t, plus t
-    scale = max(1.0, float(np.max(np.abs(sim["y"]))))
-    assert np.max(np.abs(y_rows - sim["y"][:, 0])) <= 1e-6 * scale
+    lp = SparseReachLP(loop, 300, 100, 50.0, 0.1, u_max=3000.0)
+    status, tau, z, _d = lp.extreme(60, 1.0)
+    assert status == "optimal"
+    assert z is not None
+    R = lp.reference(z)
+    sim = loop.simulate(R * lp.T)
+    u_lp = z[: lp.nv] * lp.T
+    scale = 3000.0
+    assert np.max(np.abs(sim["u"][:, 0] - u_lp)) <= 1e-6 * scale
+    assert lp.check(R, tau, 60)
+
+
+def test_table_sparse_equals_dense_at_a_fixed_horizon() -> None:
+    loop = _pd_loop()
+    lengths = [0.5, 1.0, 4.0, 9.0, 30.0, -7.0, 200.0]
+    d = seek_table(loop, lengths, 0.05, u_max=1.0, horizon=60, control_horizon=30,
+                   energy=False, formulation="dense")  # fmt: skip
+    s = seek_table(loop, lengths, 0.05, u_max=1.0, horizon=60, control_horizon=30,
+                   energy=False, formulation="sparse")  # fmt: skip
+    np.testing.assert_array_equal(s.k_star, d.k_star)
+    assert s.k_star_minimal == d.k_star_minimal
+    assert set(s.formulations) == {"sparse"}
+    assert set(d.formulations) == {"dense"}
+    assert s.evidence[-1] == "infeasible"  # 200 does not fit M = 30: certified
+
+
+def test_auto_goes_sparse_past_the_dense_horizon() -> None:
+    loop = _pd_loop()
+    t = seek_table(loop, [2.0, 5.0], 0.05, u_max=1.0, control_horizon=450, energy=False)
+    assert t.formulations == ("sparse", "sparse")
+    d = seek_table(loop, [2.0, 5.0], 0.05, u_max=1.0, control_horizon=60, energy=False)
+    assert d.formulations == ("dense", "dense")
+    np.testing.assert_array_equal(t.k_star, d.k_star)
+    with pytest.raises(ParameterError, match="formulation"):
+        seek_table(loop, [1.0], 0.05, u_max=1.0, formulation="banded")
+    with pytest.raises(ParameterError, match="cannot pose"):
+        seek_table(loop, [1.0], 0.05, r_max=5.0, u_max=1.0, formulation="sparse")
+
+
+def test_blocks_follow_the_horizon_policy() -> None:
+    loop = _pd_loop()
+    rows, info = sparse_lengths(loop, [3.0, 40.0, 900.0], 0.05, u_max=1.0)
+    assert info["builds"] >= 3  # three blocks (factor > 2 apart)
+    for r in rows:
+        assert r.k_star is not None
+        assert r.evidence == "proof"
+        assert r.control_horizon >= int(np.ceil(1.3 * r.k_star)) + 20
+
+
+@settings(max_examples=12, deadline=None)
+@given(target=st.floats(0.3, 40.0), u_max=st.floats(0.3, 3.0), sign=st.sampled_from([1, -1]))
+def test_kstar_feasible_and_one_less_excluded(target: float, u_max: float, sign: int) -> None:
+    """Property: the scan's k* is feasible (simulated) and k* - 1 certified infeasible."""
+    loop = _pd_loop()
+    tau = sign * target
+    lp = SparseReachLP(loop, 80, 40, abs(tau), 0.05, u_max=u_max)
+    scan = SparseScan(lp)
+    k, R, ev = scan.kstar(tau / abs(tau), 5)
+    if k is None:
+        assert ev in ("infeasible", "unknown")
+        return
+    assert R is not None
+    assert lp.check(R, tau / abs(tau), k)
+    assert ev in ("proof", "bottom")
+    if k > 0:
+        _s, _t1, _z, dual = lp.extreme(k - 1, float(sign))
+        assert dual is not None
+        assert sign * (tau / abs(tau)) > lp.certify(dual)
+        d = seek(loop, tau, 0.05, u_max=u_max, horizon=80, control_horizon=40,
+                 objective="feasible", solver="highs")  # fmt: skip
+        assert d.k_star == k

@@ -2,111 +2,148 @@
 
 The dense formulation condenses the dynamics into ``Psi`` (``N x M``, eq. 13),
 so memory grows as ``N M`` and each row holds up to ``M`` non-zeros.  Here the
-closed-loop states stay variables and the dynamics are equality rows:
+closed-loop states stay variables and the dynamics are equality rows, banded
+in time.  On loops whose plant input depends directly on the reference
+(``D_u`` of ``r -> u`` square and invertible, e.g. a PID with ``D_C != 0``)
+the reference is replaced by the plant input: ``r(k) = D_u^-1 (u(k) - C_u
+x(k))`` is a bijection between reference and input sequences (``x(0) = 0``),
+so the problem is the same while the input limit becomes a column box
+(bound flips in the dual simplex instead of ``M`` rows):
 
-* columns ``r(0..M-1)`` (``M n_r``), ``x(1..N)`` (``N n``) and the length ``t``;
-* ``x(k+1) - A x(k) - B r(k) = 0`` for ``k < M`` and
-  ``x(k+1) - A x(k) - B r_s t = 0`` after the control horizon (``x(0) = 0``);
-* output rows on ``x(k)`` (and ``r(k)`` through ``D``): the settle band
-  ``|y(k) - t| <= eps`` for ``k >= k*``, the limits on ``u`` and ``du``;
-  the reference rate ``dr`` (incl. ``r_s t - r(M-1)``); the rest rows of the
-  non-decaying modes at ``N`` (as the dense problem).
+* columns ``u(0..M-1)`` (``M n_u``), ``x(1..M)`` (``M n``) and the length ``tau``
+  (unit target: everything divided by the table's longest length ``T``);
+* ``x(k+1) - A_u x(k) - B_u u(k) = 0`` for ``k < M`` with ``A_u = A - B D_u^-1
+  C_u``, ``B_u = B D_u^-1`` (the closed loop driven through its input);
+* output rows ``c x(k) + d u(k)`` for ``k < M`` (settle band, ``du``); after
+  the control horizon the reference is ``r_s tau`` and the rows depend on
+  ``x(M)`` and ``tau`` only (``C A^j x(M) + g_j tau``, dense in ``n``).
 
-So the constraint matrix has ``O(N n^2)`` non-zeros, banded in time.  One
-persistent HiGHS model serves a whole search: between ``k*`` values only the
-bounds of the settle rows change (warm dual simplex).  With ``t`` fixed the LP
-is the feasibility problem of :func:`~servoshape.seek.seek`; with ``t`` free,
-its maximum and minimum are the *reach* of :mod:`.table`.
+The states are scaled by the square root of the input-to-state Gramian (so
+``|A|``, ``|B|`` are O(1)); one persistent HiGHS model serves a whole scan
+over ``k*`` (only the settle rows' bounds change: warm dual simplex).
 
-Certificates: the LP duals of the output rows ``w`` determine the dynamics'
-multipliers by the adjoint recursion ``lam(k-1) = A' lam(k) - C' w(k)`` (which
-makes every state column's reduced cost exactly zero), so a bound on ``t`` is
-checked in numpy over the reference box ``|r| <= x_bound`` as in the dense
-reach LP.  ``refine=True`` first re-solves the duals on the simplex basis
-(sparse LU: ``B' y = c_B``), which removes HiGHS's dual tolerance.
-
-The minimum-energy QP (32) is posed on the same rows with a block-diagonal
-Hessian on the states and solved by PIQP's sparse interface.
+Certificates (``k* - 1`` infeasible): from HiGHS's row duals ``w`` of the
+output rows, the dynamics' multipliers follow from the adjoint system (one
+sparse LU of the block-bidiagonal dynamics), so every state column's reduced
+cost is zero; with the input box exact, ``sense tau <= sum max(w lo, w hi) +
+sum_k max(res_u(k) u_lo, res_u(k) u_hi) + |res_tau| tau_cap`` holds for *every*
+reference (no ``|r| <= x_bound`` restriction), and is evaluated in numpy.
+Feasible answers are re-checked by simulation of the original closed loop with
+the reference rebuilt from ``u``.
 """
 
 from __future__ import annotations
 
-__all__ = ["SparseSeekLP", "sparse_seek", "sparse_supported"]
+__all__ = ["SparseReachLP", "SparseSeek", "sparse_seek", "sparse_supported"]
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from ..budget import check_bytes
+from ..budget import check_bytes, check_samples
 from ..errors import ParameterError
 from .closedloop import ClosedLoop
 from .solvers import quiet_highs
 
 Array = np.ndarray
 Limit = tuple[float, float]
+_TAU_CAP = 64.0
+_WARM_JUMP = 16  # samples of k* beyond which a solve starts cold
+_SHRINK = 1e-7  # the LP's band and box are shrunk by this (relative) for a margin on rows
 
 
-def sparse_supported(spec: Any, loops: list[ClosedLoop]) -> str | None:
-    """``None`` if the sparse path poses the same problem as the dense one, else why not."""
-    if len(loops) != 1:
-        return "robust models"
-    lp = loops[0]
-    if lp.n_y != 1:
-        return "more than one output"
-    if spec.y_bounds is not None:
-        return "y_bounds (targeting rows)"
-    if spec.outputs:
-        return "output_bounds"
-    if spec.x0[0] is not None and np.any(np.asarray(spec.x0[0]) != 0):
-        return "x0 != 0"
-    if spec.r_final is not None:
-        return "r_final"
-    if np.any(np.asarray(spec.r_prev) != 0):
-        return "r_prev != 0"
-    if getattr(spec, "hold", False):
-        return "hold_from_settle"
-    return None
+def sparse_supported(loop: ClosedLoop, limits: dict[str, Any]) -> str | None:
+    """``None`` if the sparse reach LP poses the problem of ``limits``, else why not.
 
-
-def sparse_bytes(N: int, M: int, n: int, n_r: int, block: int = 1) -> float:
-    """Bytes of the shooting-block model (triplets, CSR/CSC and HiGHS copies), as a float.
+    Needs one plant output, ``x0 = 0``, a square invertible feed-through from
+    the references to the plant input, no marginally stable closed-loop pole,
+    and only ``u_max`` / ``du_max`` limits.
 
     Examples
     --------
-    >>> sparse_bytes(1000, 100, 4, 1, 10) < 2e7
+    >>> from servoshape.seek import plant_seek_setup
+    >>> sparse_supported(plant_seek_setup("boettcher2012").loops[0], {"u_max": 3000.0})
+    >>> sparse_supported(plant_seek_setup("boettcher2012").loops[0], {"r_max": 5.0})
+    'r_max'
+    """
+    for key in ("r_max", "dr_max", "y_bounds"):
+        if limits.get(key) is not None:
+            return key
+    if loop.n_y != 1:
+        return "more than one output"
+    m = loop.model
+    nu, nr = loop.n_u, m.n_inputs
+    if nu != nr:
+        return "references and plant inputs differ in number"
+    Du = m.D[loop.n_y : loop.n_y + nu]
+    if Du.shape != (nu, nr) or np.linalg.cond(Du) > 1e8:
+        return "the plant input does not depend directly on the reference (D_u singular)"
+    p = np.abs(np.linalg.eigvals(m.A)) if m.n_states else np.zeros(0)
+    if np.any(p >= 1.0 - 1e-7):
+        return "marginally stable closed loop"
+    return None
+
+
+def sparse_bytes(N: int, M: int, n: int, n_u: int, n_sig: int) -> float:
+    """Bytes of the sparse reach model (triplets, CSC, HiGHS copy, LU), as a float.
+
+    Examples
+    --------
+    >>> sparse_bytes(4000, 2000, 18, 1, 2) < 2e8
     True
     """
-    Lb = max(1, int(block))
-    per_row = n + 0.5 * (Lb + 1) * n_r + 2  # an output row: c A^o s_j + its block's rho
-    nnz = 3.0 * float(N) * per_row + float(N) / Lb * n * (n + Lb * n_r + 1) + 3.0 * M * n_r
-    return 6.0 * 16.0 * nnz + 8.0 * 40.0 * (float(N) + float(M) * n_r)
+    nnz = float(M) * (4.0 * n + 2.0 * n_u) + float(N) * n_sig * (n + 2.0) + float(M) * n * 8.0
+    return 6.0 * 16.0 * nnz + 8.0 * 30.0 * (float(M) * (n + n_u) + float(N) * n_sig)
 
 
-class SparseSeekLP:
-    """The seek rows of one closed loop in state-space form, as one persistent HiGHS LP.
+def _limit(lim: Any) -> Limit | None:
+    if lim is None:
+        return None
+    if np.ndim(lim) == 0:
+        v = float(lim)
+        return (-v, v)
+    a, b = (float(x) for x in lim)
+    return (a, b)
+
+
+@dataclass
+class SparseDual:
+    """Duals of one max/min LP (for :meth:`SparseReachLP.certify`)."""
+
+    y: Array
+    lo: Array
+    hi: Array
+    sense: float
+    bound: float | None = None
+
+
+class SparseReachLP:
+    """The reach LP of one closed loop and horizon in state-space form (persistent HiGHS).
 
     Parameters
     ----------
     loop : ClosedLoop
-        SISO-output closed loop (``x0 = 0``).
+        Closed loop accepted by :func:`sparse_supported`.
     N, M : int
-        Optimisation and control horizons.
-    eps : float
-        Settle half-width.
-    u, du, r, dr : (lo, hi) or None
-        Limits on the plant input, its rate, the reference and its rate.
-    t_cap : float
-        ``|t| <= t_cap`` (the length column's box).
+        Optimisation and control horizons (``1 <= M <= N``).
+    T : float
+        Length unit (the longest length served): ``tau = t / T``.
+    settle_band : float
+        Settle half-width (output units).
+    u_max, du_max : float or (lo, hi), optional
+        Plant input and input-rate limits (plant units).
 
     Examples
     --------
     >>> from servoshape.lti import DiscreteModel
     >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
-    >>> lp = SparseSeekLP(ClosedLoop.from_plant(G), 40, 20, 0.05, u=(-1.0, 1.0), t_cap=100.0)
-    >>> lp.fix_t(9.0)
-    >>> lp.feasible(6)[0], lp.feasible(5)[0]
-    ('feasible', 'infeasible')
+    >>> K = DiscreteModel([[0.0]], [[1.0]], [[-0.4]], [[0.5]], 1.0)  # PD, e(k) - e(k-1)
+    >>> loop = ClosedLoop.from_plant(G, K, references="r1")
+    >>> lp = SparseReachLP(loop, 60, 30, 9.0, 0.05, u_max=1.0)
+    >>> [lp.extreme(k, 1.0)[0] for k in (5, 6)]
+    ['optimal', 'optimal']
     """
 
     def __init__(
@@ -114,252 +151,221 @@ class SparseSeekLP:
         loop: ClosedLoop,
         N: int,
         M: int,
-        eps: float,
+        T: float,
+        settle_band: float,
         *,
-        u: Limit | None = None,
-        du: Limit | None = None,
-        r: Limit | None = None,
-        dr: Limit | None = None,
-        t_cap: float = 1.0,
-        block: int = 1,
+        u_max: Any = None,
+        du_max: Any = None,
     ) -> None:
         import highspy
-        import scipy.linalg as sla
         import scipy.sparse as sp
 
-        from .problem import _marginal_left_basis
-
+        N, M = int(N), int(M)
         if not 1 <= M <= N:
             msg = f"horizons must satisfy 1 <= M (control) <= N (optimisation); got M={M}, N={N}"
             raise ParameterError(msg)
+        why = sparse_supported(loop, {})
+        if why is not None:
+            msg = f"the sparse seek LP needs a loop it can pose exactly; this one has {why}"
+            raise ParameterError(msg)
+        check_samples("horizon", N, what="the sparse seek horizon N")
         m = loop.model
-        n, nr = m.n_states, m.n_inputs
-        self.loop, self.N, self.M, self.n, self.nr = loop, int(N), int(M), n, nr
+        n, nu, ny = m.n_states, loop.n_u, loop.n_y
+        u, du = _limit(u_max), _limit(du_max)
+        sigs: list[tuple[int, Limit | None]] = [(0, None)]
+        if du is not None:
+            sigs += [(ny + nu + j, du) for j in range(nu)]
         check_bytes(
             "horizon",
-            sparse_bytes(N, M, n, nr, block),
+            sparse_bytes(N, M, n, nu, len(sigs) + nu),
             what=f"the sparse seek model (N={N}, M={M}, {n} states)",
             fix="shorten horizon / control_horizon",
         )
         self._hs = highspy
-        self.eps, self.u, self.du, self.rlim, self.dr = float(eps), u, du, r, dr
-        self.r_s = np.asarray(loop.residual(np.array([1.0])), dtype=float).reshape(nr)
-        # diagonal similarity (powers of 2) balancing A: HDD loops come in coordinates
-        # with |A| ~ 1e7, where HiGHS's row tolerances let the states drift from the
-        # simulated ones; balanced, |A| is O(1) and the rows agree with simulation
-        A, (sc, _perm) = sla.matrix_balance(m.A, permute=False, separate=True)
-        sc = np.where(sc > 0, sc, 1.0)
-        B = m.B / sc[:, None]
-        C = m.C * sc[None, :]
-        D = m.D
-        self.Ab, self.Bb, self.Cb, self.state_scale = A, B, C, sc
-        ny, nu = loop.n_y, loop.n_u
-        self.nv = M * nr
-        Lb = max(1, min(int(block), N))
-        nb = (N - 1) // Lb  # shooting states s_j = x(j Lb), j = 1..nb (s_0 = x(0) = 0)
-        self.Lb, self.nb = Lb, nb
-        ns = nb * n
-        self.ix = self.nv
-        self.it = self.nv + ns
-        self.ncol = self.it + 1
-        it = self.it
-        # powers A^o (o <= Lb) and the products A^o B, C A^o
-        Ap = [np.eye(n)]
-        for _ in range(Lb):
-            Ap.append(A @ Ap[-1])
-        AB = [P @ B for P in Ap]  # A^o B
-        rows: list[Any] = []  # (coo triplets, lo, hi, kind, k): kinds 0 dyn, 1 settle, 2 fixed
-        sigs: list[tuple[int, Limit | None, int]] = [(0, None, 1)]
+        self.loop, self.N, self.M, self.n, self.nu = loop, N, M, n, nu
+        self.T = float(T)
+        self.eps = float(settle_band) / self.T
+        self.r_s = np.asarray(loop.residual(np.array([1.0])), dtype=float).reshape(nu)
+        A, B, C, D = m.A, m.B, m.C, m.D
+        Cu, Du = C[ny : ny + nu], D[ny : ny + nu]
+        Dui = np.linalg.inv(Du)
+        Au = A - B @ Dui @ Cu
+        Bu = B @ Dui
+        # state scale: square root of the input-to-state Gramian over the horizon
+        g = np.zeros(n)
+        X = Bu.copy()
+        for _ in range(min(M, 4000)):
+            g += np.sum(X * X, axis=1)
+            X = Au @ X
+        s = np.where(g > 0, np.sqrt(g), 1.0)
+        self.sc = s
+        Aus = Au / s[:, None] * s[None, :]
+        Bus = Bu / s[:, None]
+        Acl = A / s[:, None] * s[None, :]
+        Bcl = B / s[:, None]
+        Ccl = C * s[None, :]
+        self.Au, self.Bu, self.Dui, self.Cu = Au, Bu, Dui, Cu
+        iu, ix = 0, M * nu
+        it = ix + M * n
+        self.nv, self.ix, self.it, self.ncol = M * nu, ix, it, it + 1
+        Ri: list[Any] = []
+        Ci: list[Any] = []
+        Vi: list[Any] = []
+
+        def put(r: Any, c: Any, v: Any) -> None:
+            Ri.append(np.asarray(r, dtype=np.int64).reshape(-1))
+            Ci.append(np.asarray(c, dtype=np.int64).reshape(-1))
+            Vi.append(np.asarray(v, dtype=float).reshape(-1))
+
+        # dynamics: row k*n + i: x_i(k+1) - (Au x(k))_i - (Bu u(k))_i = 0
+        kk = np.arange(M)
+        put(kk[:, None] * n + np.arange(n), ix + kk[:, None] * n + np.arange(n), np.ones((M, n)))
+        ar, ac = np.nonzero(Aus)
+        k1 = np.arange(1, M)
+        put(
+            k1[:, None] * n + ar, ix + (k1 - 1)[:, None] * n + ac, np.tile(-Aus[ar, ac], (M - 1, 1))
+        )
+        br, bc = np.nonzero(Bus)
+        put(kk[:, None] * n + br, iu + kk[:, None] * nu + bc, np.tile(-Bus[br, bc], (M, 1)))
+        row0 = M * n
+        self.n_dyn = row0
+        lo_l, hi_l, kind_l, k_l = (
+            [np.zeros(row0)],
+            [np.zeros(row0)],
+            [np.zeros(row0, int)],
+            [np.full(row0, -1)],
+        )
+        # output rows: (c_s - d_s Dui Cu) x(k) + d_s Dui u(k) for k < M, tail after
+        xs_tail = []  # per tail step j: sum_{i<j} Acl^i Bcl r_s (scaled), built once
+        Bt = Bcl @ self.r_s
+        P = np.zeros(n)
+        for _ in range(N - M):
+            xs_tail.append(P)
+            P = Acl @ P + Bt
+        Xs = np.array(xs_tail) if xs_tail else np.zeros((0, n))
+        tail_rows: list[tuple[int, Limit | None]] = list(sigs) + [
+            (ny + j, u) for j in range(nu) if u is not None
+        ]
+        for s_i, lim in tail_rows:
+            kind = 1 if s_i < ny else 2
+            if s_i >= ny + nu or s_i < ny:  # y, du: rows for k < M as well
+                cx = (C[s_i] - D[s_i] @ Dui @ Cu) * s
+                du_ = D[s_i] @ Dui
+                nz = np.flatnonzero(cx)
+                put(
+                    np.repeat(row0 + k1, nz.size),
+                    ix + (k1 - 1)[:, None] * n + nz[None, :],
+                    np.tile(cx[nz], M - 1),
+                )
+                for j in np.flatnonzero(du_):
+                    put(row0 + kk, iu + kk * nu + j, np.full(M, du_[j]))
+                if kind == 1:
+                    put(row0 + kk, np.full(M, it), np.full(M, -1.0))
+                lo_l.append(np.full(M, -self.eps if kind == 1 else lim[0] / self.T))  # type: ignore[index]
+                hi_l.append(np.full(M, self.eps if kind == 1 else lim[1] / self.T))  # type: ignore[index]
+                kind_l.append(np.full(M, kind))
+                k_l.append(kk.copy())
+                row0 += M
+            # tail k = M + j: Ccl_s Acl^j x(M) + (Ccl_s Xs_j + D_s r_s - [s is y]) tau
+            L = N - M
+            if L:
+                Pj = np.empty((L, n))
+                c = Ccl[s_i].copy()
+                for step in range(L):
+                    Pj[step] = c
+                    c = c @ Acl
+                gt = Xs @ Ccl[s_i] + float(D[s_i] @ self.r_s) - (1.0 if kind == 1 else 0.0)
+                jj = np.arange(L)
+                put(np.repeat(row0 + jj, n), np.tile(ix + (M - 1) * n + np.arange(n), L), Pj)
+                put(row0 + jj, np.full(L, it), gt)
+                if kind == 1:
+                    lo_l.append(np.full(L, -self.eps))
+                    hi_l.append(np.full(L, self.eps))
+                else:
+                    lo_l.append(np.full(L, lim[0] / self.T))  # type: ignore[index]
+                    hi_l.append(np.full(L, lim[1] / self.T))  # type: ignore[index]
+                kind_l.append(np.full(L, kind))
+                k_l.append(M + jj)
+                row0 += L
+        Afull = sp.coo_matrix(
+            (np.concatenate(Vi), (np.concatenate(Ri), np.concatenate(Ci))), shape=(row0, self.ncol)
+        ).tocsc()
+        Afull.sum_duplicates()
+        self.A = Afull  # exact (for certificates and checks)
+        self.A_csr = Afull.tocsr()
+        self.lo_b = np.concatenate(lo_l)
+        self.hi_b = np.concatenate(hi_l)
+        self.kind = np.concatenate(kind_l)
+        self.k = np.concatenate(k_l)
+        self.n_rows = row0
+        self.col_lo = np.full(self.ncol, -np.inf)
+        self.col_hi = np.full(self.ncol, np.inf)
         if u is not None:
-            sigs.append((ny, u, 2))
-        if du is not None:
-            sigs.append((ny + nu, du, 2))
-        self.sigs = sigs
-
-        def rho(i: Array, coef: Array, rr: Array) -> tuple[Array, Array, Array]:
-            """Triplets of ``coef * rho(i)`` in rows ``rr``: ``r(i)`` for ``i < M``, else ``r_s t``.
-
-            ``coef`` has shape (len(i), nr) (one coefficient per reference channel).
-            """
-            inr = i < M
-            R1 = np.repeat(rr[inr], nr)
-            C1 = (i[inr][:, None] * nr + np.arange(nr)[None, :]).reshape(-1)
-            V1 = coef[inr].reshape(-1)
-            tv = coef[~inr] @ self.r_s
-            return (
-                np.concatenate([R1, rr[~inr]]),
-                np.concatenate([C1, np.full(int((~inr).sum()), it)]),
-                np.concatenate([V1, tv]),
-            )
-
-        def state_rows(c: Array, d: Array, ks: Array, row0: int) -> tuple[Array, Array, Array]:
-            """Triplets of ``c x(k) + d rho(k)`` for times ``ks`` (rows row0 + index)."""
-            Ri, Ci, Vi = [], [], []
-            j = np.minimum(ks // Lb, nb)
-            o = ks - j * Lb
-            rr_all = row0 + np.arange(ks.size)
-            for oo in range(Lb + 1):
-                sel = np.flatnonzero(o == oo)
-                if not sel.size:
-                    continue
-                jj, rr = j[sel], rr_all[sel]
-                has = jj >= 1
-                if np.any(has):  # c A^o s_j
-                    cs = c @ Ap[oo]
-                    Ri.append(np.repeat(rr[has], n))
-                    Ci.append((self.ix + (jj[has] - 1)[:, None] * n + np.arange(n)).reshape(-1))
-                    Vi.append(np.tile(cs, int(has.sum())))
-                for pp in range(oo + 1):  # rho(j Lb + p): c A^(o-1-p) B (p < o), d (p = o)
-                    cf = d if pp == oo else c @ AB[oo - 1 - pp]
-                    i = jj * Lb + pp
-                    t3 = rho(i, np.tile(cf, (i.size, 1)), rr)
-                    Ri.append(t3[0])
-                    Ci.append(t3[1])
-                    Vi.append(t3[2])
-            return np.concatenate(Ri), np.concatenate(Ci), np.concatenate(Vi)
-
-        row0 = 0
-        # shooting equalities: A^Lb s_j + sum_p A^(Lb-1-p) B rho(j Lb + p) - s_(j+1) = 0
-        if nb:
-            Ri, Ci, Vi = [], [], []
-            for st_i in range(n):
-                rr = np.arange(nb) * n + st_i
-                jj = np.arange(nb)
-                Ri.append(rr)
-                Ci.append(self.ix + jj * n + st_i)
-                Vi.append(np.full(nb, -1.0))
-                has = jj >= 1
-                Ri.append(np.repeat(rr[has], n))
-                Ci.append((self.ix + (jj[has] - 1)[:, None] * n + np.arange(n)).reshape(-1))
-                Vi.append(np.tile(Ap[Lb][st_i], int(has.sum())))
-                for pp in range(Lb):
-                    i = jj * Lb + pp
-                    t3 = rho(i, np.tile(AB[Lb - 1 - pp][st_i], (nb, 1)), rr)
-                    Ri.append(t3[0])
-                    Ci.append(t3[1])
-                    Vi.append(t3[2])
-            rows.append(
-                (
-                    (np.concatenate(Ri), np.concatenate(Ci), np.concatenate(Vi)),
-                    np.zeros(ns),
-                    np.zeros(ns),
-                    np.zeros(ns, dtype=int),
-                    np.zeros(ns, dtype=int),
-                )
-            )
-            row0 += ns
-        self.n_dyn = ns
-        kk = np.arange(N)
-        for s_i, lim, kind in sigs:
-            t3 = state_rows(C[s_i], D[s_i], kk, row0)
-            if kind == 1:  # y(k) - t
-                t3 = (
-                    np.append(t3[0], row0 + kk),
-                    np.append(t3[1], np.full(N, it)),
-                    np.append(t3[2], np.full(N, -1.0)),
-                )
-                lo, hi = np.full(N, -self.eps), np.full(N, self.eps)
-            else:
-                assert lim is not None
-                lo, hi = np.full(N, lim[0]), np.full(N, lim[1])
-            rows.append((t3, lo, hi, np.full(N, kind), kk))
-            row0 += N
-        if dr is not None:  # r(0) - 0, r(k) - r(k-1), r_s t - r(M-1)
-            nrr = (M + 1) * nr
-            Er = (sp.eye(nrr, M * nr) - sp.eye(nrr, M * nr, k=-nr)).tocoo()
-            tv = np.zeros(nrr)
-            tv[M * nr :] = self.r_s
-            tz = np.flatnonzero(tv)
-            t3 = (
-                np.concatenate([row0 + Er.row, row0 + tz]),
-                np.concatenate([Er.col, np.full(tz.size, it)]),
-                np.concatenate([Er.data, tv[tz]]),
-            )
-            rows.append(
-                (t3, np.full(nrr, dr[0]), np.full(nrr, dr[1]), np.full(nrr, 2), np.arange(nrr))
-            )
-            row0 += nrr
-        W = _marginal_left_basis(A)  # non-decaying modes at rest at N
-        if W is not None:
-            K = W.T @ (A - np.eye(n))
-            nt = K.shape[0]
-            Ri, Ci, Vi = [], [], []
-            for q in range(nt):
-                t3 = state_rows(K[q], np.zeros(nr), np.array([N]), row0 + q)
-                Ri.append(t3[0])
-                Ci.append(t3[1])
-                Vi.append(t3[2])
-            tw = W.T @ (B @ self.r_s)
-            Ri.append(row0 + np.arange(nt))
-            Ci.append(np.full(nt, it))
-            Vi.append(tw)
-            t3 = (np.concatenate(Ri), np.concatenate(Ci), np.concatenate(Vi))
-            rows.append((t3, np.zeros(nt), np.zeros(nt), np.full(nt, 2), np.full(nt, N)))
-            row0 += nt
-        A_all = sp.coo_matrix(
-            (
-                np.concatenate([b[0][2] for b in rows]),
-                (np.concatenate([b[0][0] for b in rows]), np.concatenate([b[0][1] for b in rows])),
-            ),
-            shape=(row0, self.ncol),
-        ).tocsr()
-        A_all.sum_duplicates()
-        A_all.eliminate_zeros()
-
-        self.A_csr = A_all
-        self.lo_b = np.concatenate([b[1] for b in rows])
-        self.hi_b = np.concatenate([b[2] for b in rows])
-        self.kind = np.concatenate([b[3] for b in rows])
-        self.k = np.concatenate([b[4] for b in rows])
-        self.n_rows = A_all.shape[0]
-        self.settle = np.flatnonzero(self.kind == 1)
-        cl = np.full(self.ncol, -np.inf)
-        cu = np.full(self.ncol, np.inf)
-        if r is not None:
-            cl[: self.nv], cu[: self.nv] = r
-        cl[-1], cu[-1] = -t_cap, t_cap
-        self.col_lo, self.col_hi = cl, cu
-        self.t_cap = float(t_cap)
-        self._build(A_all.tocsc())
+            self.col_lo[: self.nv] = u[0] / self.T
+            self.col_hi[: self.nv] = u[1] / self.T
+        self.col_lo[-1], self.col_hi[-1] = -_TAU_CAP, _TAU_CAP
+        self.u_lim = u
+        self.du_lim = du
         self.cur_k: int | None = None
         self.n_solves = 0
         self.n_certs = 0
+        self._lu: Any = None
+        self._bases: dict[tuple[int, float], Any] = {}
+        self._build()
 
-    # -- HiGHS model
-    def _build(self, Ac: Any) -> None:
+    def _build(self) -> None:
         hs = self._hs
         inf = float(hs.kHighsInf)
+        Ah = self.A.copy()
+        # entries far below their row's scale (1e-20 couplings of the balanced
+        # rigid body) upset HiGHS's presolve; the exact matrix keeps them
+        rmax = np.asarray(abs(self.A_csr).max(axis=1).todense()).reshape(-1)
+        Ah.data[np.abs(Ah.data) < 1e-13 * rmax[Ah.indices]] = 0.0
+        Ah.eliminate_zeros()
         h = quiet_highs()
         h.setOptionValue("primal_feasibility_tolerance", 1e-9)
         h.setOptionValue("dual_feasibility_tolerance", 1e-9)
         lp = hs.HighsLp()
         lp.num_col_, lp.num_row_ = self.ncol, self.n_rows
         lp.col_cost_ = np.zeros(self.ncol)
-        lp.col_lower_ = np.clip(self.col_lo, -inf, inf)
-        lp.col_upper_ = np.clip(self.col_hi, -inf, inf)
-        lo = np.where(self.kind == 1, -np.inf, self.lo_b)
-        hi = np.where(self.kind == 1, np.inf, self.hi_b)
+        cl, cu = self.col_lo.copy(), self.col_hi.copy()
+        box = np.isfinite(cl[: self.nv])
+        mid = 0.5 * (cl[: self.nv] + cu[: self.nv])
+        half = 0.5 * (cu[: self.nv] - cl[: self.nv]) * (1 - _SHRINK)
+        cl[: self.nv] = np.where(box, mid - half, cl[: self.nv])
+        cu[: self.nv] = np.where(box, mid + half, cu[: self.nv])
+        lp.col_lower_ = np.clip(cl, -inf, inf)
+        lp.col_upper_ = np.clip(cu, -inf, inf)
+        lo, hi = self._lp_bounds(None)
         lp.row_lower_ = np.clip(lo, -inf, inf)
         lp.row_upper_ = np.clip(hi, -inf, inf)
         lp.a_matrix_.format_ = hs.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = Ac.indptr.astype(np.int32)
-        lp.a_matrix_.index_ = Ac.indices.astype(np.int32)
-        lp.a_matrix_.value_ = Ac.data.astype(float)
+        lp.a_matrix_.start_ = Ah.indptr.astype(np.int32)
+        lp.a_matrix_.index_ = Ah.indices.astype(np.int32)
+        lp.a_matrix_.value_ = Ah.data.astype(float)
         lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = self.ncol, self.n_rows
         h.passModel(lp)
         self.h = h
         self._lo_cur, self._hi_cur = lo, hi
 
-    def bounds(self, k: int) -> tuple[Array, Array]:
-        """Row bounds at ``k*`` (settle rows active for ``k >= k*``)."""
-        on = (self.kind != 1) | (self.k >= k)
+    def bounds(self, k: int | None) -> tuple[Array, Array]:
+        """Exact row bounds at ``k*`` (settle rows active for ``k >= k*``)."""
+        on = (self.kind != 1) | ((self.k >= k) if k is not None else False)
         return np.where(on, self.lo_b, -np.inf), np.where(on, self.hi_b, np.inf)
+
+    def _lp_bounds(self, k: int | None) -> tuple[Array, Array]:
+        lo, hi = self.bounds(k)
+        fin = np.flatnonzero(np.isfinite(lo) & np.isfinite(hi) & (hi > lo))
+        mid, half = 0.5 * (lo[fin] + hi[fin]), 0.5 * (hi[fin] - lo[fin]) * (1 - _SHRINK)
+        lo, hi = lo.copy(), hi.copy()
+        lo[fin], hi[fin] = mid - half, mid + half
+        return lo, hi
 
     def set_k(self, k: int) -> None:
         """Move the settle rows to ``k*`` (only changed bounds are sent)."""
         if k == self.cur_k:
             return
-        lo, hi = self.bounds(k)
+        lo, hi = self._lp_bounds(k)
         diff = np.flatnonzero((lo != self._lo_cur) | (hi != self._hi_cur))
         if diff.size:
             inf = float(self._hs.kHighsInf)
@@ -372,12 +378,6 @@ class SparseSeekLP:
         self._lo_cur, self._hi_cur = lo, hi
         self.cur_k = k
 
-    def fix_t(self, t: float) -> None:
-        """Fix the length column to ``t`` (the single-seek feasibility problem)."""
-        self.h.changeColBounds(self.ncol - 1, float(t), float(t))
-        self.col_lo[-1] = self.col_hi[-1] = float(t)
-        self.h.changeColCost(self.ncol - 1, 0.0)
-
     def _run(self) -> Any:
         hs = self._hs
         done = (hs.HighsModelStatus.kOptimal, hs.HighsModelStatus.kInfeasible)
@@ -386,7 +386,7 @@ class SparseSeekLP:
         ms = self.h.getModelStatus()
         if ms in done:
             return ms
-        self.h.clearSolver()  # a cold start (presolve + dual simplex), then IPM
+        self.h.clearSolver()  # cold: presolve + dual simplex, then the interior point
         self.h.run()
         self.n_solves += 1
         ms = self.h.getModelStatus()
@@ -399,133 +399,311 @@ class SparseSeekLP:
         self.h.setOptionValue("solver", "simplex")
         return self.h.getModelStatus()
 
-    def feasible(self, k: int) -> tuple[str, Array | None]:
-        """Feasibility of ``k*``: ``"feasible"`` with ``r``, ``"infeasible"`` or ``"unknown"``."""
+    def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, SparseDual | None]:
+        """Max (``sense=1``) or min of ``tau`` at ``k*``: status, tau, LP point, duals."""
         hs = self._hs
+        # the dual simplex is fast when k* only tightens rows (start from the optimum
+        # of the nearest solved k* above, same sense); loosening rows it falls back to a
+        # primal simplex that took seconds for 60 pivots here, and a long jump costs
+        # more pivots than a cold solve (presolve + dual)
+        above = [kk for (kk, ss) in self._bases if ss == sense and k <= kk <= k + _WARM_JUMP]
+        if above:
+            self.h.setBasis(self._bases[(min(above), sense)])
+        elif self.cur_k is None or k > self.cur_k or k < self.cur_k - _WARM_JUMP:
+            self.h.clearSolver()
         self.set_k(k)
+        self.h.changeColCost(self.ncol - 1, -float(sense))
         ms = self._run()
-        if ms == hs.HighsModelStatus.kInfeasible:
-            return "infeasible", None
-        if ms != hs.HighsModelStatus.kOptimal:
-            return "unknown", None
-        col = np.asarray(self.h.getSolution().col_value)
-        return "feasible", col[: self.nv].copy()
-
-    # -- reach (t free): the interface of table._ReachLP, tau = t / T
-    def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, Any]:
-        """Max (``sense=1``) or min of ``t`` at ``k*``: status, t, r, dual record."""
-        from .table import _Dual
-
-        hs = self._hs
-        self.set_k(k)
-        self.h.changeColCost(self.ncol - 1, -sense)
-        ms = self._run()
+        if ms == hs.HighsModelStatus.kOptimal:
+            self._bases[(k, float(sense))] = self.h.getBasis()
         if ms == hs.HighsModelStatus.kInfeasible:
             return "infeasible", math.nan, None, None
         if ms != hs.HighsModelStatus.kOptimal:
             return "unknown", math.nan, None, None
         sol = self.h.getSolution()
-        col = np.asarray(sol.col_value)
-        t = float(col[-1])
-        if sense * t >= self.t_cap - 1e-9 * self.t_cap:
-            return "optimal", t, col[: self.nv].copy(), None
-        y = np.asarray(sol.row_dual)
-        d = _Dual(y, self._lo_cur, self._hi_cur, sense, col)
-        d.basis = self._basis()  # type: ignore[attr-defined]
-        return "optimal", t, col[: self.nv].copy(), d
+        z = np.asarray(sol.col_value, dtype=float)
+        tau = float(z[-1])
+        lo, hi = self.bounds(k)
+        d = SparseDual(np.asarray(sol.row_dual, dtype=float), lo, hi, float(sense))
+        return "optimal", tau, z, d
 
-    def _basis(self) -> tuple[Array, Array]:
-        """Basic rows and columns of the last solve (boolean masks)."""
-        b = self.h.getBasis()
-        basic = self._hs.HighsBasisStatus.kBasic
-        cs = np.fromiter((s == basic for s in b.col_status), dtype=bool, count=self.ncol)
-        rs = np.fromiter((s == basic for s in b.row_status), dtype=bool, count=self.n_rows)
-        return rs, cs
+    def certify(self, d: SparseDual) -> float:
+        """Checked bound on ``sense * tau`` over every input sequence in the box (``inf``: none).
 
-    def certify(self, d: Any, *, refine: bool, x_bound: float) -> float:
-        """Checked bound on ``sense * t`` from the duals ``d`` (``inf`` if none).
-
-        Only the multipliers of the non-dynamics rows are taken from ``d``;
-        those of the dynamics follow from the adjoint recursion, so every
-        state column's reduced cost is zero and the bound is
-        ``sum_i max(w_i lo_i, w_i hi_i) + max over the box of res' (r, t)``
-        with ``|r| <= x_bound`` where ``r`` is free.  ``refine``: the duals
-        are first re-solved on the simplex basis (sparse LU).
+        The multipliers of the output rows are HiGHS's; those of the dynamics
+        solve the adjoint system, so the state columns' reduced costs vanish.
         """
-        cached = d.refined if refine else d.raw
-        if cached is not None:
-            return float(cached)
+        if d.bound is not None:
+            return d.bound
+        import scipy.sparse.linalg as spla
+
         self.n_certs += 1
-        y = np.asarray(d.y, dtype=float)
-        if refine:
-            yb = self._basis_duals(d)
-            if yb is None:
-                d.refined = math.inf
-                return math.inf
-            y = yb
-        # HiGHS's row duals: reduced cost c - A'y; for max t (cost -sense t) the
-        # multipliers of "sense t <= sum y (bounds)" are -y
-        w = -y[self.n_dyn :]
-        b = self._bound(w, d.lo[self.n_dyn :], d.hi[self.n_dyn :], d.sense, x_bound)
-        if refine:
-            d.refined = b
-        else:
-            d.raw = b
-        return b
-
-    def _basis_duals(self, d: Any) -> Array | None:
-        import scipy.sparse.linalg as sla
-
-        rs, cs = d.basis
-        nb_rows = np.flatnonzero(~rs)
-        b_cols = np.flatnonzero(cs)
-        if nb_rows.size != b_cols.size:
-            return None
-        Bt = self.A_csr[nb_rows][:, b_cols].T.tocsc()
-        c = np.zeros(self.ncol)
-        c[-1] = -d.sense
-        try:
-            ysub = sla.spsolve(Bt, c[b_cols])
-        except RuntimeError:
-            return None
-        if not np.all(np.isfinite(ysub)):
-            return None
-        y = np.zeros(self.n_rows)
-        y[nb_rows] = ysub
-        return y
-
-    def _dyn_solve(self, rhs: Array) -> Array | None:
-        import scipy.sparse.linalg as sla
-
-        if getattr(self, "_lu", None) is None:
-            Ad = self.A_csr[: self.n_dyn][:, self.ix : self.it]
-            self._lu = sla.splu(Ad.T.tocsc())
-        p = self._lu.solve(rhs)
-        return np.asarray(p) if np.all(np.isfinite(p)) else None
-
-    def _bound(self, w: Array, lo: Array, hi: Array, sense: float, x_bound: float) -> float:
-        """``sense t <= h(w) + max_box res'(r, t)`` with the dynamics' multipliers by adjoint."""
+        nd = self.n_dyn
+        w = -d.y[nd:]
+        lo, hi = d.lo[nd:], d.hi[nd:]
+        w = np.where(np.isfinite(np.where(w > 0, hi, lo)), w, 0.0)  # inactive rows: no weight
         side = np.where(w > 0, hi, lo)
         nz = w != 0
-        if not np.all(np.isfinite(side[nz])):
-            return math.inf
-        h = float(np.sum(w[nz] * side[nz]))
-        # g = A_out' w over (r, s, t); the s part is cancelled by the multipliers p of
-        # the shooting rows: A_dyn[:, s]' p = -g_s (block bidiagonal, sparse LU)
-        Aout = self.A_csr[self.n_dyn :]
-        g = np.asarray(Aout.T @ w)
-        if self.n_dyn:
-            p = self._dyn_solve(-g[self.ix : self.it])
-            if p is None:
-                return math.inf
-            g = g + np.asarray(self.A_csr[: self.n_dyn].T @ p)
-        res_r = -g[: self.nv]
-        res_t = sense - float(g[-1])
-        clo = np.where(np.isfinite(self.col_lo[: self.nv]), self.col_lo[: self.nv], -x_bound)
-        chi = np.where(np.isfinite(self.col_hi[: self.nv]), self.col_hi[: self.nv], x_bound)
-        box = float(np.sum(np.maximum(res_r * clo, res_r * chi)))
-        box += max(res_t * -self.t_cap, res_t * self.t_cap)
-        return h + box
+        hval = float(np.sum(w[nz] * side[nz]))
+        Aout = self.A_csr[nd:]
+        g = np.asarray(Aout.T @ w).reshape(-1)
+        if self._lu is None:
+            Ad = self.A[:nd][:, self.ix : self.it]
+            self._lu = spla.splu(Ad.T.tocsc())
+        p = np.asarray(self._lu.solve(-g[self.ix : self.it]))
+        if not np.all(np.isfinite(p)):
+            d.bound = math.inf
+            return d.bound
+        g = g + np.asarray(self.A_csr[:nd].T @ p).reshape(-1)
+        res = -g
+        res[-1] += d.sense
+        # state columns are free: their residual must be zero (to rounding)
+        rx = res[self.ix : self.it]
+        scale = float(np.max(np.abs(g))) if g.size else 1.0
+        if np.max(np.abs(rx), initial=0.0) > 1e-9 * max(scale, 1.0):
+            d.bound = math.inf
+            return d.bound
+        ru = res[: self.nv]
+        clo, chi = self.col_lo[: self.nv], self.col_hi[: self.nv]
+        if np.any(ru != 0) and not (np.all(np.isfinite(clo)) and np.all(np.isfinite(chi))):
+            d.bound = math.inf
+            return d.bound
+        box = float(np.sum(np.maximum(ru * clo, ru * chi))) if ru.size else 0.0
+        box += abs(float(res[-1])) * _TAU_CAP
+        d.bound = hval + box
+        return d.bound
+
+    def origin_ok(self) -> bool:
+        """``u = 0, tau = 0`` meets every bound (rows and box), at every ``k*``."""
+        lo, hi = self.bounds(0)
+        return bool(
+            np.all(lo <= 0) and np.all(hi >= 0)
+            and np.all(self.col_lo <= 0) and np.all(self.col_hi >= 0)
+        )  # fmt: skip
+
+    # -- checks on the original closed loop
+    def reference(self, z: Array) -> Array:
+        """The reference ``r(0..M-1)`` (unit target) rebuilt from the LP's input sequence."""
+        M, nu = self.M, self.nu
+        U = z[: self.nv].reshape(M, nu)
+        x = np.zeros(self.n)
+        R = np.empty((M, nu))
+        for i in range(M):
+            R[i] = self.Dui @ (U[i] - self.Cu @ x)
+            x = self.Au @ x + self.Bu @ U[i]
+        return R
+
+    def check(self, R: Array, tau: float, k: int, rtol: float = 1e-6) -> bool:
+        """The unit-target reference ``R`` meets every row of ``k*`` for length ``tau``.
+
+        Simulates the original closed loop over ``N`` samples (``r = r_s tau``
+        after ``M``); the band and limits are allowed ``rtol`` of their size.
+        """
+        from .problem import _tail
+
+        lp = self.loop
+        sim = lp.simulate(R * self.T)
+        Yt = _tail(lp, sim["x"][-1], self.r_s * tau * self.T, self.N - self.M)
+        head = np.hstack([np.asarray(sim[key]).reshape(self.M, -1) for key in ("y", "u", "du")])
+        Y = np.vstack([head, Yt]) / self.T
+        ny, nu = lp.n_y, self.nu
+        y = Y[:, 0]
+        band = np.abs(y[k:] - tau) <= self.eps * (1 + rtol)
+        ok = bool(np.all(band))
+        if self.u_lim is not None:
+            uu = Y[:, ny : ny + nu]
+            a, b = self.u_lim[0] / self.T, self.u_lim[1] / self.T
+            tol = rtol * max(abs(a), abs(b))
+            ok = ok and bool(np.all(uu >= a - tol) and np.all(uu <= b + tol))
+        if self.du_lim is not None:
+            dd = Y[:, ny + nu : ny + 2 * nu]
+            a, b = self.du_lim[0] / self.T, self.du_lim[1] / self.T
+            tol = rtol * max(abs(a), abs(b))
+            ok = ok and bool(np.all(dd >= a - tol) and np.all(dd <= b + tol))
+        return ok
+
+
+@dataclass
+class _Pt:
+    status: str
+    tau: float
+    z: Array | None
+    dual: SparseDual | None
+
+
+@dataclass(frozen=True)
+class SparseSeek:
+    """Minimum ``k*`` of one length on a :class:`SparseReachLP` (see :func:`sparse_seek`).
+
+    Attributes
+    ----------
+    k_star : int or None
+        Minimum settle sample (None: not feasible within the horizon).
+    r : ndarray, shape (M, n_r)
+        Reference (plant units), checked by simulation; empty when infeasible.
+    minimal : bool
+        ``k* - 1`` excluded by a checked certificate (or ``k* = 0``).
+    evidence : str
+        ``"proof"``, ``"bottom"``, ``"unknown"`` or ``"infeasible"``.
+    horizon, control_horizon : int
+        ``N`` and ``M`` used.
+    lp_count : int
+        LP solves.
+    """
+
+    k_star: int | None
+    r: Array
+    minimal: bool
+    evidence: str
+    horizon: int
+    control_horizon: int
+    lp_count: int
+
+
+class SparseScan:
+    """Reaches of one :class:`SparseReachLP`, cached per ``k*``; ``k*`` per length."""
+
+    def __init__(self, lp: SparseReachLP) -> None:
+        self.lp = lp
+        self.pts: dict[tuple[int, float], _Pt] = {}
+
+    def get(self, k: int, sense: float) -> _Pt:
+        key = (k, sense)
+        if key not in self.pts:
+            st, tau, z, d = self.lp.extreme(k, sense)
+            self.pts[key] = _Pt(st, tau, z, d)
+        return self.pts[key]
+
+    def reaches(self, k: int, tau: float) -> bool | None:
+        """``tau`` inside the reach of ``k`` (None: the LP failed)."""
+        sense = 1.0 if tau >= 0 else -1.0
+        p = self.get(k, sense)
+        if p.status == "infeasible":
+            return False
+        if p.status != "optimal":
+            return None
+        return sense * p.tau >= sense * tau
+
+    def kstar(self, tau: float, guess: int) -> tuple[int | None, Array | None, str]:
+        """Smallest ``k`` whose reach holds ``tau``, its checked reference and the evidence.
+
+        Reaches are nested (no targeting rows): a secant on ``sqrt(reach)``
+        (about linear in ``k`` for bang-bang seeks) between the bracket's ends
+        steers the search from ``guess``; ``k* - 1`` is decided by its own LP.
+        """
+        K = min(self.lp.M, self.lp.N - 1)
+        sense = 1.0 if tau >= 0 else -1.0
+        lo, hi = -1, K + 1  # reach(lo) misses tau (lo = -1: virtual), reach(hi) holds it
+        for k, s in list(self.pts):
+            if s != sense or self.pts[(k, s)].status == "unknown":
+                continue
+            v = self.reaches(k, tau)
+            if v:
+                hi = min(hi, k)
+            elif v is False:
+                lo = max(lo, k)
+        if hi > K:  # no solved k holds tau yet: the guess first, then the top of the horizon
+            g = min(max(int(guess), lo + 1), K)
+            v = self.reaches(g, tau)
+            if v:
+                hi = g
+            else:
+                if v is False:
+                    lo = g
+                top = self.reaches(K, tau) if g != K else v
+                if not top:
+                    p = self.get(K, sense)
+                    ev = "unknown"
+                    if p.status == "infeasible":
+                        ev = "infeasible"
+                    elif top is False and p.dual is not None:
+                        ev = "infeasible" if sense * tau > self.lp.certify(p.dual) else "unknown"
+                    return None, None, ev
+                hi = K
+            guess = self._next(lo, hi, tau, sense, bool(v)) if hi - lo > 1 else hi
+        g = min(max(int(guess), lo + 1), hi)
+        fails = 0
+        while hi - lo > 1:
+            v = self.reaches(g, tau)
+            if v is None:
+                fails += 1
+                if fails > 3:
+                    break
+                mid = (lo + hi) // 2
+                g = mid if mid != g else max(g - 1, lo + 1)
+                continue
+            if v:
+                hi = g
+            else:
+                lo = g
+            if hi - lo > 1:
+                g = self._next(lo, hi, tau, sense, v)
+        k = hi
+        p = self.get(k, sense)
+        if p.z is None:
+            return None, None, "unknown"
+        R, ok = self._point(k, tau, self.lp.reference(p.z), p)
+        if not ok:
+            return None, None, "unknown"
+        if k == 0:
+            return k, R, "bottom"
+        if hi - lo > 1:
+            return k, R, "unknown"
+        q = self.get(k - 1, sense)
+        if q.status == "infeasible":
+            return k, R, "proof"
+        if q.status == "optimal" and q.dual is not None and sense * tau > self.lp.certify(q.dual):
+            return k, R, "proof"
+        return k, R, "unknown"
+
+    def _next(self, lo: int, hi: int, tau: float, sense: float, last: bool) -> int:
+        """Next ``k`` to solve inside ``(lo, hi)``: the secant estimate's side of the last step."""
+        b = self.pts[(hi, sense)]
+        a = self.pts.get((lo, sense))
+        fa = math.sqrt(max(sense * a.tau, 0.0)) if a is not None and a.status == "optimal" else 0.0
+        fb = math.sqrt(max(sense * b.tau, 0.0))
+        ft = math.sqrt(abs(tau))
+        mid = (lo + hi) // 2
+        if not fb > fa or not fa <= ft <= fb:
+            return mid
+        est = lo + (hi - lo) * (ft - fa) / (fb - fa)
+        nxt = math.floor(est) if last else math.ceil(est)
+        return min(max(int(nxt), lo + 1), hi - 1)
+
+    def _point(self, k: int, tau: float, R: Array, p: _Pt) -> tuple[Array, bool]:
+        """A reference for ``tau`` at ``k``: the extreme's one blended with the other end."""
+        lp = self.lp
+        if abs(p.tau - tau) <= 1e-12 * max(1.0, abs(tau)):
+            return R, lp.check(R, tau, k)
+        if lp.origin_ok() and p.tau != 0 and 0 <= tau / p.tau <= 1:
+            # x0 = 0 and the rows are homogeneous in (r, tau) with the origin inside
+            # every bound: the extreme's reference scaled by tau / tau_max meets them
+            Rt = R * (tau / p.tau)
+            return Rt, lp.check(Rt, tau, k)
+        q = self.get(k, -1.0 if tau >= 0 else 1.0)  # the other extreme
+        if q.status != "optimal" or q.z is None:
+            return R, False
+        Rq = lp.reference(q.z)
+        w = (tau - q.tau) / (p.tau - q.tau)
+        Rt = Rq + w * (R - Rq)
+        return Rt, lp.check(Rt, tau, k)
+
+
+def sparse_N(loop: ClosedLoop, M: int) -> int:
+    """``N`` for ``M`` as :func:`~servoshape.seek.problem._default_N` (without its cap).
+
+    Examples
+    --------
+    >>> from servoshape.seek import plant_seek_setup
+    >>> sparse_N(plant_seek_setup("boettcher2012").loops[0], 358)
+    907
+    """
+    p = np.abs(loop.poles())
+    p = p[p < 1.0 - 1e-9]
+    tail = M
+    if p.size and float(np.max(p)) > 0:
+        tail = max(tail, math.ceil(math.log(1e-2) / math.log(float(np.max(p)))))
+    return int(M + min(tail, 4 * M))
 
 
 def sparse_seek(
@@ -533,56 +711,162 @@ def sparse_seek(
     target: float,
     settle_band: float,
     *,
-    horizon: int,
-    control_horizon: int,
-    u_max: float | None = None,
-    du_max: float | None = None,
-    block: int = 50,
-) -> tuple[int | None, Array | None, bool, int]:
-    """Minimum ``k*`` of one SISO seek on the shooting-block LP (bisection, HiGHS).
+    horizon: int | None = None,
+    control_horizon: int | None = None,
+    u_max: Any = None,
+    du_max: Any = None,
+    guess: int | None = None,
+    margin: int = 20,
+    first_control_horizon: int = 100,
+) -> SparseSeek:
+    """Minimum ``k*`` of one SISO seek on the sparse reach LP, certified.
 
-    Returns ``(k_star, r, minimal, settle)``: ``r`` has shape ``(M, n_r)``,
-    ``minimal`` is HiGHS's infeasibility verdict at ``k* - 1`` and ``settle``
-    the settle sample of the simulated answer (state recurrence, then the
-    tail with ``r_s`` held; 10 N samples).
+    With ``control_horizon`` not given, ``M`` follows the seek-table policy:
+    grown until ``M >= ceil(1.3 k*) + margin`` (``N`` from :func:`sparse_N`
+    unless ``horizon`` is given), from ``first_control_horizon``; ``guess``
+    is where the search over ``k*`` starts.
 
     Examples
     --------
     >>> from servoshape.lti import DiscreteModel
     >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
-    >>> k, r, ok, settle = sparse_seek(ClosedLoop.from_plant(G), 9.0, 0.05, u_max=1.0,
-    ...                                horizon=40, control_horizon=20, block=5)
-    >>> k, ok, settle <= k
-    (6, True, True)
+    >>> K = DiscreteModel([[0.0]], [[1.0]], [[-0.4]], [[0.5]], 1.0)  # PD, e(k) - e(k-1)
+    >>> res = sparse_seek(ClosedLoop.from_plant(G, K, references="r1"), 9.0, 0.05, u_max=1.0,
+    ...                   horizon=60, control_horizon=30)
+    >>> res.k_star, res.minimal
+    (6, True)
     """
-    from .problem import _tail
+    T = abs(float(target)) if target != 0 else 1.0
+    tau = float(target) / T
+    M = int(control_horizon) if control_horizon is not None else int(first_control_horizon)
+    grow = control_horizon is None
+    g = guess
+    lps = 0
+    while True:
+        N = int(horizon) if horizon is not None and int(horizon) >= M else sparse_N(loop, M)
+        lp = SparseReachLP(loop, N, M, T, settle_band, u_max=u_max, du_max=du_max)
+        scan = SparseScan(lp)
+        k, R, ev = scan.kstar(tau, min(M, N - 1) if g is None else g)
+        lps += lp.n_solves
+        if grow and (k is None or math.ceil(1.3 * k) + margin > M) and M < 10**6:
+            M = math.ceil(1.5 * M) if k is None else math.ceil(1.3 * k) + margin
+            g = k
+            continue
+        break
+    if k is None or R is None:
+        return SparseSeek(None, np.zeros((0, lp.nu)), False, ev, N, M, lps)
+    return SparseSeek(k, R * T, ev in ("proof", "bottom"), ev, N, M, lps)
 
-    N, M = int(horizon), int(control_horizon)
-    u = None if u_max is None else (-float(u_max), float(u_max))
-    du = None if du_max is None else (-float(du_max), float(du_max))
-    lp = SparseSeekLP(
-        loop, N, M, float(settle_band), u=u, du=du, t_cap=2 * abs(target) + 1, block=block
-    )
-    lp.fix_t(float(target))
-    state, x = lp.feasible(min(M, N - 1))
-    if state != "feasible" or x is None:
-        return None, None, False, -1
-    lo, hi, best = -1, min(M, N - 1), x
-    proven = True
-    while hi - lo > 1:
-        mid = (lo + hi) // 2
-        state, xm = lp.feasible(mid)
-        if state == "feasible" and xm is not None:
-            hi, best = mid, xm
+
+@dataclass(frozen=True)
+class SparseRow:
+    """One length of a sparse table block (see :func:`sparse_lengths`)."""
+
+    length: float
+    k_star: int | None
+    r: Array
+    evidence: str
+    horizon: int
+    control_horizon: int
+
+
+_BLOCK_RATIO = 2.0  # lengths of one sparse block span at most this factor
+
+
+def sparse_lengths(
+    loop: ClosedLoop,
+    lengths: Any,
+    settle_band: float,
+    *,
+    u_max: Any = None,
+    du_max: Any = None,
+    control_horizon: int | None = None,
+    tail: int | None = None,
+    margin: int = 20,
+    seed: tuple[int, float] | None = None,
+) -> tuple[list[SparseRow], dict[str, int]]:
+    """Minimum ``k*`` of many lengths on sparse reach LPs, in blocks of similar length.
+
+    Lengths are grouped by ``|t|`` into blocks spanning at most a factor 2;
+    each block is one :class:`SparseReachLP` in units of its longest length,
+    scanned from its longest length down (warm dual simplex).  Horizon policy
+    (``control_horizon`` not given): the block's ``M`` covers ``ceil(1.3
+    k*_max) + margin`` of its longest length (first guessed from ``seed`` =
+    a known ``(k*, length)`` by ``k* ~ sqrt(length)``, rebuilt once when the
+    guess was short); ``N = M + tail`` (``tail`` given) or :func:`sparse_N`.
+
+    Returns the rows (in the order of ``lengths``) and counters (``lps``,
+    ``certificates``, ``builds``).
+
+    Examples
+    --------
+    >>> from servoshape.lti import DiscreteModel
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> K = DiscreteModel([[0.0]], [[1.0]], [[-0.4]], [[0.5]], 1.0)  # PD
+    >>> rows, info = sparse_lengths(ClosedLoop.from_plant(G, K, references="r1"),
+    ...                             [4.0, 9.0, -9.0], 0.05, u_max=1.0, control_horizon=30)
+    >>> [(r.k_star, r.evidence) for r in rows]
+    [(4, 'proof'), (6, 'proof'), (6, 'proof')]
+    """
+    L = np.asarray(lengths, dtype=float).reshape(-1)
+    info = {"lps": 0, "certificates": 0, "builds": 0}
+    out: list[SparseRow | None] = [None] * L.size
+    order = np.argsort(np.abs(L), kind="stable")
+    blocks: list[list[int]] = []
+    for i in order:
+        if blocks and abs(L[i]) <= _BLOCK_RATIO * max(abs(L[blocks[-1][0]]), 1e-300):
+            blocks[-1].append(int(i))
         else:
-            lo = mid
-            proven = state == "infeasible"
-    R = best.reshape(M, lp.nr)
-    sim = loop.simulate(R)
-    L = max(10 * N, 2000)
-    r_s = np.asarray(loop.residual(np.array([float(target)])), dtype=float)
-    Yt = _tail(loop, sim["x"][-1], r_s, L - M)
-    y = np.concatenate([sim["y"][:, 0], Yt[:, 0]])
-    bad = np.flatnonzero(np.abs(y - target) > settle_band * (1 + 1e-6) + 1e-9)
-    settle = int(bad[-1] + 1) if bad.size else 0
-    return hi, R, proven or hi == 0, settle
+            blocks.append([int(i)])
+    known = seed
+    for blk in blocks:
+        T = float(np.max(np.abs(L[blk])))
+        if T == 0:
+            T = 1.0
+        if control_horizon is not None:
+            M = int(control_horizon)
+        elif known is not None and known[1] != 0:
+            kg = known[0] * math.sqrt(T / abs(known[1]))
+            M = math.ceil(1.3 * kg * 1.05) + margin
+        else:
+            M = 100
+        for _attempt in range(40):
+            N = M + int(tail) if tail is not None else sparse_N(loop, M)
+            lp = SparseReachLP(loop, N, M, T, settle_band, u_max=u_max, du_max=du_max)
+            info["builds"] += 1
+            scan = SparseScan(lp)
+            res: dict[int, tuple[int | None, Array | None, str]] = {}
+            prev: tuple[int, float] | None = None
+            for i in sorted(blk, key=lambda j: -abs(L[j])):
+                tau = float(L[i]) / T
+                if prev is not None:
+                    g = math.ceil(prev[0] * math.sqrt(abs(tau) / max(abs(prev[1]), 1e-300)))
+                elif known is not None and known[1] != 0:
+                    g = math.ceil(known[0] * math.sqrt(abs(L[i]) / abs(known[1])))
+                else:
+                    g = min(M, N - 1)
+                k, R, ev = scan.kstar(tau, g)
+                res[i] = (k, R, ev)
+                if k is not None and k > 0:
+                    prev = (k, tau)
+                if prev is None and k is None:
+                    break  # the longest does not fit: grow first
+            info["lps"] += lp.n_solves
+            info["certificates"] += lp.n_certs
+            top = res[max(blk, key=lambda j: abs(L[j]))]
+            if control_horizon is not None:
+                break
+            if top[0] is None:
+                M = math.ceil(1.5 * M)  # the longest seek does not fit this horizon
+                continue
+            need = math.ceil(1.3 * top[0]) + margin
+            if need <= M:
+                break
+            M = need  # k* only drops as M grows: this covers it
+        for i in blk:
+            k, R, ev = res.get(i, (None, None, "unknown"))
+            r = np.zeros((0, lp.nu)) if R is None else R * T
+            out[i] = SparseRow(float(L[i]), k, r, ev, N, M)
+            if k is not None and k > 0 and (known is None or abs(L[i]) >= abs(known[1])):
+                known = (k, float(L[i]))
+    return [o for o in out if o is not None], info

@@ -54,6 +54,7 @@ _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
 # reference after the move to hold a tight band while the PID integrator discharges
 # (boettcher2012: the 10-track minimum of 10 samples needs M >= 90)
 _TABLE_M0 = 100
+_DENSE_M = 400  # formulation="auto": the dense reach LPs up to this control horizon
 _MAX_UNKNOWN = 3  # failed reach LPs in a row before a table walk stops looking lower
 
 
@@ -98,7 +99,10 @@ class SeekTable:
     reach_k : ndarray of int, shape (K,)
         The ``k*`` values whose reach was solved, increasing.
     x_bound : float
-        ``|r|_inf`` range the certificates cover.
+        ``|r|_inf`` range the dense certificates cover (the sparse ones
+        cover every reference: the plant input box is exact there).
+    formulations : tuple of str
+        Per length, ``"dense"`` or ``"sparse"`` (see ``formulation``).
     """
 
     lengths: Array
@@ -119,6 +123,7 @@ class SeekTable:
     reach: Array = field(default_factory=lambda: np.zeros((0, 2)))
     reach_k: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
     x_bound: float = 0.0
+    formulations: tuple[str, ...] = ()
 
     @property
     def feasible_count(self) -> int:
@@ -547,6 +552,7 @@ def seek_table(
     grow: bool | None = None,
     margin: int = 20,
     smoothing: float = SMOOTHING,
+    formulation: str = "auto",
     **limits: Any,
 ) -> SeekTable:
     """Minimum-time seeks for every length from the reach LPs of one problem.
@@ -592,6 +598,17 @@ def seek_table(
     smoothing : float
         Relative weight of the reference-smoothness term of the QP (see
         :func:`seek`; the reach LPs and ``k*`` do not depend on it).
+    formulation : {"auto", "dense", "sparse"}
+        ``"dense"``: the reach LPs on the condensed rows (``N x M``).
+        ``"sparse"``: the state-space reach LPs of :mod:`.sparse` (memory and
+        time about linear in ``N``), in blocks of lengths within a factor 2,
+        each with its own horizon (the policy per block).  ``"auto"``: dense
+        while the horizon policy keeps ``M <= 400``; the lengths that horizon
+        does not cover (``ceil(1.3 k*) + margin > M``) go sparse, as does a
+        fixed ``control_horizon > 400`` -- when the loop and limits allow the
+        sparse form (:func:`~servoshape.seek.sparse.sparse_supported`),
+        else dense.  Sparse lengths carry no QP (``energy`` NaN; the
+        reference is the LP point).
     **limits
         ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights``, ``y_bounds``
         as in :func:`seek`.
@@ -622,7 +639,7 @@ def seek_table(
     with threadpool_limits(limits=1, user_api="blas"):
         return _seek_table(
             loop, lengths, settle_band, horizon, control_horizon, energy, solver, grow, margin,
-            smoothing, limits,
+            smoothing, formulation, limits,
         )  # fmt: skip
 
 
@@ -637,6 +654,7 @@ def _seek_table(
     grow: bool | None,
     margin: int,
     smoothing: float,
+    formulation: str,
     limits: dict[str, Any],
 ) -> SeekTable:
     t0 = time.perf_counter()
@@ -690,7 +708,25 @@ def _seek_table(
     rebuilds = 0
     lps: list[_ReachLP] = []
     guess: int | None = None  # k* of the extremes at the last horizon (an upper bound)
-    while True:
+    if formulation not in ("auto", "dense", "sparse"):
+        msg = f"formulation must be 'auto', 'dense' or 'sparse'; got {formulation!r}"
+        raise ParameterError(msg)
+    from .sparse import sparse_lengths, sparse_supported
+
+    why = sparse_supported(loop, limits)
+    if formulation == "sparse" and why is not None:
+        msg = f"formulation='sparse' cannot pose this table ({why}); use 'dense' or 'auto'"
+        raise ParameterError(msg)
+    sparse_ok = why is None and formulation != "dense"
+    all_sparse = formulation == "sparse" or (sparse_ok and not grow and M > _DENSE_M)
+    split = sparse_ok and bool(grow)
+    to_sparse: set[float] = set()
+    if all_sparse:
+        to_sparse = set(taus)
+        taus = []
+    nested, x_bound, eps = True, 0.0, float(settle_band)
+    blk: _Block | None = None
+    while taus:
         pb = build(M)
         rebuilds += 1
         if rebuilds == 1:
@@ -702,12 +738,30 @@ def _seek_table(
             x_bound = 1e6 * max(1.0, T, T * rsmax)
         K = min(pb.M, pb.N - 1)
         blk = _Block(pb, _ReachLP(pb, T, -_TAU_CAP, _TAU_CAP, x_bound), K, up, down)
+        assert blk is not None
         lps.append(blk.lp)
         if not grow or pb.M >= _MAX_M:
             break
         if not all(_inside(blk.get(K), t) for t in ext):
-            M = min(math.ceil(1.5 * pb.M), _MAX_M)  # the longest seek does not fit
-            continue
+            nxt = min(math.ceil(1.5 * pb.M), _MAX_M)  # the longest seek does not fit
+            if split and nxt > _DENSE_M:
+                if pb.M < _DENSE_M:
+                    M = _DENSE_M
+                    continue
+                # the lengths this horizon covers stay dense, the others go sparse
+                kc = min((pb.M - margin) * 10 // 13, K)
+                rc = blk.get(kc) if kc >= 0 else None
+                keep = [t for t in taus if _inside(rc, t)]
+                to_sparse.update(t for t in taus if not _inside(rc, t))
+                taus = keep
+                if not taus:
+                    break
+                up, down = any(t > 0 for t in taus), any(t < 0 for t in taus)
+                blk.up, blk.down = up, down
+                ext = sorted({max(taus), min(taus)})
+            else:
+                M = nxt
+                continue
         if not nested:
             break
         k_ext = blk.first_k(ext, K if guess is None else min(guess, K))
@@ -715,10 +769,23 @@ def _seek_table(
         if need <= pb.M:
             break
         M, guess = min(need, _MAX_M), k_ext  # k* only drops with M: this covers it
-    if nested:
+    if taus and blk is not None and nested:
         blk.scan_nested(taus, K if guess is None else min(guess, K))
-    else:
+    elif taus and blk is not None:
         blk.scan_all(taus)
+    srows: dict[float, Any] = {}
+    sinfo = {"lps": 0, "certificates": 0, "builds": 0}
+    if to_sparse:
+        st = sorted(to_sparse, key=abs)
+        seed = None
+        if taus and blk is not None:  # the longest dense length's k* seeds the first sparse M
+            dk = [(blk.kstar[t], t * T) for t in taus if t in blk.kstar and blk.kstar[t] > 0]
+            seed = max(dk, key=lambda q: abs(q[1])) if dk else None
+        rows_, sinfo = sparse_lengths(
+            loop, [t * T for t in st], settle_band, u_max=get("u_max"), du_max=get("du_max"),
+            control_horizon=None if grow else M, tail=tail, margin=margin, seed=seed,
+        )  # fmt: skip
+        srows = dict(zip(st, rows_))
     n = L.size
     ks = np.full(n, -1)
     en = np.full(n, np.nan)
@@ -727,8 +794,21 @@ def _seek_table(
     mins: list[bool | None] = []
     ev: list[str] = []
     rs: list[Array] = []
+    forms: list[str] = []
     for i, t in enumerate(L):
         tau = t / T
+        if float(tau) in srows:
+            row = srows[float(tau)]
+            forms.append("sparse")
+            Ms[i], Ns[i] = row.control_horizon, row.horizon
+            ks[i] = -1 if row.k_star is None else row.k_star
+            ev.append(row.evidence)
+            mins.append(None if row.k_star is None else row.evidence in ("proof", "bottom"))
+            rs.append(row.r)
+            continue
+        forms.append("dense")
+        assert blk is not None
+        pb = blk.pb
         Ms[i], Ns[i] = pb.M, pb.N
         if float(tau) not in blk.kstar:  # beyond the reach of the longest k* of the horizon
             mins.append(None)
@@ -759,33 +839,33 @@ def _seek_table(
                 x = res.x
                 en[i] = pb.energy(x)
         rs.append(x.reshape(pb.M, pb.n_r))
-    kk = np.array(sorted(blk.reach), dtype=int)
+    reach = blk.reach if blk is not None and taus else {}
+    kk = np.array(sorted(reach), dtype=int)
     nan2 = [math.nan, math.nan]
     rv = np.array(
-        [
-            [c.lo * T, c.hi * T] if c.status == "optimal" else nan2
-            for c in (blk.reach[k] for k in kk)
-        ]
+        [[c.lo * T, c.hi * T] if c.status == "optimal" else nan2 for c in (reach[k] for k in kk)]
     ).reshape(-1, 2)
+    big = int(np.argmax(Ms)) if n else 0
     return SeekTable(
         lengths=L,
         k_star=ks,
         energy=en,
         r=rs,
         minimal=np.array([m is True for m in mins], dtype=bool),
-        lp_count=sum(lp.n_solves for lp in lps),
+        lp_count=sum(lp.n_solves for lp in lps) + sinfo["lps"],
         solve_ms=(time.perf_counter() - t0) * 1e3,
-        horizon=pb.N,
-        control_horizon=pb.M,
+        horizon=int(Ns[big]),
+        control_horizon=int(Ms[big]),
         horizons=Ns,
         control_horizons=Ms,
         k_star_minimal=tuple(mins),
         evidence=tuple(ev),
-        proofs=sum(lp.n_certs for lp in lps),
-        rebuilds=rebuilds,
+        proofs=sum(lp.n_certs for lp in lps) + sinfo["certificates"],
+        rebuilds=rebuilds + sinfo["builds"],
         reach=rv,
         reach_k=kk,
         x_bound=x_bound,
+        formulations=tuple(forms),
     )
 
 
