@@ -145,9 +145,10 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per run (growth)")
     ap.add_argument("--growth-json", default=None, help="render saved growth rows (JSON lines)")
+    ap.add_argument("--log-lengths", type=int, default=41, help="log-spaced lengths 1e3..1e5")
     a = ap.parse_args(argv)
     if a.sparse_growth:
-        return sparse_main(a.timeout, a.growth_json)
+        return sparse_main(a.timeout, a.growth_json, a.log_lengths)
     loop, u_max, which = get_loop()
     seek(loop, 10.0, 0.1, u_max=u_max, control_horizon=60, horizon=200)  # warm-up
     res = run_pair(loop, u_max, 3 if a.quick else 7)
@@ -263,122 +264,188 @@ def main(argv: list[str] | None = None) -> int:
 
 # -------------------------------------------------------------- sparse cost growth
 
+# (length, N, M): the horizons the table policy (M >= ceil(1.3 k*) + 20, N from the
+# slowest pole) reaches for these lengths on boettcher2012 (sparse_seek grown from 100)
 _GROWTH = (
-    (10.0, 300, 100),
     (100.0, 500, 200),
     (1000.0, 907, 358),
-    (1e4, 2000, 1200),
-    (1e5, 4500, 3500),
+    (1e4, 1522, 761),
+    (1e5, 3426, 1713),
 )
 _CHILD = """
 import json, resource, sys, time
-from servoshape.errors import BudgetError
-from servoshape.seek import plant_seek_setup, seek
+import numpy as np
+from threadpoolctl import threadpool_limits
+from servoshape.errors import ServoshapeError
+from servoshape.seek import plant_seek_setup, seek, seek_table
 from servoshape.seek.sparse import sparse_seek
 kind, T, N, M = sys.argv[1], float(sys.argv[2]), int(sys.argv[3]), int(sys.argv[4])
 loop = plant_seek_setup("boettcher2012").loops[0]
 t = time.perf_counter()
 out = {}
 try:
-    if kind == "sparse":
-        k, R, ok, settle = sparse_seek(loop, T, 0.1, u_max=3000.0, horizon=N, control_horizon=M,
-                                       block=50)
-        out = {"k": k, "minimal": ok, "settle": settle}
-    else:
-        r = seek(loop, T, 0.1, u_max=3000.0, horizon=N, control_horizon=M, objective="feasible",
-                 solver="highs")
-        out = {"k": r.k_star, "minimal": r.k_star_minimal, "settle": r.settle_samples}
-except BudgetError as e:
-    out = {"refused": str(e)[:120]}
+    with threadpool_limits(limits=1, user_api="blas"):
+        if kind == "sparse":
+            r = sparse_seek(loop, T, 0.1, u_max=3000.0, horizon=N or None,
+                            control_horizon=M or None)
+            out = {"k": r.k_star, "minimal": r.minimal, "N": r.horizon, "M": r.control_horizon,
+                   "lps": r.lp_count}
+        elif kind == "dense":
+            r = seek(loop, T, 0.1, u_max=3000.0, horizon=N or None, control_horizon=M or None,
+                     objective="feasible", solver="highs")
+            out = {"k": r.k_star, "minimal": r.k_star_minimal, "N": r.horizon,
+                   "M": r.control_horizon}
+        else:  # table: 1..999 plus log-spaced 1e3..T (kind = table-auto / table-dense)
+            n_log = int(sys.argv[5])
+            L = np.unique(np.concatenate([np.arange(1, 1000), np.round(
+                np.logspace(3, np.log10(T), n_log))]))
+            tab = seek_table(loop, L, 0.1, u_max=3000.0, energy=False,
+                             formulation=kind.split("-")[1])
+            f = np.array(tab.formulations)
+            out = {"lengths": int(L.size), "feasible": tab.feasible_count,
+                   "certified": int(tab.minimal.sum()), "dense": int((f == "dense").sum()),
+                   "sparse": int((f == "sparse").sum()), "lps": tab.lp_count,
+                   "builds": tab.rebuilds, "M_max": int(tab.control_horizons.max()),
+                   "k_1000": int(tab.k_star[list(L).index(1000.0)]),
+                   "k_max": int(tab.k_star[-1]), "M": int(tab.control_horizons[0])}
+except ServoshapeError as e:
+    out = {"refused": str(e)[:160]}
 out["s"] = time.perf_counter() - t
 out["maxrss_MiB"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps(out))
 """
 
 
-def sparse_growth(timeout: float, cases: Any = _GROWTH) -> list[dict[str, Any]]:
-    """Time and peak RSS of one seek (LP bisection, no QP) per (T, N, M), sparse vs dense.
-
-    Each run is a fresh subprocess (peak RSS is its own); a run over ``timeout``
-    seconds is stopped and reported as such.
-    """
-    import os
+def _child(args: list[str], timeout: float) -> dict[str, Any]:
+    """One measurement in a fresh subprocess (its own peak RSS); stopped after ``timeout``."""
     import subprocess
-    import sys
 
-    env = dict(os.environ)
+    try:
+        p = subprocess.run(
+            [sys.executable, "-c", _CHILD, *args],
+            capture_output=True, text=True, timeout=timeout, env=dict(os.environ), check=False,
+        )  # fmt: skip
+        lines = p.stdout.strip().splitlines()
+        out: dict[str, Any] = json.loads(lines[-1]) if lines else {"error": p.stderr[-300:]}
+    except subprocess.TimeoutExpired:
+        out = {"timeout": timeout}
+    print(json.dumps({"args": args, **out}), flush=True)
+    return out
+
+
+def sparse_growth(timeout: float, cases: Any = _GROWTH) -> list[dict[str, Any]]:
+    """Time and peak RSS of one seek (no QP) per (T, N, M), sparse vs dense, fresh processes."""
     rows = []
     for T, N, M in cases:
         row: dict[str, Any] = {"T": T, "N": N, "M": M}
         for kind in ("sparse", "dense"):
-            try:
-                p = subprocess.run(
-                    [sys.executable, "-c", _CHILD, kind, str(T), str(N), str(M)],
-                    capture_output=True, text=True, timeout=timeout, env=env, check=False,
-                )  # fmt: skip
-                lines = p.stdout.strip().splitlines()
-                row[kind] = json.loads(lines[-1]) if lines else {"error": p.stderr[-200:]}
-            except subprocess.TimeoutExpired:
-                row[kind] = {"timeout": timeout}
-        print(json.dumps(row), flush=True)
+            row[kind] = _child([kind, str(T), str(N), str(M)], timeout)
         rows.append(row)
     return rows
 
 
-def _cell(d: dict[str, Any]) -> str:
+def _cell(d: dict[str, Any], key: str = "k") -> str:
     if "timeout" in d:
         return f"> {d['timeout']:.0f} s (stopped)"
     if "refused" in d:
-        return "refused by budget"
+        return f"refused: {d['refused'][:70]}"
     if "error" in d:
         return "error"
-    return f"{d['s']:.1f} s, {d['maxrss_MiB']:.0f} MiB, k*={d['k']}"
+    return f"{d['s']:.1f} s, {d['maxrss_MiB']:.0f} MiB" + (f", k*={d[key]}" if key in d else "")
 
 
-def _same(r: dict[str, Any]) -> str:
-    ks, kd = r["sparse"].get("k"), r["dense"].get("k")
-    if ks is None or kd is None:
-        return "k* compared: no (a run did not finish)"
-    return f"same k*: {ks == kd}"
+def _ratio(ours: dict[str, Any], anchor: dict[str, Any]) -> str:
+    if "s" in ours and "s" in anchor and "refused" not in anchor:
+        return f"{anchor['s'] / ours['s']:.2f}x"
+    if "s" in ours and "timeout" in anchor:
+        return f"> {anchor['timeout'] / ours['s']:.1f}x"
+    return "-"
 
 
-def sparse_main(timeout: float, saved: str | None = None) -> int:
+def sparse_main(timeout: float, saved: str | None = None, n_log: int = 41) -> int:
     from _results import update_section
 
     if saved:  # re-render rows measured by an earlier run (its printed JSON lines)
         with open(saved) as fh:
-            rows = [json.loads(x) for x in fh if x.startswith("{")]
+            got = [json.loads(x) for x in fh if x.startswith("{")]
+        by = {tuple(g["args"]): g for g in got}
+        kinds = ("sparse", "dense")
+        rows = [
+            {"T": T, "N": N, "M": M, **{k: by[(k, str(T), str(N), str(M))] for k in kinds}}
+            for T, N, M in _GROWTH
+        ]
+        tab_a = by[("table-auto", "100000.0", "0", "0", str(n_log))]
+        tab_d = by[("table-dense", "100000.0", "0", "0", str(n_log))]
+        one = by[("sparse", "100000.0", "0", "0")]
+        one_d = by[("dense", "100000.0", "0", "0")]
     else:
         rows = sparse_growth(timeout)
+        tab_a = _child(["table-auto", "100000.0", "0", "0", str(n_log)], 4 * timeout)
+        tab_d = _child(["table-dense", "100000.0", "0", "0", str(n_log)], 2 * timeout)
+        one = _child(["sparse", "100000.0", "0", "0"], 2 * timeout)
+        one_d = _child(["dense", "100000.0", "0", "0"], timeout)
     table = [
         [
-            f"seek {r['T']:g} tracks, LP bisection (no QP)",
+            f"seek {r['T']:g} tracks (k* search, certified, no QP)",
             f"N={r['N']}, M={r['M']}",
             _cell(r["sparse"]),
-            "dense Psi rows, HiGHS (seek solver='highs')",
+            "dense Psi rows, HiGHS (seek solver='highs'), same N, M",
             _cell(r["dense"]),
+            _ratio(r["sparse"], r["dense"]),
             (
-                f"{r['dense']['s'] / r['sparse']['s']:.2f}x"
-                if "s" in r["dense"] and "k" in r["dense"] and "k" in r["sparse"]
-                else "-"
-            ),
-            (
-                f"{_same(r)}, sparse minimal "
-                f"{r['sparse'].get('minimal')}, simulated settle {r['sparse'].get('settle')}"
+                f"sparse minimal {r['sparse'].get('minimal')}, "
+                + (
+                    f"same k*: {r['sparse'].get('k') == r['dense'].get('k')}"
+                    if "k" in r["dense"]
+                    else "dense did not finish"
+                )
             ),
         ]
         for r in rows
     ]
+    lengths = tab_a.get("lengths", "?")
+    table.append(
+        [
+            f"seek table 1..1e5 tracks ({lengths} lengths: 1..999 + {n_log} log-spaced "
+            "1e3..1e5), every k* certified, no QP",
+            f"auto: {tab_a.get('dense', '?')} dense (M={tab_a.get('M', '?')}) + "
+            f"{tab_a.get('sparse', '?')} sparse (M up to {tab_a.get('M_max', '?')})",
+            _cell(tab_a, "k_max"),
+            "target 120 s, 4096 MiB; the dense formulation on the same lengths",
+            _cell(tab_d, "k_max"),
+            _ratio(tab_a, tab_d),
+            f"{tab_a.get('feasible', '?')}/{lengths} feasible, "
+            f"{tab_a.get('certified', '?')} certified minimal, k*(1000)="
+            f"{tab_a.get('k_1000', '?')}, {tab_a.get('lps', '?')} LPs, "
+            f"{tab_a.get('builds', '?')} builds",
+        ]
+    )
+    table.append(
+        [
+            "single seek 1e5 tracks, horizon policy (M grown from 100), certified, no QP",
+            f"N={one.get('N', '?')}, M={one.get('M', '?')}",
+            _cell(one),
+            "target 30 s; dense seek() (default horizons, solver='highs')",
+            _cell(one_d),
+            _ratio(one, one_d),
+            f"minimal {one.get('minimal')}, {one.get('lps', '?')} LPs",
+        ]
+    )
     update_section(
         "seek-sparse",
-        "Seek cost growth with N: shooting-block sparse LP vs dense (boettcher2012)",
+        "Seek cost growth with N: sparse (state-space) reach LP vs dense (boettcher2012)",
         table,
         "python benchmarks/seek.py --sparse-growth",
-        notes="One seek per row (bisection over k* with HiGHS, objective='feasible'), each in "
-        "a fresh subprocess; memory is the subprocess's peak RSS (ru_maxrss).  Sparse: "
-        "servoshape.seek.sparse.sparse_seek, states every 50 samples as variables (shooting "
-        "blocks), rows banded in time, balanced coordinates.  Not yet chosen automatically "
-        "by seek()/seek_table (see the report of h/sparse).",
+        notes="Each cell is a fresh subprocess (time, peak RSS = ru_maxrss; BLAS one thread).  "
+        "Sparse: servoshape.seek.sparse -- columns u(0..M-1) (the plant input, boxed: the "
+        "reference is rebuilt from it, r = D_u^-1 (u - C_u x)), x(1..M) and the length; "
+        "dynamics rows banded in time, rows after M on x(M); k* by a secant search on "
+        "sqrt(reach) with warm dual simplex from the nearest solved k* above; k* - 1 "
+        "excluded by HiGHS's duals with the dynamics' multipliers from the adjoint (checked "
+        "in numpy, valid for every reference); references checked by simulation.  "
+        "seek_table(formulation='auto') keeps the dense reach scan while M <= 360 and sends "
+        "the lengths that horizon does not cover to sparse blocks (a factor 2 of length "
+        "each, own horizon by the same policy).  A stopped cell is a timeout, not a result.",
     )
     return 0
 

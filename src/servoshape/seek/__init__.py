@@ -6,6 +6,7 @@
   SDP (39) for minimum energy, robust multi-model designs, diagnostics;
 * :func:`seek_table` -- minimum-time seeks for every length from the reach LPs
   (the length as an LP variable; one warm-started scan over ``k*``);
+* :func:`sparse_seek` -- one long seek on the sparse (state-space) reach LP;
 * :func:`robust_seek` -- one reference for several models;
 * :func:`plant_seek_setup` -- a plant's loops and seek options, one set-up for every
   front end.
@@ -20,6 +21,7 @@ from .problem import SeekResult, seek
 from .robust import robust_seek
 from .setup import PlantSeek, plant_seek_setup
 from .solvers import LPSolver, QPSolver, SolverName, SolverStatus
+from .sparse import SparseSeek, sparse_seek
 from .table import SeekTable, seek_table
 
 __all__ = [
@@ -33,10 +35,12 @@ __all__ = [
     "SeekTable",
     "SolverName",
     "SolverStatus",
+    "SparseSeek",
     "plant_seek_setup",
     "prediction",
     "reference_rate_matrix",
     "robust_seek",
     "seek",
     "seek_table",
+    "sparse_seek",
 ]

@@ -325,6 +325,10 @@ class SparseReachLP:
         h = quiet_highs()
         h.setOptionValue("primal_feasibility_tolerance", 1e-9)
         h.setOptionValue("dual_feasibility_tolerance", 1e-9)
+        # Devex pricing: after a move of k* the default steepest-edge weights are
+        # recomputed from scratch (one B^-T solve per row), 3 s of a 3.5 s warm solve
+        # at N = 1226; Devex took 0.5 s there (more pivots, none of that set-up)
+        h.setOptionValue("simplex_dual_edge_weight_strategy", 1)
         lp = hs.HighsLp()
         lp.num_col_, lp.num_row_ = self.ncol, self.n_rows
         lp.col_cost_ = np.zeros(self.ncol)
@@ -758,6 +762,24 @@ def sparse_seek(
     return SparseSeek(k, R * T, ev in ("proof", "bottom"), ev, N, M, lps)
 
 
+def _guess(
+    prev: list[tuple[int, float]], tau: float, known: tuple[int, float] | None, T: float, top: int
+) -> int:
+    """First ``k*`` to try for ``|tau|``: ``k ~ a + b sqrt(tau)`` through the last two
+    solved lengths of the block, ``k ~ sqrt(tau)`` through one (or ``known``), else ``top``."""
+    if len(prev) >= 2:
+        (k1, t1), (k2, t2) = prev[-2], prev[-1]
+        s1, s2 = math.sqrt(t1), math.sqrt(t2)
+        if s1 != s2:
+            return max(0, math.ceil(k2 + (k1 - k2) * (math.sqrt(tau) - s2) / (s1 - s2)))
+    if prev:
+        k1, t1 = prev[-1]
+        return math.ceil(k1 * math.sqrt(tau / max(t1, 1e-300)))
+    if known is not None and known[1] != 0:
+        return math.ceil(known[0] * math.sqrt(tau * T / abs(known[1])))
+    return top
+
+
 @dataclass(frozen=True)
 class SparseRow:
     """One length of a sparse table block (see :func:`sparse_lengths`)."""
@@ -836,20 +858,15 @@ def sparse_lengths(
             info["builds"] += 1
             scan = SparseScan(lp)
             res: dict[int, tuple[int | None, Array | None, str]] = {}
-            prev: tuple[int, float] | None = None
+            prev: list[tuple[int, float]] = []  # (k*, |tau|) solved in this block
             for i in sorted(blk, key=lambda j: -abs(L[j])):
                 tau = float(L[i]) / T
-                if prev is not None:
-                    g = math.ceil(prev[0] * math.sqrt(abs(tau) / max(abs(prev[1]), 1e-300)))
-                elif known is not None and known[1] != 0:
-                    g = math.ceil(known[0] * math.sqrt(abs(L[i]) / abs(known[1])))
-                else:
-                    g = min(M, N - 1)
+                g = _guess(prev, abs(tau), known, T, min(M, N - 1))
                 k, R, ev = scan.kstar(tau, g)
                 res[i] = (k, R, ev)
                 if k is not None and k > 0:
-                    prev = (k, tau)
-                if prev is None and k is None:
+                    prev.append((k, abs(tau)))
+                if not prev and k is None:
                     break  # the longest does not fit: grow first
             info["lps"] += lp.n_solves
             info["certificates"] += lp.n_certs

@@ -54,7 +54,7 @@ _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
 # reference after the move to hold a tight band while the PID integrator discharges
 # (boettcher2012: the 10-track minimum of 10 samples needs M >= 90)
 _TABLE_M0 = 100
-_DENSE_M = 400  # formulation="auto": the dense reach LPs up to this control horizon
+_DENSE_M = 360  # formulation="auto": the dense reach LPs up to this control horizon
 _MAX_UNKNOWN = 3  # failed reach LPs in a row before a table walk stops looking lower
 
 
@@ -603,9 +603,9 @@ def seek_table(
         ``"sparse"``: the state-space reach LPs of :mod:`.sparse` (memory and
         time about linear in ``N``), in blocks of lengths within a factor 2,
         each with its own horizon (the policy per block).  ``"auto"``: dense
-        while the horizon policy keeps ``M <= 400``; the lengths that horizon
+        while the horizon policy keeps ``M <= 360``; the lengths that horizon
         does not cover (``ceil(1.3 k*) + margin > M``) go sparse, as does a
-        fixed ``control_horizon > 400`` -- when the loop and limits allow the
+        fixed ``control_horizon > 360`` -- when the loop and limits allow the
         sparse form (:func:`~servoshape.seek.sparse.sparse_supported`),
         else dense.  Sparse lengths carry no QP (``energy`` NaN; the
         reference is the LP point).
@@ -719,11 +719,24 @@ def _seek_table(
         raise ParameterError(msg)
     sparse_ok = why is None and formulation != "dense"
     all_sparse = formulation == "sparse" or (sparse_ok and not grow and M > _DENSE_M)
-    split = sparse_ok and bool(grow)
-    to_sparse: set[float] = set()
+    to_sparse: set[float] = set()  # lengths (output units) posed sparse
     if all_sparse:
-        to_sparse = set(taus)
+        to_sparse = {float(v) for v in L}
         taus = []
+    elif sparse_ok and grow:
+        # the lengths the dense policy covers within M <= _DENSE_M (k* <= kc there, by one
+        # sparse reach LP per direction) stay dense, in their own units; the rest go sparse
+        kc = (_DENSE_M - margin) * 10 // 13
+        lo_c, hi_c = _sparse_cover(loop, _DENSE_M, tail, T, settle_band, limits, kc, up, down)
+        out = {float(v) for v in L if not lo_c <= v / T <= hi_c}
+        if out:
+            to_sparse = out
+            dl = [float(v) for v in L if float(v) not in out]
+            T = max((abs(v) for v in dl), default=1.0) or 1.0
+            taus = sorted({v / T for v in dl})
+            if taus:
+                up, down = any(t > 0 for t in taus), any(t < 0 for t in taus)
+                ext = sorted({max(taus), min(taus)})
     nested, x_bound, eps = True, 0.0, float(settle_band)
     blk: _Block | None = None
     while taus:
@@ -743,25 +756,8 @@ def _seek_table(
         if not grow or pb.M >= _MAX_M:
             break
         if not all(_inside(blk.get(K), t) for t in ext):
-            nxt = min(math.ceil(1.5 * pb.M), _MAX_M)  # the longest seek does not fit
-            if split and nxt > _DENSE_M:
-                if pb.M < _DENSE_M:
-                    M = _DENSE_M
-                    continue
-                # the lengths this horizon covers stay dense, the others go sparse
-                kc = min((pb.M - margin) * 10 // 13, K)
-                rc = blk.get(kc) if kc >= 0 else None
-                keep = [t for t in taus if _inside(rc, t)]
-                to_sparse.update(t for t in taus if not _inside(rc, t))
-                taus = keep
-                if not taus:
-                    break
-                up, down = any(t > 0 for t in taus), any(t < 0 for t in taus)
-                blk.up, blk.down = up, down
-                ext = sorted({max(taus), min(taus)})
-            else:
-                M = nxt
-                continue
+            M = min(math.ceil(1.5 * pb.M), _MAX_M)  # the longest seek does not fit
+            continue
         if not nested:
             break
         k_ext = blk.first_k(ext, K if guess is None else min(guess, K))
@@ -776,13 +772,13 @@ def _seek_table(
     srows: dict[float, Any] = {}
     sinfo = {"lps": 0, "certificates": 0, "builds": 0}
     if to_sparse:
-        st = sorted(to_sparse, key=abs)
+        st = sorted(to_sparse, key=abs)  # lengths
         seed = None
         if taus and blk is not None:  # the longest dense length's k* seeds the first sparse M
             dk = [(blk.kstar[t], t * T) for t in taus if t in blk.kstar and blk.kstar[t] > 0]
             seed = max(dk, key=lambda q: abs(q[1])) if dk else None
         rows_, sinfo = sparse_lengths(
-            loop, [t * T for t in st], settle_band, u_max=get("u_max"), du_max=get("du_max"),
+            loop, st, settle_band, u_max=get("u_max"), du_max=get("du_max"),
             control_horizon=None if grow else M, tail=tail, margin=margin, seed=seed,
         )  # fmt: skip
         srows = dict(zip(st, rows_))
@@ -797,8 +793,8 @@ def _seek_table(
     forms: list[str] = []
     for i, t in enumerate(L):
         tau = t / T
-        if float(tau) in srows:
-            row = srows[float(tau)]
+        if float(t) in srows:
+            row = srows[float(t)]
             forms.append("sparse")
             Ms[i], Ns[i] = row.control_horizon, row.horizon
             ks[i] = -1 if row.k_star is None else row.k_star
@@ -867,6 +863,36 @@ def _seek_table(
         x_bound=x_bound,
         formulations=tuple(forms),
     )
+
+
+def _sparse_cover(
+    loop: ClosedLoop,
+    M: int,
+    tail: int | None,
+    T: float,
+    settle_band: float,
+    limits: dict[str, Any],
+    k: int,
+    up: bool,
+    down: bool,
+) -> tuple[float, float]:
+    """``[t_min, t_max] / T`` settled by ``k`` at control horizon ``M`` (sparse reach LP).
+
+    Lengths outside are not covered by a dense table at ``M`` under the horizon
+    policy; a failed LP gives the empty interval (everything goes sparse).
+    """
+    from .sparse import SparseReachLP, sparse_N
+
+    N = M + tail if tail is not None else sparse_N(loop, M)
+    lp = SparseReachLP(
+        loop, N, M, T, settle_band, u_max=limits.get("u_max"), du_max=limits.get("du_max")
+    )
+    out = [0.0, 0.0]
+    for i, (sense, want) in enumerate(((-1.0, down), (1.0, up))):
+        if want:
+            st, tau, _z, _d = lp.extreme(min(k, N - 1), sense)
+            out[i] = tau * (1 - 1e-9) if st == "optimal" else 0.0
+    return out[0], out[1]
 
 
 def _smallest(pred: Any, lo: int, hi: int, guess: int) -> int:
