@@ -412,8 +412,16 @@ def sparse_main(timeout: float, saved: str | None = None, n_log: int = 41) -> in
             f"{tab_a.get('sparse', '?')} sparse (M up to {tab_a.get('M_max', '?')})",
             _cell(tab_a, "k_max"),
             "target 120 s, 4096 MiB; the dense formulation on the same lengths",
-            _cell(tab_d, "k_max"),
-            _ratio(tab_a, tab_d),
+            _cell(tab_d, "k_max")
+            + (
+                f" -- {tab_d['certified']}/{tab_d['lengths']} certified, {tab_d['feasible']} "
+                f"feasible, k*(1000)={tab_d['k_1000']} at M={tab_d['M']} (M capped at 1000)"
+                if "certified" in tab_d
+                else ""
+            ),
+            "- (no valid dense table)"
+            if tab_d.get("certified", 0) < tab_d.get("lengths", 1)
+            else _ratio(tab_a, tab_d),
             f"{tab_a.get('feasible', '?')}/{lengths} feasible, "
             f"{tab_a.get('certified', '?')} certified minimal, k*(1000)="
             f"{tab_a.get('k_1000', '?')}, {tab_a.get('lps', '?')} LPs, "
@@ -445,7 +453,11 @@ def sparse_main(timeout: float, saved: str | None = None, n_log: int = 41) -> in
         "in numpy, valid for every reference); references checked by simulation.  "
         "seek_table(formulation='auto') keeps the dense reach scan while M <= 360 and sends "
         "the lengths that horizon does not cover to sparse blocks (a factor 2 of length "
-        "each, own horizon by the same policy).  A stopped cell is a timeout, not a result.",
+        "each, own horizon by the same policy).  A stopped cell is a timeout, not a result.  "
+        "k* is minimal for each length's own (N, M) (SeekTable.control_horizons); on this "
+        "loop a longer M settles sooner, so sparse blocks (own M) and the dense part differ "
+        "in M.  The machine ran two other test suites during this run (load average 3-4 on "
+        "2 cores): times are inflated, the 1e5 seek took 14 s on a lighter load.",
     )
     return 0
 

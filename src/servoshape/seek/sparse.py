@@ -50,6 +50,7 @@ from .solvers import quiet_highs
 Array = np.ndarray
 Limit = tuple[float, float]
 _TAU_CAP = 64.0
+_BUDGET = 1.5  # seconds of HiGHS time per 10^4 rows and attempt (see SparseReachLP._run)
 _WARM_JUMP = 16  # samples of k* beyond which a solve starts cold
 _SHRINK = 1e-7  # the LP's band and box are shrunk by this (relative) for a margin on rows
 
@@ -383,25 +384,28 @@ class SparseReachLP:
         self.cur_k = k
 
     def _run(self) -> Any:
+        """Warm solve, then cold (presolve + dual), then the interior point: each time-limited.
+
+        A warm dual simplex can stall on degenerate vertices for minutes; the
+        limits scale with the model (``_BUDGET`` s per 10^4 rows, at least 2 s).
+        """
         hs = self._hs
         done = (hs.HighsModelStatus.kOptimal, hs.HighsModelStatus.kInfeasible)
-        self.h.run()
-        self.n_solves += 1
-        ms = self.h.getModelStatus()
-        if ms in done:
-            return ms
-        self.h.clearSolver()  # cold: presolve + dual simplex, then the interior point
-        self.h.run()
-        self.n_solves += 1
-        ms = self.h.getModelStatus()
-        if ms in done:
-            return ms
-        self.h.clearSolver()
-        self.h.setOptionValue("solver", "ipm")
-        self.h.run()
-        self.n_solves += 1
-        self.h.setOptionValue("solver", "simplex")
-        return self.h.getModelStatus()
+        budget = max(2.0, _BUDGET * self.n_rows / 1e4)
+        for attempt, factor in enumerate((1.0, 2.0, 4.0)):
+            if attempt:
+                self.h.clearSolver()
+            if attempt == 2:
+                self.h.setOptionValue("solver", "ipm")
+            self.h.setOptionValue("time_limit", self.h.getRunTime() + factor * budget)
+            self.h.run()
+            self.n_solves += 1
+            ms = self.h.getModelStatus()
+            if attempt == 2:
+                self.h.setOptionValue("solver", "simplex")
+            if ms in done:
+                return ms
+        return ms
 
     def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, SparseDual | None]:
         """Max (``sense=1``) or min of ``tau`` at ``k*``: status, tau, LP point, duals."""
