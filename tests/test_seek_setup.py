@@ -66,3 +66,25 @@ def test_bad_options_name_the_parameter() -> None:
         plant_seek_setup("boettcher2012", references="r3")
     with pytest.raises(ParameterError, match="settle_band: plant 'nss-v1' has no default"):
         plant_seek_setup("nss-v1").run(1.0)
+
+
+def test_a_seek_beyond_the_default_horizons_goes_sparse() -> None:
+    """boettcher2012's defaults (N 300, M 100) cannot hold a 300-track seek; the sparse LP can."""
+    from servoshape.seek import seek, sparse_seek
+
+    ps = plant_seek_setup("boettcher2012")
+    loop, eps = ps.loops[0], ps.settle_band
+    assert eps is not None
+    assert not seek(loop, 300.0, eps, **ps.seek_kwargs()).feasible  # dense, plant horizons
+    res = ps.run(300.0)
+    assert res.formulation == "sparse"
+    assert res.feasible
+    assert res.k_star_minimal is True
+    assert res.settle_samples is not None
+    assert res.k_star is not None
+    assert res.settle_samples <= res.k_star
+    assert np.all(in_band(res.y[res.k_star :], 300.0, eps))
+    assert float(np.max(np.abs(res.u))) <= 3000.0 * (1 + 1e-6)
+    assert res.k_star == sparse_seek(loop, 300.0, eps, u_max=3000.0).k_star
+    # horizons given by the caller are kept: dense, infeasible
+    assert ps.run(300.0, control_horizon=100).formulation == "dense"

@@ -132,6 +132,10 @@ class SeekResult:
     overshoot : float or None
         Largest excursion of ``y_G`` beyond the target in the direction of the
         move (output units, nominal model; <= 0 when none).
+    formulation : str
+        ``"dense"`` (this module) or ``"sparse"`` (:func:`~servoshape.seek.sparse_seek`,
+        chosen by :meth:`~servoshape.seek.PlantSeek.run` for seeks longer than
+        the plant's default horizons reach).
     """
 
     feasible: bool
@@ -164,6 +168,7 @@ class SeekResult:
     smoothing_weights: tuple[float, ...] = ()
     r_hf: float | None = None
     overshoot: float | None = None
+    formulation: str = "dense"
 
     def to_dict(self) -> dict[str, Any]:
         """The CLI's JSON keys (plus diagnostics)."""
@@ -188,6 +193,7 @@ class SeekResult:
             "smoothing_weights": list(self.smoothing_weights),
             "r_hf": self.r_hf,
             "overshoot": self.overshoot,
+            "formulation": self.formulation,
         }
         if not self.feasible:
             d["diagnosis"] = self.diagnosis

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 __all__ = ["PlantSeek", "plant_seek_setup"]
 
+import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -132,7 +133,90 @@ class PlantSeek:
             raise ParameterError(msg)
         kw = self.seek_kwargs()
         kw.update(kwargs)
-        return seek(self.loops[0], target, eps, **kw)
+        res = seek(self.loops[0], target, eps, **kw)
+        if res.feasible or res.status != "infeasible" or not self._may_go_sparse(kwargs):
+            return res
+        return self._sparse(target, float(eps), res)
+
+    def _may_go_sparse(self, kwargs: dict[str, Any]) -> bool:
+        """A minimum-time seek on the plant's own horizons, which the sparse LP can pose."""
+        from .sparse import sparse_supported
+
+        if any(kwargs.get(k) is not None for k in ("horizon", "control_horizon", "k_star")):
+            return False
+        if "argument" in (self.sources.get("horizon"), self.sources.get("control_horizon")):
+            return False
+        if len(self.loops) > 1 or self.output_bounds or not self.closed_loop:
+            return False
+        return sparse_supported(self.loops[0], dict(self.options)) is None
+
+    def _sparse(self, target: Any, eps: float, dense: SeekResult) -> SeekResult:
+        """The seek on the sparse formulation (horizons grown with ``k*``), or ``dense`` if none.
+
+        The plant's default horizons are sized for its usual seeks; a longer
+        one is infeasible there only for want of samples, so it is posed on
+        :func:`~servoshape.seek.sparse_seek`, whose horizons follow ``k*``
+        (LP point: no minimum-energy QP).  The reference is simulated on the
+        closed loop over the whole horizon before it is returned.
+        """
+        import dataclasses
+        import time
+
+        from ..metrics import settle_index
+        from .sparse import sparse_seek
+
+        t0 = time.perf_counter()
+        loop = self.loops[0]
+        sp = sparse_seek(
+            loop,
+            float(target),
+            eps,
+            u_max=self.options.get("u_max"),
+            du_max=self.options.get("du_max"),
+        )
+        if sp.k_star is None:
+            return dense
+        N, M = sp.horizon, sp.control_horizon
+        r_s = np.asarray(loop.residual(np.array([float(target)])), dtype=float).reshape(-1)
+        R = np.asarray(sp.r, dtype=float).reshape(M, -1)
+        sim = loop.simulate(np.vstack([R, np.tile(r_s, (N - M, 1))]))
+        y, u, du = sim["y"][:, 0], sim["u"][:, 0], sim["du"][:, 0]
+        settle = settle_index(y, float(target), eps)
+        ok = settle is not None and settle <= sp.k_star
+        for key, sig in (("u_max", u), ("du_max", du)):
+            lim = self.options.get(key)
+            if lim is not None:
+                ok = ok and float(np.max(np.abs(sig))) <= float(np.max(lim)) * (1.0 + 1e-6)
+        return dataclasses.replace(
+            dense,
+            feasible=ok,
+            k_star=sp.k_star,
+            r=R,
+            y=y,
+            u=u,
+            du=du,
+            energy=math.nan,
+            settle_samples=settle,
+            status="feasible" if ok else "tail_violation",
+            solver="highs(sparse)",
+            solve_ms=dense.solve_ms + (time.perf_counter() - t0) * 1e3,
+            active={},
+            diagnosis=None if ok else "the sparse reference leaves the band when simulated",
+            blocking=None if ok else "tail",
+            suggestion=None if ok else "pass a longer horizon",
+            horizon=N,
+            control_horizon=M,
+            k_star_minimal=sp.minimal if ok else None,
+            model_y=y[None, :],
+            model_u=u[None, :],
+            model_du=du[None, :],
+            model_settle=(settle,),
+            worst_settle_samples=settle,
+            verify_samples=N,
+            r_hf=None,
+            overshoot=None,
+            formulation="sparse",
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready record of the set-up (what a result reports it was designed with)."""
