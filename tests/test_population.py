@@ -199,3 +199,53 @@ def test_scenario_seek_rejects_bad_counts_and_lengths() -> None:
         scenario_seek(fam, float("nan"), 0.1)
     with pytest.raises(ParameterError, match="settle_band"):
         scenario_seek(fam, 200.0, -1.0)
+
+
+def _q_toy() -> tuple[object, object, list[object], np.ndarray]:
+    from servoshape.loopshape import assemble_loop, stable_inverse
+    from servoshape.lti import DiscreteModel
+
+    P = DiscreteModel([[0.9]], [[1.0]], [[0.1]], [[0.0]], dt=1e-3)
+    C = DiscreteModel([[1.0]], [[1.0]], [[0.5]], [[2.0]], dt=1e-3)
+    w = 2 * np.pi * np.arange(1024) / 1024
+    peak = np.abs(1 - 1.6 * math.cos(0.63) * np.exp(-1j * w) + 0.64 * np.exp(-2j * w)) ** 2
+    design = [P.scale_output(g) for g in (0.8, 1.25)]
+    return assemble_loop(P, C), stable_inverse(P, 1), design, 1.0 + 20.0 / peak
+
+
+def test_scenario_q_on_the_nominal_plant_predicts_the_design_variance() -> None:
+    """A fresh drive equal to the nominal plant: ``sum |S|^2 Phi_o/|S_o|^2`` = the design's own."""
+    from servoshape.lti import DiscreteModel
+    from servoshape.population import scenario_q
+
+    base, inv, design, psd = _q_toy()
+    P = base.plant
+    unstable = P.scale_output(40.0)  # the baseline loop itself fails at 40x gain
+    assert not base.__class__(unstable, base.controller).is_stable()
+    fresh: list[DiscreteModel] = [P, P.scale_output(1.1), unstable]
+    kw = {"bands_hz": [100.0], "radii": [0.8], "n_fir": 4}
+    pq = scenario_q(base, inv, design, fresh, psd, goal_three_sigma=1e6, **kw)
+    # same spectrum, same S: only the grid sums differ in rounding
+    assert_allclose(pq.three_sigma[0], pq.design.predicted_three_sigma, rtol=1e-9)
+    for P_i, rad in zip(fresh, pq.pole_radius, strict=True):
+        ref = float(np.max(np.abs(pq.design.closed_loop(P_i).poles())))
+        assert_allclose(rad, ref, rtol=0, atol=0)
+    assert math.isnan(pq.three_sigma[2])
+    assert pq.fraction_stable == pytest.approx(2 / 3)
+    assert pq.fraction_meeting == pytest.approx(2 / 3)
+    tight = scenario_q(base, inv, design, fresh[:2], psd, goal_three_sigma=1e-9, **kw)
+    assert tight.fraction_meeting == 0.0
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [({"goal_three_sigma": 0.0}, "goal_three_sigma must be > 0"), ({"fresh": []}, "fresh_plants")],
+)
+def test_scenario_q_bad_arguments(kwargs: dict[str, object], match: str) -> None:
+    from servoshape.population import scenario_q
+
+    base, inv, design, psd = _q_toy()
+    fresh = kwargs.pop("fresh", [base.plant])
+    goal = kwargs.pop("goal_three_sigma", 1.0)
+    with pytest.raises(ParameterError, match=match):
+        scenario_q(base, inv, design, fresh, psd, goal_three_sigma=goal, n_fir=2)

@@ -76,9 +76,11 @@ from .plants.files import load_plant_file
 from .population import (
     PlantFamily,
     PopulationBound,
+    PopulationQ,
     PopulationSeek,
     population_bound,
     scenario_epsilon,
+    scenario_q,
     scenario_seek,
 )
 from .profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
@@ -135,6 +137,7 @@ __all__ = (
     "Plant",
     "PlantFamily",
     "PopulationBound",
+    "PopulationQ",
     "PopulationSeek",
     "Profile",
     "QDesign",
@@ -200,6 +203,7 @@ __all__ = (
     "robust_stability",
     "run_sweep",
     "scenario_epsilon",
+    "scenario_q",
     "scenario_seek",
     "seek",
     "seek_table",

@@ -37,6 +37,7 @@ __all__ = [
     "baseline_loop",
     "hdd_inverse",
     "nominal_loop",
+    "notched_model",
     "notched_plant",
 ]
 
@@ -118,6 +119,21 @@ def notched_plant(variant: int = 0, loop_gain: float = 1.0, *, force: bool = Tru
     """
     p = _plant()
     return _lifted(p.variant(variant), p, loop_gain=loop_gain, force=force)
+
+
+def notched_model(model: ContinuousModel, *, force: bool = True) -> DiscreteModel:
+    """Any ``nss-v1``-like drive (continuous model) as the loop sees it: notched, held, at ``Ts``.
+
+    :func:`notched_plant` for a model that is not one of the shipped
+    variants (e.g. a drawn drive of :class:`servoshape.population.PlantFamily`).
+
+    Examples
+    --------
+    >>> P = notched_model(_plant().variant(0))
+    >>> bool(np.allclose(P.freqresp([900.0]), notched_plant().freqresp([900.0])))
+    True
+    """
+    return _lifted(model, _plant(), force=force)
 
 
 def baseline_controller() -> DiscreteModel:
