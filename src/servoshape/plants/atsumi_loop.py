@@ -608,6 +608,16 @@ def _simulate_lifted(lp: _Lifted, W: Array, d: Array) -> Array:
     return np.asarray(Y)
 
 
+def _period_streams(dist: AtsumiDisturbances) -> tuple[Array, Array, Array]:
+    """The streams per period ``Ts``: RV noise and ``d_p`` at the ``FINE`` steps, shape
+    (K, FINE) each, and the measured-output disturbance ``d_p - d_RRO`` at the sample (K,)."""
+    k_slow = dist.rro.size
+    pad = k_slow * FINE - dist.df.size
+    W = np.concatenate([dist.w_rv, np.zeros(pad)]).reshape(k_slow, FINE)
+    dpf = np.concatenate([dist.dp, np.zeros(pad)]).reshape(k_slow, FINE)
+    return W, dpf, dpf[:, 0] - dist.rro
+
+
 def evaluate_atsumi(
     plant: Any = None,
     *,
@@ -707,11 +717,7 @@ def evaluate_atsumi(
         stable[i] = radius[i] < 1.0
         if stable[i]:
             loops.append(_lifted_loop(vcm, pzt, ctl))
-    k_slow = dist.rro.size
-    pad = k_slow * FINE - n
-    W = np.concatenate([dist.w_rv, np.zeros(pad)]).reshape(k_slow, FINE)
-    dpf = np.concatenate([dist.dp, np.zeros(pad)]).reshape(k_slow, FINE)
-    d = dpf[:, 0] - dist.rro
+    W, dpf, d = _period_streams(dist)
     sig = np.full(len(numbers), np.nan)
     stroke = np.full(len(numbers), np.nan)
     it = iter(loops)
@@ -783,10 +789,6 @@ def sampled_pes(
         raise ParameterError(msg)
     ctl = atsumi_controllers()
     dist = atsumi_disturbances(ts_, seed=seed)
-    k_slow = dist.rro.size
-    pad = k_slow * FINE - dist.df.size
-    W = np.concatenate([dist.w_rv, np.zeros(pad)]).reshape(k_slow, FINE)
-    dpf = np.concatenate([dist.dp, np.zeros(pad)]).reshape(k_slow, FINE)
-    d = dpf[:, 0] - dist.rro
+    W, _dpf, d = _period_streams(dist)
     Y = _simulate_lifted(_lifted_loop(atsumi_vcm(case), atsumi_pzt(case), ctl), W, d)
     return np.asarray(-(Y[:, 0] + d))[round(td / TS) :]
