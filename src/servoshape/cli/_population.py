@@ -67,7 +67,7 @@ def population_cmd(
         int,
         typer.Option(
             "--bound-tuples",
-            help="Also bound the best k* any input reaches on 99 %% of drives "
+            help="Also bound the best k* any input reaches on 99 % of drives "
             "(this many 10-drive tuples; 0: off).",
         ),
     ] = 0,
