@@ -413,3 +413,20 @@ def test_diskdemo_c2_robust_over_corners() -> None:
     for i in range(p.n_variants):
         L = p.extras["C2"].series(p.discrete(i))
         assert np.max(np.abs(np.linalg.eigvals(_closed_loop_A(L)))) < 1, p.variant_labels[i]
+
+
+def test_plant_list_order_does_not_depend_on_import_order() -> None:
+    """A plant module imported first (as a study does) does not move its plant up the list."""
+    import subprocess
+    import sys
+
+    code = (
+        "import servoshape.plants.boettcher2012, servoshape.plants.zhou2005\n"
+        "from servoshape.plants import list_plants\nprint(list_plants())"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
+    assert out.strip() == str(
+        ["nss-v1", "nss-v2-seek", "atsumi2022", "diskdemo", "zhou2005", "boettcher2012"]
+    )

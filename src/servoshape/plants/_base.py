@@ -271,11 +271,19 @@ def register_plant(name: str) -> Callable[[Callable[[], Plant]], Callable[[], Pl
 
 
 def list_plants() -> list[str]:
-    """Names of the built-in plants, in registration order."""
-    from . import _load_all
+    """Names of the built-in plants, in the order of their modules (whatever was imported first).
+
+    Examples
+    --------
+    >>> list_plants()[:2]
+    ['nss-v1', 'nss-v2-seek']
+    """
+    from . import _PLANT_MODULES, _load_all
 
     _load_all()
-    return list(_REGISTRY)
+    rank = {f"{__package__}.{m}": i for i, m in enumerate(_PLANT_MODULES)}
+    # stable sort: the module order, then the order of registration inside a module
+    return sorted(_REGISTRY, key=lambda n: rank.get(_REGISTRY[n].__module__, len(rank)))
 
 
 def get_plant(name: str) -> Plant:

@@ -61,6 +61,7 @@ ORDER = 12
 TIGHT = 0.1  # track
 WEIGHTS = (1.0, 1.0, 0.0, 0.0)
 SIM_SAMPLES = 300
+FULL_STROKE = 1e5  # tracks: the full-stroke seek of the full run (sparse formulation)
 
 
 def _settle(y: Array, target: float, eps: float) -> int | None:
@@ -279,7 +280,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     >>> ORDER, NOISE_Y, _settle(np.array([0.0, 9.95, 10.2, 10.05, 9.98]), 10.0, 0.1)
     (12, 0.01, 3)
 
-    The full run (about 20 s; ``quick=True`` about 12 s)::
+    The full run (about 20 s, plus about 10 s for the 1e5-track full-stroke seek;
+    ``quick=True`` about 12 s, without it)::
 
         summary = run(Path("out/boettcher2012"))
         summary["kmin_10_track"], summary["kmin_100_track_loose"]  # (10, 24)
@@ -441,6 +443,24 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     )
     _case_csv(out / "study4_100_track.csv", s4)
 
+    # ---- beyond the paper: a full-stroke seek (1e5 tracks) on the plant's own set-up;
+    # its default horizons cannot hold it, so the sparse formulation answers
+    full: dict[str, Any] | None = None
+    if not quick:
+        from ..seek import plant_seek_setup
+
+        t_full = time.perf_counter()
+        fr = plant_seek_setup("boettcher2012").run(FULL_STROKE)
+        full = {
+            "target_tracks": FULL_STROKE,
+            "k_star": fr.k_star,
+            "k_star_minimal": fr.k_star_minimal,
+            "feasible": fr.feasible,
+            "formulation": fr.formulation,
+            "horizon": fr.horizon,
+            "control_horizon": fr.control_horizon,
+            "seconds": time.perf_counter() - t_full,
+        }
     fit = [float(v) for v in ident.fit_pct]
     claims = [
         {
@@ -473,7 +493,21 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             "plant": "boettcher2012",
         },
     ]
+    if full is not None:
+        ms = (full["k_star"] or 0) * get_plant("boettcher2012").dt * 1e3
+        claims.append(
+            {
+                "claim": "full-stroke seek, 1e5 tracks, eps = 0.1 track (beyond the paper)",
+                "paper": "—",
+                "ours": f"k* = {full['k_star']} samples ({ms:.1f} ms), "
+                f"certified minimal: {full['k_star_minimal']}, {full['formulation']} LP "
+                f"(M = {full['control_horizon']}), {full['seconds']:.1f} s",
+                "plant": "boettcher2012",
+                "ok": bool(full["feasible"] and full["k_star_minimal"]),
+            }
+        )
     return {
+        "full_stroke": full,
         "kmin_10_track": k10,
         "kmin_100_track_loose": k100,
         "kmin_10_track_full_plant": kmin10_true.k_star,
