@@ -88,3 +88,15 @@ def test_a_seek_beyond_the_default_horizons_goes_sparse() -> None:
     assert res.k_star == sparse_seek(loop, 300.0, eps, u_max=3000.0).k_star
     # horizons given by the caller are kept: dense, infeasible
     assert ps.run(300.0, control_horizon=100).formulation == "dense"
+
+
+def test_the_sparse_fallback_stops_at_its_cap(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A seek beyond the fallback's horizon cap is infeasible with a diagnosis, not a long run."""
+    import servoshape.seek.setup as setup_mod
+
+    monkeypatch.setattr(setup_mod, "_SPARSE_MAX_M", 150)
+    res = plant_seek_setup("boettcher2012").run(1000.0)
+    assert not res.feasible
+    assert res.formulation == "dense"
+    assert res.diagnosis is not None
+    assert "sparse formulation found no k*" in res.diagnosis

@@ -608,6 +608,15 @@ def _simulate_lifted(lp: _Lifted, W: Array, d: Array) -> Array:
     return np.asarray(Y)
 
 
+def _window(t_sim: float, t_discard: float) -> tuple[float, float]:
+    """``(t_sim, t_discard)`` as floats, checked: ``0 <= t_discard < t_sim`` (s)."""
+    ts_, td = float(t_sim), float(t_discard)
+    if not 0.0 <= td < ts_:
+        msg = f"t_discard must lie in [0, t_sim) = [0, {ts_:g}) s; got {td!r}"
+        raise ParameterError(msg)
+    return ts_, td
+
+
 def _period_streams(dist: AtsumiDisturbances) -> tuple[Array, Array, Array]:
     """The streams per period ``Ts``: RV noise and ``d_p`` at the ``FINE`` steps, shape
     (K, FINE) each, and the measured-output disturbance ``d_p - d_RRO`` at the sample (K,)."""
@@ -685,10 +694,7 @@ def evaluate_atsumi(
         if c not in order:
             msg = f"cases must be benchmark case numbers among {sorted(order)}; got {c!r}"
             raise ParameterError(msg)
-    ts_, td = float(t_sim), float(t_discard)
-    if not 0.0 <= td < ts_:
-        msg = f"t_discard must lie in [0, t_sim) = [0, {ts_:g}) s; got {td!r}"
-        raise ParameterError(msg)
+    ts_, td = _window(t_sim, t_discard)
     dist = atsumi_disturbances(ts_, sources=sources, seed=seed)
     n = dist.df.size
     dt = dist.dt
@@ -783,10 +789,7 @@ def sampled_pes(
     if case not in CASE_ORDER:
         msg = f"case must be a benchmark case number among {sorted(CASE_ORDER)}; got {case!r}"
         raise ParameterError(msg)
-    ts_, td = float(t_sim), float(t_discard)
-    if not 0.0 <= td < ts_:
-        msg = f"t_discard must lie in [0, t_sim) = [0, {ts_:g}) s; got {td!r}"
-        raise ParameterError(msg)
+    ts_, td = _window(t_sim, t_discard)
     ctl = atsumi_controllers()
     dist = atsumi_disturbances(ts_, seed=seed)
     W, _dpf, d = _period_streams(dist)

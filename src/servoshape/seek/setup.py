@@ -42,6 +42,11 @@ from .closedloop import ClosedLoop
 
 Array = np.ndarray
 
+# the sparse fallback of PlantSeek.run: its search stops here (a 1e5-track boettcher2012
+# seek needs M = 1713 and about 10 s)
+_SPARSE_MAX_M = 5000
+_SPARSE_SECONDS = 60.0
+
 if TYPE_CHECKING:  # pragma: no cover
     from ..plants import Plant
     from .problem import SeekResult
@@ -173,9 +178,16 @@ class PlantSeek:
             eps,
             u_max=self.options.get("u_max"),
             du_max=self.options.get("du_max"),
+            max_control_horizon=_SPARSE_MAX_M,
+            time_budget=_SPARSE_SECONDS,
         )
         if sp.k_star is None:
-            return dense
+            note = (
+                f"; the sparse formulation found no k* either (control horizons grown to "
+                f"M={sp.control_horizon}, at most {_SPARSE_MAX_M} / {_SPARSE_SECONDS:g} s here): "
+                "pass --horizon and --control-horizon for a longer search"
+            )
+            return dataclasses.replace(dense, diagnosis=(dense.diagnosis or "") + note)
         N, M = sp.horizon, sp.control_horizon
         r_s = np.asarray(loop.residual(np.array([float(target)])), dtype=float).reshape(-1)
         R = np.asarray(sp.r, dtype=float).reshape(M, -1)

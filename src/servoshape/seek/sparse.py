@@ -37,6 +37,7 @@ from __future__ import annotations
 __all__ = ["SparseReachLP", "SparseSeek", "sparse_seek", "sparse_supported"]
 
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,7 +46,7 @@ import numpy as np
 from ..budget import check_bytes, check_samples
 from ..errors import ParameterError
 from .closedloop import ClosedLoop
-from .solvers import quiet_highs
+from .solvers.highs import change_row_bounds, quiet_highs
 
 Array = np.ndarray
 Limit = tuple[float, float]
@@ -371,15 +372,7 @@ class SparseReachLP:
         if k == self.cur_k:
             return
         lo, hi = self._lp_bounds(k)
-        diff = np.flatnonzero((lo != self._lo_cur) | (hi != self._hi_cur))
-        if diff.size:
-            inf = float(self._hs.kHighsInf)
-            self.h.changeRowsBounds(
-                int(diff.size),
-                diff.astype(np.int32),
-                np.clip(lo[diff], -inf, inf),
-                np.clip(hi[diff], -inf, inf),
-            )
+        change_row_bounds(self.h, lo, hi, self._lo_cur, self._hi_cur)
         self._lo_cur, self._hi_cur = lo, hi
         self.cur_k = k
 
@@ -726,13 +719,17 @@ def sparse_seek(
     guess: int | None = None,
     margin: int = 20,
     first_control_horizon: int = 100,
+    max_control_horizon: int = 10**6,
+    time_budget: float | None = None,
 ) -> SparseSeek:
     """Minimum ``k*`` of one SISO seek on the sparse reach LP, certified.
 
     With ``control_horizon`` not given, ``M`` follows the seek-table policy:
     grown until ``M >= ceil(1.3 k*) + margin`` (``N`` from :func:`sparse_N`
     unless ``horizon`` is given), from ``first_control_horizon``; ``guess``
-    is where the search over ``k*`` starts.
+    is where the search over ``k*`` starts.  The growth stops (``k_star``
+    None, evidence ``"unknown"``) before ``M`` would pass
+    ``max_control_horizon`` or once ``time_budget`` seconds have gone.
 
     Examples
     --------
@@ -750,6 +747,7 @@ def sparse_seek(
     grow = control_horizon is None
     g = guess
     lps = 0
+    t0 = time.perf_counter()
     while True:
         N = int(horizon) if horizon is not None and int(horizon) >= M else sparse_N(loop, M)
         lp = SparseReachLP(loop, N, M, T, settle_band, u_max=u_max, du_max=du_max)
@@ -757,8 +755,11 @@ def sparse_seek(
         k, R, ev = scan.kstar(tau, min(M, N - 1) if g is None else g)
         lps += lp.n_solves
         if grow and (k is None or math.ceil(1.3 * k) + margin > M) and M < 10**6:
-            M = math.ceil(1.5 * M) if k is None else math.ceil(1.3 * k) + margin
-            g = k
+            nxt = math.ceil(1.5 * M) if k is None else math.ceil(1.3 * k) + margin
+            spent = time.perf_counter() - t0
+            if nxt > max_control_horizon or (time_budget is not None and spent > time_budget):
+                return SparseSeek(None, np.zeros((0, lp.nu)), False, "unknown", N, M, lps)
+            M, g = nxt, k
             continue
         break
     if k is None or R is None:

@@ -46,7 +46,8 @@ import numpy as np
 from ..errors import ParameterError
 from .closedloop import ClosedLoop
 from .problem import _MAX_M, SMOOTHING, _check_solver, _default_N, _make_spec, _Problem
-from .solvers import SolverName, quiet_highs
+from .solvers import SolverName
+from .solvers.highs import change_row_bounds, quiet_highs
 
 Array = np.ndarray
 _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
@@ -355,15 +356,7 @@ class _ReachLP:
         if k == self.cur_k:
             return
         lo, hi = self.bounds(k)
-        diff = np.flatnonzero((lo != self._lo_cur) | (hi != self._hi_cur))
-        if diff.size:
-            inf = float(self._hs.kHighsInf)
-            self.h.changeRowsBounds(
-                int(diff.size),
-                diff.astype(np.int32),
-                np.clip(lo[diff], -inf, inf),
-                np.clip(hi[diff], -inf, inf),
-            )
+        change_row_bounds(self.h, lo, hi, self._lo_cur, self._hi_cur)
         self._lo_cur, self._hi_cur = lo, hi
         self.cur_k = k
 

@@ -7,7 +7,15 @@ answer of the LP is also checked against its rows before it is used.
 
 from __future__ import annotations
 
-__all__ = ["HIGHS_STATUS", "MODULES", "HighsLP", "highs_status", "qp_highs", "quiet_highs"]
+__all__ = [
+    "HIGHS_STATUS",
+    "MODULES",
+    "HighsLP",
+    "change_row_bounds",
+    "highs_status",
+    "qp_highs",
+    "quiet_highs",
+]
 
 import os
 import sys
@@ -95,6 +103,25 @@ def quiet_highs() -> Any:
     # without it the dual simplex returned kUnknown on infeasible neighbours.)
     h.setOptionValue("threads", 1)
     return h
+
+
+def change_row_bounds(h: Any, lo: Array, hi: Array, lo_cur: Array, hi_cur: Array) -> None:
+    """Send only the row bounds of a persistent HiGHS model that differ from the current ones.
+
+    ``lo``/``hi`` may hold ``+-inf``; they are clipped to HiGHS's infinity.
+    Keeping the rest untouched keeps the basis, so the next solve is warm.
+    """
+    import highspy
+
+    diff = np.flatnonzero((lo != lo_cur) | (hi != hi_cur))
+    if diff.size:
+        inf = float(highspy.kHighsInf)
+        h.changeRowsBounds(
+            int(diff.size),
+            diff.astype(np.int32),
+            np.clip(lo[diff], -inf, inf),
+            np.clip(hi[diff], -inf, inf),
+        )
 
 
 def _csc(G: Array) -> tuple[Array, Array, Array]:
