@@ -1,6 +1,6 @@
 """Benchmark: the atsumi2022 evaluation (9 cases) against the benchmark's Python port.
 
-Ours: :func:`servoshape.plants.atsumi_loop.evaluate_atsumi` -- all nine cases,
+Ours: :func:`servoshape.loops.atsumi.evaluate_atsumi` -- all nine cases,
 1.1 s at ``Ts/20`` each (1.1e6 fine steps), exact lifted loop run in modal
 coordinates.  Anchor: the public port's ``Function_simulation``
 (liuzd1997/PyHDDBenchmark 8c508f5, MIT), a per-fine-step Python loop, one case
@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _results import update_section
 
-from servoshape.plants.atsumi_loop import evaluate_atsumi
+from servoshape.loops.atsumi import evaluate_atsumi
 
 # The port's figures (3 std(y_c)/Tp*100 per case, 8c508f5, shared/reference/hdd-models.md 2.6).
 PORT_SIGMA3 = (13.5110, 13.1727, 14.0803, 13.1725, 12.8029, 13.6637, 13.8824, 13.5830, 14.5424)

@@ -85,7 +85,8 @@ def _db_rms(model_h: np.ndarray, h: np.ndarray) -> float:
 
 
 def ours(frf: FRF, truth: dict[str, Any], **kw: Any) -> dict[str, Any]:
-    fit = fit_frf(frf, dt=DT, **kw)
+    # the VF-only comparison row may miss the poor-fit limit; the benchmark scores it anyway
+    fit = fit_frf(frf, dt=DT, accept_poor_fit=True, **kw)
     v = fit.nominal
     fr = np.array([m.freq for m in v.modes if m.freq > 0])
     ze = np.array([m.zeta for m in v.modes if m.freq > 0])

@@ -35,13 +35,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from servoshape.metrics import settle_indices, settle_json
 from servoshape.plants import resolve_plant
 from servoshape.population import (
     PlantFamily,
     discretize_many,
     population_bound,
     scenario_seek,
-    settle_samples,
     simulate_batch,
 )
 from servoshape.seek import plant_seek_setup
@@ -97,10 +97,10 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         u = np.zeros(L)
         rr = np.asarray(r, dtype=float)[:, 0]
         u[: rr.size] = rr
-        s = settle_samples(simulate_batch(A, B, C, u), target, band)
-        fracs[name] = float(np.mean((s >= 0) & (s <= k)))
-    s_des = res.settle_samples
-    k_99 = int(np.quantile(np.where(s_des < 0, 10**9, s_des), 0.99, method="higher"))
+        s = settle_indices(simulate_batch(A, B, C, u), target, band)
+        fracs[name] = float(np.mean(s <= k))  # NEVER > k
+    # NEVER (never settles) sorts last; null in the JSON if the 99 % quantile is one
+    k_99 = settle_json(int(np.quantile(res.settle_samples, 0.99, method="higher")))
     bnd = population_bound(fam, target, band, tuple_size=10, n_tuples=n_tuples, hold=True)
     n_free = 1 if args.quick else int(args.free_bound_tuples)
     bnd_free = population_bound(fam, target, band, tuple_size=10, n_tuples=n_free, hold=False)

@@ -33,9 +33,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
 
     from qopt import setup
 
+    from servoshape.loops.nss import notched_model
     from servoshape.loopshape import mv_bound_from_psd
     from servoshape.plants import get_plant
-    from servoshape.plants.nss_loop import notched_model
     from servoshape.population import PlantFamily, scenario_q
     from servoshape.studies import chen2013 as ch
 

@@ -26,10 +26,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from servoshape.loops.track_following import closed_loop_cases
 from servoshape.lti import DiscreteModel
 from servoshape.plants import get_plant
 from servoshape.sim import _clear_cache, simulate
-from servoshape.track_following import closed_loop_cases
 
 
 def _times(fn: Callable[[], Any], repeats: int) -> tuple[list[float], Any]:

@@ -1,9 +1,13 @@
-"""Shared fixtures: a non-interactive matplotlib backend, seeded RNGs, a loop model file."""
+"""Shared fixtures: a non-interactive matplotlib backend, seeded RNGs, a loop model file,
+dask's default ports held by "another cluster"."""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import socket
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -35,6 +39,44 @@ def loop_model_file(tmp_path: Path) -> Path:
     return path
 
 
+DASK_DEFAULT_PORTS = (8786, 8787)  # dask's scheduler and dashboard defaults
+
+
+@pytest.fixture
+def dask_default_ports_held() -> Iterator[tuple[int, ...]]:
+    """Hold dask's default ports (8786 scheduler, 8787 dashboard) as another cluster would.
+
+    Each port is bound on all interfaces and listened on for the test's duration; a port
+    that something else on the machine already holds counts as held too.  A dask cluster
+    started inside the test must therefore use ports of its own (``scheduler_port=0``,
+    ``dashboard_address=":0"``); one that falls back to a default port fails the test by
+    distributed's "Port ... is already in use" warning (warnings are errors) or by not
+    starting.
+
+    Yields
+    ------
+    tuple of int
+        The ports held.
+    """
+    socks: list[socket.socket] = []
+    try:
+        for port in DASK_DEFAULT_PORTS:
+            s = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+            try:
+                s.bind(("0.0.0.0", port))
+                s.listen(1)
+            except OSError as exc:
+                s.close()
+                if exc.errno != errno.EADDRINUSE:
+                    raise
+                continue  # held by another process already: the condition we want
+            socks.append(s)
+        yield DASK_DEFAULT_PORTS
+    finally:
+        for s in socks:
+            s.close()
+
+
 # Property tests draw the same examples on every run (CI included): reproducible, not flaky.
 try:
     from hypothesis import settings
@@ -43,3 +85,29 @@ try:
     settings.load_profile("servoshape")
 except ImportError:  # pragma: no cover - hypothesis is a test dependency
     pass
+
+
+@pytest.fixture
+def write_plant_frf() -> object:
+    """A writer of an FRF table (``re, im``) holding every variant of a plant, times ``scale``.
+
+    ``write_plant_frf(path, plant, scale=1.0, n=60)``; the drives are labelled
+    ``drive0, drive1, ...`` in variant order (plant labels may hold commas).
+    """
+
+    def write(path: Path, plant: object, scale: complex = 1.0, n: int = 60) -> Path:
+        from servoshape.plants import resolve_plant
+
+        p = resolve_plant(plant)  # type: ignore[arg-type]
+        f = np.geomspace(20.0, 9000.0, n)
+        lines = ["freq_hz,re,im,variant"]
+        for i in range(p.n_variants):
+            h = scale * p.variant(i).freqresp(f)[:, 0, 0]
+            lines += [
+                f"{float(a)!r},{float(b.real)!r},{float(b.imag)!r},drive{i}"
+                for a, b in zip(f, h, strict=True)
+            ]
+        path.write_text("\n".join(lines) + "\n")
+        return path
+
+    return write

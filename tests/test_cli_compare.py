@@ -25,7 +25,8 @@ def test_json(capsys: pytest.CaptureFixture[str]) -> None:
     rc = main([*BASE, "--json"])
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
-    assert set(data) == {"bound_settle_ms", "rows"}
+    assert set(data) == {"plant", "distance", "settle_band", "bound_settle_ms", "rows", "files"}
+    assert data["files"] == []
     assert data["bound_settle_ms"] > 0
     assert all(set(r) == KEYS for r in data["rows"])
     assert all(r["worst_settle_ms_over_variants"] is None for r in data["rows"])

@@ -137,3 +137,92 @@ def test_loopshape_errors(capsys: pytest.CaptureFixture[str], args: list[str], m
     assert rc == 2
     assert match in err
     assert err.count("\n") == 1
+
+
+_WARN = ["loopshape", "--plant", "nss-v1", "--band", "2300", "--alpha", "0.95", "--gain", "0.2"]
+_WARN += ["--delay", "3", "--json"]
+
+
+@pytest.fixture(scope="module")
+def warned() -> tuple[int, dict, str]:
+    import contextlib
+    import io
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        rc = main(_WARN)
+    return rc, json.loads(out.getvalue()), err.getvalue()
+
+
+def test_loopshape_warns_below_the_default_margins(warned: tuple[int, dict, str]) -> None:
+    rc, data, err = warned
+    assert rc == 0  # a stable loop with poor margins is a result, with warnings
+    a = data["analysis"]
+    stable = [c["after"] for c in a["cases"] if c["after"]["stable"]]
+    gm = min(c["gain_margin_db"] for c in stable)
+    peak = max(c["peak_s_db"] for c in stable)
+    assert data["thresholds"] == {
+        "min_gain_margin_db": 6.0,
+        "min_phase_margin_deg": 30.0,
+        "max_sensitivity_peak_db": 6.0,
+    }
+    by_option = {w.split("(")[1].split(")")[0]: w for w in data["warnings"]}
+    assert f"gain margin {gm:.2f} dB < 6 dB" in by_option["--min-gain-margin"]
+    assert f"peak |S| {peak:.2f} dB > 6 dB" in by_option["--max-sensitivity-peak"]
+    pm = min(c["phase_margin_deg"] for c in stable)
+    assert ("--min-phase-margin" in by_option) == (pm < 30.0)
+    lines = err.strip().splitlines()
+    assert len(lines) == 1
+    assert lines[0].startswith("warning: ")
+    assert all(w in lines[0] for w in data["warnings"])
+
+
+@pytest.mark.parametrize(
+    ("extra", "expect"),
+    [
+        (["--min-gain-margin", "-100", "--max-sensitivity-peak", "100"], set()),
+        (
+            [
+                "--min-gain-margin",
+                "-100",
+                "--max-sensitivity-peak",
+                "100",
+                "--min-phase-margin",
+                "89",
+            ],
+            {"--min-phase-margin"},
+        ),
+    ],
+)
+def test_loopshape_margin_thresholds_are_options(
+    capsys: pytest.CaptureFixture[str], extra: list[str], expect: set[str]
+) -> None:
+    rc, data, err = _run(capsys, [*_WARN, *extra])
+    assert rc == 0
+    assert {w.split("(")[1].split(")")[0] for w in data["warnings"]} == expect
+    assert (err.strip() != "") == bool(expect)
+
+
+def test_loopshape_fs_is_the_plant_rate(capsys: pytest.CaptureFixture[str]) -> None:
+    from servoshape.loops.nss import baseline_loop
+
+    fs = baseline_loop("nss-v1").fs
+    args = ["loopshape", "--plant", "nss-v1", "--band", "880", "--alpha", "0.9", "--delay", "3"]
+    rc, data, _ = _run(capsys, [*args, "--json", "--min-gain-margin", "-100"])
+    assert rc == 0
+    assert_allclose(data["fs"], fs, rtol=1e-12)
+    rc, _, err = _run(capsys, [*args, "--fs", str(fs * 1.5)])
+    assert rc == 2
+    assert "--fs" in err
+    assert f"{fs:g}" in err
+    assert "omit --fs" in err
+    assert len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "opt", ["--min-gain-margin", "--min-phase-margin", "--max-sensitivity-peak"]
+)
+def test_loopshape_thresholds_must_be_finite(capsys: pytest.CaptureFixture[str], opt: str) -> None:
+    rc, _, err = _run(capsys, ["loopshape", "--band", "880", "--delay", "3", opt, "nan"])
+    assert rc == 2
+    assert err.startswith(f"error: {opt} must be a finite number")

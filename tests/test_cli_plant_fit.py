@@ -191,4 +191,210 @@ def test_mode_above_nyquist_exits_2(tmp_path: Path, capsys: pytest.CaptureFixtur
     err = _run_err(capsys, argv)
     assert "modes[2] at 9000 Hz" in err
     assert "Nyquist" in err
+    # the column and the line where the band passes Nyquist (5000 Hz at dt 1e-4)
+    line = 2 + int(np.argmax(f > 5000.0))
+    assert f"the measured band (column freq_hz) passes Nyquist at line {line}" in err
     assert not out.exists()
+
+
+# ---------------------------------------------------------------- units and poor fits
+
+
+def _transform(src: Path, dst: Path, header: str, row: Any) -> Path:
+    """Rewrite the CSV of ``_write_csv``: a new header and each row through ``row``."""
+    lines = src.read_text().splitlines()
+    out = [lines[0], header]
+    for line in lines[2:]:
+        f, m, p = (float(x) for x in line.split(",")[:3])
+        out.append(",".join(f"{v:.9g}" for v in row(f, m, p)))
+    dst.write_text("\n".join(out) + "\n")
+    return dst
+
+
+def _polar_to_reim(f: float, m: float, p: float) -> tuple[float, float, float]:
+    h = 10 ** (m / 20) * np.exp(1j * np.radians(p))
+    return f, h.real, h.imag
+
+
+def _swapped_reim(f: float, m: float, p: float) -> tuple[float, float, float]:
+    a, re, im = _polar_to_reim(f, m, p)
+    return a, im, re
+
+
+# held-out style: several unit mix-ups of the same drive, each refused naming the column
+_MIXUPS = [
+    (  # radians under a degrees header
+        "freq_hz,mag_db,phase_deg",
+        lambda f, m, p: (f, m, np.radians(p)),
+        [],
+        r"column phase_deg \(lines 3-\d+\): every value lies within \+-pi.*phase_rad",
+    ),
+    (  # the frequency column in kHz
+        "freq_hz,mag_db,phase_deg",
+        lambda f, m, p: (f / 1000, m, p),
+        [],
+        r"line \d+, column freq_hz: the highest frequency 9 Hz .* kHz .*x 1000: 9000 Hz",
+    ),
+    (  # the frequency column in rad/s
+        "freq_hz,mag_db,phase_deg",
+        lambda f, m, p: (2 * np.pi * f, m, p),
+        [],
+        r"line \d+, column freq_hz: the frequencies pass the Nyquist frequency .*rad/s",
+    ),
+    (  # --dt in ms
+        "freq_hz,mag_db,phase_deg",
+        lambda f, m, p: (f, m, p),
+        ["--dt", "0.05"],
+        r"column freq_hz: the frequencies pass the Nyquist frequency 10 Hz .*dt is not in s",
+    ),
+    (  # a linear magnitude under mag_db
+        "freq_hz,mag_db,phase_deg",
+        lambda f, m, p: (f, 10 ** (m / 20), p),
+        [],
+        r"line 3, column mag_db: .* dB is not a decibel value.*column named mag",
+    ),
+    (  # the phase with the wrong sign (the conjugate response)
+        "freq_hz,mag_db,phase_deg",
+        lambda f, m, p: (f, m, -p),
+        [],
+        r"poor fit: relative RMS error .* the noise .*--accept-poor-fit",
+    ),
+    (  # degrees under a radians header
+        "freq_hz,mag_db,phase_rad",
+        lambda f, m, p: (f, m, p),
+        [],
+        r"column phase_rad \(lines 3-\d+\): the values span .* degrees, not radians",
+    ),
+    (  # re and im swapped
+        "freq_hz,re,im",
+        lambda f, m, p: _swapped_reim(f, m, p),
+        [],
+        r"poor fit: ",
+    ),
+]
+
+
+@pytest.mark.parametrize(("header", "row", "extra", "match"), _MIXUPS)
+def test_unit_mixups_are_refused_naming_the_users_file_and_column(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    header: str,
+    row: Any,
+    extra: list[str],
+    match: str,
+) -> None:
+    import re
+
+    src = _write_csv(tmp_path / "measured.csv")
+    csv = _transform(src, tmp_path / "mixed.csv", header, row)
+    out = tmp_path / "d.toml"
+    argv = ["plant", "fit", str(csv), "--dt", str(DT), "--out", str(out), *extra]
+    err = _run_err(capsys, argv)
+    assert re.search(match, err), err
+    assert err.startswith(f"error: {csv}")
+    # no temporary file is named, only the user's
+    assert all(p.startswith(str(tmp_path)) for p in re.findall(r"/tmp\S*", err)), err
+    assert not out.exists()
+
+
+def test_the_same_data_with_the_right_units_fits(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = _write_csv(tmp_path / "measured.csv")
+    for header, row in (
+        ("freq_hz,mag_db,phase_rad", lambda f, m, p: (f, m, np.radians(p))),
+        ("freq_hz,mag,phase_deg", lambda f, m, p: (f, 10 ** (m / 20), p)),
+        ("freq_hz,re,im", _polar_to_reim),
+    ):
+        csv = _transform(src, tmp_path / "ok.csv", header, row)
+        out = tmp_path / "ok.toml"
+        data = _run_json(
+            capsys, ["plant", "fit", str(csv), "--dt", str(DT), "--out", str(out), "--json"]
+        )
+        nom = data["variants"][0]
+        assert_allclose([m["freq"] for m in nom["modes"]], [t[0] for t in TRUE], rtol=0.01)
+        assert data["warnings"] == []
+        assert nom["poor_fit"] is None
+
+
+def test_accept_poor_fit_writes_with_a_warning(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    src = _write_csv(tmp_path / "measured.csv")
+    csv = _transform(
+        src, tmp_path / "conj.csv", "freq_hz,mag_db,phase_deg", lambda f, m, p: (f, m, -p)
+    )
+    out = tmp_path / "d.toml"
+    argv = ["plant", "fit", str(csv), "--dt", str(DT), "--out", str(out), "--json"]
+    rc = main([*argv, "--accept-poor-fit"])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    data = json.loads(cap.out)
+    assert len(data["warnings"]) == 1
+    assert "poor fit" in data["warnings"][0]
+    assert data["warnings"][0].startswith(str(csv))
+    assert "warning: " in cap.err
+    text = out.read_text()
+    assert "# WARNING (accepted with --accept-poor-fit): " in text
+    load_plant_file(out)
+
+
+def test_fit_writes_the_uncertainty_and_the_line_spread(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv = _write_csv(tmp_path / "frf.csv", variants=True)
+    out = tmp_path / "drive.toml"
+    data = _run_json(
+        capsys, ["plant", "fit", str(csv), "--dt", str(DT), "--out", str(out), "--json"]
+    )
+    nom = data["variants"][0]
+    u = nom["uncertainty"]
+    assert u["reliable"] is True
+    assert len(u["modes"]) == 3
+    # the Jacobian sigma of a 1 %-noise fit: a small fraction of a Hz, well above 0
+    assert all(0 < m["freq"] < 2.0 for m in u["modes"][1:])
+    spread = data["spread"]
+    assert spread["n_drives"] == 2
+    f = [v["modes"][0]["freq"] for v in data["variants"]]
+    assert_allclose(spread["modes"][1]["std"]["freq"], np.std(f, ddof=1), rtol=1e-9)
+    plant = load_plant_file(out)
+    assert plant.uncertainty is not None
+    sc = plant.uncertainty.modes[1].freq
+    assert sc is not None
+    assert_allclose(sc.width, np.hypot(u["modes"][1]["freq"], np.std(f, ddof=1)), rtol=1e-9)
+    assert len(plant.draw(10, seed=1)) == 10
+
+
+def test_a_plant_file_that_fails_to_load_is_named_as_the_target(tmp_path: Path) -> None:
+    from servoshape.errors import ConfigError
+    from servoshape.plants.files import write_modal_plant_file
+
+    target = tmp_path / "mine.toml"
+    bad = 'name = "x"\ndt = 5e-5\ndelay = 1.0\n[[modes]]\nfreq = 0.0\nzeta = 0.0\nresidue = 1.0\n'
+    with pytest.raises(ConfigError, match=r"delay: must be < 100\*dt") as info:
+        write_modal_plant_file(target, bad)
+    assert str(info.value).startswith(f"{target}: ")
+    assert not target.exists()
+
+
+def test_several_files_are_several_drives_of_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    both = _write_csv(tmp_path / "both.csv", variants=True).read_text().splitlines()
+    for label in ("nominal", "hot"):
+        rows = [",".join(r.split(",")[:3]) for r in both[2:] if r.endswith("," + label)]
+        (tmp_path / f"{label}.csv").write_text("freq_hz,mag_db,phase_deg\n" + "\n".join(rows))
+    out = tmp_path / "line.toml"
+    files = [str(tmp_path / "nominal.csv"), str(tmp_path / "hot.csv")]
+    argv = ["plant", "fit", *files, "--dt", str(DT), "--out", str(out), "--json"]
+    data = _run_json(capsys, argv)
+    assert [v["label"] for v in data["variants"]] == ["nominal", "hot"]
+    ref = _run_json(
+        capsys,
+        ["plant", "fit", str(tmp_path / "both.csv"), "--dt", str(DT), "--out", str(out), "--json"],
+    )
+    assert_allclose(
+        data["spread"]["modes"][1]["std"]["freq"], ref["spread"]["modes"][1]["std"]["freq"]
+    )
+    err = _run_err(capsys, ["plant", "fit", files[0], files[0], "--dt", str(DT), "--out", str(out)])
+    assert "drive 'nominal' is also in" in err

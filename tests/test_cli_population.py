@@ -24,6 +24,21 @@ def test_population_json(capsys: pytest.CaptureFixture[str]) -> None:
     assert data["freq_spread"] == 0.02
     assert data["zeta_spread"] == 0.05
     assert data["n_corners"] == 0
+    # the designed command is in the JSON: it moves the nominal drive into the band by k*
+    import numpy as np
+
+    from servoshape.plants import resolve_plant
+    from servoshape.sim import simulate
+
+    plant = resolve_plant("zhou2005")
+    u = np.asarray(data["command"], dtype=float)
+    assert data["command_dt"] == plant.input_dt
+    assert u.size >= data["k_star"]
+    assert np.any(u != 0.0)
+    assert np.max(np.abs(u)) <= plant.seek_defaults.u_max * (1 + 1e-9)
+    y = np.asarray(simulate(plant.discrete(0), np.concatenate([u, np.zeros(200)])))[:, 0]
+    band = plant.seek_defaults.settle_band
+    assert np.max(np.abs(y[data["k_star"] :] - 200.0)) <= band * (1 + 1e-6)
 
 
 def test_population_rejects_bad_corners(capsys: pytest.CaptureFixture[str]) -> None:

@@ -212,3 +212,20 @@ def test_shaped_mzv_limits_ok(capsys: pytest.CaptureFixture[str]) -> None:
     )  # fmt: skip
     assert d["limits_ok"] is True
     assert d["peak_u"] <= 1.0
+
+
+def test_profile_plant_settle_is_null_when_a_variant_never_settles() -> None:
+    """Issue 18: never is None (JSON null), not max(record length, n)."""
+    import numpy as np
+
+    from servoshape.cli._profile import _simulate_on, _verify_int16
+    from servoshape.plants import resolve_plant
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    drive = resolve_plant(EXAMPLE_DRIVE)
+    rows = _simulate_on(drive, np.zeros(10), 5.0)["variants"]  # never leaves 0
+    assert [(r["settle_samples"], r["settle_ms"]) for r in rows] == [(None, None)] * len(rows)
+    # float and int16 both never settle: reported, not judged late
+    chk = _verify_int16(drive, np.zeros(10), 5.0)
+    assert chk["ok"]
+    assert {r["settle_int16"] for r in chk["variants"]} == {None}

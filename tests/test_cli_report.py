@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -12,9 +13,13 @@ from servoshape.plants.files import EXAMPLE_DRIVE
 
 
 @pytest.mark.slow
-def test_report_on_a_plant_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_report_on_a_plant_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], write_plant_frf: Any
+) -> None:
     out = tmp_path / "rep"
-    rc = main(["report", "--plant", str(EXAMPLE_DRIVE), "--out", str(out), "--quick", "--json"])
+    frf = write_plant_frf(tmp_path / "frf.csv", str(EXAMPLE_DRIVE))
+    argv = ["report", "--plant", str(EXAMPLE_DRIVE), "--out", str(out), "--quick", "--json"]
+    rc = main([*argv, "--frf", str(frf), "--table-lengths", "2", "--band", "300"])
     data = json.loads(capsys.readouterr().out)
     assert rc == 0
     assert (out / "report.html").is_file()
@@ -28,6 +33,11 @@ def test_report_on_a_plant_file(tmp_path: Path, capsys: pytest.CaptureFixture[st
     # no method beats the minimum-time bound
     assert all(r["ratio_to_bound"] >= 1.0 - 1e-9 for r in study["rows"])
     assert data["bound_settle_ms"] == study["bound_settle_ms"]
+    assert data["headline"] == study["headline"]
+    assert study["fit"]["worst"]["rms_db"] < 1e-9  # the FRF is the plant's own response
+    assert len(study["seek_table"]["rows"]) == 2
+    assert study["loopshape"]["bands_hz"] == [300.0]
+    assert all("scope" in c for c in data["claims"])
     page = (out / "report.html").read_text()
     assert "example-drive" in page
     assert "um" in page

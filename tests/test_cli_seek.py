@@ -157,3 +157,89 @@ def test_config_file(
     )
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["feasible"] is True
+
+
+def test_seek_csv_holds_the_designed_references(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """seek.csv's r1, r2 played through the loop land in the band by k* (r_s after M)."""
+    import numpy as np
+
+    from servoshape.metrics import settle_index
+    from servoshape.plants import resolve_plant
+    from servoshape.seek import plant_seek_setup
+
+    drive = Path(__file__).resolve().parents[1] / "src/servoshape/plants/examples"
+    plant = resolve_plant(str(drive / "example_drive.toml"))
+    rc = main(
+        [
+            "seek",
+            "--plant",
+            str(drive / "example_drive.toml"),
+            "--target",
+            "2",
+            "--k-star",
+            "12",
+            "--json",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
+    assert rc == 0
+    out = json.loads(capsys.readouterr().out)
+    M, k = out["control_horizon"], out["k_star"]
+    rows = np.loadtxt(tmp_path / "o" / "seek.csv", delimiter=",", skiprows=1)
+    header = (tmp_path / "o" / "seek.csv").read_text().splitlines()[0]
+    assert header == "k,r1,r2,y,u"
+    R = rows[:, 1:3]
+    assert rows.shape[0] == out["horizon"] > M
+    # after the control horizon the design holds r1 = target, r2 = 0 (not the last values)
+    np.testing.assert_allclose(R[M:], np.tile([2.0, 0.0], (rows.shape[0] - M, 1)), atol=0)
+    np.testing.assert_allclose(R[:M], np.asarray(out["r"]), rtol=1e-15, atol=0)
+    loop = plant_seek_setup(plant).loops[0]
+    sim = loop.simulate(R)
+    y = sim["y"][:, 0]
+    eps = plant.seek_defaults.settle_band
+    s = settle_index(y, 2.0, eps)
+    assert s is not None
+    assert s <= k
+    np.testing.assert_allclose(y, rows[:, 3], rtol=0, atol=1e-9)
+
+
+def _line_file(tmp_path: Path, sigma: float) -> Path:
+    """The example drive with an [uncertainty] gain scatter of ``sigma`` (relative)."""
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    text = EXAMPLE_DRIVE.read_text(encoding="utf-8")
+    path = tmp_path / "line.toml"
+    entry = f'{{distribution = "normal", sigma = {sigma!r}, relative = true}}'
+    path.write_text(f"{text}\n[uncertainty]\ngain = {entry}\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("sigma", "rc", "status"), [(1e-12, 0, "optimal"), (0.2, 2, "verification_failed")]
+)
+def test_seek_uncertainty_verifies_on_drawn_drives(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], sigma: float, rc: int, status: str
+) -> None:
+    """A set too narrow to matter holds on every drawn drive; a 20 % gain scatter does not."""
+    path = _line_file(tmp_path, sigma)
+    argv = ["seek", "--plant", str(path), "--target", "10", "--min-time", "--json"]
+    got = main([*argv, "--uncertainty", "--drawn-drives", "30", "--seed", "3"])
+    data = json.loads(capsys.readouterr().out)
+    assert got == rc
+    assert data["status"] == status
+    dd = data["drawn_drives"]
+    assert dd["n_drives"] == 30
+    assert dd["seed"] == 3
+    assert (dd["by_k_star_plus_1"] >= 0.99) == (rc == 0)
+    assert dd["claim"].startswith(f"settles by k* = {data['k_star']} on ")
+
+
+def test_seek_uncertainty_needs_a_plant_file(
+    capsys: pytest.CaptureFixture[str], loop_model_file: Path
+) -> None:
+    argv = ["seek", "--model", str(loop_model_file), "--target", "1", "--settle-band", "0.01"]
+    assert main([*argv, "--min-time", "--uncertainty"]) == 2
+    assert "--uncertainty needs --plant" in capsys.readouterr().err

@@ -180,7 +180,7 @@ def test_none_feasible(
     out = json.loads(cap.out)
     assert out["feasible"] == 0
     assert out["status"] == "infeasible"
-    assert out["k_star"] == [-1, -1]
+    assert out["k_star"] == [None, None]  # null: infeasible (was -1)
     assert "row 0 (length 50)" in cap.err
     dest = tmp_path / "t.h"
     assert main(["seek-table", *args, "--out", str(dest)]) == 2
@@ -262,3 +262,31 @@ def test_verification_fails_and_writes_nothing(
     assert "\n" not in err
     assert "int16" in err
     assert not dest.exists()
+
+
+def test_json_and_header_say_the_same_table(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A plant file's header and the JSON: the same k*, minimal flags and horizons."""
+    import re
+
+    drive = Path(__file__).resolve().parents[1] / "src/servoshape/plants/examples"
+    h = tmp_path / "t.h"
+    out = _json(
+        ["--plant", str(drive / "example_drive.toml"), "--lengths", "1:4", "--out", str(h)],
+        capsys,
+    )
+    text = h.read_text()
+
+    def array(name: str) -> list[float]:
+        m = re.search(rf"static const float example_drive_{name}\[\d+\] = \{{([^}}]*)\}}", text)
+        assert m is not None, name
+        return [float(v.rstrip("f")) for v in m.group(1).split(",")]
+
+    head = text.splitlines()[0]
+    assert f"control_horizon = {out['control_horizon']};" in head
+    assert f"horizon = {out['horizon']};" in head
+    assert array("k_star") == [float(k) for k in out["k_star"]]  # type: ignore[union-attr]
+    assert array("minimal") == [float(m) for m in out["minimal"]]  # type: ignore[union-attr]
+    M = int(re.search(r"(\d+) reference samples", text).group(1))  # type: ignore[union-attr]
+    assert M == out["control_horizon"] == max(out["control_horizons"])  # type: ignore[arg-type]

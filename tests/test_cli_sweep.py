@@ -515,3 +515,71 @@ def test_external_scheduler_and_worker(tmp_path: Path, capsys: pytest.CaptureFix
                 proc.wait(timeout=10)
         for fh in logs:
             fh.close()
+
+
+def test_ctrl_c_cancels_the_backlog_and_the_message_counts_what_is_stored(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # short tasks: the workers finish far ahead of the parts being stored, so a Ctrl-C
+    # that stored the whole backlog would end with every task stored (and much later)
+    n = 1000
+    cfg = _write(
+        tmp_path / "sleepy.toml",
+        f'[sweep]\nname = "sleepy"\nkind = "sleep"\nstore = "sleepy.sweep"\n'
+        f"[grid]\nvalue = {{ start = 0, stop = {n - 1}, step = 1 }}\n"
+        "[options]\nseconds = 0.001\n",
+    )
+    store = tmp_path / "sleepy.sweep"
+    proc = subprocess.Popen(
+        [PY, "-c", _MAIN, "sweep", str(cfg), "--workers", "2", "--no-fsync"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+        cwd=tmp_path,
+    )
+    try:
+        deadline = time.monotonic() + 120
+        while len(_parts(store)) < 5:
+            assert proc.poll() is None, proc.communicate()
+            assert time.monotonic() < deadline, "the sweep stored nothing within 120 s"
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        _kill_group(proc)
+    res = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+    stored = _check_interrupted(res, signal.SIGINT, store)  # the count is what is stored
+    assert 5 <= stored < n  # the tasks not stored by the signal were cancelled
+    assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json", "--no-fsync"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["n_skipped"], data["n_run"], data["complete"]) == (stored, n - stored, True)
+
+
+@pytest.mark.parametrize(
+    ("n_stored", "expected"),
+    [
+        (3, "interrupted by SIGINT: 3 of 8 tasks stored in {store}; `servoshape sweep"),
+        (8, "interrupted by SIGINT: all 8 tasks stored in {store}; the sweep is complete"),
+    ],
+)
+def test_interrupt_message_says_whether_a_resume_is_needed(
+    n_stored: int,
+    expected: str,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import servoshape.sweep as sweep_mod
+    from servoshape.sweep import SweepInterrupted
+
+    cfg = _sleep_config(tmp_path, 8, 0.0)
+    store = tmp_path / "sleepy.sweep"
+
+    def interrupted(*args: object, **kwargs: object) -> None:
+        raise SweepInterrupted(signal.SIGINT, store, n_stored, 8)
+
+    monkeypatch.setattr(sweep_mod, "run_sweep", interrupted)
+    assert main(["sweep", str(cfg), "--workers", "0"]) == 130
+    err = _one_line(capsys.readouterr().err)
+    assert err.startswith(expected.format(store=store)), err
+    assert ("--resume" in err) == (n_stored < 8)

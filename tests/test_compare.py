@@ -55,7 +55,7 @@ def test_no_row_beats_the_bound(quick_results: dict[str, CompareResult], name: s
     assert ("step" in methods) == (name == "boettcher2012")
     for r in res.rows:
         assert r.limits_ok, r.method
-        if r.settle_samples >= 0:
+        if r.settle_samples is not None:
             # one sample of tolerance for rounding
             assert r.settle_samples >= res.bound_settle_samples - 1, r.method
             assert_allclose(r.ratio_to_bound, r.settle_ms / res.bound_settle_ms, rtol=1e-12)
@@ -138,3 +138,26 @@ def test_run_quick(tmp_path: Path, quick_results: dict[str, CompareResult]) -> N
     assert_allclose(b["bound_settle_ms"], quick_results["boettcher2012"].bound_settle_ms, rtol=0)
     assert not any(r["settle_ms"] is not None and math.isnan(r["settle_ms"]) for r in b["rows"])
     assert np.isfinite(b["bound_settle_ms"])
+
+
+def test_a_variant_that_never_settles_is_none_and_inf_not_hidden() -> None:
+    """Issue 18: "never" is None in the row's sample fields (was -1), inf in ms."""
+    from servoshape.plants import get_plant
+    from servoshape.studies.compare import _Bench, _measure, _Run
+
+    plant = get_plant("zhou2005")
+    bench = _Bench(plant, 1e-3, [], 1.0, None, 1.0, (), None)
+    n = 50
+    settled = np.concatenate([np.linspace(0.0, 10.0, 10), np.full(n - 10, 10.0)])
+    drifting = settled + np.linspace(0.0, 1.0, n)  # leaves the band and stays out
+    run = _Run([settled, drifting], np.zeros(5), 5, "closed loop")
+    row = _measure(bench, "m", run, 10.0, 0.1)
+    assert row.settle_samples == 9
+    assert row.position_settle_samples == 9
+    assert row.worst_settle_samples is None
+    assert row.worst_settle_ms_over_variants == np.inf
+    nominal_never = _measure(bench, "m", _Run([drifting, settled], np.zeros(5), 5, "closed loop"),
+                             10.0, 0.1)  # fmt: skip
+    assert nominal_never.settle_samples is None
+    assert nominal_never.position_settle_samples is None
+    assert nominal_never.settle_ms == np.inf

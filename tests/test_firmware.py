@@ -67,11 +67,11 @@ def test_reported_failure_reproduced_and_fixed() -> None:
     loop = _vcm_um_loop()
     lengths, band = [1.0, 2.0, 5.0, 10.0], 0.005
     tab = seek_table(loop, lengths, band, u_max=1.0, energy=False)
-    plain = np.round(np.stack([r[:, 0] for r in tab.r]) * 2.0**10) / 2.0**10
-    assert float(np.max(np.abs(plain - np.stack([r[:, 0] for r in tab.r])))) < 0.2 * band
+    plain = [np.round(r[:, 0] * 2.0**10) / 2.0**10 for r in tab.r]  # rows: their own M
+    assert max(float(np.max(np.abs(p - r[:, 0]))) for p, r in zip(plain, tab.r)) < 0.2 * band
     late = 0
     for i, t in enumerate(lengths):
-        ref = np.concatenate([plain[i], np.full(tab.horizon - tab.control_horizon, t)])
+        ref = np.concatenate([plain[i], np.full(tab.horizon - plain[i].size, t)])
         y = loop.simulate(ref[:, None])["y"][:, 0]
         out = np.flatnonzero(np.abs(y - t) >= band * (1 + 1e-9))
         late = max(late, int(out[-1]) + 1 - int(tab.k_star[i]))
@@ -125,6 +125,55 @@ def test_firmware_table_settles_within_one_sample(band: float) -> None:
     y = loop.simulate(np.concatenate([back[0], np.full(tab.horizon - 40, 1.0)])[:, None])["y"]
     outside = np.flatnonzero(np.abs(y[:, 0] - 1.0) >= band * (1 + 1e-9))
     assert (int(outside[-1]) + 1 if outside.size else 0) == chk.settle_int16[0, 0]
+
+
+def test_a_variant_that_never_settles_is_never_not_the_horizon() -> None:
+    """Issue 18: "never" is metrics.NEVER in the arrays and null in JSON (it was ``N``)."""
+    from servoshape.metrics import NEVER
+
+    loop = _pd_loop()
+    slow = ClosedLoop.from_plant(  # a 50x weaker actuator: far from the band at N
+        DiscreteModel(
+            [[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]],
+            [[0.0], [0.0], [0.02]],
+            [[1.0, 0.0, 0.0]],
+            [[0.0]],
+            1.0,
+        ),
+        DiscreteModel([[0.0]], [[1.0]], [[-0.2]], [[0.22]], 1.0),
+        references="r1",
+    )
+    tab = seek_table(loop, [1.0, 3.0], 1e-3, u_max=1.0, horizon=80, control_horizon=40,
+                     energy=False)  # fmt: skip
+    chk = verify_seek_table(tab, [loop, slow], 1e-3, scaling="row")
+    assert chk.settle_float[0].tolist() == tab.k_star.tolist()
+    assert chk.settle_float[1].tolist() == [NEVER, NEVER]
+    # a variant the float design does not hold is reported, not judged
+    assert "on loop 1" not in chk.message
+    rows = chk.to_dict()["rows"]
+    assert [r["settle_float"][1] for r in rows] == [None, None]
+    assert [r["settle_float"][0] for r in rows] == tab.k_star.tolist()
+
+
+def test_a_design_row_that_never_settles_fails_the_check() -> None:
+    import dataclasses
+
+    from servoshape.metrics import NEVER
+
+    loop = _pd_loop()
+    tab = seek_table(loop, [1.0, 3.0], 1e-3, u_max=1.0, horizon=80, control_horizon=40,
+                     energy=False)  # fmt: skip
+    # row 1's reference replaced by zeros: the output stays at 0, far from 3
+    broken = dataclasses.replace(tab, r=[tab.r[0], np.zeros_like(tab.r[1])])
+    chk = verify_seek_table(broken, [loop], 1e-3, scaling="row")
+    assert chk.settle_float[0, 1] == NEVER
+    assert chk.settle_int16[0, 1] == NEVER
+    assert not chk.ok
+    assert 1 in chk.tried["row"]
+    assert chk.to_dict()["rows"][1]["settle_float"] == [None]
+    assert "row 1 (length 3): the int16 reference never settles on loop 0, the float one never" in (
+        chk.message
+    )
 
 
 def test_infeasible_row_and_too_coarse_refused() -> None:
@@ -326,3 +375,57 @@ def test_cli_loopshape_writes_a_compilable_addon(
     )
     exe = _compile(tmp_path, step, body, "nss", [])
     subprocess.run([str(exe)], check=True, capture_output=True)
+
+
+def test_guarded_redesign_keeps_the_design_horizons() -> None:
+    """Horizon keys passed as None: the exported table keeps the float design's (N, M)."""
+    from servoshape.firmware import firmware_seek_table
+    from servoshape.lti import DiscreteModel
+    from servoshape.seek import ClosedLoop
+
+    G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    loop = ClosedLoop.from_plant(G)
+    ideal, _chk, tab = firmware_seek_table(
+        loop, [1.0, 4.0, 9.0], 0.05, u_max=1.0, horizon=None, control_horizon=None, energy=False
+    )
+    assert tab.control_horizon == ideal.control_horizon
+    assert tab.horizon == ideal.horizon
+
+
+@pytest.mark.parametrize(
+    ("make", "lengths", "band", "u_max", "horizons"),
+    [
+        (_pd_loop, [1.0, 3.0, 8.0], 1e-3, 0.2, {"horizon": 120, "control_horizon": 40}),
+        (_vcm_um_loop, [1.0, 2.0, 5.0], 0.005, 0.3, {}),
+    ],
+)
+def test_int16_rows_respect_a_tight_u_max(
+    make: Any, lengths: list[float], band: float, u_max: float, horizons: dict[str, int]
+) -> None:
+    """Decoded int16 references drive |u| <= u_max (through the loop) and settle by k*."""
+    from servoshape.export import dequantise
+
+    loop = make()
+    ideal, chk, tab = firmware_seek_table(loop, lengths, band, u_max=u_max, energy=True, **horizons)
+    assert chk.ok, chk.message
+    M, N = chk.r.shape[1], int(tab.horizon)
+    plain_over = 0.0
+    for i, t in enumerate(lengths):
+        rq = dequantise(chk.r_q[i, :, 0], chk.r_shift[i, 0])
+        sim = loop.simulate(np.concatenate([rq, np.full(N - M, t)])[:, None])
+        u, y = sim["u"][:, 0], sim["y"][:, 0]
+        assert float(np.max(np.abs(u))) <= u_max * (1 + 1e-9)
+        out = np.flatnonzero(np.abs(y - t) > band)
+        settle = int(out[-1]) + 1 if out.size else 0
+        assert settle == int(chk.settle_int16[0, i])
+        assert settle <= int(chk.k_star[i]) + chk.tolerance
+        assert settle <= int(ideal.k_star[i]) + chk.tolerance
+        ub = dequantise(chk.u_q[i, :, 0], chk.u_shift[i, 0])
+        assert float(np.max(np.abs(ub))) <= u_max
+        # what the clamp prevents: the ideal design rounded plainly leaves the limit
+        s = int(chk.r_shift[i, 0])
+        r0 = np.asarray(ideal.r[i])[:, 0]
+        rp = np.round(r0 * 2.0**s) / 2.0**s
+        up = loop.simulate(np.concatenate([rp, np.full(N - r0.size, t)])[:, None])["u"][:, 0]
+        plain_over = max(plain_over, float(np.max(np.abs(up))) - u_max)
+    assert plain_over > 1e-6

@@ -217,6 +217,25 @@ def _numeric_cases() -> list[Any]:
     add("identify", ident, "--max-order", ["0", "1000000"])
     add("identify", ident, "--pre", ["-1", "1000000"])
     add("shaper", ["shaper", "zv:1000:0.1"], "--dt", BAD_POSITIVE)
+    # extreme magnitudes of valid-looking numbers: refused up front, naming the option
+    add("profile", PROFILE, "--dt", ["1e300", "1e-300"])
+    add("plant export", ["plant", "export", "nss-v1"], "--dt", ["1e300", "1e-300"])
+    add("loopshape", loop, "--alpha", ["1e-300"])
+    add("loopshape", loop, "--fs", ["1e300"])
+    add("loopshape", loop, "--min-gain-margin", [NAN, INF])
+    add("loopshape", loop, "--fs", ["26.4"], "--band")  # kHz for Hz: the band is above Nyquist
+    add("loopshape", [*loop, "--plant", "nss-v1"], "--fs", ["26.4", "13200"])  # not the plant's
+    add("identify", ident, "--step", ["1e-300", "1e300"])
+    add("compare", cmp, "--settle-band", ["1e300", "2e4"])
+    # seeds: non-negative and below 2**32 (population also uses seed + 1, seed + 2)
+    add("simulate", ["simulate", "nss-v1", "--revolutions", "5"], "--seed", ["-1", "4294967296"])
+    add("population", pop, "--seed", ["-1", "4294967294"])
+    # a settle band as wide as the seek (given, or the plant's default): nothing to settle
+    add("population", pop, "--distance", ["1e-300", "0.05"])
+    add("population", pop, "--settle-band", ["1e300", "200"])
+    rep = ["report", "--plant", "zhou2005", "--out", "rep", "--quick", "--distance", "10"]
+    add("report", rep, "--settle-band", ["1e300", "10"])
+    add("report", rep, "--distance", ["1e-300"])
     add("plant export", ["plant", "export", "nss-v1"], "--dt", BAD_POSITIVE)
     add("plant export", ["plant", "export", "nss-v1"], "--variant", ["-1", "99"])
     add("plant show", ["plant", "show", "nss-v1"], "--variant", ["-1", "99"])
@@ -612,10 +631,12 @@ def test_shaper_design_is_finite_for_finite_valid_input(
 def test_metrics_are_finite_for_finite_valid_input(
     y: list[float], target: float, eps: float
 ) -> None:
-    from servoshape import overshoot, residual_pp, settle_time, sigma3
+    from servoshape import overshoot, residual_pp, sigma3
+    from servoshape.metrics import NEVER, settle_indices
 
-    _k, t = settle_time(y, target, eps)
-    assert math.isfinite(t)
+    # settle_time's record-length answer for "never" is deprecated; the kernel's is NEVER
+    k = int(settle_indices(y, target, eps))
+    assert k == NEVER or 0 <= k < len(y)
     assert math.isfinite(overshoot(y, target))
     assert math.isfinite(residual_pp(y, len(y) // 2))
     assert math.isfinite(sigma3(y))
@@ -716,3 +737,267 @@ def test_c_locale_output_works(utf8: str, tmp_path: Path) -> None:
     text = proc.stdout.decode("utf-8" if utf8 == "1" else "ascii")
     assert "band" in text
     assert ("±" in text) if utf8 == "1" else ("+-" in text)
+
+
+# ---------------------------------------------------------------- values near the float range
+
+
+def test_identify_data_near_the_float_range_is_refused_naming_the_scale(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    csv = tmp_path / "big.csv"
+    csv.write_text("k,y\n" + "".join(f"{k},{1e300 * (1 - 0.5**k)!r}\n" for k in range(50)))
+    before = _files(tmp_path)
+    rc, _, err = _run(["identify", str(csv), "--dt", "1e-3", "--out", "m.json"], capsys)
+    _assert_refused(rc, err, ["y / step"], before, tmp_path)
+    assert "peaks at 1e+300" in err
+
+
+def test_identify_scaled_data_identify_the_same_model(
+    tmp_path: Path, step_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # the same step response in units 1e120 larger: the same poles (no overflow in the scaling)
+    rows = step_file.read_text().splitlines()[1:]
+    big = tmp_path / "big.csv"
+    big.write_text(
+        "k,y\n" + "".join(f"{r.split(',')[0]},{float(r.split(',')[1]) * 1e120!r}\n" for r in rows)
+    )
+    out = {}
+    for name, path in (("small", step_file), ("big", big)):
+        rc, text, err = _run(
+            ["identify", str(path), "--dt", "1e-3", "--out", f"{name}.json", "--json"], capsys
+        )
+        assert rc == 0, err
+        out[name] = json.loads(text)
+    assert out["big"]["order"] == out["small"]["order"]
+    np.testing.assert_allclose(out["big"]["fit_pct"]["y"], out["small"]["fit_pct"]["y"], atol=1e-6)
+
+
+# ---------------------------------------------------------------- unit and file-kind mix-ups
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "expect"),
+    [
+        ("plant.txt", '[plant]\nname = "x"\n', "plant.toml"),
+        ("plant.csv", '{"name": "x"}', "plant.json"),
+        ("frf.csv", "f,mag_db,phase_deg\n100,0,0\n", "is a table, not a plant file"),
+    ],
+)
+@pytest.mark.parametrize("cmd", [["plant", "show"], ["plant", "export"]])
+def test_plant_file_under_a_table_extension_is_named(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    name: str,
+    content: str,
+    expect: str,
+    cmd: list[str],
+) -> None:
+    path = tmp_path / name
+    path.write_text(content)
+    before = _files(tmp_path)
+    rc, _, err = _run([*cmd, str(path)], capsys)
+    _assert_refused(rc, err, [str(path)], before, tmp_path)
+    assert expect in err
+    assert "rename it to" in err or "table" in expect
+
+
+# ---------------------------------------------------------------- files written on failure
+
+
+_FAILED = [
+    pytest.param(
+        [
+            "loopshape",
+            "--plant",
+            "nss-v1",
+            "--band",
+            "1900",
+            "--band",
+            "2300",
+            "--band",
+            "2700",
+            "--alpha",
+            "0.93",
+            "--gain",
+            "1.0",
+            "--delay",
+            "3",
+            "--out",
+            "q3.h",
+            "--plot",
+            "figs",
+        ],
+        "unstable",
+        id="loopshape-unstable",
+    ),
+    pytest.param(
+        [
+            *SEEK_K[:-6],
+            "--k-star",
+            "3",
+            "--horizon",
+            "60",
+            "--control-horizon",
+            "20",
+            "--out",
+            "seek",
+        ],
+        "seek infeasible",
+        id="seek-infeasible",
+    ),
+    pytest.param(
+        [
+            "seek-table",
+            "--model",
+            "{model}",
+            "--lengths",
+            "1,500",
+            "--settle-band",
+            "0.2",
+            "--u-max",
+            "1e-6",
+            "--horizon",
+            "60",
+            "--control-horizon",
+            "20",
+            "--out",
+            "t.h",
+        ],
+        "",
+        id="seek-table-infeasible",
+    ),
+]
+
+
+@pytest.mark.parametrize("json_flag", [[], ["--json"]], ids=["human", "json"])
+@pytest.mark.parametrize(("argv", "word"), _FAILED)
+def test_a_failed_result_writes_no_file(
+    argv: list[str],
+    word: str,
+    json_flag: list[str],
+    tmp_path: Path,
+    model_file: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    argv = _fill(argv, {"model": model_file})
+    before = _files(tmp_path)
+    rc, _, err = _run([*argv, *json_flag], capsys)
+    assert rc == 2, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].startswith("error:")
+    assert word in err
+    assert _files(tmp_path) == before, "a failed result left a file"
+
+
+def test_every_file_of_a_failed_command_is_dropped(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the class: whatever a command writes through servoshape._io before it calls its
+    # result failed is staged and dropped -- even writes the command itself did not guard
+    from servoshape._io import atomic_write_text, output_set, write_json
+    from servoshape.cli import _profile
+    from servoshape.cli._common import emit
+
+    def failing(data: Any, as_json: bool, human: Any = None, **kw: Any) -> None:
+        write_json(tmp_path / "a.json", {"a": 1})
+        atomic_write_text(tmp_path / "sub" / "b.txt", "b")
+        with output_set() as files:  # a nested set joins the command's
+            files.write_text(tmp_path / "c.txt", "c")
+        emit(data, as_json, None, ok=False, failure="the result failed (test)")
+
+    monkeypatch.setattr(_profile, "emit", failing)
+    before = _files(tmp_path)
+    rc, _, err = _run(PROFILE, capsys)
+    assert rc == 2
+    assert err.strip() == "error: the result failed (test)"
+    assert _files(tmp_path) == before
+
+
+def test_files_of_a_successful_command_are_committed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    rc, _, err = _run([*PROFILE, "--out", "u.csv"], capsys)
+    assert rc == 0, err
+    assert "u,position,velocity" in (tmp_path / "u.csv").read_text().splitlines()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+# ---------------------------------------------------------------- stdout write errors
+
+
+@pytest.mark.skipif(not Path("/dev/full").exists(), reason="needs /dev/full")
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["plants", "--json"],
+        ["plants"],
+        ["plant", "export", "nss-v1", "--json"],
+        ["shaper", "zv:1000:0.1", "--dt", "1e-4"],
+    ],
+    ids=["plants-json", "plants-table", "plant-export", "shaper"],
+)
+def test_a_full_stdout_is_one_line_and_exit_2(argv: list[str], tmp_path: Path) -> None:
+    with open("/dev/full", "w") as full:
+        proc = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from servoshape.cli import main; sys.exit(main())",
+                *argv,
+            ],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            env=_env(),
+            cwd=tmp_path,
+            timeout=120,
+            check=False,
+        )
+    err = proc.stderr.decode()
+    assert proc.returncode == 2, err
+    assert err.strip().splitlines() == [
+        "error: cannot write 'standard output': no space left on the device; "
+        "free space or write elsewhere"
+    ]
+
+
+def test_a_closed_pipe_on_stdout_is_one_line(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    class Closed:
+        encoding = "utf-8"
+
+        def write(self, text: str) -> int:
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+        def flush(self) -> None:
+            raise BrokenPipeError(errno.EPIPE, "Broken pipe")
+
+        def fileno(self) -> int:
+            raise ValueError("no descriptor")
+
+    monkeypatch.setattr(sys, "stdout", Closed())
+    rc = main(["plants", "--json"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.strip().startswith(
+        "error: cannot write standard output: the reading end of the pipe"
+    )
+
+
+@pytest.mark.parametrize("cmd", ["compare", "population", "report"])
+def test_settle_band_help_states_the_plant_default(cmd: str) -> None:
+    command = typer.main.get_command(app).commands[cmd]  # type: ignore[attr-defined]
+    (opt,) = [p for p in command.params if "--settle-band" in p.opts]
+    assert opt.default is None
+    assert "default: the plant's [seek] settings" in " ".join(opt.help.split())
+
+
+def test_compare_uses_the_plant_settle_band(capsys: pytest.CaptureFixture[str]) -> None:
+    from servoshape.plants import resolve_plant
+
+    argv = ["compare", "--plant", "zhou2005", "--distance", "2e4", "--quick", "--no-variants"]
+    rc, out, err = _run([*argv, "--json"], capsys)
+    assert rc == 0, err
+    band = resolve_plant("zhou2005").seek_defaults.settle_band
+    assert json.loads(out)["settle_band"] == band

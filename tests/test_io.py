@@ -199,3 +199,81 @@ def test_read_text_errors_name_file_and_line(tmp_path):
         read_text(tmp_path)
     p.write_bytes(b"\xef\xbb\xbfy\n1\n")  # a UTF-8 byte-order mark is dropped
     assert read_text(p) == "y\n1\n"
+
+
+# ---- an output_set stages every atomic write inside it; nested sets join; unstaged opts out
+
+
+def test_atomic_writes_inside_an_output_set_are_staged(tmp_path):
+    from servoshape._io import atomic_write_text, output_set, write_json
+
+    with output_set():
+        atomic_write_text(tmp_path / "a.txt", "A")
+        write_json(tmp_path / "d" / "b.json", {"b": 1})
+        atomic_write_text(tmp_path / "a.txt", "A2")  # a rewrite replaces the staged file
+        assert sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith(".")) == ["d"]
+    assert (tmp_path / "a.txt").read_text() == "A2"
+    assert (tmp_path / "d" / "b.json").read_text().strip() == '{\n  "b": 1\n}'
+    assert not [p for p in tmp_path.rglob(".*")]
+
+
+def test_a_failing_output_set_drops_its_atomic_writes_and_dirs(tmp_path):
+    from servoshape._io import atomic_write_text, output_set
+
+    def command() -> None:
+        with output_set():
+            atomic_write_text(tmp_path / "new" / "a.txt", "A")
+            raise RuntimeError("a later step failed")
+
+    with pytest.raises(RuntimeError, match="later"):
+        command()
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_nested_output_set_joins_and_drops_only_its_own_files_on_failure(tmp_path):
+    from servoshape._io import output_set
+
+    with output_set() as outer:
+        outer.write_text(tmp_path / "outer.txt", "o")
+        with output_set() as inner:
+            assert inner is outer
+            inner.write_text(tmp_path / "inner.txt", "i")
+        assert not (tmp_path / "inner.txt").exists()  # committed with the outer set
+
+        def step() -> None:
+            with output_set() as failing:
+                failing.write_text(tmp_path / "dropped.txt", "x")
+                raise ValueError("inner failed")
+
+        with pytest.raises(ValueError, match="inner"):
+            step()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["inner.txt", "outer.txt"]
+
+
+def test_staged_outputs_commit_only_on_request(tmp_path):
+    from servoshape._io import atomic_write_text, staged_outputs, unstaged
+
+    with staged_outputs():
+        atomic_write_text(tmp_path / "dropped.txt", "x")
+        with unstaged():
+            atomic_write_text(tmp_path / "now.txt", "n")  # written at once
+        assert (tmp_path / "now.txt").read_text() == "n"
+    with staged_outputs() as files:
+        atomic_write_text(tmp_path / "kept.txt", "k")
+        files.commit()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["kept.txt", "now.txt"]
+
+
+def test_a_failed_write_inside_an_output_set_stages_nothing(tmp_path):
+    from servoshape._io import atomic_open, output_set
+
+    def writer() -> None:
+        with atomic_open(tmp_path / "half.txt") as fh:
+            fh.write("half")
+            raise KeyError("the writer failed")
+
+    with output_set():
+        with pytest.raises(KeyError):
+            writer()
+        # the caller went on: the half-written file must not be committed
+    assert list(tmp_path.iterdir()) == []

@@ -209,3 +209,93 @@ def test_rejects_nan_and_bad_shapes():
         Mode(1.0, -0.1, 1.0)
     with pytest.raises(ParameterError, match="cannot use an object"):
         as_discrete(object())
+
+
+@pytest.mark.parametrize(
+    ("slow", "fast", "ratio"),
+    [
+        (1e-4, 1e-4 / 3, 3),
+        (1.0 / (7200 / 60 * 420), 1.0 / (7200 / 60 * 420) / 2, 2),  # atsumi2022 Ts, Ts/2
+        (1.0 / (7200 / 60 * 220), 1.0 / (7200 / 60 * 220) / 4, 4),  # nss Ts, Ts/4
+        (2e-5, 2e-5, 1),
+        (1e-3, 1e-3 / (5 * (1 + 0.5e-9)), 5),  # within RATE_RTOL
+    ],
+)
+def test_rate_ratio_accepts_integer_ratios(slow: float, fast: float, ratio: int) -> None:
+    from servoshape.lti import rate_ratio
+
+    assert rate_ratio(slow, fast) == ratio
+
+
+@pytest.mark.parametrize(
+    ("slow", "fast", "match"),
+    [
+        (
+            1e-3,
+            1e-3 / (5 * (1 + 5e-9)),
+            r"fast dt must divide dt: dt/fast dt = 5\.0000000\d must be",
+        ),
+        (1.9841e-05, 9.9206e-06, "must be an integer >= 1"),  # 4-digit rounded periods
+        (1e-3, 2e-3, r"= 0\.5 must be an integer >= 1"),
+        (1e-3, 0.0, r"fast dt must be finite and > 0 \(s\); got 0\.0"),
+    ],
+)
+def test_rate_ratio_refuses(slow: float, fast: float, match: str) -> None:
+    from servoshape.lti import rate_ratio
+
+    with pytest.raises(ParameterError, match=match):
+        rate_ratio(slow, fast)
+
+
+# ------------------------------------------------------------------ the loop kernel
+
+
+def _random_model(rng: np.random.Generator, n: int, m: int, p: int, dt: float, d: float = 0.0):
+    from servoshape.lti import DiscreteModel
+
+    A = rng.normal(size=(n, n))
+    A *= 0.9 / max(1e-12, float(np.max(np.abs(np.linalg.eigvals(A)))))
+    return DiscreteModel(
+        A, rng.normal(size=(n, m)), rng.normal(size=(p, n)), d * rng.normal(size=(p, m)), dt
+    )
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_feedback_matches_python_control(seed: int) -> None:
+    import control
+
+    from servoshape.lti import feedback
+
+    rng = np.random.default_rng(seed)
+    G = _random_model(rng, 4, 1, 1, 1e-3, d=0.3)
+    K = _random_model(rng, 2, 1, 1, 1e-3, d=0.5)
+    ours = feedback(G, K)
+    ref = control.feedback(G.to_control() * K.to_control(), 1)
+    f = np.array([1.0, 30.0, 170.0, 420.0])
+    # both are exact state-space algebra on well-conditioned random models
+    assert_allclose(
+        ours.freqresp(f)[:, 0, 0],
+        control.frequency_response(ref, 2 * np.pi * f).complex,
+        rtol=1e-8,
+    )
+
+
+def test_interconnect_refuses_an_ill_posed_loop() -> None:
+    from servoshape.lti import DiscreteModel, feedback
+
+    static = DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], 1.0)
+    # u = -(y), y = u: I + D_G D_K = 1 - 1 = 0 with K = -1, sign -1
+    neg = DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-1.0]], 1.0)
+    with pytest.raises(ParameterError, match=r"not well defined: I - D M is singular"):
+        feedback(static, neg)
+
+
+def test_interconnect_checks_shapes_and_sample_periods() -> None:
+    from servoshape.lti import DiscreteModel, interconnect
+
+    a = DiscreteModel([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0)
+    b = DiscreteModel([[0.5]], [[1.0]], [[1.0]], [[0.0]], 2.0)
+    with pytest.raises(ParameterError, match="one sample period"):
+        interconnect([a, b], np.zeros((2, 2)), np.zeros((2, 1)), np.zeros((1, 2)), np.zeros((1, 1)))
+    with pytest.raises(DimensionError, match="M must have shape"):
+        interconnect([a], np.zeros((2, 2)), np.zeros((1, 1)), np.zeros((1, 1)), np.zeros((1, 1)))

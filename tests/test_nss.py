@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from servoshape.loops.track_following import evaluate_track_following
 from servoshape.plants import get_plant
 from servoshape.plants.nss import NSS_NOTCHES, nss_controller, nss_notch_filter
-from servoshape.track_following import evaluate_track_following
 
 TS = 60.0 / 7200.0 / 220.0
 

@@ -1,4 +1,4 @@
-"""The atsumi2022 dual-stage loop and the benchmark's own evaluation (plants/atsumi_loop.py)."""
+"""The atsumi2022 dual-stage loop and the benchmark's own evaluation (loops/atsumi.py)."""
 
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ from numpy.testing import assert_allclose
 from typer.testing import CliRunner
 
 from servoshape.errors import ParameterError, UnstableError
+from servoshape.loops import atsumi as al
+from servoshape.loops.track_following import closed_loop_cases
 from servoshape.lti import ContinuousModel, c2d, lift
 from servoshape.plants import atsumi as at
-from servoshape.plants import atsumi_loop as al
 from servoshape.plants import get_plant
-from servoshape.track_following import closed_loop_cases
 
 # The public Python port (liuzd1997/PyHDDBenchmark 8c508f5, MIT), Function_simulation
 # unchanged, 3 std(y_c)/Tp*100 per case (shared/reference/hdd-models.md sec. 2.6).
@@ -107,7 +107,9 @@ def _reference_run(case: int, t_sim: float, t_discard: float) -> tuple[float, fl
     t = dt * (np.arange(n) - 1.0)
     s = int(np.argmax(t >= t_discard))
     win = slice(s, s + round((t_sim - t_discard) / dt))
-    return 3 * float(np.std(yc[win])) / at.TRACK_PITCH * 100, float(np.max(np.abs(yp[win])))
+    # Simulation_trackfollow.m: 3*std(yc), MATLAB std normalises by n - 1 (ddof = 1)
+    s3 = 3 * float(np.std(yc[win], ddof=1))
+    return s3 / at.TRACK_PITCH * 100, float(np.max(np.abs(yp[win])))
 
 
 def test_lifted_modal_run_matches_the_direct_recursion() -> None:

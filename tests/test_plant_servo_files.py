@@ -70,6 +70,48 @@ def test_continuous_controller_matches_python_control(tmp_path: Path) -> None:
     assert_allclose(_freq(p.controller, f), want, rtol=1e-9)
 
 
+def _rolled_off_lead_pi(wc: float, w_lp: float, gain: float) -> tuple[list[float], list[float]]:
+    """Lead x PI x 2nd-order roll-off as descending polynomials (entries over ~15 decades)."""
+    c = (
+        control.tf([1 / (wc / 3), 1], [1 / (3 * wc), 1])
+        * control.tf([1, wc / 5], [1, 0])
+        * control.tf([w_lp**2], [1, 1.4 * w_lp, w_lp**2])
+        * (wc**2 / gain)
+    )
+    return [float(v) for v in c.num[0][0]], [float(v) for v in c.den[0][0]]
+
+
+@pytest.mark.parametrize(("fc", "prewarp"), [(300.0, None), (250.0, 250.0), (400.0, 2000.0)])
+def test_ill_scaled_continuous_controller_loads_without_warning_and_is_exact_tustin(
+    tmp_path: Path, fc: float, prewarp: float | None
+) -> None:
+    # scipy's companion-form bilinear solve warned (rcond ~1e-17) on this kind of controller;
+    # pytest runs with warnings as errors, so loading must be silent, and the result exact
+    num, den = _rolled_off_lead_pi(2 * np.pi * fc, 2 * np.pi * 6000.0, 2.0e8)
+    ctrl: dict[str, Any] = {"continuous": {"num": num, "den": den}, "method": "tustin"}
+    if prewarp is not None:
+        ctrl["prewarp"] = prewarp
+    p = resolve_plant(_write(tmp_path, _drive(controller=ctrl, delay=0.5 * DT)))
+    assert p.controller is not None
+    f = np.array([3.0, 80.0, 700.0, 2500.0, 6000.0, 9500.0])
+    T = DT if prewarp is None else np.tan(np.pi * prewarp * DT) / (np.pi * prewarp)
+    s = 1j * (2 / T) * np.tan(np.pi * f * DT)  # the Tustin map of z = exp(j 2 pi f DT)
+    want = np.polyval(num, s) / np.polyval(den, s)
+    assert_allclose(_freq(p.controller, f), want, rtol=1e-8)
+
+
+def test_example_plant_files_load_without_warning() -> None:
+    import warnings
+
+    from servoshape.plants.files import EXAMPLE_DRIVE, EXAMPLE_PLANT, load_plant_file
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for path in (EXAMPLE_PLANT, EXAMPLE_DRIVE):
+            p = load_plant_file(path)
+            p.loop_plant(p.n_variants - 1)
+
+
 def test_num_den_form_equals_continuous_form(tmp_path: Path) -> None:
     ref = control.sample_system(control.tf(NUM, DEN), DT, method="bilinear")
     # ascending powers of z^-1 = the z-polynomial coefficients in descending order
@@ -169,7 +211,9 @@ def test_profile_and_shaper_take_a_plant_file(capsys: pytest.CaptureFixture[str]
     assert out["peak_u"] <= 1.0 + 1e-12  # the file's [seek] u_max
     rows = out["plant"]["variants"]
     assert [r["variant"] for r in rows] == list(drive.variant_labels)
-    assert all(r["settle_samples"] >= out["samples"] for r in rows)
+    # the +10 % gain variant ends at 5.5 open loop: it never settles (null; was the record)
+    assert [r["settle_samples"] is None for r in rows] == [False, False, True]
+    assert all(r["settle_samples"] >= out["samples"] for r in rows[:2])
     rc = main(["shaper", "zv:3200:0.03", "--plant", str(EXAMPLE_DRIVE), "--json"])
     assert rc == 0
     assert json.loads(capsys.readouterr().out)["dt"] == drive.input_dt
@@ -186,7 +230,10 @@ def test_profile_int16_export_is_simulated_before_it_is_written(
     data = json.loads(capsys.readouterr().out)
     assert out.is_file()
     for row in data["int16"]["variants"]:
-        assert row["settle_int16"] <= row["settle_float"] + 1
+        if row["settle_float"] is None:  # the +10 % gain variant never settles (null)
+            assert row["settle_int16"] is None
+        else:
+            assert row["settle_int16"] <= row["settle_float"] + 1
     # error feedback: the integer command sums to zero like the float one (ends at rest)
     text = out.read_text()
     body = text.split("u_q[", 1)[1].split("{", 1)[1].split("}", 1)[0]

@@ -2,17 +2,22 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
+import socket
 
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
 from servoshape.errors import ParameterError
+from servoshape.metrics import NEVER, SETTLE_RTOL, settle_index, settle_indices
 from servoshape.plants import resolve_plant
 from servoshape.population import (
     PlantFamily,
+    PopulationSeek,
+    _settle_chunk,
     discretize_many,
     scenario_epsilon,
     scenario_seek,
@@ -83,7 +88,36 @@ def test_batched_simulation_matches_engine() -> None:
 
 def test_settle_samples_edges() -> None:
     Y = np.array([[5.0, 1.0, 1.0], [0.0, 1.0, 0.0], [1.0, 1.0, 1.0]])
-    assert settle_samples(Y, 1.0, 0.1).tolist() == [1, -1, 0]
+    with pytest.warns(DeprecationWarning, match="settle_indices"):
+        assert settle_samples(Y, 1.0, 0.1).tolist() == [1, -1, 0]
+    assert settle_indices(Y, 1.0, 0.1).tolist() == [1, NEVER, 0]
+
+
+def test_settle_samples_edge_of_band_is_the_one_rule() -> None:
+    # regression (issue 18): a sample half an edge tolerance outside the band is inside
+    # under metrics.in_band; the old strict '> band' of population said 3, metrics 2
+    y = np.array([0.0, 0.5, 1.0 + 0.1 * (1.0 + 0.5 * SETTLE_RTOL), 1.0])
+    assert settle_index(y, 1.0, 0.1) == 2
+    assert settle_samples(y[None, :], 1.0, 0.1).tolist() == [2]
+    assert settle_indices(y[None, :], 1.0, 0.1).tolist() == [2]
+
+
+def test_a_drive_that_never_settles_is_the_worst_not_hidden_by_max() -> None:
+    # regression (issue 18): with -1 for "never", max([3, -1]) reported 3
+    fam = PlantFamily(resolve_plant("zhou2005"))
+    models = fam.draw(2, seed=0)
+    u = np.zeros(300)
+    u[:20], u[20:40] = 1.0, -1.0
+    s = _settle_chunk(models, 2e-5, u, 10.0 * 520.0, 5.0)  # a target no drive reaches
+    assert s == [NEVER, NEVER]
+    res = PopulationSeek(
+        k_star=3, nominal_k_star=3, ratio=1.0, n_design=2, n_verify=2,
+        fraction_settled=0.5, settle_samples=np.array([3, NEVER]), n_support=1,
+        epsilon=0.5, beta=1e-3, r=np.zeros(3), design_s=0.0, verify_s=0.0,
+    )  # fmt: skip
+    assert res.to_dict()["worst_settle_samples"] is None
+    done = dataclasses.replace(res, settle_samples=np.array([3, 5]))
+    assert done.to_dict()["worst_settle_samples"] == 5
 
 
 def test_small_scenario_design_settles_every_scenario() -> None:
@@ -179,9 +213,13 @@ def test_population_bound_is_below_every_tuple_design() -> None:
 
 
 @pytest.mark.slow
-def test_dask_verification_matches_in_process() -> None:
+def test_dask_verification_matches_in_process(dask_default_ports_held: tuple[int, ...]) -> None:
+    """Same verdicts on a local dask cluster, while dask's default ports are taken."""
     from servoshape.population import _settle_chunk, _verify_dask
 
+    for port in dask_default_ports_held:  # the condition holds: a second bind is refused
+        with socket.socket() as s, pytest.raises(OSError, match="in use"):
+            s.bind(("127.0.0.1", port))
     fam = PlantFamily(resolve_plant("zhou2005"))
     models = fam.draw(4, seed=3)
     u = np.zeros(300)
@@ -199,6 +237,42 @@ def test_scenario_seek_rejects_bad_counts_and_lengths() -> None:
         scenario_seek(fam, float("nan"), 0.1)
     with pytest.raises(ParameterError, match="settle_band"):
         scenario_seek(fam, 200.0, -1.0)
+
+
+def test_scenario_lps_have_work_limits_not_wall_seconds() -> None:
+    """A work-limit stop says "unknown (work limit reached)", never infeasible; seconds are
+    deprecated; the same design twice gives the same k* and LP work."""
+    from servoshape.errors import SolverError
+    from servoshape.population import population_bound
+    from servoshape.seek.solvers.highs import WORK
+
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.02, zeta_spread=0.05)
+    kw = {"n_design": 4, "n_verify": 4, "control_horizon": 110, "tail_rows": 120, "tail": 300}
+    with pytest.raises(SolverError, match=r"unknown \(work limit reached\)"):
+        scenario_seek(fam, 200.0, 0.1, lp_work_limit=1, **kw)  # type: ignore[arg-type]
+    with pytest.raises(ParameterError, match="lp_work_limit must be >= 1"):
+        scenario_seek(fam, 200.0, 0.1, lp_work_limit=0, **kw)  # type: ignore[arg-type]
+    with pytest.warns(DeprecationWarning, match="lp_time_limit"):
+        scenario_seek(fam, 200.0, 0.1, lp_time_limit=1.0, **kw)  # type: ignore[arg-type]
+    runs = []
+    for _ in range(2):
+        WORK.reset()
+        res = scenario_seek(fam, 200.0, 0.1, **kw)  # type: ignore[arg-type]
+        runs.append((res.k_star, res.nominal_k_star, WORK.snapshot()))
+    assert runs[0] == runs[1]
+    # a lower bound takes an unfinished LP as feasible: with the tiniest limit every
+    # tuple stops at its first k, so the bound is the bottom of the range, still valid
+    tiny = population_bound(fam, 200.0, 0.1, tuple_size=2, n_tuples=2, control_horizon=110,
+                            tail_rows=120, lp_work_limit=1)  # fmt: skip
+    full = population_bound(fam, 200.0, 0.1, tuple_size=2, n_tuples=2, control_horizon=110,
+                            tail_rows=120)  # fmt: skip
+    assert tiny.k_bound <= full.k_bound
+
+
+def test_an_unreachable_population_seek_is_refused_before_any_lp() -> None:
+    fam = PlantFamily(resolve_plant("zhou2005"), freq_spread=0.02, zeta_spread=0.05)
+    with pytest.raises(ParameterError, match=r"u_max=1 cannot move the nominal drive 1e\+06"):
+        scenario_seek(fam, 1e6, 0.1, n_design=2, n_verify=2, control_horizon=50, tail_rows=20)
 
 
 def _q_toy() -> tuple[object, object, list[object], np.ndarray]:

@@ -7,6 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import scipy.linalg as sla
 from hypothesis import given
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
@@ -17,11 +18,19 @@ from servoshape.loopshape import (
     _fixed_part,
     assemble_loop,
     design_q,
+    mv_bound_from_psd,
     predict_pes_variance,
     stable_inverse,
 )
 from servoshape.lti import DiscreteModel
-from servoshape.qopt import _loop_parts, _rotation, addon_closed_loop, youla_sensitivity
+from servoshape.qopt import (
+    _loop_parts,
+    _rotation,
+    achievable_bound,
+    addon_closed_loop,
+    delta_g_disc,
+    youla_sensitivity,
+)
 
 EPS = float(np.finfo(float).eps)
 
@@ -147,6 +156,9 @@ def test_tighter_certificate_costs_variance() -> None:
         ({"poles": [(600.0, 0.9)]}, "0 < freq < fs/2"),
         ({"poles": [(100.0, 1.0)]}, "0 < radius < 1"),
         ({"labels": ["only one"]}, "labels: expected 2"),
+        ({"q_delta": 0.0}, "q_delta must lie in"),
+        ({"objective": "mean"}, "objective must be"),
+        ({"worst_method": "lp"}, "worst_method must be"),
     ],
 )
 def test_bad_arguments(kwargs: dict[str, Any], match: str) -> None:
@@ -183,14 +195,15 @@ def test_nss_design_stable_on_all_30_cases_and_beats_table2() -> None:
         assert oq.predicted_variance < predict_pes_variance(base, inv, q, psd)
 
 
-def test_rotated_half_planes_do_not_increase_variance() -> None:
+def test_rotated_half_planes_do_not_increase_variance_and_stop() -> None:
     base, inv, _P_hat, plants, psd = _toy()
     fpk = 0.63 / (2 * np.pi) / base.plant.dt
     kw: dict[str, Any] = {"bands_hz": [fpk], "radii": [0.9], "n_fir": 6, "delta": 0.5}
     fixed = optimise_q(base, inv, plants, psd, **kw)
-    turned = optimise_q(base, inv, plants, psd, rotations=3, **kw)
+    turned = optimise_q(base, inv, plants, psd, rotations=100, **kw)
     assert_allclose(turned.halfplane_variance, fixed.predicted_variance, rtol=1e-9)
     assert turned.predicted_variance <= fixed.predicted_variance * (1 + 1e-9)
+    assert turned.n_rotations < 100  # the gain rule ended it
     assert turned.all_stable
     assert np.all(turned.certificate >= 0.5 - 1e-6)
 
@@ -209,19 +222,6 @@ def test_rotation_keeps_the_present_design_feasible(mag: list[float], phase: lis
     assert_allclose((rot * w).imag, 0.0, atol=16 * EPS * float(np.max(np.abs(w))))
 
 
-def test_rotations_stop_when_they_stop_gaining() -> None:
-    base, inv, _P_hat, plants, psd = _toy()
-    fpk = 0.63 / (2 * np.pi) / base.plant.dt
-    kw: dict[str, Any] = {"bands_hz": [fpk], "radii": [0.9], "n_fir": 6, "delta": 0.5}
-    few = optimise_q(base, inv, plants, psd, rotations=2, **kw)
-    many = optimise_q(base, inv, plants, psd, rotations=100, **kw)
-    assert few.n_rotations <= 2
-    assert many.n_rotations < 100  # the gain rule ended it
-    assert many.predicted_variance <= few.predicted_variance * (1 + 1e-9)
-    assert many.all_stable
-    assert np.all(many.certificate >= 0.5 - 1e-6)
-
-
 def test_sensitivity_from_youla_form_equals_closed_loop() -> None:
     base, inv, _P_hat, plants, psd = _toy()
     fpk = 0.63 / (2 * np.pi) / base.plant.dt
@@ -232,3 +232,103 @@ def test_sensitivity_from_youla_form_equals_closed_loop() -> None:
         S = oq.sensitivity(f, P)
         assert_allclose(S, S_ss, rtol=1e-9, atol=1e-12)
     assert_allclose(oq.sensitivity(f), oq.closed_loop(base.plant).freqresp(f)[:, 0, 0], rtol=1e-9)
+
+
+def test_q_itself_stable_balanced_and_worst_case_is_max_over_cases() -> None:
+    base, inv, _P_hat, plants, psd = _toy()
+    fpk = 0.63 / (2 * np.pi) / base.plant.dt
+    kw: dict[str, Any] = {"bands_hz": [fpk], "radii": [0.9], "n_fir": 6, "delta": 0.3}
+    oq = optimise_q(base, inv, plants, psd, q_delta=0.2, **kw)
+    # Q's own poles (independent eigenvalues of its shipped realisation) inside the circle
+    assert oq.q_stable
+    assert float(np.max(np.abs(np.linalg.eigvals(oq.q_model.A)))) < 1.0
+    assert oq.q_certificate >= 0.2 - 1e-6
+    # balanced: both Gramians equal and diagonal
+    A, B, C = oq.q_model.A, oq.q_model.B, oq.q_model.C
+    Wc = sla.solve_discrete_lyapunov(A, B @ B.T)
+    Wo = sla.solve_discrete_lyapunov(A.T, C.T @ C)
+    scale = float(np.max(np.abs(Wc)))
+    assert_allclose(Wc, Wo, atol=1e-8 * scale)
+    assert_allclose(Wc - np.diag(np.diag(Wc)), 0.0, atol=1e-8 * scale)
+    # ... and the same Q as R / (1 - R g_0) within the reported truncation bound
+    f = np.linspace(1.0, 499.0, 41)
+    _S0, g0 = _loop_parts(base.plant, base.controller, inv, f)
+    R = oq.r(f)
+    Q_exact = R / (1 - R * g0)
+    assert math.isfinite(oq.q_balance_error)  # the balanced realisation was shipped
+    assert np.max(np.abs(oq.q(f) - Q_exact)) <= 1e-3 * float(np.max(np.abs(Q_exact)))
+    # the case variances are each plant's own |S_i / S_o,i|^2 weighting of its spectrum
+    N = psd.size
+    fs = 1.0 / base.plant.dt
+    fk = np.arange(N // 2 + 1) * fs / N
+    fk[0] = 1e-6 * fs / N
+    wts = np.full(fk.size, 2.0 / N)
+    wts[0] = wts[-1] = 1.0 / N
+    S0n = _loop_parts(base.plant, base.controller, inv, fk)[0]
+    ref = []
+    for P in plants:
+        S0i = _loop_parts(P, base.controller, inv, fk)[0]
+        Si = oq.closed_loop(P).freqresp(fk)[:, 0, 0]
+        phi_i = psd[: N // 2 + 1] * np.abs(S0i / S0n) ** 2
+        ref.append(float(np.sum(wts * phi_i * np.abs(Si / S0i) ** 2)))
+    assert_allclose(oq.case_variance, ref, rtol=1e-7)
+    assert oq.worst_variance == max(oq.case_variance)
+    assert_allclose(oq.to_dict()["worst_predicted_three_sigma"], 3 * math.sqrt(max(ref)), rtol=1e-7)
+    # the worst-case objective does not do worse on the worst case than the nominal one
+    for method in ("weights", "socp"):
+        ow = optimise_q(base, inv, plants, psd, objective="worst", worst_method=method, **kw)
+        assert ow.worst_variance <= oq.worst_variance * (1 + 1e-9)
+        assert ow.all_stable
+        assert ow.q_stable
+
+
+def test_achievable_bound_against_long_fir_and_mv_bound() -> None:
+    """Second computation: the unconstrained optimum of a long FIR R approaches it from above."""
+    base, inv, _P_hat, _plants, psd = _toy()
+    bound = achievable_bound(base, inv, psd)
+    mv = mv_bound_from_psd(psd, inv.delay).variance
+    # the model error costs: above the minimum-variance bound
+    assert bound > mv * (1 + 1e-3)
+    fir = optimise_q(base, inv, [], psd, n_fir=160, q_delta=None)
+    # any causal R is at least the bound, a long one nearly reaches it (grid tolerance)
+    assert fir.unconstrained_variance >= bound * (1 - 1e-6)
+    assert_allclose(fir.unconstrained_variance, bound, rtol=2e-3)
+    # a perfect model (P_hat = P) gives the minimum-variance bound itself
+    perfect = achievable_bound(base, stable_inverse(base.plant, 2), psd)
+    assert_allclose(perfect, mv, rtol=1e-9)
+
+
+def test_delta_g_disc_is_the_image_of_the_plant_disc() -> None:
+    base, inv, _P_hat, _plants, _psd = _toy()
+    f = np.array([5.0, 60.0, 170.0, 430.0])
+    P0 = base.plant.freqresp(f)[:, 0, 0]
+    rho = 0.3 * np.abs(P0)
+    centre, rad = delta_g_disc(base.plant, base.controller, inv, f, rho)
+    Cf = base.controller.freqresp(f)[:, 0, 0]
+    M = inv.freqresp(f)
+    zm = np.exp(-2j * np.pi * f * base.plant.dt * inv.delay)
+    phi = np.linspace(0.0, 2 * np.pi, 721)[:, None]
+    P = P0[None, :] + rho[None, :] * np.exp(1j * phi)
+    g = (M * P - zm) / (1 + Cf * P)
+    dist = np.abs(g - centre[None, :])
+    # the boundary maps onto the boundary circle (Moebius maps circles to circles)
+    assert_allclose(dist, np.broadcast_to(rad, dist.shape), rtol=1e-9)
+
+
+def test_plant_radius_certifies_the_gain_interval() -> None:
+    """Rows on the disc |P - P_0| <= 0.25 |P_0| hold every gain in [0.75, 1.25] (eigenvalues)."""
+    base, inv, _P_hat, _plants, psd = _toy()
+    fpk = 0.63 / (2 * np.pi) / base.plant.dt
+    N = psd.size
+    fk = np.arange(N // 2 + 1) / (N * base.plant.dt)
+    fk[0] = 1e-6 / (N * base.plant.dt)
+    rho = 0.25 * np.abs(base.plant.freqresp(fk)[:, 0, 0])
+    kw: dict[str, Any] = {"bands_hz": [fpk], "radii": [0.9], "n_fir": 6, "delta": 0.2}
+    oq = optimise_q(base, inv, [base.plant], psd, plant_radius=rho[None, :], **kw)
+    assert oq.robust_set
+    assert oq.certificate[0] >= 0.2 - 1e-6
+    for gain in np.linspace(0.75, 1.25, 11):
+        Pv = base.plant.scale_output(gain)
+        assert float(np.max(np.abs(oq.closed_loop(Pv).poles()))) < 1.0
+    with pytest.raises(ParameterError, match="one uncertainty description"):
+        optimise_q(base, inv, [base.plant], psd, plant_radius=rho[None], g_radius=rho[None])

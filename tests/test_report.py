@@ -10,7 +10,6 @@ from pathlib import Path
 
 import pytest
 
-import servoshape.studies as studies
 from servoshape.errors import ParameterError
 from servoshape.report import build_report, load_summaries, new_figure, render_report, save_figure
 
@@ -256,12 +255,13 @@ def test_header_has_versions_command_and_toc(report):
         assert f'id="study-{name}"' in page
 
 
-def test_registry_order_first_then_by_name(tmp_path, monkeypatch):
+def test_caller_order_first_then_by_name(tmp_path):
     for name in ("zeta", "alpha", "mid"):
         _write(tmp_path / name, {"status": "ok"})
-    monkeypatch.setattr(studies, "STUDIES", {"zeta": "zeta", "mid": "mid", "absent": "absent"})
-    assert [n for n, _ in load_summaries(tmp_path)] == ["zeta", "mid", "alpha"]
-    page = render_report(tmp_path)
+    order = ["zeta", "mid", "absent"]
+    assert [n for n, _ in load_summaries(tmp_path, order=order)] == ["zeta", "mid", "alpha"]
+    assert [n for n, _ in load_summaries(tmp_path)] == ["alpha", "mid", "zeta"]
+    page = render_report(tmp_path, order=order)
     assert (
         page.index('id="study-zeta"')
         < page.index('id="study-mid"')

@@ -1,4 +1,4 @@
-"""Tests of servoshape.seek.closedloop: eq. (1)-(9) of Boettcher et al. (2012)."""
+"""Tests of servoshape.loops.closed: eq. (1)-(9) of Boettcher et al. (2012)."""
 
 from __future__ import annotations
 
@@ -105,7 +105,9 @@ def test_signals_match_loop_simulation(rng: np.random.Generator) -> None:
 def test_singular_feedthrough_is_an_error() -> None:
     G = DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[1.0]], 1.0)
     C = DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[-1.0]], 1.0)
-    with pytest.raises(ParameterError, match=r"I \+ D_G D_C is singular"):
+    with pytest.raises(
+        ParameterError, match=r"I \+ D_G D_C.*not well defined: I - D M is singular"
+    ):
         ClosedLoop.from_plant(G, C)
 
 

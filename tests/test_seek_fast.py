@@ -106,7 +106,7 @@ def test_fast_kstar_is_proven_minimal_and_matches_highs(
     fast = seek(loop, t, eps, **opts)  # type: ignore[arg-type]
     ref = seek(loop, t, eps, solver="highs", **opts)  # type: ignore[arg-type]
     assert fast.k_star == ref.k_star
-    assert fast.k_star_minimal is True
+    assert fast.minimal_for_horizon is True  # for (N, M) = (70, 25)
     assert fast.solver.startswith("daqp")
     assert ref.solver.startswith("highs")
     # the trace: claims steer, but k*-1 carries a proof and k* a checked point
@@ -156,16 +156,18 @@ def test_open_loop_velocity_bound_structure() -> None:
     vel[-2] = 1.0  # rigid-body velocity state of the double integrator (after the mode)
     res = seek(loop, 400.0, 0.1, u_max=1.0, output_bounds={"velocity": (vel, -6.0, 6.0)})
     assert res.feasible
-    assert res.k_star_minimal is True
+    assert res.k_star_minimal is True  # equal to the horizon-free bound
+    assert res.k_star == res.k_star_bound
     k = res.k_star
     assert k is not None
     assert k > 60  # longer than the default control horizon: it had to grow
-    assert res.control_horizon <= 1.5 * k + 1  # grown by x1.5, not doubled past k*
+    # grown by x1.5 to fit k*, then doubled (at most twice) towards the bound
+    assert res.control_horizon <= 4 * (1.5 * k + 1)
     assert res.horizon <= res.control_horizon + 4 * res.control_horizon
     # the growth steps are claims (no proofs), the search a few claims, one proof
     assert len(res.trace) <= 20
     proofs = [s for _k, s in res.trace if s == "infeasible"]
-    assert len(proofs) == 1
+    assert len(proofs) <= 1  # none when k* meets the bound (the bound is the proof)
     assert res.settle_samples is not None
     assert res.settle_samples <= k
     sim = loop.simulate(np.vstack([res.r, np.zeros((50, 1))]))
@@ -180,7 +182,8 @@ def test_seek_table_matches_single_seeks_both_directions() -> None:
     for t, k, minimal, e in zip(lengths, tab.k_star, tab.minimal, tab.energy):
         ref = seek(loop, t, 0.1, u_max=1.0, horizon=70, control_horizon=25, solver="highs")
         assert k == ref.k_star
-        assert minimal
+        assert ref.minimal_for_horizon
+        assert minimal == (k == ref.k_star_bound)
         assert_allclose(e, ref.energy, rtol=1e-6)
     assert len(set(np.diff(tab.k_star) > 0)) == 2
 
@@ -196,5 +199,5 @@ def test_robust_seek_uses_the_fast_oracle() -> None:
     ref = seek(loops[0], 10.0, 0.2, models=loops[1:], solver="highs", **opts)  # type: ignore[arg-type]
     assert fast.solver.startswith("daqp")
     assert fast.k_star == ref.k_star
-    assert fast.k_star_minimal is True
+    assert fast.minimal_for_horizon is True
     assert max(fast.model_settle) <= fast.k_star

@@ -45,7 +45,7 @@ def test_every_model_meets_the_constraints(designs: tuple[list[int], object]) ->
 def test_robust_kstar_not_below_any_single_model(designs: tuple[list[int], object]) -> None:
     singles, res = designs
     assert res.k_star >= max(singles)  # type: ignore[attr-defined]
-    assert res.k_star_minimal  # type: ignore[attr-defined]
+    assert res.minimal_for_horizon  # type: ignore[attr-defined]
 
 
 def test_nominal_design_fails_on_a_variant() -> None:

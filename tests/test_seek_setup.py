@@ -85,7 +85,10 @@ def test_a_seek_beyond_the_default_horizons_goes_sparse() -> None:
     assert res.settle_samples <= res.k_star
     assert np.all(in_band(res.y[res.k_star :], 300.0, eps))
     assert float(np.max(np.abs(res.u))) <= 3000.0 * (1 + 1e-6)
-    assert res.k_star == sparse_seek(loop, 300.0, eps, u_max=3000.0).k_star
+    # M grown past sparse_seek's own policy until k* meets the horizon-free bound
+    assert res.k_star <= sparse_seek(loop, 300.0, eps, u_max=3000.0).k_star
+    assert res.k_star_bound is not None
+    assert res.k_star >= res.k_star_bound
     # horizons given by the caller are kept: dense, infeasible
     assert ps.run(300.0, control_horizon=100).formulation == "dense"
 

@@ -92,7 +92,8 @@ def test_kmin_matches_independent_lp(
     assert res.feasible
     assert ref is not None
     assert res.k_star == ref
-    assert res.k_star_minimal is True
+    assert res.minimal_for_horizon is True  # for this (N, M); over every horizon only at the bound
+    assert res.k_star_minimal is (res.k_star == res.k_star_bound)
     # the reported trace shows k* feasible and k*-1 infeasible
     states = dict(res.trace)
     assert states[res.k_star] == "feasible"
@@ -263,3 +264,87 @@ def test_nonzero_initial_state() -> None:
     assert res.settle_samples <= res.k_star
     sim = loop.simulate(np.vstack([res.r, np.tile(loop.residual(6.0), (40, 1))]), x0)
     assert_allclose(sim["y"][:60, 0], res.y, atol=1e-8)
+
+
+# ------------------------------------------------------------------ the horizon-free bound
+
+
+def _independent_window_kmin(
+    loop: ClosedLoop, t: float, eps: float, umax: float, W: int
+) -> int | None:
+    """Smallest k with references free on 0..W-1, band on k..W-1, |u| <= umax (linprog)."""
+    nr = loop.n_r
+    Y, U = [], []
+    for i in range(W * nr):
+        e = np.zeros((W, nr))
+        e[i // nr, i % nr] = 1.0
+        s = loop.simulate(e)
+        Y.append(s["y"][:, 0])
+        U.append(s["u"][:, 0])
+    Ym, Um = np.array(Y).T, np.array(U).T
+    for k in range(W):
+        A = np.vstack([Ym[k:], -Ym[k:], Um, -Um])
+        b = np.concatenate([np.full(W - k, t + eps), np.full(W - k, eps - t), np.full(2 * W, umax)])
+        res = linprog(np.zeros(W * nr), A_ub=A, b_ub=b, bounds=(None, None), method="highs")
+        if res.status == 0:
+            return k
+    return None
+
+
+@pytest.mark.parametrize(("gain", "kp", "kd", "t", "eps", "umax"), CASES)
+def test_bound_matches_independent_window_lp_and_holds_for_every_horizon(
+    gain: float, kp: float, kd: float, t: float, eps: float, umax: float
+) -> None:
+    from servoshape.seek.problem import k_star_bound
+
+    loop = _loop(gain, kp, kd)
+    W = 40
+    b = k_star_bound(loop, t, eps, u_max=umax, window=W)
+    assert b.window == W
+    assert b.k == _independent_window_kmin(loop, t, eps, umax, W)
+    # every design, on any horizon, settles no sooner than the bound
+    for N, M in ((70, 25), (60, 8), (90, 45)):
+        ref = _independent_kmin(loop, t, eps, umax, N, M)
+        assert ref is None or ref >= b.k
+
+
+def test_dense_and_sparse_bounds_agree() -> None:
+    """The relaxation is one problem: the dense and the sparse back end give one bound."""
+    from servoshape.seek.problem import _k_bound, k_star_bound
+
+    loop = _loop(1.0, 0.02, 0.2)
+    spec = _make_spec([loop], 10.0, 0.1, 1.0, None, None, None, None, None, None, None, None, None)
+    sparse = k_star_bound(loop, 10.0, 0.1, u_max=1.0, window=30)
+    # an r limit far away keeps the dense relaxation (the sparse form takes no r limit)
+    dense = k_star_bound(loop, 10.0, 0.1, u_max=1.0, r_max=1e6, window=30)
+    assert (sparse.formulation, dense.formulation) == ("sparse", "dense")
+    assert sparse.k == dense.k == _k_bound([loop], spec, 30).k
+
+
+def test_claim_names_the_horizon_when_k_star_is_above_the_bound() -> None:
+    """A short control horizon: k* minimal for M only; the default horizons meet the bound."""
+    loop = _loop(1.0, 0.02, 0.2)
+    short = seek(loop, 10.0, 0.1, u_max=1.0, horizon=70, control_horizon=25, objective="feasible")
+    assert short.feasible
+    assert short.k_star_bound is not None
+    assert short.k_star > short.k_star_bound
+    assert short.k_star_minimal is False
+    assert short.minimal_for_horizon is True
+    assert short.claim == f"minimal for M = 25, N = 70 (bound {short.k_star_bound} for any horizon)"
+    free = seek(loop, 10.0, 0.1, u_max=1.0, objective="feasible")
+    assert free.k_star == free.k_star_bound == short.k_star_bound
+    assert free.k_star_minimal is True
+    assert free.claim.startswith("minimal over every horizon")
+    assert free.to_dict()["k_star_bound"] == free.k_star
+
+
+def test_boettcher2012_77_tracks_minimal_over_every_horizon() -> None:
+    """issue 17: default options give k* = 27 (was 124 'minimal' at the tool's horizon)."""
+    from servoshape.seek import plant_seek_setup
+
+    res = plant_seek_setup("boettcher2012").run(77.0, progress=False)
+    assert res.feasible
+    assert res.k_star == res.k_star_bound == 27
+    assert res.k_star_minimal is True
+    assert res.settle_samples is not None
+    assert res.settle_samples <= 27

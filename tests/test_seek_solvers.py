@@ -11,7 +11,7 @@ from numpy.testing import assert_allclose
 
 from servoshape.errors import ParameterError, SolverError
 from servoshape.lti import DiscreteModel
-from servoshape.seek import ClosedLoop, seek
+from servoshape.seek import ClosedLoop, plant_seek_setup, seek, seek_table
 from servoshape.seek import solvers as S
 from servoshape.seek.solvers import SolverStatus
 from servoshape.seek.solvers.conic import CVXPY_STATUS
@@ -152,3 +152,174 @@ def test_missing_extra_names_it(monkeypatch: pytest.MonkeyPatch, name: str) -> N
 def test_unknown_solver_name() -> None:
     with pytest.raises(ParameterError, match=r"solver must be one of \['auto'"):
         S.check_solver("osqp")
+
+
+# ---------------------------------------------------------------------- the one LP layer
+
+
+def test_highspy_is_imported_only_in_the_solver_layer() -> None:
+    """Every HiGHS call goes through seek/solvers (one ladder, one status map, one limit)."""
+    import ast
+    from pathlib import Path
+
+    import servoshape
+
+    root = Path(servoshape.__file__).parent
+    layer = root / "seek" / "solvers"
+    offenders = []
+    for path in sorted(root.rglob("*.py")):
+        if layer in path.parents:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names: list[str] = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            if any(n == "highspy" or n.startswith("highspy.") for n in names):
+                offenders.append(f"{path.relative_to(root)}:{node.lineno}")
+    assert offenders == []
+
+
+def _random_lp(n: int = 120, seed: int = 0) -> tuple[Any, ...]:
+    rng = np.random.default_rng(seed)
+    G = rng.standard_normal((2 * n, n))
+    return G, rng.standard_normal(n), -np.ones(2 * n), np.ones(2 * n), -10 * np.ones(n)
+
+
+@pytest.mark.parametrize("ladder", [("cold",), ("warm", "cold", "ipm"), ("dual", "primal")])
+def test_a_work_limit_stop_is_unknown_never_infeasible(ladder: tuple[str, ...]) -> None:
+    from servoshape.seek.solvers.highs import HighsLP
+
+    G, c, lo, hi, clo = _random_lp()
+    lp = HighsLP(G, cost=c, check=False)
+    res = lp.solve(lo, hi, clo, -clo, work_limit=1, ladder=ladder)  # type: ignore[arg-type]
+    assert res.status is SolverStatus.MAX_ITER
+    assert res.limit_reached
+    assert res.state == "unknown"
+    assert res.x is None
+    assert res.attempts == len(ladder)
+    full = lp.solve(lo, hi, clo, -clo, ladder=("cold",))
+    assert full.status is SolverStatus.OPTIMAL
+    assert full.iterations > 1
+    with pytest.raises(ParameterError, match="work_limit must be >= 1"):
+        lp.solve(work_limit=0)
+
+
+def test_the_lp_layer_is_deterministic_and_keeps_edits() -> None:
+    """Same LP, same edits: same point and the same iteration count; duals on request."""
+    from servoshape.seek.solvers.highs import HighsLP
+
+    G, c, lo, hi, clo = _random_lp(seed=3)
+    runs = []
+    for _ in range(2):
+        lp = HighsLP(G, cost=c, check=True)
+        a = lp.solve(lo, hi, clo, -clo, duals=True)
+        lp.set_row_bounds(0.5 * lo, 0.5 * hi)  # only bounds change: warm
+        b = lp.solve(duals=True)
+        lp.set_cost(-c)
+        lp.add_rows(np.ones((1, G.shape[1])), np.zeros(1), np.zeros(1))
+        d = lp.solve()
+        runs.append((a, b, d))
+    for r1, r2 in zip(*runs):
+        assert r1.status is r2.status is SolverStatus.OPTIMAL
+        assert r1.iterations == r2.iterations
+        assert_allclose(r1.x, r2.x, rtol=0, atol=0)
+    a, b, d = runs[0]
+    assert a.row_dual is not None
+    assert a.row_dual.shape == (G.shape[0],)
+    assert a.col_dual is not None
+    assert a.col_dual.shape == (G.shape[1],)
+    assert abs(float(np.sum(d.x))) <= 1e-7  # the added row holds
+    assert b.iterations < a.iterations  # warm from the previous basis
+    state, x = a  # the tuple form of earlier releases
+    assert state == "feasible"
+    assert x is not None
+
+
+def test_the_same_table_twice_gives_the_same_answers_and_work() -> None:
+    """Deterministic limits: k*, evidence, LP and iteration counts repeat exactly."""
+    from servoshape.seek.solvers.highs import WORK
+
+    setup = plant_seek_setup("boettcher2012")
+    lengths = [1.0, 3.0, 10.0, 25.0]  # short rows: the regrowth to long horizons is costly
+    out = []
+    for _ in range(2):
+        WORK.reset()
+        tab = seek_table(setup.loops[0], lengths, 0.1, u_max=3000.0, energy=False)
+        out.append((tab.k_star.tolist(), tab.evidence, tab.lp_count, WORK.snapshot()))
+    assert out[0] == out[1]
+    assert out[0][3][1] > 0  # iterations were counted
+    assert all(e in ("proof", "bottom") for e in out[0][1])
+
+
+def test_a_tiny_work_limit_gives_unknown_rows_not_infeasible(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from servoshape.seek import table as T
+
+    monkeypatch.setattr(T, "_WORK_MIN", 1)
+    monkeypatch.setattr(T, "_WORK_PER_ROW", 0)
+    setup = plant_seek_setup("boettcher2012")
+    tab = seek_table(
+        setup.loops[0], [10.0, 40.0], 0.1, u_max=3000.0, energy=False, formulation="dense"
+    )
+    assert "infeasible" not in tab.evidence
+    assert set(tab.evidence) <= {"unknown", "proof", "bottom"}
+    assert "unknown" in tab.evidence
+
+
+def test_the_sparse_reach_lp_reports_a_work_limit_as_unknown() -> None:
+    from servoshape.seek.sparse import SparseReachLP
+
+    K = DiscreteModel([[0.0]], [[1.0]], [[-0.4]], [[0.5]], 1.0)
+    G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    loop = ClosedLoop.from_plant(G, K, references="r1")
+    lp = SparseReachLP(loop, 60, 30, 9.0, 0.05, u_max=1.0, work_limit=1)
+    status, _tau, z, dual = lp.extreme(5, 1.0)
+    assert status == "unknown"
+    assert z is None
+    assert dual is None
+    assert lp.limit_hit
+    ok = SparseReachLP(loop, 60, 30, 9.0, 0.05, u_max=1.0)
+    assert ok.extreme(5, 1.0)[0] == "optimal"
+    assert not ok.limit_hit
+
+
+def test_sparse_seek_time_budget_is_deprecated() -> None:
+    from servoshape.seek.sparse import sparse_seek
+
+    K = DiscreteModel([[0.0]], [[1.0]], [[-0.4]], [[0.5]], 1.0)
+    G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    loop = ClosedLoop.from_plant(G, K, references="r1")
+    with pytest.warns(DeprecationWarning, match="time_budget"):
+        res = sparse_seek(loop, 9.0, 0.05, u_max=1.0, horizon=60, control_horizon=30,
+                          time_budget=1.0)  # fmt: skip
+    assert res.k_star == 6
+    assert res.iterations > 0
+
+
+def test_pending_signals_go_to_the_saved_handler_once() -> None:
+    import signal
+
+    from servoshape.seek.solvers import _interrupt
+
+    got: list[int] = []
+    _interrupt.PENDING[:] = [signal.SIGTERM, signal.SIGTERM]
+    try:
+        # outside the main thread nothing was saved: the flag stays for the main thread
+        assert _interrupt.redeliver({}) is True
+        assert _interrupt.PENDING == [signal.SIGTERM, signal.SIGTERM]
+        assert _interrupt.redeliver({signal.SIGTERM: lambda s, f: got.append(s)}) is True
+        assert got == [signal.SIGTERM]
+        assert _interrupt.PENDING == []
+        assert _interrupt.redeliver({signal.SIGTERM: lambda s, f: got.append(s)}) is False
+        _interrupt.PENDING[:] = [signal.SIGINT]
+        with pytest.raises(KeyboardInterrupt):
+            _interrupt.redeliver({signal.SIGINT: signal.SIG_DFL})
+    finally:
+        _interrupt.PENDING.clear()
+    with _interrupt.guard() as saved:  # the main thread records instead of raising
+        assert signal.getsignal(signal.SIGINT) is _interrupt._record
+    assert signal.SIGINT in saved
+    assert signal.getsignal(signal.SIGINT) is saved[signal.SIGINT]

@@ -49,7 +49,7 @@ def test_same_kstar_as_dense(kp: float, kd: float) -> None:
         s = sparse_seek(loop, target, 0.05, u_max=1.0, horizon=60, control_horizon=30)
         assert s.k_star == d.k_star
         assert s.minimal is True
-        assert d.k_star_minimal is True
+        assert d.minimal_for_horizon is True  # minimal for (N, M) = (60, 30)
         assert s.r.shape == (30, 1)
 
 

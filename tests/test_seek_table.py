@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 
 from servoshape.errors import ParameterError
 from servoshape.lti import DiscreteModel
+from servoshape.metrics import NEVER
 from servoshape.seek import ClosedLoop, seek, seek_table
 from servoshape.seek.problem import _make_spec, _Problem
 from servoshape.seek.table import _ReachLP
@@ -47,10 +48,11 @@ def test_table_equals_independent_seeks(table: object) -> None:
             **OPTS,  # type: ignore[arg-type]
         )
         assert tab.k_star[i] == ref.k_star, t  # type: ignore[attr-defined]
-        assert ref.k_star_minimal is True
-        assert tab.k_star_minimal[i] is True  # type: ignore[attr-defined]
+        assert ref.minimal_for_horizon is True
+        assert tab.minimal_for_horizon[i]  # type: ignore[attr-defined]
+        assert tab.k_star_minimal[i] is bool(tab.k_star[i] == tab.k_star_bound[i])  # type: ignore[attr-defined]
         assert tab.evidence[i] in ("proof", "bottom")  # type: ignore[attr-defined]
-    assert bool(np.all(tab.minimal))  # type: ignore[attr-defined]
+    assert bool(np.all(tab.minimal_for_horizon))  # type: ignore[attr-defined]
 
 
 def test_one_sample_less_is_infeasible_by_an_independent_lp(table: object) -> None:
@@ -88,11 +90,13 @@ def test_horizon_policy_grows_one_horizon_to_cover_the_longest_seek(table: objec
     tab = table
     M = tab.control_horizons  # type: ignore[attr-defined]
     k = tab.k_star  # type: ignore[attr-defined]
-    assert bool(np.all(M == tab.control_horizon))  # type: ignore[attr-defined]
-    assert tab.control_horizon > 25  # type: ignore[attr-defined]  # grown from the first
+    # one policy horizon for the table; rows above their horizon-free bound grow further
+    assert int(M.min()) > 25  # grown from the first
+    grown = M > M.min()
+    assert bool(np.all(k[grown] == tab.k_star_bound[grown]))  # type: ignore[attr-defined]
     assert 1.3 * k.max() + 20 <= tab.control_horizon  # type: ignore[attr-defined]
-    assert 2 <= tab.rebuilds <= 5  # type: ignore[attr-defined]
-    assert bool(np.all(np.diff(k) >= 0))  # one horizon: longer seeks never take less time
+    assert 2 <= tab.rebuilds <= 8  # type: ignore[attr-defined]
+    assert bool(np.all(np.diff(k) >= 0))  # longer seeks never take less time
     # the same lengths with the first horizon fixed: the long ones do not fit
     fixed = seek_table(_loop(), LENGTHS, 0.1, control_horizon=10, horizon=30, energy=False, **OPTS)
     assert 0 < fixed.feasible_count < len(LENGTHS)
@@ -132,9 +136,10 @@ def test_tight_targeting_bounds_take_the_full_scan() -> None:
     tab = seek_table(loop, lengths, 0.1, energy=False, **kw)  # type: ignore[arg-type]
     for i, t in enumerate(lengths):
         ref = seek(loop, t, 0.1, objective="feasible", solver="highs", **kw)  # type: ignore[arg-type]
-        assert tab.k_star[i] == (ref.k_star if ref.feasible else -1), t
+        assert tab.k_star[i] == (ref.k_star if ref.feasible else NEVER), t
         if ref.feasible:
-            assert tab.k_star_minimal[i] is True
+            assert tab.minimal_for_horizon[i]
+            assert tab.k_star_minimal[i] is bool(tab.k_star[i] == tab.k_star_bound[i])
 
 
 @settings(max_examples=15, deadline=None)
@@ -206,9 +211,10 @@ def test_every_constraint_group_matches_seek(limits: dict[str, float]) -> None:
     tab = seek_table(loop, lengths, 0.1, energy=False, **kw)  # type: ignore[arg-type]
     for i, t in enumerate(lengths):
         ref = seek(loop, t, 0.1, objective="feasible", solver="highs", **kw)  # type: ignore[arg-type]
-        assert tab.k_star[i] == (ref.k_star if ref.feasible else -1), (t, limits)
+        assert tab.k_star[i] == (ref.k_star if ref.feasible else NEVER), (t, limits)
         if ref.feasible:
-            assert tab.k_star_minimal[i] is True
+            assert tab.minimal_for_horizon[i]
+            assert tab.k_star_minimal[i] is bool(tab.k_star[i] == tab.k_star_bound[i])
 
 
 def test_a_failed_reach_lp_does_not_stop_the_walk(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -228,3 +234,57 @@ def test_a_failed_reach_lp_does_not_stop_the_walk(monkeypatch: pytest.MonkeyPatc
     for i, k in enumerate(tab.k_star):
         expected = "unknown" if k - 1 == k_fail else ref.evidence[i]
         assert tab.evidence[i] == expected, LENGTHS[i]
+
+
+def test_boettcher2012_table_is_non_decreasing_in_length() -> None:
+    """Sparse blocks with their own horizons once let 90 tracks settle after 130 (130 vs 107
+    samples); the 130-track design scaled by 90/130 settles 90 tracks by the same k*, and
+    the grown table is non-decreasing and certified over every horizon."""
+    from servoshape.metrics import settle_index
+    from servoshape.seek import plant_seek_setup
+    from servoshape.seek.table import _monotone, _seek_table
+
+    loop = plant_seek_setup("boettcher2012").loops[0]
+    L = [60.0, 90.0, 130.0, 190.0, 270.0]
+    lim = {"u_max": 3000.0}
+    raw = _seek_table(loop, L, 0.1, None, None, False, "auto", None, 20, 0.1, "sparse", lim)
+    assert np.any(np.diff(raw.k_star) < 0), raw.k_star.tolist()  # the defect, before
+    mono = _monotone(raw, lim)
+    assert np.all(np.diff(mono.k_star) >= 0), mono.k_star.tolist()
+    assert mono.scaled_from.tolist()[:3] == [2, 2, -1], mono.scaled_from.tolist()
+    full = seek_table(loop, L, 0.1, u_max=3000.0, energy=False, formulation="sparse")
+    assert np.all(np.diff(full.k_star) >= 0), full.k_star.tolist()
+    assert np.all(full.k_star <= mono.k_star)
+    assert np.all(full.k_star_bound <= full.k_star)
+    for tab in (mono, full):
+        for i, t in enumerate(L):
+            R = np.asarray(tab.r[i])
+            N = int(tab.horizons[i])
+            sim = loop.simulate(np.vstack([R, np.tile(loop.residual(t), (N - R.shape[0], 1))]))
+            s = settle_index(sim["y"][:, 0], t, 0.1)
+            assert s is not None
+            assert s <= tab.k_star[i]
+            assert float(np.max(np.abs(sim["u"]))) <= 3000.0 * (1 + 1e-7)
+
+
+def test_monotone_rows_need_limits_that_admit_zero() -> None:
+    """A limit that excludes 0 (here du in [0.01, 1]) voids the scaling argument."""
+    from servoshape.seek.table import _limits_hold_zero
+
+    assert _limits_hold_zero({"u_max": 1.0, "du_max": (-1.0, 2.0), "y_bounds": (-0.5, 9.0)})
+    assert not _limits_hold_zero({"du_max": (0.01, 1.0)})
+    assert not _limits_hold_zero({"y_bounds": (0.5, 9.0)})
+
+
+def test_a_certified_k_star_does_not_depend_on_the_other_lengths() -> None:
+    """issue 20: k*(3) once came out 7 or 11 depending on the table's longest length."""
+    from servoshape.seek import plant_seek_setup
+
+    loop = plant_seek_setup("boettcher2012").loops[0]
+    got = {}
+    for L in ([3.0], [1.0, 3.0], [3.0, 100.0]):
+        tab = seek_table(loop, L, 0.1, u_max=3000.0, energy=False)
+        i = L.index(3.0)
+        assert tab.minimal[i], (L, tab.k_star.tolist(), tab.k_star_bound.tolist())
+        got[tuple(L)] = int(tab.k_star[i])
+    assert len(set(got.values())) == 1, got

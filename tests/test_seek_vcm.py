@@ -90,7 +90,8 @@ def test_set_point_only_design_warns_about_its_overshoot(
     both = seek(ClosedLoop.from_plant(G, C), T, EPS, u_max=UMAX)
     assert both.k_star is not None
     assert res.k_star is not None
-    assert both.k_star < res.k_star
+    # with the horizons grown to the horizon-free bound the set point alone is as fast
+    assert both.k_star <= res.k_star
 
 
 def test_smoothing_removes_nyquist_chatter_without_changing_k_star(
@@ -163,6 +164,10 @@ def test_feasible_means_the_whole_specification(
     assert res.k_star_minimal is None
     assert "after it" in (res.diagnosis or "")
     assert res.to_dict()["feasible"] is False
+    # the settle fields: an int past k* or None (never; was verify_samples), null in JSON
+    assert res.settle_samples is None or res.settle_samples > 20
+    assert res.settle_samples != res.verify_samples
+    assert res.to_dict()["settle_samples"] == res.settle_samples
 
 
 def test_steady_state_outside_the_limits_fails_fast_with_the_reason() -> None:

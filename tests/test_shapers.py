@@ -9,6 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from numpy.testing import assert_allclose
+from scipy.integrate import trapezoid
 
 from servoshape.errors import ParameterError
 from servoshape.shapers import (
@@ -174,7 +175,7 @@ def test_rect_transform_and_rolloff() -> None:
     tau = np.linspace(0, T, 200001)
     wt = np.exp(-2 * math.pi * f0 * z * tau)
     integrand = wt * np.exp(-zt * w * (T - tau)) * np.exp(1j * wd * tau)
-    V = abs(np.trapezoid(integrand, tau)) / np.trapezoid(wt, tau)
+    V = abs(trapezoid(integrand, tau)) / trapezoid(wt, tau)  # scipy: np.trapezoid is numpy >= 2
     assert_allclose(fl.residual(f, zt), V, rtol=1e-6)
     # rolls off: high-frequency residual well below 1
     assert float(fl.residual(10 * f0, 0.01)) < 0.1

@@ -12,6 +12,11 @@ from scipy import signal
 from scipy.linalg import block_diag as sla_block_diag
 
 from servoshape.errors import DimensionError, ParameterError, UnstableError
+from servoshape.loops.track_following import (
+    closed_loop_cases,
+    nss_closed_loop,
+    simulate_closed_loop,
+)
 from servoshape.lti import DiscreteModel, delay_line
 from servoshape.plants import get_plant
 from servoshape.sim import (
@@ -22,7 +27,6 @@ from servoshape.sim import (
     simulate,
     simulate_many,
 )
-from servoshape.track_following import closed_loop_cases, nss_closed_loop, simulate_closed_loop
 
 
 def _rel(a: np.ndarray, b: np.ndarray) -> float:

@@ -83,7 +83,7 @@ def test_baseline_loop() -> None:
 
 def test_study_uses_the_plants_baseline_loop() -> None:
     # the study re-exports the loop from plants/ (library code must not import a study)
-    from servoshape.plants import nss_loop
+    from servoshape.loops import nss as nss_loop
 
     assert chen2013.notched_plant is nss_loop.notched_plant
     assert chen2013.hdd_inverse is nss_loop.hdd_inverse
@@ -222,10 +222,27 @@ def test_robust_search_is_deterministic(summary: tuple[dict[str, Any], Path]) ->
     filt = chen2013._audio_filters(base, fs)
     psd = chen2013._pes_psd_full(base, filt, dist["audio_scale"], sig, 1 << 15) * 1e4
     variants = _case_plants()
-    rd = chen2013.robust_design(psd, variants=variants)
-    # the same winner as inside run(), to the last bit
-    assert rd.label == s["robust"]["label"]
-    assert_allclose(rd.predicted_three_sigma, s["robust"]["predicted_three_sigma"], rtol=0, atol=0)
+    # the winner of run()'s search over ROBUST_FAMILY is the best robust member of any
+    # sub-family that holds it: search the family cut to its alpha and gain neighbours and
+    # its eta (the full search runs once, inside the fixture) -- the same winner, to the last bit
+    r = s["robust"]
+    full = chen2013.ROBUST_FAMILY
+
+    def near(values: tuple[Any, ...], v: Any) -> tuple[Any, ...]:
+        i = values.index(v)
+        return values[max(0, i - 1) : i + 2]
+
+    around = dataclasses.replace(
+        full,
+        alphas=near(full.alphas, r["alpha"][0]),
+        gains=near(full.gains, r["gain"]),
+        etas=(r["eta"],),
+    )
+    assert 1 < around.size < full.size
+    rd = chen2013.robust_design(psd, family=around, variants=variants)
+    assert rd.label == r["label"]
+    assert_allclose(rd.predicted_three_sigma, r["predicted_three_sigma"], rtol=0, atol=0)
+    assert_allclose(rd.pole_radius, r["pole_radius_per_case"], rtol=0, atol=0)
     small = RobustFamily(
         alphas=(0.85, 0.945),
         gains=(0.7, 0.8),
@@ -255,7 +272,10 @@ def test_no_library_module_imports_the_study() -> None:
     for path in root.rglob("*.py"):
         if "studies" in path.relative_to(root).parts:
             continue
-        for node in ast.walk(ast.parse(path.read_text())):
+        text = path.read_text()
+        if "chen2013" not in text:  # no import of it can hide in a file without the name
+            continue
+        for node in ast.walk(ast.parse(text)):
             if isinstance(node, ast.ImportFrom):
                 mod = node.module or ""
                 hit = "studies" in mod and (
@@ -268,3 +288,98 @@ def test_no_library_module_imports_the_study() -> None:
             if hit:
                 offenders.append(str(path.relative_to(root)))
     assert offenders == []
+
+
+def test_optimised_summary_headline(summary: tuple[dict[str, Any], Path]) -> None:
+    s, _ = summary
+    o = s["optimised"]
+    keys = {
+        "three_sigma_pct",
+        "worst_three_sigma_pct",
+        "drawn_drives",
+        "drawn_stable_fraction",
+        "q_stable",
+        "achievable_bound_three_sigma_pct",
+        "mv_bound_converged_three_sigma_pct",
+    }
+    assert keys <= set(o)
+    # the headline is the worst over the simulated cases, the nominal beside it
+    assert o["worst_three_sigma_pct"] == max(o["case_three_sigma_pct"].values())
+    assert o["worst_three_sigma_pct"] >= o["three_sigma_pct"] * (1 - 0.02)
+    assert o["q_stable"] is True
+    assert o["q_pole_radius"] < 1.0
+    assert o["q_max_entry"] < 1e3
+    assert o["drawn_drives"] == 60
+    assert o["drawn_stable_fraction"] == 1.0
+    assert o["stable_all_variants"] is True
+    # the reachable bound with the chosen inverse: above the MV bound (same grid; the grid's
+    # own error is the spread of the MV bound between the coarse and the converged grid),
+    # below every design's predicted 3 sigma
+    tol = abs(o["mv_bound_converged_three_sigma_pct"] - o["mv_bound_three_sigma_pct"]) + 1e-9
+    assert o["achievable_bound_three_sigma_pct"] >= o["mv_bound_converged_three_sigma_pct"] - tol
+    predicted = [v["predicted_three_sigma_pct"] for v in s["robust"]["proxy_check"].values()]
+    assert o["achievable_bound_three_sigma_pct"] <= min([*predicted, o["predicted_three_sigma"]])
+
+
+def _closed_loop_a(P: Any, C: Any, Q: Any, inv: Any) -> np.ndarray:
+    """The add-on loop's state matrix built by hand, column by column from one step."""
+    M, m = inv.model, inv.delay
+    assert np.all(P.D == 0)
+    n = [P.n_states, C.n_states, Q.n_states, M.n_states, m]
+    cut = np.cumsum([0, *n])
+
+    def step(x: np.ndarray) -> np.ndarray:
+        xp, xc, xq, xm, xd = (x[cut[i] : cut[i + 1]] for i in range(5))
+        y = P.C[0] @ xp
+        c = C.C[0] @ xc - C.D[0, 0] * y
+        ud = xd[-1]  # u delayed by m samples (shift register, newest first)
+        eq = M.C[0] @ xm + M.D[0, 0] * y - ud
+        v = Q.C[0] @ xq + Q.D[0, 0] * eq
+        u = c - v
+        return np.concatenate(
+            [
+                P.A @ xp + P.B[:, 0] * u,
+                C.A @ xc - C.B[:, 0] * y,
+                Q.A @ xq + Q.B[:, 0] * eq,
+                M.A @ xm + M.B[:, 0] * y,
+                np.concatenate([[u], xd[:-1]]),
+            ]
+        )
+
+    N = int(cut[-1])
+    return np.column_stack([step(e) for e in np.eye(N)])
+
+
+def test_drawn_drive_stability_by_an_independent_eigenvalue_check() -> None:
+    w = 2 * np.pi * np.arange(4096) / 4096
+    oq = chen2013.optimised_design(1.0 + 0.0 * w, n_fir=2, rotations=0, robust=False)
+    drives = chen2013.drawn_drives(4, seed=3)
+    assert [k for k, _P in drives] == [0, 1, 2, 3]
+    ev = chen2013.evaluate_optimised(oq, [], np.zeros((10, 3)), 0, n_drawn=4, seed=3)
+    radii = []
+    for _k, P in drives:
+        A = _closed_loop_a(P, oq.controller, oq.q_model, oq.inverse)
+        radii.append(float(np.max(np.abs(np.linalg.eigvals(A)))))
+        assert_allclose(radii[-1], np.max(np.abs(oq.closed_loop(P).poles())), rtol=1e-9)
+    assert ev["drawn_stable_fraction"] == float(np.mean(np.array(radii) < 1.0))
+    assert_allclose(ev["drawn_worst_pole_radius"], max(radii), rtol=1e-9)
+
+
+def test_case_radius_covers_drawn_drives() -> None:
+    """The g-radius of the +-2 % / +-30 % set holds the g of drives drawn at +-1 % / +-30 %."""
+    from servoshape.qopt import _loop_parts
+
+    nfft = 1 << 12
+    rad = chen2013.case_radius(nfft=nfft, joint=4)
+    fs = 1.0 / chen2013.notched_plant().dt
+    f = np.arange(nfft // 2 + 1) * fs / nfft
+    C, inv = chen2013.baseline_controller(), chen2013.hdd_inverse()
+    cache: dict[str, Any] = {}
+    cases = chen2013._plant().cases()
+    inside = []
+    for k, P in chen2013.drawn_drives(6, seed=2):
+        v, g = cases[k]
+        gi = _loop_parts(chen2013.notched_plant(v, g, force=False), C, inv, f, cache=cache)[1]
+        gd = _loop_parts(P, C, inv, f, cache=cache)[1]
+        inside.append(np.abs(gd - gi) <= rad[k])
+    assert float(np.mean(inside)) >= 0.999

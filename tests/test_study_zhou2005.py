@@ -91,7 +91,7 @@ def test_lp_bound_small_case() -> None:
     # one sample less is infeasible: an independent LP (scipy HiGHS) on the Markov parameters
     from scipy.optimize import linprog
 
-    M, N = 360, 700
+    M, N = 120, 240  # inputs and outputs, both far beyond k (k is 17 samples here)
     h = m.markov(N)[:, :, 0]
     idx = np.arange(N)[:, None] - np.arange(M)[None, :]
     Py = np.where(idx >= 0, h[np.maximum(idx, 0), 0], 0.0)
@@ -107,3 +107,20 @@ def test_lp_bound_small_case() -> None:
         method="highs",
     )
     assert res.status == 2  # infeasible
+
+
+def test_metrics_of_a_response_that_never_settles_are_none_and_inf() -> None:
+    """Issue 18: never is None in samples and inf in ms (was the record length)."""
+    import math
+
+    import numpy as np
+
+    from servoshape.studies.zhou2005 import _metrics
+
+    y = np.zeros((40, 2))
+    y[:, 0] = np.linspace(0.0, 2.0, 40)  # passes the target and drifts on
+    m = _metrics(y, 10, 1.0, 1e-3, band=0.1)
+    assert m["settle_samples"] is None
+    assert m["settle_ms"] == math.inf
+    y[20:, 0] = 1.0
+    assert _metrics(y, 10, 1.0, 1e-3, band=0.1)["settle_samples"] == 18  # 2*18/39 = 0.92

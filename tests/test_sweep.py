@@ -17,6 +17,7 @@ from numpy.testing import assert_allclose
 
 from servoshape.budget import budget
 from servoshape.errors import BudgetError, ConfigError, ParameterError
+from servoshape.metrics import NEVER
 from servoshape.sweep import (
     SweepConfig,
     TaskContext,
@@ -489,8 +490,9 @@ def test_seek_kind_matches_library(params: dict[str, Any]) -> None:
     assert r["blocking"] == ""
     if params.get("k_star") is not None:
         assert r["k_star_used"] == params["k_star"]
-    else:
-        assert r["k_star_minimal"]
+    else:  # minimal over every horizon only where k* meets the horizon-free bound
+        assert ref.minimal_for_horizon
+        assert r["k_star_minimal"] == (ref.k_star == ref.k_star_bound)
     if params.get("robust"):
         assert r["n_models"] > 1
     # u_max defaulted to the plant's limit
@@ -508,12 +510,14 @@ def test_infeasible_seek_is_a_stored_result(tmp_path: Path) -> None:
     assert not ref.feasible
     assert (bad["status"], bad["feasible"], bad["seek_status"]) == ("ok", False, ref.status)
     assert bad["blocking"] == ref.blocking == "settle"
-    assert (bad["k_star_used"], bad["settle_samples"], bad["worst_settle_samples"]) == (-1,) * 3
+    # missing integers are NEVER (the worst under max; was -1, which max hid)
+    assert (bad["k_star_used"], bad["settle_samples"], bad["worst_settle_samples"]) == (NEVER,) * 3
     assert np.isnan([bad["energy"], bad["settle_ms"], bad["peak_u"]]).all()
     assert (good["feasible"], good["k_star_used"]) == (True, 25)
     # one schema for every part: the parts read as one Parquet dataset
     df = pd.read_parquet(tmp_path / "s" / "parts")
-    assert sorted(df["k_star_used"].tolist()) == [-1, 25]
+    assert sorted(df["k_star_used"].tolist()) == [25, NEVER]
+    assert int(df["worst_settle_samples"].max()) == NEVER
     assert str(df["k_star_used"].dtype) == "int64"
 
 
@@ -644,3 +648,17 @@ def test_shipped_examples(name: str, kind: str, n_tasks: int) -> None:
             "b0": ("1", "1+z^-1"),
         }
         assert cfg.options["plant"] == "nss-v1"
+
+
+def test_plant_settle_is_the_one_rule_with_the_store_encoding_for_never() -> None:
+    """sweep rows: the metrics rule (edge tolerance), err.size for never (no warning)."""
+    import warnings
+
+    from servoshape.metrics import SETTLE_RTOL
+    from servoshape.sweep._plant import settle
+
+    edge = np.array([1.0, 0.5, 0.1 * (1 + 0.5 * SETTLE_RTOL), 0.0])
+    assert settle(edge, 0.1) == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert settle(np.array([0.0, 0.0, 1.0]), 0.1) == 3

@@ -27,8 +27,7 @@ def _cfg(kind: str = "sleep", grid: Any = None, options: Any = None, **sweep: An
     return SweepConfig.from_dict(data, source="test.toml")
 
 
-@pytest.mark.filterwarnings("ignore:Port .* is already in use:UserWarning")
-def test_local_cluster_equals_serial(tmp_path: Path) -> None:
+def test_local_cluster_equals_serial(tmp_path: Path, dask_default_ports_held: object) -> None:
     pytest.importorskip("distributed")
     cfg = _cfg(
         "simulate",

@@ -217,11 +217,12 @@ def test_resume_with_another_option_is_refused_and_force_new_replaces(tmp_path: 
 def test_package_version_is_part_of_the_fingerprint(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import servoshape
+    import servoshape._version
 
     store = tmp_path / "s"
     run_sweep(_cfg(), store=store, n_workers=0)
-    monkeypatch.setattr(servoshape, "__version__", "99.0")
+    # the one place the version is defined (servoshape.__version__ re-exports it)
+    monkeypatch.setattr(servoshape._version, "__version__", "99.0")
     with pytest.raises(ParameterError, match=r"\(servoshape: '.*' -> '99\.0'\)"):
         run_sweep(_cfg(), store=store, n_workers=0, resume=True)
 

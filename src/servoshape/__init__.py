@@ -10,6 +10,7 @@ implementations.  The closed-loop optimiser keeps its own namespace:
 from __future__ import annotations
 
 from . import seek
+from ._version import __version__
 from .disturbances import NSSDisturbances, nss_disturbances
 from .errors import (
     BudgetError,
@@ -35,6 +36,13 @@ from .firmware import (
 )
 from .frf import FRF, FRFFit, FRFVariantFit, fit_frf, read_frf
 from .ident import IdentResult, fit_percent, identify_step
+from .loops.atsumi import (
+    AtsumiEvaluation,
+    addon_controller,
+    dual_stage_loop,
+    evaluate_atsumi,
+)
+from .loops.track_following import evaluate_track_following, nss_closed_loop, simulate_closed_loop
 from .loopshape import (
     AddOnLoop,
     LoopshapeAnalysis,
@@ -66,12 +74,6 @@ from .lti import (
 )
 from .metrics import PESMetrics, overshoot, pes_metrics, residual_pp, settle_time, sigma3, spectrum
 from .plants import Plant, get_plant, list_plants
-from .plants.atsumi_loop import (
-    AtsumiEvaluation,
-    addon_controller,
-    dual_stage_loop,
-    evaluate_atsumi,
-)
 from .plants.files import load_plant_file
 from .population import (
     PlantFamily,
@@ -105,9 +107,6 @@ from .shapers import (
 )
 from .sim import simulate, simulate_many
 from .sweep import SweepConfig, load_store, run_sweep
-from .track_following import evaluate_track_following, nss_closed_loop, simulate_closed_loop
-
-__version__ = "0.1.0"
 
 __all__ = (
     "FRF",

@@ -4,7 +4,14 @@ Output is atomic: :func:`atomic_open` writes a temporary file next to the
 target and renames it over the target only when the write finished, and
 :func:`output_set` stages *every* file of a command and commits them together
 at the end, so a command that fails on its third output leaves none of them
-(nor a directory it created) behind.  Input goes through :func:`read_text`,
+(nor a directory it created) behind.  Inside an :func:`output_set` block,
+:func:`atomic_open` (and so every writer built on it: :func:`write_json`,
+``export_arrays``, firmware headers) stages its file in that set too, and a
+nested :func:`output_set` joins the outer one: a command run under one set
+(the CLI runs every command that way, :func:`servoshape.cli.main`) leaves no
+file at all when it fails or calls its result failed.  :func:`unstaged`
+opts out for files that must persist at once (a sweep store's parts).
+Input goes through :func:`read_text`,
 which names the file and the line of an undecodable byte, and refuses a
 missing, empty or unreadable file in one line.
 
@@ -16,6 +23,7 @@ should be, a missing parent that cannot be created, a full disk) becomes a
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import errno
 import json
 import math
@@ -29,6 +37,10 @@ import numpy as np
 
 from .errors import PathError
 
+_CURRENT: contextvars.ContextVar[OutputSet | None] = contextvars.ContextVar(
+    "servoshape_output_set", default=None
+)
+
 __all__ = [
     "OutputSet",
     "atomic_open",
@@ -37,7 +49,9 @@ __all__ = [
     "os_error_message",
     "output_set",
     "read_text",
+    "staged_outputs",
     "to_jsonable",
+    "unstaged",
     "write_json",
 ]
 
@@ -145,7 +159,10 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
 
     An interrupted or failed write leaves no partial file: either the old file
     or the complete new one exists.  Missing parent directories are created
-    (and removed again if the write fails).
+    (and removed again if the write fails).  Inside an :func:`output_set`
+    block the file is staged in that set instead (it appears when the block
+    ends without an error; a second write of the same path replaces the
+    staged one).
 
     Raises
     ------
@@ -162,6 +179,11 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     >>> p.read_text()
     'hello'
     """
+    ambient = _CURRENT.get()
+    if ambient is not None:  # inside an output_set: staged with the command's other files
+        with ambient.open(path, mode, replace=True) as fh:
+            yield fh
+        return
     target = Path(path)
     _check_target(target)
     created = _make_parents(target)
@@ -225,26 +247,44 @@ class OutputSet:
         return list(self._staged)
 
     @contextlib.contextmanager
-    def open(self, path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
-        """Open the staged temporary of ``path`` for writing (text ``"w"`` or binary ``"wb"``)."""
+    def open(
+        self, path: str | os.PathLike[str], mode: str = "w", *, replace: bool = False
+    ) -> Iterator[IO[Any]]:
+        """Open the staged temporary of ``path`` for writing (text ``"w"`` or binary ``"wb"``).
+
+        A write that fails leaves nothing staged for ``path`` (or the version
+        staged before, with ``replace``).  ``replace=False`` refuses a path
+        staged already (two outputs of one command on one file);
+        ``replace=True`` (what :func:`atomic_open` does) stages the new
+        content over the old.
+        """
         target = Path(path)
         _check_target(target)
-        if target in self._staged:
+        previous = self._staged.get(target)
+        if previous is not None and not replace:
             msg = f"output {str(target)!r} is written twice by this command; pass distinct paths"
             raise PathError(msg, path=str(target))
         self._created.extend(_make_parents(target))
         fd, tmp = _stage(target)
-        self._staged[target] = tmp
         kwargs: dict[str, Any] = {} if "b" in mode else {"encoding": "utf-8"}
         try:
-            with os.fdopen(fd, mode, **kwargs) as fh:
-                yield fh
-                fh.flush()
-                os.fsync(fh.fileno())
-        except OSError as exc:
-            if _is_write_error(exc, tmp, str(target)):
-                raise _path_error(target, exc) from exc
+            try:
+                with os.fdopen(fd, mode, **kwargs) as fh:
+                    yield fh
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            except OSError as exc:
+                if _is_write_error(exc, tmp, str(target)):
+                    raise _path_error(target, exc) from exc
+                raise
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
             raise
+        if previous is not None:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(previous)
+        self._staged[target] = tmp
 
     def write_text(self, path: str | os.PathLike[str], text: str) -> Path:
         """Stage ``text`` (UTF-8) for ``path``."""
@@ -268,6 +308,14 @@ class OutputSet:
             fig.savefig(fh, format="png", dpi=dpi, metadata={"Software": None})
         return Path(path)
 
+    def commit(self) -> None:
+        """Rename every staged file over its target (in staging order)."""
+        self._commit()
+
+    def abort(self) -> None:
+        """Remove every staged temporary and every directory the set created."""
+        self._abort()
+
     def _commit(self) -> None:
         for target, tmp in self._staged.items():
             try:
@@ -290,6 +338,11 @@ class OutputSet:
 def output_set() -> Iterator[OutputSet]:
     """Stage a command's output files and commit them all when the block succeeds.
 
+    Inside the block every :func:`atomic_open` (``write_json``,
+    ``export_arrays``, firmware headers, ...) stages its file in the set as
+    well.  A nested ``output_set`` joins the outer one: its files are
+    committed with the outer set, and dropped if the inner block fails.
+
     Examples
     --------
     >>> import tempfile
@@ -310,13 +363,74 @@ def output_set() -> Iterator[OutputSet]:
     >>> sorted(p.name for p in d.iterdir())
     ['a.txt', 'b.json']
     """
+    outer = _CURRENT.get()
+    if outer is not None:  # nested: the files are committed with the outer set
+        before = set(outer._staged)
+        try:
+            yield outer
+        except BaseException:
+            for target in [t for t in outer._staged if t not in before]:
+                with contextlib.suppress(FileNotFoundError):
+                    os.unlink(outer._staged.pop(target))
+            raise
+        return
     out = OutputSet()
+    token = _CURRENT.set(out)
     try:
         yield out
+    except BaseException:
+        _CURRENT.reset(token)
+        out._abort()
+        raise
+    _CURRENT.reset(token)
+    try:
         out._commit()
     except BaseException:
         out._abort()
         raise
+
+
+@contextlib.contextmanager
+def staged_outputs() -> Iterator[OutputSet]:
+    """Stage every file written in the block; the caller decides with ``commit()``.
+
+    Like :func:`output_set`, but the block's normal end does not commit:
+    whatever :meth:`OutputSet.commit` did not commit by then is removed.  Used
+    by :func:`servoshape.cli.main`, which commits a command's files only when
+    the command succeeded (exit status 0).
+    """
+    out = OutputSet()
+    token = _CURRENT.set(out)
+    try:
+        yield out
+    finally:
+        _CURRENT.reset(token)
+        out._abort()
+
+
+@contextlib.contextmanager
+def unstaged() -> Iterator[None]:
+    """Write files at once inside the block, even within an :func:`output_set`.
+
+    For outputs that must persist whatever the command's end (the parts of a
+    sweep store, which a resume reads after an interrupt) and for commands
+    that read back what they wrote (the reports).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> with output_set():
+    ...     with unstaged():
+    ...         _ = atomic_write_text(d / "now.txt", "x")
+    ...     (d / "now.txt").exists()
+    True
+    """
+    token = _CURRENT.set(None)
+    try:
+        yield
+    finally:
+        _CURRENT.reset(token)
 
 
 def read_text(

@@ -40,6 +40,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ._fixed import c_literal, int_shift
 from ._io import atomic_open, atomic_write_text, to_jsonable
 from .errors import ParameterError
 
@@ -143,14 +144,6 @@ def c_identifier(name: str, prefix: str = "") -> str:
     return full
 
 
-def _c_float(v: float) -> str:
-    """A C float literal (always with a decimal point or exponent)."""
-    text = f"{v:.9g}"
-    if not any(c in text for c in ".e"):
-        text += ".0"
-    return text + "f"
-
-
 def _normalise(data: Mapping[str, Any] | Sequence[Mapping[str, Any]]) -> dict[str, Array]:
     """Mapping of 0/1/2-D float arrays, from a mapping of arrays or a list of records."""
     items: dict[Any, Any]
@@ -211,18 +204,6 @@ def _check_values(arrays: Mapping[str, Array], fmt: str) -> None:
                 raise ParameterError(msg)
 
 
-def _shift_for(x: Array, bits: int = 16) -> int:
-    """Largest shift with ``round(x * 2^shift)`` inside the signed ``bits`` range."""
-    peak = float(np.max(np.abs(x))) if x.size else 0.0
-    if peak == 0.0:
-        return bits - 1
-    top = 2 ** (bits - 1) - 1
-    shift = math.floor(math.log2(top / peak))
-    while shift > -64 and np.max(np.abs(np.round(x * 2.0**shift))) > top:
-        shift -= 1
-    return int(shift)
-
-
 def quantise_int16(x: Any, scaling: Scaling = "array") -> tuple[Array, Array]:
     """Quantise ``x`` to int16 with the largest shift(s) that fit.
 
@@ -252,13 +233,13 @@ def quantise_int16(x: Any, scaling: Scaling = "array") -> tuple[Array, Array]:
         msg = "quantise_int16: x must be finite; replace NaN/inf first"
         raise ParameterError(msg)
     if scaling == "array":
-        sh = np.asarray(_shift_for(a.ravel()))
+        sh = np.asarray(int_shift(a.ravel()))
         return np.round(a * 2.0 ** int(sh)).astype(np.int64), sh
     if scaling != "row":
         msg = f"scaling must be 'array' or 'row'; got {scaling!r}"
         raise ParameterError(msg)
     rows = np.atleast_2d(a)
-    shs = np.array([_shift_for(r) for r in rows], dtype=int)
+    shs = np.array([int_shift(r) for r in rows], dtype=int)
     q = np.round(rows * 2.0 ** shs[:, None]).astype(np.int64)
     return q.reshape(a.shape), shs if a.ndim == 2 else shs.reshape(())
 
@@ -418,7 +399,7 @@ def _render_header(
         if x.ndim == 2:
             lines.append(f"#define {up}_ROWS {x.shape[0]}")
             lines.append(f"#define {up}_COLS {x.shape[1]}")
-        body = ", ".join(_c_float(float(v)) for v in flat)
+        body = ", ".join(c_literal(float(v)) for v in flat)
         lines.append(f"static const float {name}[{n}] = {{{body}}};")
         if fixed_point:
             mode = (scaling or {}).get(raw, "array")
@@ -443,12 +424,12 @@ def _render_header(
                 )
                 lines.append(f"static const int8_t {name}_q_shift[{x.shape[0]}] = {{{sb}}};")
             else:
-                sh = int(shifts[raw]) if shifts and raw in shifts else _shift_for(flat)
+                sh = int(shifts[raw]) if shifts and raw in shifts else int_shift(flat)
                 q = np.round(flat * 2.0**sh) if given is None else np.ravel(q).astype(float)
                 if np.max(np.abs(q)) > _INT16_MAX:
                     msg = (
                         f"shift {sh} for {raw!r} overflows int16 (max |q| = "
-                        f"{np.max(np.abs(q)):.0f}); use a shift <= {_shift_for(flat)}"
+                        f"{np.max(np.abs(q)):.0f}); use a shift <= {int_shift(flat)}"
                     )
                     raise ParameterError(msg)
                 err = float(np.max(np.abs(flat - q / 2.0**sh)))

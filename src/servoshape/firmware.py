@@ -50,10 +50,11 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ._fixed import c_literal, int_shift
 from ._io import atomic_write_text
 from .errors import InfeasibleError, ParameterError
 from .export import Scaling, c_identifier, dequantise, export_arrays, quantise_int16
-from .metrics import in_band
+from .metrics import NEVER, settle_indices, settle_json
 
 Array = np.ndarray
 ScalingChoice = Literal["auto", "array", "row"]
@@ -90,9 +91,10 @@ class SeekTableCheck:
     r_error, u_error : float
         ``max |x - q / 2^shift|`` over the table.
     settle_float, settle_int16 : ndarray of int, shape (n_loops, L)
-        Settle samples (:func:`~servoshape.metrics.settle_time`: after the
+        Settle samples (:func:`~servoshape.metrics.settle_indices`: after the
         last sample outside the band) of the float and the int16 reference
-        on each loop; the horizon ``N`` when a row does not settle.
+        on each loop; :data:`~servoshape.metrics.NEVER` when a row does not
+        settle within the horizon ``N`` (formerly ``N``; ``null`` in JSON).
     tried : dict
         Scaling -> rows (indices) that failed with it.
     failed_row : int or None
@@ -139,8 +141,8 @@ class SeekTableCheck:
                 {
                     "length": float(t),
                     "k_star": int(self.k_star[i]),
-                    "settle_float": self.settle_float[:, i].tolist(),
-                    "settle_int16": self.settle_int16[:, i].tolist(),
+                    "settle_float": settle_json(self.settle_float[:, i]),
+                    "settle_int16": settle_json(self.settle_int16[:, i]),
                     "r_shift": self.r_shift[i].tolist(),
                     "u_shift": self.u_shift[i].tolist(),
                 }
@@ -178,11 +180,8 @@ def _batch_sim(loop: Any, R: Array) -> tuple[Array, Array]:
 
 
 def _settle(y: Array, targets: Array, eps: float) -> Array:
-    """Settle sample per row of ``y`` (L, K), the one band rule (:func:`metrics.in_band`)."""
-    out = ~in_band(y, targets[:, None], eps)
-    K = y.shape[1]
-    last = K - np.argmax(out[:, ::-1], axis=1)  # index after the last outside sample
-    return np.where(out.any(axis=1), last, 0).astype(int)
+    """Settle sample per row of ``y`` (L, K), the one rule (:func:`metrics.settle_indices`)."""
+    return settle_indices(y, targets, eps)
 
 
 def _full(loop: Any, r: Array, lengths: Array, n: int) -> Array:
@@ -195,7 +194,29 @@ def _full(loop: Any, r: Array, lengths: Array, n: int) -> Array:
     return R
 
 
-def _shaped_quantise(loop: Any, r: Array, mode: Scaling, horizon: int) -> tuple[Array, Array]:
+#: LSBs a reference sample may move from its shaped rounding to keep the plant input in its limit
+_CLAMP_LSB = 64
+
+
+def _u_limit(u_max: Any) -> tuple[float, float] | None:
+    """``(lo, hi)`` of a plant-input limit given as a number or a pair (None: no limit)."""
+    if u_max is None:
+        return None
+    if np.ndim(u_max) == 0:
+        v = abs(float(u_max))
+        return (-v, v)
+    lo, hi = (float(v) for v in u_max)
+    return (lo, hi)
+
+
+def _shaped_quantise(
+    loop: Any,
+    r: Array,
+    mode: Scaling,
+    horizon: int,
+    u_ref: Array | None = None,
+    u_lim: tuple[float, float] | None = None,
+) -> tuple[Array, Array]:
     """int16 references with the rounding error fed back through the loop (noise shaping).
 
     Each sample rounds down or up, whichever leaves the smaller future output
@@ -205,9 +226,17 @@ def _shaped_quantise(loop: Any, r: Array, mode: Scaling, horizon: int) -> tuple[
     then cancel in the output instead of adding up in the integrator.
     ``|q - x 2^s| < 1`` (within one LSB); the shifts are those of plain
     rounding, reduced by one where the shaped values would overflow.
+
+    With ``u_lim`` (and the float design's plant input ``u_ref``, shape
+    (L, M, n_u)) the limit is a hard clamp: where the chosen value would
+    drive the plant input ``u_ref + C_u e + D_u (q 2^-s - r)`` beyond it, the
+    sample moves by the fewest LSBs (up to ``_CLAMP_LSB``) that keep it
+    inside, and the error feedback carries that error on.
     """
     md = loop.model
     A, B, C = md.A, md.B, md.C[:1]
+    ny, nu = int(loop.n_y), int(loop.n_u)
+    Cu, Du = md.C[ny : ny + nu], md.D[ny : ny + nu]
     # finite-horizon observability Gramian (the samples verified; open loops too)
     W = np.zeros((md.n_states, md.n_states))
     Ok = C.copy()
@@ -244,10 +273,48 @@ def _shaped_quantise(loop: Any, r: Array, mode: Scaling, horizon: int) -> tuple[
                     en = A @ e + B @ ((c - x) / scale).T
                     costs.append(np.einsum("il,ij,jl->l", en, W, en))
                 best[:, j] = lo[:, j] + np.argmin(np.stack(costs), axis=0)
+        if u_lim is not None and u_ref is not None and nu > 0:
+            best = _clamp_u(best, x, scale, u_ref[:, k, :] + (Cu @ e).T, Du, u_lim)
         q[:, k, :] = best.astype(np.int64)
         e = A @ e + B @ ((best - x) / scale).T
     q = np.clip(q, -32767, 32767)
     return q, shifts
+
+
+def _clamp_u(
+    best: Array, x: Array, scale: Array, u0: Array, Du: Array, lim: tuple[float, float]
+) -> Array:
+    """Move each row's int16 sample by the fewest LSBs that keep ``u`` within ``lim``.
+
+    ``u = u0 + (q / scale - x / scale) D_u^T`` per row; ``u0`` (L, n_u) is the
+    float plant input plus the fed-back error.  Rows already inside keep ``best``.
+    """
+    lo, hi = lim
+    tol = 1e-9 * max(1.0, abs(lo), abs(hi))
+    u = u0 + ((best - x) / scale) @ Du.T
+    bad = np.flatnonzero(np.any((u < lo - tol) | (u > hi + tol), axis=1))
+    out = best.copy()
+    for i in bad:
+        xi, si, ui = x[i], scale[i], u0[i]
+
+        def inside(c: Array, xi: Array = xi, si: Array = si, ui: Array = ui) -> bool:
+            v = ui + ((c - xi) / si) @ Du.T
+            return bool(np.all((v >= lo - tol) & (v <= hi + tol)))
+
+        found = False
+        for step in range(1, _CLAMP_LSB + 1):
+            for j in range(best.shape[1]):
+                for sgn in (1.0, -1.0):
+                    c = best[i].copy()
+                    c[j] += sgn * step
+                    if abs(c[j]) <= 32767 and inside(c):
+                        out[i], found = c, True
+                        break
+                if found:
+                    break
+            if found:
+                break
+    return out
 
 
 def _ref_names(loop: Any) -> tuple[str, ...]:
@@ -270,6 +337,7 @@ def verify_seek_table(
     *,
     scaling: ScalingChoice = "auto",
     tolerance: int = 1,
+    u_max: Any = None,
 ) -> SeekTableCheck:
     """Simulate a seek table in float and int16 on every loop and choose the int16 scaling.
 
@@ -286,12 +354,18 @@ def verify_seek_table(
         int16 scaling: ``"auto"`` tries one shift per array, then one per row.
     tolerance : int
         Samples an int16 row may settle after its float row (default 1).
+    u_max : float or (lo, hi), optional
+        Plant-input limit the table was designed for (plant-input units).
+        The int16 references are rounded with it as a hard clamp, the int16
+        ``u`` row is clamped to it, and a row whose int16 reference drives the
+        design loop's plant input beyond it (or another loop's beyond
+        ``max(u_max, its float peak)``) fails the check.
 
     Returns
     -------
     SeekTableCheck
         ``ok`` False (with ``message`` naming the row) when no scaling tried
-        keeps every row within ``tolerance``.
+        keeps every row within ``tolerance`` (and ``u_max``).
 
     Raises
     ------
@@ -334,7 +408,7 @@ def verify_seek_table(
             raise ParameterError(msg)
     lengths = np.asarray(table.lengths, dtype=float)
     ks = np.asarray(table.k_star, dtype=int)
-    bad = np.flatnonzero(ks < 0)
+    bad = np.flatnonzero(ks == NEVER)
     if bad.size:
         i = int(bad[0])
         msg = (
@@ -343,38 +417,64 @@ def verify_seek_table(
         )
         raise ParameterError(msg)
     M, N = int(table.control_horizon), int(table.horizon)
-    r = np.stack([np.asarray(ri, dtype=float).reshape(M, -1) for ri in table.r])
+    # rows may hold different control horizons (grown rows): each is extended to the
+    # table's M with its residual r_s, which is what its design applies after its own M
+    nr_ = int(design.n_r)
+    rows_ = []
+    for ri, t in zip(table.r, lengths):
+        a = np.asarray(ri, dtype=float).reshape(-1, nr_)
+        if a.shape[0] < M:
+            a = np.vstack([a, np.tile(design.residual(float(t)), (M - a.shape[0], 1))])
+        rows_.append(a[:M])
+    r = np.stack(rows_)
     Rf = _full(design, r, lengths, N)
     _, u_full = _batch_sim(design, Rf)
     u = u_full[:, :M, :]
-    sf = np.stack(
-        [_settle(_batch_sim(lp, _full(lp, r, lengths, N))[0], lengths, eps) for lp in loops]
-    )
+    ulim = _u_limit(u_max)
+    sims_f = [_batch_sim(lp, _full(lp, r, lengths, N)) for lp in loops]
+    sf = np.stack([_settle(y, lengths, eps) for y, _u in sims_f])
+    # the float peak |u| per loop and row: the int16 rows may not exceed the limit (design
+    # loop) or the larger of the limit and the float peak (other variants)
+    peak_f = np.stack([np.max(np.abs(uu), axis=(1, 2)) for _y, uu in sims_f])
     names = _ref_names(design)
     order: list[Scaling] = ["array", "row"] if scaling == "auto" else [scaling]
     tried: dict[str, list[int]] = {}
     result: tuple[Any, ...] | None = None
     for mode in order:
-        r_q, r_shift = _shaped_quantise(design, r, mode, N)
+        r_q, r_shift = _shaped_quantise(design, r, mode, N, u, ulim)
         rb = np.stack([dequantise(r_q[:, :, j], r_shift[:, j]) for j in range(r.shape[2])], 2)
-        sq = np.stack(
-            [_settle(_batch_sim(lp, _full(lp, rb, lengths, N))[0], lengths, eps) for lp in loops]
-        )
+        sims_q = [_batch_sim(lp, _full(lp, rb, lengths, N)) for lp in loops]
+        sq = np.stack([_settle(y, lengths, eps) for y, _u in sims_q])
+        over = np.zeros(lengths.size, dtype=bool)
+        if ulim is not None:
+            tol = 1e-9 * max(1.0, abs(ulim[0]), abs(ulim[1]))
+            for v, (_y, uu) in enumerate(sims_q):
+                if v == 0:
+                    bad_u = np.any((uu < ulim[0] - tol) | (uu > ulim[1] + tol), axis=(1, 2))
+                else:
+                    cap = np.maximum(max(abs(ulim[0]), abs(ulim[1])), peak_f[v])
+                    bad_u = np.max(np.abs(uu), axis=(1, 2)) > cap + tol
+                over |= bad_u
         # quantisation must not break what the float design achieves: on the design
         # loop always; on another variant where the float row settles by k* (a
         # variant the float design does not hold is reported, not judged)
         held = sf <= ks[None, :] + int(tolerance)
         held[0] = True
-        late = np.flatnonzero(np.any((sq > sf + int(tolerance)) & held, axis=0))
+        # on the design loop a row that never settles (float or int16) fails too
+        never0 = (sq[0] == NEVER) | (sf[0] == NEVER)
+        late = np.flatnonzero(np.any((sq > sf + int(tolerance)) & held, axis=0) | never0 | over)
         tried[mode] = late.tolist()
-        result = (mode, r_q, r_shift, rb, sq, late)
+        result = (mode, r_q, r_shift, rb, sq, late, over)
         if not late.size:
             break
     assert result is not None
-    mode, r_q, r_shift, rb, sq, late = result
+    mode, r_q, r_shift, rb, sq, late, over = result
     uqs, ushs = [], []
     for j in range(u.shape[2]):
         q, sh = quantise_int16(u[:, :, j], mode)
+        if ulim is not None:  # the decoded u row never exceeds the limit
+            s2 = np.broadcast_to(np.asarray(sh, dtype=float), (u.shape[0],))[:, None]
+            q = np.clip(q, np.ceil(ulim[0] * 2.0**s2), np.floor(ulim[1] * 2.0**s2)).astype(np.int64)
         uqs.append(q)
         ushs.append(np.broadcast_to(sh, (u.shape[0],)))
     u_q = np.stack(uqs, axis=2)
@@ -384,13 +484,22 @@ def verify_seek_table(
     ok = not late.size
     failed = None if ok else int(late[0])
     message = ""
-    if failed is not None:
+    if failed is not None and over[failed]:
+        message = (
+            f"row {failed} (length {lengths[failed]:g}): the int16 reference drives the plant "
+            f"input beyond u_max {ulim} even with the limit as a clamp ({mode} scaling); "
+            "lower u_max in the design (a margin for the int16 rounding) or export float only"
+        )
+    elif failed is not None:
         v = int(np.argmax(sq[:, failed] - sf[:, failed]))
         row_err = float(np.max(np.abs(rb[failed] - r[failed])))
+        kq, kf = int(sq[v, failed]), int(sf[v, failed])
+        q_at = "never settles" if kq == NEVER else f"settles at sample {kq}"
+        f_at = "never" if kf == NEVER else f"at {kf}"
         message = (
-            f"row {failed} (length {lengths[failed]:g}): the int16 reference settles at sample "
-            f"{int(sq[v, failed])} on loop {v}, the float one at {int(sf[v, failed])} (more "
-            f"than {int(tolerance)} later) with {'/'.join(order)} scaling (shift "
+            f"row {failed} (length {lengths[failed]:g}): the int16 reference {q_at} "
+            f"on loop {v}, the float one {f_at} (more than {int(tolerance)} later, or never) "
+            f"with {'/'.join(order)} scaling (shift "
             f"{int(r_shift[failed].min())}, max error {row_err:.2e} vs band {eps:g}, peak "
             f"|r| {float(np.max(np.abs(r[failed]))):.3g}); widen the settle band, bound the "
             "reference (r_max, dr_max) or export float only"
@@ -511,7 +620,7 @@ def export_seek_table(
     meta.update(metadata or {})
     rows = ", ".join(
         f"{check.lengths[i]:g}: k* {int(check.k_star[i])}, settle float/int16 "
-        f"{int(check.settle_float[0, i])}/{int(check.settle_int16[0, i])}"
+        f"{settle_json(check.settle_float[0, i])}/{settle_json(check.settle_int16[0, i])}"
         for i in range(min(L, 50))
     )
     sc = (
@@ -622,7 +731,7 @@ def firmware_seek_table(
 
     eps = float(settle_band)
     ideal = seek_table(loop, lengths, eps, **options)
-    bad = np.flatnonzero(ideal.k_star < 0)
+    bad = np.flatnonzero(ideal.k_star == NEVER)
     if bad.size:
         i = int(bad[0])
         msg = (
@@ -634,8 +743,12 @@ def firmware_seek_table(
     M = int(ideal.control_horizon)
     l1 = _l1(loop, int(ideal.horizon))
     opts = dict(options)
-    opts.setdefault("control_horizon", M)
-    opts.setdefault("horizon", int(ideal.horizon))
+    # the guarded redesign keeps the float design's horizons (a key passed as None
+    # would otherwise let it pick its own, and the header would describe another table)
+    if opts.get("control_horizon") is None:
+        opts["control_horizon"] = M
+    if opts.get("horizon") is None:
+        opts["horizon"] = int(ideal.horizon)
     opts["grow"] = False
     order: list[Scaling] = ["array", "row"] if scaling == "auto" else [scaling]
     last: tuple[SeekTableCheck, Any] | None = None
@@ -647,13 +760,19 @@ def firmware_seek_table(
         # until the redesigned table verifies (each redesign rounds differently)
         base = verify_seek_table(ideal, [loop], eps, scaling=mode, tolerance=tolerance)
         delta = _rounding_effect(loop, ideal, base)
+        # the plant input's guard: the redesign keeps the rounding's effect on u inside
+        # u_max, so the clamp of the int16 rounding rarely has to act
+        ulim = _u_limit(options.get("u_max"))
+        du_g = _u_rounding_effect(loop, ideal, base) if ulim is not None else 0.0
         bound = float(np.max(np.sum(2.0 ** (-base.r_shift - 1.0) * l1[None, :], axis=1)))
         delta = min(max(delta, 1e-12 * eps), bound)
         for _ in range(_GUARD_STEPS):
             if delta >= 0.5 * eps:
                 break
+            if ulim is not None and du_g > 0 and ulim[0] + du_g < 0 < ulim[1] - du_g:
+                opts["u_max"] = (ulim[0] + du_g, ulim[1] - du_g)
             tab = seek_table(loop, lengths, eps - delta, **opts) if delta > 0 else ideal
-            bad = np.flatnonzero(tab.k_star < 0)
+            bad = np.flatnonzero(tab.k_star == NEVER)
             if bad.size:
                 i = int(bad[0])
                 msg = (
@@ -662,13 +781,16 @@ def firmware_seek_table(
                     "widen the band or lengthen the horizon"
                 )
                 raise InfeasibleError(msg)
-            chk = verify_seek_table(tab, [loop, *loops], eps, scaling=mode, tolerance=tolerance)
+            chk = verify_seek_table(
+                tab, [loop, *loops], eps, scaling=mode, tolerance=tolerance,
+                u_max=options.get("u_max"),
+            )  # fmt: skip
             late = np.flatnonzero(chk.settle_int16[0] > ideal.k_star + int(tolerance))
             if chk.ok and late.size:
                 i = int(late[0])
                 msg = (
                     f"row {i} (length {chk.lengths[i]:g}): the int16 reference settles at "
-                    f"sample {int(chk.settle_int16[0, i])}, the float design at "
+                    f"sample {settle_json(chk.settle_int16[0, i])}, the float design at "
                     f"{int(ideal.k_star[i])} (the guard band +-{eps - delta:.3g} for {mode} "
                     f"scaling costs more than {int(tolerance)} sample); widen the settle band "
                     "or bound the reference (r_max, dr_max)"
@@ -680,6 +802,7 @@ def firmware_seek_table(
             if chk.ok:
                 break
             delta *= 2.0
+            du_g *= 2.0
         if last is None:
             coarse = (
                 f"int16 resolution too coarse: rounding the reference ({mode} scaling) moves "
@@ -707,6 +830,17 @@ def _rounding_effect(loop: Any, tab: Any, chk: SeekTableCheck) -> float:
     yf = _batch_sim(loop, _full(loop, chk.r, chk.lengths, N))[0]
     yq = _batch_sim(loop, _full(loop, rb, chk.lengths, N))[0]
     return float(np.max(np.abs(yq - yf)))
+
+
+def _u_rounding_effect(loop: Any, tab: Any, chk: SeekTableCheck) -> float:
+    """``max |u_int16 - u_float|`` (plant input) over the table's rows and samples on ``loop``."""
+    N = int(tab.horizon)
+    rb = np.stack(
+        [dequantise(chk.r_q[:, :, j], chk.r_shift[:, j]) for j in range(chk.r.shape[2])], 2
+    )
+    uf = _batch_sim(loop, _full(loop, chk.r, chk.lengths, N))[1]
+    uq = _batch_sim(loop, _full(loop, rb, chk.lengths, N))[1]
+    return float(np.max(np.abs(uq - uf))) if uq.size else 0.0
 
 
 def _replace(chk: SeekTableCheck, **changes: Any) -> SeekTableCheck:
@@ -753,8 +887,8 @@ def _tf_sos(model: Any, what: str) -> tuple[Array, int]:
     z = np.roots(b) if b.size > 1 else np.zeros(0)
     p = np.roots(a) if a.size > 1 else np.zeros(0)
     n = max(z.size, p.size, 1)
-    z = np.concatenate([z, np.zeros(n - z.size)])
-    p = np.concatenate([p, np.zeros(n - p.size)])
+    z = np.asarray(np.concatenate([z, np.zeros(n - z.size)]))
+    p = np.asarray(np.concatenate([p, np.zeros(n - p.size)]))
     sos = np.asarray(signal.zpk2sos(z, p, float(b[0] / a[0]), pairing="nearest"))
     if sos.shape[0] > _MAX_SECTIONS:
         msg = f"{what} needs {sos.shape[0]} sections (> {_MAX_SECTIONS}); pass a lower-order model"
@@ -773,21 +907,6 @@ def _tf_sos(model: Any, what: str) -> tuple[Array, int]:
         )
         raise ParameterError(msg)
     return sos / sos[:, 3:4], lag
-
-
-def _int_shift(x: Array) -> int:
-    """Largest shift with every ``round(x * 2^s)`` inside int16 (capped at 15)."""
-    return int(min(_shift_for_int16(x), 15))
-
-
-def _shift_for_int16(x: Array) -> int:
-    peak = float(np.max(np.abs(x))) if np.size(x) else 0.0
-    if peak == 0.0:
-        return 15
-    s = math.floor(math.log2(32767.0 / peak))
-    while np.max(np.abs(np.round(np.asarray(x) * 2.0**s))) > 32767:
-        s -= 1
-    return int(s)
 
 
 def _rsh(a: int, s: int) -> int:
@@ -1030,7 +1149,7 @@ class _IntStep:
 def _quant_sections(sos: Array) -> tuple[Array, Array]:
     """int16 coefficients ``b0 b1 b2 a1 a2`` and one shift per section."""
     coefs = sos[:, [0, 1, 2, 4, 5]]
-    shifts = np.array([_int_shift(row) for row in coefs], dtype=int)
+    shifts = np.array([int_shift(row, cap=15) for row in coefs], dtype=int)
     q = np.round(coefs * 2.0 ** shifts[:, None]).astype(np.int64)
     return q, shifts
 
@@ -1154,8 +1273,8 @@ def _build(
     m: int,
     peak: float | None = None,
 ) -> AddOnFirmware:
-    ys = _shift_for_int16(np.array([y_max]))
-    us = _shift_for_int16(np.array([u_max]))
+    ys = int_shift(np.array([y_max]))
+    us = int_shift(np.array([u_max]))
     F = max(ys, us) + _F_GUARD
     iq, ish = _quant_sections(inv_sos)
     qq, qsh = _quant_sections(q_sos)
@@ -1267,13 +1386,6 @@ def closed_loop_run(
     return {"y": ys, "u": us, "c": cs, "y_q": yq, "c_q": cq, "u_q": uq, "peak": peak}
 
 
-def _c_real(v: float) -> str:
-    text = repr(float(v))
-    if not any(ch in text for ch in ".en"):
-        text += ".0"
-    return text
-
-
 def _c_source(fw: AddOnFirmware) -> str:
     """The C99 header of :meth:`AddOnFirmware.c_source`."""
     P = fw.prefix
@@ -1283,7 +1395,8 @@ def _c_source(fw: AddOnFirmware) -> str:
 
     def rows_real(sos: Array) -> str:
         return ",\n".join(
-            "    {" + ", ".join(_c_real(v) for v in row[[0, 1, 2, 4, 5]]) + "}" for row in sos
+            "    {" + ", ".join(c_literal(v, "double") for v in row[[0, 1, 2, 4, 5]]) + "}"
+            for row in sos
         )
 
     def rows_int(q: Array) -> str:
@@ -1327,7 +1440,7 @@ typedef {U}_REAL {P}_real;
 #define {U}_Q_SECTIONS {nq}
 #define {U}_INV_LAG {li}
 #define {U}_Q_LAG {lq}
-#define {U}_K {_c_real(fw.gain)}
+#define {U}_K {c_literal(fw.gain, "double")}
 #define {U}_Y_SHIFT {fw.y_shift}
 #define {U}_U_SHIFT {fw.u_shift}
 #define {U}_FRAC_BITS {fw.frac_bits}

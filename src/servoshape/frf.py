@@ -12,7 +12,10 @@ the header is).  Columns (case-insensitive):
 * ``freq_hz`` (or ``freq``, ``frequency``, ``frequency_hz``): Hz, > 0,
   strictly increasing within each drive;
 * the response, exactly one of ``mag_db, phase_deg`` / ``mag, phase_deg``
-  (linear magnitude, > 0) / ``re, im``;
+  (linear magnitude, > 0) / ``re, im``, or ``phase_rad`` (radians) in place
+  of ``phase_deg``; a ``phase_deg`` column whose values all lie within
+  +-pi (over more than 1 rad) is refused as radians under a degrees header,
+  a ``phase_rad`` column spanning more than 10 turns as degrees;
 * optional ``variant``: a label per row; each label is one drive and becomes
   one variant of the plant (the first label met is the nominal, variant 0);
 * optional ``coherence`` (read and ignored).
@@ -36,40 +39,69 @@ Gauss-Newton.  The order (``order="auto"``) is the lowest Bayesian
 information criterion of the weighted residual among lightly damped fits.
 Finally Levenberg-Marquardt refines every parameter (``w, z, k, c2, tau``,
 and ``b, c1`` if the BIC asks for them) on the same weighted error with an
-analytic Jacobian.  The measurements behind these choices are in
+analytic Jacobian; that Jacobian at the optimum gives each parameter's
+standard uncertainty (:class:`FitUncertainty`), and several drives give the
+line's spread (:class:`LineSpread`), which the plant file's
+``[uncertainty]`` section holds.
+
+**Checks.**  Units the data can reveal (a ``phase_deg`` column in radians and
+the reverse, a frequency column in kHz or rad/s, a linear magnitude under
+``mag_db``) are refused naming the file, column and line; a fit whose error
+is far above the noise estimated from the data is refused unless
+``accept_poor_fit``.  The measurements behind these choices are in
 ``benchmarks/fit.py`` and ``docs/own-plant.md``.
 """
 
 from __future__ import annotations
 
-__all__ = ["FRF", "FRFFit", "FRFVariantFit", "fit_frf", "read_frf"]
+__all__ = [
+    "FRF",
+    "FRFFit",
+    "FRFVariantFit",
+    "FitUncertainty",
+    "LineSpread",
+    "fit_frf",
+    "read_frf",
+]
 
-import json
 import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 
-from ._io import atomic_write_text
 from .budget import check_samples
 from .errors import ConfigError, ParameterError, check_positive
 from .lti import ContinuousModel, Mode, modal_sum
 
+if TYPE_CHECKING:
+    from .plants.uncertainty import UncertaintySet
+
 Array = np.ndarray
 
 _FREQ_NAMES = ("freq_hz", "freq", "frequency", "frequency_hz")
-_RESPONSE_SETS = (("mag_db", "phase_deg"), ("mag", "phase_deg"), ("re", "im"))
+_RESPONSE_SETS = (
+    ("mag_db", "phase_deg"),
+    ("mag", "phase_deg"),
+    ("mag_db", "phase_rad"),
+    ("mag", "phase_rad"),
+    ("re", "im"),
+)
+_RESPONSE_HELP = "mag_db,phase_deg or mag,phase_deg (or phase_rad for radians) or re,im"
 _IGNORED = ("coherence",)
 _MIN_POINTS = 8
 _SEARCH_POINTS = 700
 _ZETA_AUTO = 0.5
 _TRACK_BELOW = 0.25
+_KHZ_RATIO = 100.0
+_MAX_DB = 400.0
+_MAX_RAD_SPAN = 20 * math.pi
+_ABOVE_NYQUIST = 5.0
 MAX_ORDER = 16
 
 
@@ -102,6 +134,19 @@ class FRF:
     response: Array
     label: str = "nominal"
     source: str = "FRF"
+    lines: tuple[int, ...] = ()
+    freq_column: str = "freq"
+
+    def where(self, i: int | None = None) -> str:
+        """``"file (variant 'x')"``, with ``", line L"`` of point ``i`` when read from a file."""
+        out = self.source + ("" if self.label == "nominal" else f" (variant {self.label!r})")
+        if i is not None and self.lines:
+            out += f", {self.at(i)}"
+        return out
+
+    def at(self, i: int) -> str:
+        """``"line L"`` of point ``i`` in its file, or ``"point i"``."""
+        return f"line {self.lines[i]}" if self.lines else f"point {i}"
 
     def __post_init__(self) -> None:
         f = np.asarray(self.freq, dtype=float)
@@ -158,7 +203,7 @@ def _columns(names: list[str], label: str, line: int) -> tuple[int, tuple[str, s
         if n not in allowed:
             msg = (
                 f"{label}: line {line}: unknown column {n!r}; the columns are freq_hz, then "
-                "mag_db,phase_deg or mag,phase_deg or re,im, optional variant and coherence"
+                f"{_RESPONSE_HELP}, optional variant and coherence"
             )
             raise ConfigError(msg)
     freq = [n for n in names if n in _FREQ_NAMES]
@@ -167,14 +212,14 @@ def _columns(names: list[str], label: str, line: int) -> tuple[int, tuple[str, s
         msg = f"{label}: line {line}: {what}; give exactly one column named freq_hz"
         raise ConfigError(msg)
     present = [pair for pair in _RESPONSE_SETS if all(c in seen for c in pair)]
-    partial = [c for pair in _RESPONSE_SETS for c in pair if c in seen]
+    partial = list(dict.fromkeys(c for pair in _RESPONSE_SETS for c in pair if c in seen))
     used = {c for pair in present for c in pair}
     if len(present) != 1 or set(partial) != used:
         got = ", ".join(names)
         kind = "ambiguous" if len(present) > 1 or (present and set(partial) != used) else "missing"
         msg = (
             f"{label}: line {line}: {kind} response columns (header: {got}); give exactly "
-            "one of mag_db,phase_deg or mag,phase_deg or re,im"
+            f"one of {_RESPONSE_HELP}"
         )
         raise ConfigError(msg)
     pair = present[0]
@@ -201,7 +246,8 @@ def read_frf(path: str | os.PathLike[str]) -> tuple[FRF, ...]:
         One line naming the file and the line or column: not UTF-8, empty,
         missing or ambiguous columns, a row with the wrong number of fields,
         a value that is not a number, NaN or inf, a negative or zero ``mag``,
-        a frequency <= 0, not increasing or duplicated.
+        a frequency <= 0, not increasing or duplicated, a ``phase_deg``
+        column that holds radians (every value within +-pi).
 
     Examples
     --------
@@ -238,6 +284,7 @@ def read_frf(path: str | os.PathLike[str]) -> tuple[FRF, ...]:
         msg = f"{label}: line {head_line}: a header but no data rows; add one row per frequency"
         raise ConfigError(msg)
     groups: dict[str, tuple[list[float], list[complex], list[int]]] = {}
+    phases: list[tuple[float, int]] = []
     for line, s in rows[1:]:
         fields = _split(s, sep)
         if len(fields) != len(names):
@@ -271,10 +318,17 @@ def read_frf(path: str | os.PathLike[str]) -> tuple[FRF, ...]:
                 "use mag_db for decibels or re,im for signed values"
             )
             raise ConfigError(msg)
-        if ja_name == "mag_db":
-            h = 10 ** (a / 20) * complex(math.cos(math.radians(b)), math.sin(math.radians(b)))
-        elif ja_name == "mag":
-            h = a * complex(math.cos(math.radians(b)), math.sin(math.radians(b)))
+        if ja_name == "mag_db" and abs(a) > _MAX_DB:
+            msg = (
+                f"{label}: line {line}, column mag_db: {a!r} dB is not a decibel value "
+                f"(|mag_db| <= {_MAX_DB:g}); a linear magnitude goes in a column named mag"
+            )
+            raise ConfigError(msg)
+        if ja_name in ("mag_db", "mag"):
+            phase = math.radians(b) if jb_name == "phase_deg" else b
+            phases.append((b, line))
+            mag = 10 ** (a / 20) if ja_name == "mag_db" else a
+            h = mag * complex(math.cos(phase), math.sin(phase))
         else:
             h = complex(a, b)
             if h == 0:
@@ -294,7 +348,46 @@ def read_frf(path: str | os.PathLike[str]) -> tuple[FRF, ...]:
         fs.append(f)
         hs.append(h)
         ls.append(line)
-    return tuple(FRF(np.array(fs), np.array(hs), key, label) for key, (fs, hs, _) in groups.items())
+    if jb_name == "phase_deg":
+        _check_degrees(label, phases)
+    elif jb_name == "phase_rad":
+        _check_radians(label, phases)
+    return tuple(
+        FRF(np.array(fs), np.array(hs), key, label, tuple(ls), names[jf])
+        for key, (fs, hs, ls) in groups.items()
+    )
+
+
+def _check_radians(label: str, phases: list[tuple[float, int]]) -> None:
+    """Refuse a ``phase_rad`` column spanning more than 10 turns: degrees under a radians header."""
+    if len(phases) < _MIN_POINTS:
+        return
+    vals = np.array([p for p, _ in phases])
+    lo, hi = float(np.min(vals)), float(np.max(vals))
+    if hi - lo > _MAX_RAD_SPAN:
+        first, last = phases[0][1], phases[-1][1]
+        msg = (
+            f"{label}: column phase_rad (lines {first}-{last}): the values span {hi - lo:.4g} "
+            f"rad ({lo:.4g} .. {hi:.4g}), more than 10 turns, which is degrees, not radians; "
+            "name the column phase_deg, or convert it to radians (x pi/180)"
+        )
+        raise ConfigError(msg)
+
+
+def _check_degrees(label: str, phases: list[tuple[float, int]]) -> None:
+    """Refuse a ``phase_deg`` column that spans only +-pi: radians under a degrees header."""
+    if len(phases) < _MIN_POINTS:
+        return
+    vals = np.array([p for p, _ in phases])
+    lo, hi = float(np.min(vals)), float(np.max(vals))
+    if max(abs(lo), abs(hi)) <= math.pi * (1 + 1e-6) and hi - lo > 1.0:
+        first, last = phases[0][1], phases[-1][1]
+        msg = (
+            f"{label}: column phase_deg (lines {first}-{last}): every value lies within "
+            f"+-pi ({lo:.4g} .. {hi:.4g}), which is radians, not degrees; name the column "
+            "phase_rad, or convert it to degrees (x 180/pi)"
+        )
+        raise ConfigError(msg)
 
 
 # ---------------------------------------------------------------- the modal model
@@ -641,10 +734,34 @@ def _polish(
     usual mechanical modal form) and ``start`` is re-solved to that form first.
     """
     n = start.w.size
-    wh = weight * h
-    sc = s[:, None]
     if not free_b:
         start = _real_residues(s, h, weight, start)
+    fun, jac = _problem(s, h, weight, start, fit_delay=fit_delay, free_b=free_b)
+    x0 = _pack(start, fit_delay, free_b)
+    if x0.size == 0:
+        return start, 0
+    # a trial step on bad data may overflow (exp of a huge log w): the step is rejected
+    # and the result is checked for finiteness below
+    with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+        res = so.least_squares(
+            fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10
+        )
+    out = _unpack(res.x, n, start.rigid, fit_delay, free_b, start.tau)
+    if not np.all(np.isfinite(res.x)) or _wrms(s, h, weight, out) > _wrms(s, h, weight, start):
+        return start, int(res.nfev)
+    return out, int(res.nfev)
+
+
+def _problem(
+    s: Array, h: Array, weight: Array, start: _Modal, *, fit_delay: bool, free_b: bool
+) -> tuple[Any, Any]:
+    """Weighted residual ``[Re; Im] weight (H_model - H)`` and its analytic Jacobian in ``x``.
+
+    ``x`` is :func:`_pack`'s vector (``log w, log z, [b], k, c2, [c1], [tau]``).
+    """
+    n = start.w.size
+    wh = weight * h
+    sc = s[:, None]
 
     def pieces(x: Array) -> tuple[_Modal, Array, Array, Array, Array]:
         m = _unpack(x, n, start.rigid, fit_delay, free_b, start.tau)
@@ -681,16 +798,7 @@ def _polish(
         J = np.concatenate(cols, axis=1)
         return np.concatenate([J.real, J.imag], axis=0)
 
-    x0 = _pack(start, fit_delay, free_b)
-    if x0.size == 0:
-        return start, 0
-    res = so.least_squares(
-        fun, x0, jac=jac, method="lm", x_scale="jac", max_nfev=max_nfev, xtol=1e-10, ftol=1e-10
-    )
-    out = _unpack(res.x, n, start.rigid, fit_delay, free_b, start.tau)
-    if not np.all(np.isfinite(res.x)) or _wrms(s, h, weight, out) > _wrms(s, h, weight, start):
-        return start, int(res.nfev)
-    return out, int(res.nfev)
+    return fun, jac
 
 
 def _polish_both(
@@ -726,7 +834,252 @@ def _has_rigid_body(f: Array, h: Array) -> bool:
     return slope < -1.0
 
 
+def _table(m: _Modal, pick: int | None = None) -> tuple[float, list[Mode], int | None]:
+    """The plant file's ``gain`` and modes of ``m``; ``pick``: the mode whose ``|k|`` is the gain.
+
+    The gain is the rigid body's ``c2`` if there is one, else the largest
+    ``|k_i|`` (mode ``pick``, found here unless given).
+    """
+    if m.rigid and m.c2 != 0.0:
+        gain, pick = float(m.c2), None
+    elif m.k.size and np.max(np.abs(m.k)) > 0:
+        pick = int(np.argmax(np.abs(m.k))) if pick is None else pick
+        gain = float(abs(m.k[pick]))
+    else:
+        gain, pick = 1.0, None
+    modes: list[Mode] = []
+    if m.rigid:
+        modes.append(Mode(0.0, 0.0, float(m.c2 / gain), float(m.c1 / gain)))
+    for w, z, b, k in zip(m.w, m.z, m.b, m.k, strict=True):
+        modes.append(Mode(float(w / (2 * math.pi)), float(z), float(k / gain), float(b / gain)))
+    return gain, modes, pick
+
+
+def _table_vector(m: _Modal, pick: int | None) -> Array:
+    gain, modes, _ = _table(m, pick)
+    vals = [v for md in modes for v in (md.freq, md.zeta, md.residue, md.residue_s)]
+    return np.array([*vals, gain, m.tau])
+
+
+_COND_LIMIT = 1e8
+_POOR_RATIO = 3.0
+_POOR_FLOOR = 0.02
+_POOR_CEILING = 0.25
+
+
+def _uncertainty(
+    s: Array,
+    h: Array,
+    weight: Array,
+    model: _Modal,
+    *,
+    fit_delay: bool,
+    free_b: bool,
+    noise: float,
+    optimum: bool = True,
+) -> FitUncertainty:
+    """Standard uncertainties from the Jacobian at the optimum: ``cov = s^2 (J^T J)^-1``.
+
+    ``s^2`` is the residual variance per real component (``|r|^2 / (2N - p)``);
+    the covariance of ``x`` (:func:`_pack`) is mapped to the plant file's
+    parameters (Hz, zeta, residues relative to the gain, gain, delay) by the
+    Jacobian of that map (central differences).  The result is marked
+    unreliable, with the reason, when the column-scaled Jacobian's condition
+    number exceeds ``_COND_LIMIT`` (parameters not identifiable from the
+    data) or the residual is far above the noise estimated from the data
+    (model error, which the formula does not cover).
+    """
+    fun, jac = _problem(s, h, weight, model, fit_delay=fit_delay, free_b=free_b)
+    x = _pack(model, fit_delay, free_b)
+    n_modes = model.w.size
+    _, table, pick = _table(model)
+    keys = ("freq", "zeta", "residue", "residue_s")
+    names = (*(f"modes[{i}].{k}" for i in range(len(table)) for k in keys), "gain", "delay")
+    r = fun(x)
+    J = jac(x)
+    dof = int(r.size - x.size)
+    s2 = float(r @ r) / dof if dof > 0 else 0.0
+    d = np.linalg.norm(J, axis=0)
+    d[d == 0.0] = 1.0
+    _u, sv, vt = np.linalg.svd(J / d, full_matrices=False)
+    cond = float(sv[0] / sv[-1]) if sv.size and sv[-1] > 0 else math.inf
+    inv = np.where(sv > 0, 1.0 / np.maximum(sv, 1e-300) ** 2, 0.0)
+    cov_x = (vt.T * inv) @ vt / np.outer(d, d) * s2
+
+    # the map x -> table parameters, by central differences
+    def g(xx: Array) -> Array:
+        return _table_vector(_unpack(xx, n_modes, model.rigid, fit_delay, free_b, model.tau), pick)
+
+    G = np.zeros((len(names), x.size))
+    for j in range(x.size):
+        step = 1e-6 * abs(x[j]) if x[j] != 0 else 1e-6
+        e = np.zeros_like(x)
+        e[j] = step
+        G[:, j] = (g(x + e) - g(x - e)) / (2 * step)
+    cov = G @ cov_x @ G.T
+    sig = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    notes = []
+    if not cond < _COND_LIMIT:
+        notes.append(
+            f"the Jacobian is ill conditioned (cond {cond:.3g} >= {_COND_LIMIT:g}): some "
+            "parameters trade against each other and are not identifiable from the data"
+        )
+    wrms = _wrms(s, h, weight, model)
+    if noise > 0 and wrms > _POOR_RATIO * noise:
+        notes.append(
+            f"the residual ({wrms:.3g}) is {wrms / noise:.3g}x the noise estimated from the "
+            "data: model error, not noise; the sigmas understate the uncertainty"
+        )
+    if dof <= 0:
+        notes.append(f"{r.size} residuals for {x.size} parameters: no degrees of freedom")
+    if not optimum:
+        notes.append("the model is not a least-squares optimum (refine=False: VF only)")
+    sig4 = sig[:-2].reshape(len(table), 4)
+    return FitUncertainty(
+        modes=tuple(Mode(*(float(v) for v in row)) for row in sig4),
+        gain=float(sig[-2]),
+        delay=float(sig[-1]) if fit_delay else 0.0,
+        sigma_residual=math.sqrt(s2),
+        dof=dof,
+        cond=cond,
+        reliable=not notes,
+        note="; ".join(notes) or "ok",
+        names=names,
+        covariance=cov,
+    )
+
+
 # ---------------------------------------------------------------- the result
+
+
+@dataclass(frozen=True)
+class FitUncertainty:
+    """Standard uncertainties (1 sigma) of one drive's fitted parameters.
+
+    From the Levenberg-Marquardt Jacobian at the optimum, ``cov = s^2
+    (J^T J)^-1`` with ``s^2`` the residual variance, mapped to the plant
+    file's parameters.  It assumes the residual is measurement noise
+    (independent between points); ``reliable`` is False, and ``note`` says
+    why, when the Jacobian is ill conditioned or the residual is far above
+    the noise estimated from the data.
+
+    Attributes
+    ----------
+    modes : tuple of Mode
+        One per fitted mode (same order as the fit's ``modes``): ``freq`` in
+        Hz, ``zeta``, ``residue`` and ``residue_s`` (relative to the gain)
+        hold the sigmas of those parameters.
+    gain : float
+        Sigma of the overall gain (plant units).
+    delay : float
+        Sigma of the input delay, s (0 when the delay was held fixed).
+    sigma_residual : float
+        ``s``: RMS of the weighted residual per real component (dof corrected).
+    dof : int
+        Degrees of freedom ``2N - p``.
+    cond : float
+        Condition number of the column-scaled Jacobian.
+    reliable : bool
+        Whether the sigmas can be trusted (see ``note``).
+    note : str
+        ``"ok"`` or the reasons they cannot.
+    names : tuple of str
+        Parameter names of ``covariance`` (``modes[i].freq`` ... ``gain``, ``delay``).
+    covariance : ndarray, shape (p, p)
+        Their covariance.
+    """
+
+    modes: tuple[Mode, ...]
+    gain: float
+    delay: float
+    sigma_residual: float
+    dof: int
+    cond: float
+    reliable: bool
+    note: str
+    names: tuple[str, ...]
+    covariance: Array = field(compare=False, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready sigmas (no covariance)."""
+        return {
+            "modes": [
+                {"freq": m.freq, "zeta": m.zeta, "residue": m.residue, "residue_s": m.residue_s}
+                for m in self.modes
+            ],
+            "gain": self.gain,
+            "delay": self.delay,
+            "sigma_residual": self.sigma_residual,
+            "dof": self.dof,
+            "cond": self.cond,
+            "reliable": self.reliable,
+            "note": self.note,
+        }
+
+
+@dataclass(frozen=True)
+class LineSpread:
+    """The spread of several drives of one line: per parameter the mean and the std (ddof 1).
+
+    Modes are matched by their place in the table (sorted by frequency); the
+    drives must have the same number of modes.
+
+    Attributes
+    ----------
+    n_drives : int
+        Number of drives (>= 2).
+    mean, std : tuple of Mode
+        Per mode the mean and the sample standard deviation over the drives
+        of ``freq`` (Hz), ``zeta``, ``residue``, ``residue_s``.
+    gain_mean, gain_std, delay_mean, delay_std : float
+        The same for the gain and the delay (s).
+    """
+
+    n_drives: int
+    mean: tuple[Mode, ...]
+    std: tuple[Mode, ...]
+    gain_mean: float
+    gain_std: float
+    delay_mean: float
+    delay_std: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready means and stds per mode."""
+
+        def md(m: Mode) -> dict[str, float]:
+            return {"freq": m.freq, "zeta": m.zeta, "residue": m.residue, "residue_s": m.residue_s}
+
+        return {
+            "n_drives": self.n_drives,
+            "modes": [
+                {"mean": md(a), "std": md(b)} for a, b in zip(self.mean, self.std, strict=True)
+            ],
+            "gain": {"mean": self.gain_mean, "std": self.gain_std},
+            "delay": {"mean": self.delay_mean, "std": self.delay_std},
+        }
+
+
+def _line_spread(variants: Sequence[FRFVariantFit]) -> LineSpread | None:
+    if len(variants) < 2:
+        return None
+    n = {len(v.modes) for v in variants}
+    if len(n) != 1 or len({v.rigid_body for v in variants}) != 1:
+        return None
+    P = np.array(
+        [[[m.freq, m.zeta, m.residue, m.residue_s] for m in v.modes] for v in variants]
+    )  # (drives, modes, 4)
+    mean, std = P.mean(axis=0), P.std(axis=0, ddof=1)
+    g = np.array([v.gain for v in variants])
+    dl = np.array([v.delay for v in variants])
+    return LineSpread(
+        n_drives=len(variants),
+        mean=tuple(Mode(*(float(x) for x in row)) for row in mean),
+        std=tuple(Mode(*(float(x) for x in row)) for row in std),
+        gain_mean=float(g.mean()),
+        gain_std=float(g.std(ddof=1)),
+        delay_mean=float(dl.mean()),
+        delay_std=float(dl.std(ddof=1)),
+    )
 
 
 @dataclass(frozen=True)
@@ -765,6 +1118,10 @@ class FRFVariantFit:
         Order search trace ``(n_modes, weighted_rms, BIC)`` at the chosen delay.
     residue_s_free : bool
         Whether the numerators are ``b s + k`` (``residue_s`` fitted) or constants.
+    uncertainty : FitUncertainty or None
+        The parameters' standard uncertainties (from the Jacobian at the optimum).
+    poor_fit : str or None
+        Why the fit is poor (residual far above the noise), or ``None``.
     """
 
     label: str
@@ -783,6 +1140,8 @@ class FRFVariantFit:
     band: tuple[float, float]
     orders: tuple[tuple[int, float, float], ...] = ()
     residue_s_free: bool = True
+    uncertainty: FitUncertainty | None = None
+    poor_fit: str | None = None
 
     def model(self) -> ContinuousModel:
         """The fitted plant as a :class:`ContinuousModel` (delay included)."""
@@ -825,26 +1184,9 @@ class FRFVariantFit:
             "n_points": self.n_points,
             "band_hz": list(self.band),
             "orders": [{"n_modes": n, "relative_rms": e, "bic": b} for n, e, b in self.orders],
+            "uncertainty": None if self.uncertainty is None else self.uncertainty.to_dict(),
+            "poor_fit": self.poor_fit,
         }
-
-
-def _toml_str(v: str) -> str:
-    return json.dumps(v, ensure_ascii=False)
-
-
-def _toml_float(v: float) -> str:
-    return repr(float(v))
-
-
-def _mode_lines(m: Mode) -> list[str]:
-    out = [
-        f"freq = {_toml_float(m.freq)}",
-        f"zeta = {_toml_float(m.zeta)}",
-        f"residue = {_toml_float(m.residue)}",
-    ]
-    if m.residue_s:
-        out.append(f"residue_s = {_toml_float(m.residue_s)}")
-    return out
 
 
 @dataclass(frozen=True)
@@ -863,6 +1205,10 @@ class FRFFit:
         What was run (``"vf+lm"``).
     diagnostics : dict
         Timings and delay-grid sizes.
+    spread : LineSpread or None
+        With several drives of the same mode count: the line's mean and std per mode.
+    warnings : tuple of str
+        Poor fits accepted with ``accept_poor_fit=True``.
     """
 
     variants: tuple[FRFVariantFit, ...]
@@ -870,6 +1216,8 @@ class FRFFit:
     source: str
     algorithm: str = "vf+lm"
     diagnostics: dict[str, Any] = field(default_factory=dict)
+    spread: LineSpread | None = None
+    warnings: tuple[str, ...] = ()
 
     @property
     def nominal(self) -> FRFVariantFit:
@@ -883,39 +1231,93 @@ class FRFFit:
             "dt": self.dt,
             "algorithm": self.algorithm,
             "variants": [v.to_dict() for v in self.variants],
+            "spread": None if self.spread is None else self.spread.to_dict(),
+            "warnings": list(self.warnings),
             "diagnostics": dict(self.diagnostics),
         }
 
-    def to_toml(self, *, name: str | None = None, units: dict[str, str] | None = None) -> str:
-        """The plant file (modal table, format of :mod:`servoshape.plants.files`) as TOML."""
+    def uncertainty_set(self) -> tuple[UncertaintySet | None, str]:
+        """The plant file's uncertainty set from this fit, and how it was made.
+
+        Per parameter a normal scatter with ``sigma = sqrt(s_fit^2 + s_line^2)``
+        (absolute units): ``s_fit`` the nominal drive's Jacobian sigma,
+        ``s_line`` the line's std over the drives (``spread``; 0 with one
+        drive).  ``None`` when the Jacobian is ill conditioned (the sigmas
+        mean nothing), with the reason.
+        """
+        from .plants.uncertainty import ModeScatter, Scatter, UncertaintySet
+
         nom = self.nominal
-        lines = [
-            f"# plant fitted by servoshape plant fit from {self.source}",
-            f"# {len(self.variants)} drive(s); fit error (nominal): "
+        u = nom.uncertainty
+        if u is None:
+            return None, "no uncertainty (the fit has no Jacobian)"
+        if not u.cond < _COND_LIMIT:
+            return None, f"no [uncertainty] section: {u.note}"
+        sp = self.spread
+
+        def sc(fit: float, line: float) -> Scatter | None:
+            w = math.hypot(fit, line)
+            return Scatter("normal", w) if w > 0 else None
+
+        zero = Mode(0.0, 0.0, 0.0, 0.0)
+        modes = []
+        for i, (m, su) in enumerate(zip(nom.modes, u.modes, strict=True)):
+            sl = sp.std[i] if sp is not None else zero
+            rigid = m.freq == 0.0
+            modes.append(
+                ModeScatter(
+                    freq=None if rigid else sc(su.freq, sl.freq),
+                    zeta=None if rigid else sc(su.zeta, sl.zeta),
+                    residue=sc(su.residue, sl.residue),
+                    residue_s=sc(su.residue_s, sl.residue_s),
+                )
+            )
+        how = "Jacobian of the nominal fit" + (
+            f" + the spread of {sp.n_drives} drives" if sp is not None else ""
+        )
+        if len(self.variants) > 1 and sp is None:
+            how += " (the drives have different mode counts: no line spread)"
+        uset = UncertaintySet(
+            modes=tuple(modes),
+            gain=sc(u.gain, sp.gain_std if sp is not None else 0.0),
+            delay=sc(u.delay, sp.delay_std if sp is not None else 0.0),
+            source=f"servoshape plant fit: {how}",
+        )
+        return uset, how
+
+    def to_toml(self, *, name: str | None = None, units: dict[str, str] | None = None) -> str:
+        """The plant file (modal table, format of :mod:`servoshape.plants.files`) as TOML.
+
+        Variant 0 is the nominal drive, the other drives are ``[[variants]]``,
+        and ``[uncertainty]`` holds :meth:`uncertainty_set`; a poor fit
+        accepted with ``accept_poor_fit`` is said in a comment.
+        """
+        from .plants.files import modal_plant_toml
+
+        nom = self.nominal
+        uset, how = self.uncertainty_set()
+        comments = [
+            f"plant fitted by servoshape plant fit from {self.source}",
+            f"{len(self.variants)} drive(s); fit error (nominal): "
             f"{nom.err_db_rms:.3g} dB RMS, {nom.err_deg_rms:.3g} deg RMS",
-            f"name = {_toml_str(name or Path(self.source).stem)}",
-            f"description = {_toml_str(f'fitted to the measured FRF {Path(self.source).name}')}",
-            f"source = {_toml_str(f'servoshape plant fit {self.source}')}",
-            f"dt = {_toml_float(self.dt)}",
-            f"delay = {_toml_float(nom.delay)}",
-            f"gain = {_toml_float(nom.gain)}",
+            f"uncertainty: {how}",
         ]
-        if units:
-            inner = ", ".join(f"{k} = {_toml_str(v)}" for k, v in units.items())
-            lines.append(f"units = {{{inner}}}")
-        for m in nom.modes:
-            lines += ["", "[[modes]]", *_mode_lines(m)]
-        for v in self.variants[1:]:
-            lines += [
-                "",
-                "[[variants]]",
-                f"label = {_toml_str(v.label)}",
-                f"gain_scale = {_toml_float(v.gain / nom.gain)}",
-                f"delay = {_toml_float(v.delay)}",
-            ]
-            for m in v.modes:
-                lines += ["[[variants.modes]]", *_mode_lines(m)]
-        return "\n".join(lines) + "\n"
+        comments += [f"WARNING (accepted with --accept-poor-fit): {w}" for w in self.warnings]
+        return modal_plant_toml(
+            name=name or Path(self.source).stem,
+            description=f"fitted to the measured FRF {Path(self.source).name}",
+            source=f"servoshape plant fit {self.source}",
+            dt=self.dt,
+            delay=nom.delay,
+            gain=nom.gain,
+            units=units,
+            modes=nom.modes,
+            variants=tuple(
+                (v.label, v.gain / nom.gain, v.delay, v.modes) for v in self.variants[1:]
+            ),
+            uncertainty=uset,
+            comments=tuple(comments),
+        )
 
     def write_plant_file(
         self,
@@ -941,7 +1343,9 @@ class FRFFit:
         if p.suffix.lower() != ".toml":
             msg = f"--out: a fitted plant file must end in .toml, got {str(p)!r}"
             raise ParameterError(msg)
-        return atomic_write_text(p, self.to_toml(name=name, units=units))
+        from .plants.files import write_modal_plant_file
+
+        return write_modal_plant_file(p, self.to_toml(name=name, units=units))
 
 
 # ---------------------------------------------------------------- fitting
@@ -960,7 +1364,8 @@ def _fit_one(
     numer: bool | None = None,
 ) -> tuple[FRFVariantFit, dict[str, Any]]:
     f, h = frf.freq, frf.response
-    where = f"{frf.source}" + ("" if frf.label == "nominal" else f" (variant {frf.label!r})")
+    where = frf.where()
+    _check_band(frf, dt)
     s = 2j * np.pi * f
     weight = 1.0 / np.abs(h)
     rigid = _has_rigid_body(f, h) if rigid_body is None else bool(rigid_body)
@@ -1054,34 +1459,60 @@ def _fit_one(
             limit = n_now - 1  # order auto: a mode above Nyquist, try fewer pairs
             continue
         break
+    delay_free = delay is None and refine
     if model.tau < 0:
         model, nfev = _polish_both(s, h, weight, start, fit_delay=False, mode=numer)
+        delay_free = False
     fr = model.w / (2 * math.pi)
     for i, fi in enumerate(fr):
         if fi >= nyq:
+            band = ""
+            if f[-1] > nyq:
+                above = int(np.argmax(f > nyq))
+                band = (
+                    f"; the measured band (column {frf.freq_column}) passes Nyquist at "
+                    f"{frf.at(above)}"
+                    f" ({f[above]:.6g} Hz)"
+                )
             msg = (
                 f"{where}: fitted mode modes[{i + int(rigid)}] at {fi:.6g} Hz "
                 f"(zeta {model.z[i]:.3g}) lies above the Nyquist frequency {nyq:.6g} Hz "
-                f"of dt = {dt:g} s; lower --order, check --dt, or trim the band"
+                f"of dt = {dt:g} s{band}; lower --order, check --dt and the unit of the "
+                "frequency column (Hz), or trim the band"
             )
             raise ConfigError(msg)
+    gain, modes, _ = _table(model)
+    if not modes:
+        n = max(5, f.size // 10)
+        slope = 20 * float(np.polyfit(np.log10(f[:n]), np.log10(np.abs(h[:n])), 1)[0])
+        msg = (
+            f"{where}: the fit has no mode (no resonance, no rigid body; the magnitude falls "
+            f"{-slope:.3g} dB/decade at the bottom of the band, a rigid body 40): check the "
+            "magnitude column's unit (mag_db is 20 log10|H|, mag is linear), or give "
+            "--order >= 1 / --rigid-body yes"
+        )
+        raise ConfigError(msg)
     ratio = model.response(s) / h
     db = 20 * np.log10(np.abs(ratio))
     deg = np.degrees(np.angle(ratio))
-    if rigid and model.c2 != 0.0:
-        gain = model.c2
-    elif model.k.size and np.max(np.abs(model.k)) > 0:
-        gain = float(np.max(np.abs(model.k)))
-    else:
-        gain = 1.0
-    modes: list[Mode] = []
-    if rigid:
-        modes.append(Mode(0.0, 0.0, float(model.c2 / gain), float(model.c1 / gain)))
-    for w, z, b, k in zip(model.w, model.z, model.b, model.k, strict=True):
-        modes.append(Mode(float(w / (2 * math.pi)), float(z), float(k / gain), float(b / gain)))
-    if not modes:
-        msg = f"{where}: the fit has no mode (order 0 without a rigid body); use --order >= 1"
-        raise ConfigError(msg)
+    free_b = bool(np.any(model.b != 0) or model.c1 != 0)
+    unc = _uncertainty(
+        s, h, weight, model, fit_delay=delay_free, free_b=free_b, noise=noise, optimum=refine
+    )
+    wrms = _wrms(s, h, weight, model)
+    poor = None
+    if wrms > min(max(_POOR_RATIO * noise, _POOR_FLOOR), _POOR_CEILING):
+        # the worst point: magnitude and phase error together (1 dB ~ 6.6 deg of relative error)
+        i = int(np.argmax(np.abs(db) + np.abs(deg) / 6.6))
+        db_rms = float(np.sqrt(np.mean(db**2)))
+        deg_rms = float(np.sqrt(np.mean(deg**2)))
+        poor = (
+            f"{frf.where()}: poor fit: relative RMS error {wrms:.3g} ({db_rms:.3g} dB / "
+            f"{deg_rms:.3g} deg RMS) is {wrms / max(noise, 1e-300):.3g}x the noise {noise:.3g} "
+            f"estimated from the data (limit {_POOR_RATIO:g}x, at least {_POOR_FLOOR:g}, at most "
+            f"{_POOR_CEILING:g}); worst at {frf.at(i)} ({f[i]:.6g} Hz: {db[i]:.3g} dB, "
+            f"{deg[i]:.3g} deg)"
+        )
     fit = FRFVariantFit(
         label=frf.label,
         gain=float(gain),
@@ -1098,9 +1529,38 @@ def _fit_one(
         n_points=int(f.size),
         band=(float(f[0]), float(f[-1])),
         orders=tuple((st.model.w.size, st.wrms, st.bic) for st in best),
-        residue_s_free=bool(np.any(model.b != 0) or model.c1 != 0),
+        residue_s_free=free_b,
+        uncertainty=unc,
+        poor_fit=poor,
     )
     return fit, {"delays_tried": len(tried), "lm_evaluations": nfev}
+
+
+def _check_band(frf: FRF, dt: float) -> None:
+    """Refuse a frequency column whose range cannot be Hz at this ``dt`` (kHz, rad/s, ms)."""
+    f = frf.freq
+    if f.size == 0:
+        return
+    nyq = 0.5 / dt
+    col = frf.freq_column
+    last = frf.where(f.size - 1)
+    if f[-1] < nyq / _KHZ_RATIO:
+        msg = (
+            f"{last}, column {col}: the highest frequency {f[-1]:.6g} Hz is below "
+            f"1/{_KHZ_RATIO:g} of the Nyquist frequency {nyq:.6g} Hz of dt = {dt:g} s, which is "
+            f"what a column in kHz looks like (x 1000: {f[-1] * 1000:.6g} Hz); give {col} in Hz "
+            "(multiply by 1000), or check --dt (seconds)"
+        )
+        raise ConfigError(msg)
+    if f[-1] > _ABOVE_NYQUIST * nyq:
+        i = int(np.argmax(f > nyq))
+        msg = (
+            f"{frf.where(i)}, column {col}: the frequencies pass the Nyquist frequency "
+            f"{nyq:.6g} Hz of dt = {dt:g} s here and reach {f[-1]:.6g} Hz "
+            f"({f[-1] / nyq:.3g}x Nyquist): the column is not in Hz (rad/s? x 1/(2 pi)) or "
+            "dt is not in seconds; give the column in Hz and --dt in s, or trim the band"
+        )
+        raise ConfigError(msg)
 
 
 def fit_frf(
@@ -1114,6 +1574,7 @@ def fit_frf(
     max_delay: float | None = None,
     refine: bool = True,
     residue_s: bool | Literal["auto"] = "auto",
+    accept_poor_fit: bool = False,
 ) -> FRFFit:
     """Fit a modal model (rigid body, resonances, delay) to measured FRFs.
 
@@ -1145,15 +1606,27 @@ def fit_frf(
         Numerators ``b_i s + k_i`` with ``b_i`` (``residue_s``) free (True),
         or constants ``k_i`` (False: the mechanical modal form, which keeps
         the delay identifiable); ``"auto"``: both, the lower BIC wins.
+    accept_poor_fit : bool
+        A fit whose relative RMS error exceeds ``3x`` the noise estimated
+        from the data (second differences along frequency) and ``0.02``, or
+        exceeds ``0.25`` (about 2 dB / 14 deg) whatever the noise, is
+        refused (``ConfigError``) unless this is True; then it is returned
+        with the reason in ``FRFFit.warnings``.
 
     Returns
     -------
     FRFFit
+        Per drive the fit and its parameters' standard uncertainties
+        (``FRFVariantFit.uncertainty``); with several drives the line's
+        spread (``FRFFit.spread``).
 
     Raises
     ------
     ConfigError
-        Too few points for the order, a fitted mode above Nyquist (named).
+        Too few points for the order, a fitted mode above Nyquist (named), a
+        frequency column that cannot be Hz at this ``dt`` (top of the band
+        below 1 % of Nyquist: kHz; above 5x Nyquist: rad/s or dt not in s),
+        a poor fit (unless ``accept_poor_fit``).
     ParameterError
         A bad ``dt``, ``order``, ``delay`` or ``max_order``.
 
@@ -1237,4 +1710,19 @@ def fit_frf(
     for v, dg in fits:
         out.append(v)
         diag["variants"].append(dg)
-    return FRFFit(tuple(out), dt, frfs[0].source, "vf+lm" if refine else "vf", diag)
+    poor = [v.poor_fit for v in out if v.poor_fit is not None]
+    if poor and not accept_poor_fit:
+        msg = (
+            f"{poor[0]}; check the units of the columns, raise --max-order or --order, or "
+            "accept it explicitly (--accept-poor-fit, accept_poor_fit=True)"
+        )
+        raise ConfigError(msg)
+    return FRFFit(
+        tuple(out),
+        dt,
+        frfs[0].source,
+        "vf+lm" if refine else "vf",
+        diag,
+        spread=_line_spread(out),
+        warnings=tuple(poor),
+    )

@@ -102,6 +102,7 @@ __all__ = [
     "step_response",
 ]
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -380,6 +381,12 @@ def _shift_realize(
     A = (U[:, :n].T @ H1 @ Vt[:n].T) / sq[:, None] / sq[None, :]
     C = U[:ny, :n] * sq
     return A, C, s, sq[:, None] * Vt[:n], n, floor
+
+
+#: the peak of |y - offset| / |step| the identification accepts (its squares, in the
+#: Hankel SVD, the fit and the Gramians, stay inside the float range)
+_MIN_MAGNITUDE = 1e-150
+_MAX_MAGNITUDE = 1e150
 
 
 def _check_constant(s: Array) -> None:
@@ -713,11 +720,24 @@ def identify_step(
             "no response to identify; check that the data hold the response to the step"
         )
         raise ParameterError(msg)
-    Yc = (Y - off[None, :]) / step
+    with np.errstate(over="ignore", invalid="ignore"):
+        Yc = (Y - off[None, :]) / step
+    peak_c = float(np.max(np.abs(Yc))) if np.all(np.isfinite(Yc)) else math.inf
+    if not _MIN_MAGNITUDE <= peak_c <= _MAX_MAGNITUDE:
+        msg = (
+            f"y / step: the step response relative to its offset, divided by step = "
+            f"{step:g}, peaks at {peak_c:.3g}; it must lie in [{_MIN_MAGNITUDE:g}, "
+            f"{_MAX_MAGNITUDE:g}] (the fit squares it); give y in other units or the "
+            "step amplitude in the input's units"
+        )
+        raise ParameterError(msg)
     sc = np.ones(ny)
-    if scale:
-        rms = np.sqrt(np.mean((Yc - Yc.mean(axis=0)) ** 2, axis=0))
-        sc = np.where(rms > 0, rms, 1.0)
+    if scale:  # RMS about the mean, computed on data scaled to 1 (no overflow near 1e308)
+        peak = np.max(np.abs(Yc), axis=0)
+        peak = np.where(peak > 0, peak, 1.0)
+        Z = Yc / peak[None, :]
+        rms = peak * np.sqrt(np.mean((Z - Z.mean(axis=0)) ** 2, axis=0))
+        sc = np.where((rms > 0) & np.isfinite(rms), rms, 1.0)
     Ys = Yc / sc[None, :]
     dcs = dc / sc if dc_names else None
     budget = L - 1 if method == "gra" else L - 2  # columns q = budget - p + 1

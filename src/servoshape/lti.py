@@ -26,10 +26,14 @@ __all__ = [
     "as_discrete",
     "c2d",
     "delay_line",
+    "feedback",
+    "interconnect",
     "lift",
     "modal_form",
     "modal_sum",
+    "rate_ratio",
     "series",
+    "well_posed",
 ]
 
 import math
@@ -335,7 +339,7 @@ class DiscreteModel:
 
     def dcgain(self) -> Array:
         """Steady-state gain ``C (I - A)^-1 B + D``, shape (ny, nu)."""
-        return np.real(self.freqresp([0.0])[0])
+        return np.asarray(np.real(self.freqresp([0.0])[0]), dtype=float)
 
     def markov(self, n: int) -> Array:
         """First ``n`` Markov parameters ``D, CB, CAB, ...``, shape (n, ny, nu).
@@ -605,6 +609,137 @@ def series(*blocks: ContinuousModel) -> ContinuousModel:
     return ContinuousModel(A, B, C, D, delay, blocks[0].inputs, blocks[-1].outputs)
 
 
+#: ``cond(I - D M)`` above this: the loop has no well-defined algebraic solution.
+ILL_POSED_COND = 1e12
+
+
+def well_posed(D: Array, M: Array, *, what: str = "the loop") -> Array:
+    """``(I - D M)^-1``, or a ParameterError when the algebraic loop is ill-posed.
+
+    ``D`` is the feedthrough of the blocks, ``M`` the connection of their
+    outputs back to their inputs; the loop equation ``Y = C X + D (M Y + ...)``
+    has a unique solution only if ``I - D M`` is invertible (eq. 9 of the
+    Boettcher seed for the plant-controller loop).
+
+    Examples
+    --------
+    >>> well_posed(np.array([[0.5]]), np.array([[1.0]]))
+    array([[2.]])
+    """
+    L = np.eye(D.shape[0]) - D @ M
+    cond = float(np.linalg.cond(L)) if L.size else 1.0
+    if not math.isfinite(cond) or cond > ILL_POSED_COND:
+        msg = (
+            f"{what} is not well defined: I - D M is singular (cond = {cond:.3g} > "
+            f"{ILL_POSED_COND:g}, an algebraic loop without a unique solution); give one "
+            "block a sample of delay (D = 0) or change its feedthrough"
+        )
+        raise ParameterError(msg)
+    return np.asarray(np.linalg.inv(L))
+
+
+def interconnect(
+    blocks: Sequence[DiscreteModel], M: Any, N: Any, Cy: Any, Dy: Any
+) -> DiscreteModel:
+    """Close a loop of discrete blocks: the one loop kernel of servoshape.
+
+    The blocks run side by side (block-diagonal ``A, B, C, D``; block outputs
+    ``Y`` stacked, block inputs ``U`` stacked); the connection is
+    ``U = M Y + N W`` with external inputs ``W``, and the loop's outputs are
+    ``Z = Cy Y + Dy W``.
+
+    Parameters
+    ----------
+    blocks : sequence of DiscreteModel
+        The blocks, one sample period.
+    M : array_like, shape (sum of block inputs, sum of block outputs)
+        Output-to-input connections.
+    N : array_like, shape (sum of block inputs, n_w)
+        External inputs to block inputs.
+    Cy : array_like, shape (n_z, sum of block outputs)
+    Dy : array_like, shape (n_z, n_w)
+
+    Returns
+    -------
+    DiscreteModel
+        ``W -> Z``, states in block order.
+
+    Raises
+    ------
+    ParameterError
+        If the sample periods differ or the algebraic loop is ill-posed
+        (``I - D M`` singular, see :func:`well_posed`).
+    DimensionError
+        If a connection matrix has the wrong shape.
+
+    Examples
+    --------
+    >>> G = DiscreteModel([[1.0]], [[1.0]], [[1.0]], [[0.0]], dt=1.0)  # integrator
+    >>> K = DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.5]], 1.0)
+    >>> cl = interconnect([G, K], [[0.0, 1.0], [-1.0, 0.0]], [[0.0], [1.0]], [[1.0, 0.0]], [[0.0]])
+    >>> cl.A
+    array([[0.5]])
+    """
+    if not blocks:
+        msg = "interconnect needs at least one block; got none"
+        raise ParameterError(msg)
+    dt = blocks[0].dt
+    for b in blocks[1:]:
+        _same_dt(blocks[0], b)
+    A = sla.block_diag(*[b.A for b in blocks])
+    B = sla.block_diag(*[b.B for b in blocks])
+    C = sla.block_diag(*[b.C for b in blocks])
+    D = sla.block_diag(*[b.D for b in blocks])
+    n_u, n_y = D.shape[1], D.shape[0]
+    Mx = np.atleast_2d(np.asarray(M, dtype=float))
+    Nx = np.asarray(N, dtype=float).reshape(n_u, -1)
+    Cz = np.atleast_2d(np.asarray(Cy, dtype=float))
+    Dz = np.asarray(Dy, dtype=float).reshape(Cz.shape[0], Nx.shape[1])
+    if Mx.shape != (n_u, n_y) or Cz.shape[1] != n_y:
+        msg = (
+            f"interconnect: M must have shape ({n_u}, {n_y}) and Cy {n_y} columns (block "
+            f"inputs x outputs); got M {Mx.shape}, Cy {Cz.shape}"
+        )
+        raise DimensionError(msg)
+    Li = well_posed(D, Mx)
+    Ly_x = Li @ C
+    Ly_w = Li @ D @ Nx
+    return DiscreteModel(A + B @ Mx @ Ly_x, B @ (Mx @ Ly_w + Nx), Cz @ Ly_x, Cz @ Ly_w + Dz, dt)
+
+
+def feedback(
+    G: DiscreteModel, K: DiscreteModel | None = None, *, sign: float = -1.0
+) -> DiscreteModel:
+    """Close ``u = K (r + sign * y)`` around ``G``: the reference-to-output loop ``r -> y``.
+
+    With ``K = None`` the feedback is unity (``u = r + sign * y``).  The loop
+    goes through :func:`interconnect` (with its ill-posedness check).
+
+    Examples
+    --------
+    >>> G = DiscreteModel([[1.0]], [[1.0]], [[1.0]], [[0.0]], dt=1.0)
+    >>> K = DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), [[0.5]], 1.0)
+    >>> float(feedback(G, K).dcgain()[0, 0])
+    1.0
+    """
+    ny, nu = G.n_outputs, G.n_inputs
+    if K is None:
+        K = DiscreteModel(
+            np.zeros((0, 0)), np.zeros((0, ny)), np.zeros((nu, 0)), np.eye(nu, ny), G.dt
+        )
+    if K.n_inputs != ny or K.n_outputs != nu:
+        msg = (
+            f"feedback: K must have {ny} inputs (G's outputs) and {nu} outputs (G's inputs); "
+            f"got {K.n_inputs} inputs and {K.n_outputs} outputs"
+        )
+        raise DimensionError(msg)
+    # block inputs [u (nu), e (ny)], outputs [y (ny), c (nu)]
+    M = np.block([[np.zeros((nu, ny)), np.eye(nu)], [sign * np.eye(ny), np.zeros((ny, nu))]])
+    N = np.vstack([np.zeros((nu, ny)), np.eye(ny)])
+    Cy = np.hstack([np.eye(ny), np.zeros((ny, nu))])
+    return interconnect([G, K], M, N, Cy, np.zeros((ny, ny)))
+
+
 def _zoh_parts(A: Array, B: Array, h: float) -> tuple[Array, Array]:
     """Return ``exp(A h)`` and ``int_0^h exp(A s) ds B`` from one matrix exponential."""
     n, m = B.shape
@@ -703,6 +838,52 @@ def c2d(model: ContinuousModel, dt: float) -> DiscreteModel:
         return core
     out = delay_line(m, d, dt).series(core)
     return DiscreteModel(out.A, out.B, out.C, out.D, dt, model.inputs, model.outputs)
+
+
+RATE_RTOL = 1e-9
+"""Relative tolerance of :func:`rate_ratio`: how far ``slow/fast`` may be from an integer."""
+
+
+def rate_ratio(
+    slow_dt: float, fast_dt: float, *, names: tuple[str, str] = ("dt", "fast dt")
+) -> int:
+    """The integer ratio ``slow_dt / fast_dt`` of a multirate loop (the one divisibility check).
+
+    Parameters
+    ----------
+    slow_dt, fast_dt : float
+        The slow and the fast sample period in s (> 0).
+    names : tuple of str
+        How the two periods are called in the caller's API (for the message).
+
+    Returns
+    -------
+    int
+        ``round(slow_dt / fast_dt)`` (>= 1).
+
+    Raises
+    ------
+    ParameterError
+        The ratio is below 1 or further than ``RATE_RTOL`` (relative) from
+        an integer.
+
+    Examples
+    --------
+    >>> rate_ratio(1e-4, 1e-4 / 3)
+    3
+    """
+    slow = check_positive(names[0], slow_dt, unit="s")
+    fast = check_positive(names[1], fast_dt, unit="s")
+    ratio = slow / fast
+    r = round(ratio)
+    if r < 1 or abs(ratio - r) > RATE_RTOL * r:
+        msg = (
+            f"{names[1]} must divide {names[0]}: {names[0]}/{names[1]} = {ratio:.9g} must be an "
+            f"integer >= 1 (relative tolerance {RATE_RTOL:g}); pass {names[1]} = "
+            f"{names[0]} / integer"
+        )
+        raise ParameterError(msg)
+    return int(r)
 
 
 def lift(

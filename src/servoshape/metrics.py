@@ -8,11 +8,49 @@ revolutions of ``S`` sectors (counted from the first kept sample) give
 ``RPE`` = per-sector mean over revolutions, ``NRPE = PES - RPE``,
 ``NRPE 3 sigma = 3 sqrt(mean_sector var_sector)`` (variance with ``ddof=1``,
 as MATLAB ``std(.,0,2)``) and ``RPE p-p = max(RPE) - min(RPE)``.
+
+Settling (the one rule)
+-----------------------
+A sample is in the band when ``|y - target| <= eps (1 + SETTLE_RTOL)``
+(:func:`in_band`); a response *settles at* ``k`` when it is in the band at
+``k`` and at every later sample of the record.  :func:`settle_indices` is the
+only implementation (vectorised over a batch); :func:`settle_index` and
+:func:`settle_time` wrap it.  Nothing outside this module compares a
+response against a band (``tests/test_structure.py`` checks it).
+
+"Never settles" (the last sample of the record is outside the band) has one
+encoding per kind of value, and one in JSON:
+
+* integer arrays of settle samples hold :data:`NEVER`, an integer larger than
+  any record, so ``max``, ``sort`` and ``k <= k_star`` treat a response that
+  never settles as the worst one (never as a settled one);
+* a scalar result field (``int | None``) holds ``None``
+  (:func:`settle_index`, :func:`worst_settle`); Python refuses to compare
+  ``None``, so it cannot be hidden by a ``max`` either;
+* JSON holds ``null`` for both (:func:`settle_json`).
+
+The same encoding marks a designed ``k*`` that does not exist (no reference
+settles within the horizon).  Where it is used: ``SeekResult.settle_samples``
+/ ``model_settle`` / ``worst_settle_samples`` and ``CompareRow``'s settle
+samples are ``None``; ``PopulationSeek.settle_samples``, ``SeekTable.k_star``,
+``SeekTableCheck.settle_float``/``settle_int16`` and the seek sweep's stored
+integer columns hold ``NEVER``.  The profile and simulate sweep rows store
+``err.size`` beside an explicit ``settled`` flag (their tables are exported
+to int16 C headers, which ``NEVER`` does not fit); that count also sorts
+after every settled row.
+
+3 sigma
+-------
+:func:`sigma3` is the one 3 sigma: ``3 std(x)`` with ``ddof = 1`` (MATLAB
+``std``), which is also the atsumi2022 benchmark's definition
+(``Simulation_trackfollow.m``: ``3*std(yc)``) and the NSS one
+(``PES_PlotTD.m``).
 """
 
 from __future__ import annotations
 
 __all__ = [
+    "NEVER",
     "SETTLE_RTOL",
     "PESMetrics",
     "in_band",
@@ -20,14 +58,18 @@ __all__ = [
     "pes_metrics",
     "residual_pp",
     "settle_index",
+    "settle_indices",
+    "settle_json",
     "settle_time",
     "sigma3",
     "spectrum",
+    "worst_settle",
 ]
 
 import math
+import warnings
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Final
 
 import numpy as np
 from scipy import signal
@@ -56,7 +98,19 @@ active there), where solver round-off (feasibility tolerance 1e-9 on rows
 scaled to unit norm) decides the side; one part per million of the band
 absorbs it and is far below any physical resolution.  This is the only
 definition of "settled" in servoshape: the seek LP's verification, the
-sweep, the studies, compare and the CLI all call :func:`settle_index`.
+sweep, the studies, compare, population, firmware and the CLI all call
+:func:`settle_indices` (or its wrappers).
+"""
+
+NEVER: Final[int] = 2**62
+"""Settle sample of a response that never settles (integer arrays only).
+
+Larger than any record (the sample budget is far below it), so the order is
+right: ``max`` over a batch is ``NEVER`` when one response never settles,
+``sort`` puts it last and ``NEVER <= k_star`` is False.  ``2**62`` leaves
+headroom in ``int64``: ``NEVER + tolerance`` does not wrap.  Scalar result
+fields hold ``None`` instead and JSON holds ``null``: convert with
+:func:`settle_json` (never write ``NEVER`` itself to a file).
 """
 
 
@@ -80,12 +134,97 @@ def in_band(y: Any, target: Any, eps: Any) -> Array:
     return np.asarray(np.abs(v - np.asarray(target, dtype=float)) <= e * (1.0 + SETTLE_RTOL))
 
 
+def settle_indices(Y: Any, target: Any, eps: Any, *, axis: int = -1, start: int = 0) -> Array:
+    """Settle sample of every response of a batch: the one settle rule, vectorised.
+
+    Response ``i`` *settles at* ``k`` when it is inside the band
+    (:func:`in_band`, edge tolerance ``SETTLE_RTOL``) at ``k`` and at every
+    later sample of its record; the result is the first such ``k``, counted
+    from ``start`` (clipped at 0), or :data:`NEVER` when the last sample is
+    outside.  The last sample outside decides, so a response must be
+    simulated well past its settle.
+
+    Parameters
+    ----------
+    Y : array_like, shape (..., N, ...)
+        Responses; ``axis`` is time (``N`` samples), the other axes are the
+        batch.  NaN samples are outside the band.
+    target, eps : float or array_like
+        Final value and half-width of the band (``eps > 0``; ``inf``: no
+        band), units of ``Y``; broadcast against the batch shape (``Y``'s
+        shape without ``axis``): one value per response or one for all.
+    axis : int
+        The time axis of ``Y``.
+    start : int
+        Sample the command starts at (indices are counted from it).
+
+    Returns
+    -------
+    ndarray of int64, batch shape
+        Settle samples; :data:`NEVER` where a response never settles (an
+        empty record never settles).
+
+    Raises
+    ------
+    DimensionError
+        ``Y`` is a scalar, ``axis`` is out of range or ``target``/``eps`` do
+        not broadcast against the batch.
+    ParameterError
+        ``eps`` is not > 0 or ``target`` is not finite.
+
+    Examples
+    --------
+    >>> Y = [[0.0, 0.5, 0.95, 1.02, 0.99, 1.0], [0.0, 0.5, 1.0, 1.0, 1.0, 2.0]]
+    >>> k = settle_indices(Y, 1.0, 0.1)
+    >>> k.tolist(), bool(k[1] == NEVER), int(k.max()) == NEVER
+    ([2, 4611686018427387904], True, True)
+    >>> settle_indices(Y, [1.0, 2.0], [0.1, 1.5]).tolist()  # one band per response
+    [2, 1]
+    """
+    v = np.asarray(Y, dtype=float)
+    if v.ndim == 0:
+        msg = f"Y must have a time axis; got a scalar {v!r}; pass an array of samples"
+        raise DimensionError(msg)
+    ax = int(axis)
+    if not -v.ndim <= ax < v.ndim:
+        msg = f"axis must be in {-v.ndim}..{v.ndim - 1} for Y of shape {v.shape}; got {axis!r}"
+        raise DimensionError(msg)
+    v = np.moveaxis(v, ax, -1)
+    batch = v.shape[:-1]
+    t = np.asarray(target, dtype=float)
+    e = np.asarray(eps, dtype=float)
+    if not np.all(np.isfinite(t)):
+        msg = f"target must be finite; got {target!r}; pass the final value of the response"
+        raise ParameterError(msg)
+    if not np.all(e > 0):
+        msg = f"eps must be > 0 (a band half-width, inf: no band); got {eps!r}; pass e.g. 0.1"
+        raise ParameterError(msg)
+    try:
+        t = np.broadcast_to(t, batch)[..., None]
+        e = np.broadcast_to(e, batch)[..., None]
+    except ValueError:
+        msg = (
+            f"target (shape {np.shape(target)}) and eps (shape {np.shape(eps)}) must broadcast "
+            f"against the batch shape {batch} of Y {np.shape(Y)} (time axis {axis}); pass one "
+            "value per response or one for all"
+        )
+        raise DimensionError(msg) from None
+    n = v.shape[-1]
+    if n == 0:
+        return np.full(batch, NEVER, dtype=np.int64)
+    out = ~in_band(v, t, e)
+    after = n - np.argmax(out[..., ::-1], axis=-1)  # one past the last sample outside
+    k = np.where(out.any(axis=-1), after, 0) - int(start)
+    return np.where(out[..., -1], NEVER, np.maximum(k, 0)).astype(np.int64)
+
+
 def settle_index(y: Any, target: Any, eps: Any, *, start: int = 0) -> int | None:
     """First sample from which ``y`` stays inside the band to its end (``None`` if never).
 
-    Counted from ``start`` (the command's first sample).  ``y`` of shape
-    ``(N, n_y)`` settles when every output is inside.  The last sample
-    outside decides, so a response must be simulated well past its settle.
+    A thin wrapper of :func:`settle_indices` (time on axis 0): counted from
+    ``start`` (the command's first sample); ``y`` of shape ``(N, n_y)``
+    settles when every output is inside (the latest of the outputs), with
+    ``target``/``eps`` one value or one per output.
 
     Examples
     --------
@@ -94,15 +233,56 @@ def settle_index(y: Any, target: Any, eps: Any, *, start: int = 0) -> int | None
     >>> settle_index([0.0, 0.5, 2.0], 1.0, 0.1) is None
     True
     """
-    v = np.asarray(y, dtype=float)
-    inside = in_band(v, target, eps)
-    if inside.ndim > 1:
-        inside = np.all(inside.reshape(inside.shape[0], -1), axis=1)
-    if inside.size == 0 or not inside[-1]:
+    k = settle_indices(y, target, eps, axis=0, start=start)
+    worst = int(k.max()) if k.size else NEVER
+    return None if worst == NEVER else worst
+
+
+def worst_settle(settles: Any) -> int | None:
+    """The latest settle sample of several responses; ``None`` if one of them never settles.
+
+    Parameters
+    ----------
+    settles : iterable of int or None, or array of int
+        Settle samples: ``None`` (scalar fields) or :data:`NEVER` (arrays)
+        for a response that never settles.
+
+    Raises
+    ------
+    ParameterError
+        ``settles`` is empty (there is no worst of no response).
+
+    Examples
+    --------
+    >>> worst_settle([3, 7, 5]), worst_settle([3, None, 5]), worst_settle(np.array([3, NEVER]))
+    (7, None, None)
+    """
+    vals = np.asarray(settles, dtype=object).reshape(-1).tolist()
+    if not vals:
+        msg = "settles is empty; pass the settle sample of at least one response"
+        raise ParameterError(msg)
+    worst = max(NEVER if v is None else int(v) for v in vals)
+    return None if worst >= NEVER else worst
+
+
+def settle_json(settles: Any) -> Any:
+    """Settle samples for JSON: ``None`` (``null``) for never, plain ``int`` otherwise.
+
+    Accepts a scalar (int, ``None`` or :data:`NEVER`) or an array / nested
+    sequence of them; returns an ``int``/``None`` or a (nested) list.
+
+    Examples
+    --------
+    >>> settle_json(np.array([[2, NEVER], [0, 5]])), settle_json(NEVER), settle_json(None)
+    ([[2, None], [0, 5]], None, None)
+    """
+    if settles is None:
         return None
-    outside = np.flatnonzero(~inside)
-    last = int(outside[-1]) + 1 if outside.size else 0
-    return max(last - int(start), 0)
+    arr = np.asarray(settles, dtype=object)
+    if arr.ndim == 0:
+        v = arr.item()
+        return None if v is None or int(v) >= NEVER else int(v)
+    return [settle_json(v) for v in arr]
 
 
 def settle_time(
@@ -129,7 +309,11 @@ def settle_time(
     -------
     samples : int
         First sample (counted from ``start``) from which ``y`` stays inside;
-        ``N - start`` if the last sample is outside (never settles).
+        ``N - start`` if the last sample is outside (never settles), with a
+        ``DeprecationWarning``: that count reads as a settle sample, and the
+        next release returns ``(None, inf)`` instead.  Use
+        :func:`settle_index` (``None``) or :func:`settle_indices`
+        (:data:`NEVER`) to tell "never" apart.
     seconds : float
         ``samples * dt``.
 
@@ -142,8 +326,18 @@ def settle_time(
     e = check_positive("eps", eps)
     dt = check_positive("dt", dt, unit="s")
     k = settle_index(v, float(target), e, start=start)
-    n = max(v.size - int(start), 0) if k is None else k
-    return n, n * dt
+    if k is None:
+        n = max(v.size - int(start), 0)
+        warnings.warn(
+            f"settle_time: the response never settles (its last sample is outside the band "
+            f"+-{e:g}); the {n} samples returned are the record, not a settle sample, and the "
+            "next release returns (None, inf); use settle_index (None) or settle_indices "
+            "(NEVER) to tell 'never' apart",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return n, n * dt
+    return k, k * dt
 
 
 def residual_pp(y: Any, end: int, *, length: int | None = None) -> float:
@@ -286,7 +480,7 @@ def pes_metrics(
     return PESMetrics(
         nrpe_3sigma=nrpe_3s,
         rpe_pp=float(rpe.max() - rpe.min()),
-        pes_3sigma=3.0 * float(np.std(x, ddof=1)),
+        pes_3sigma=sigma3(x),
         tpe_pp=float(x.max() - x.min()),
         rpe=rpe,
         nrpe_sigma=nrpe_sig,

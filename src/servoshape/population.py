@@ -27,9 +27,10 @@ the sensitive modes as fixed scenarios.  :func:`population_bound` bounds from
 below the ``k*`` *any* command can reach on a fraction of the population
 (tuples of drawn drives, one LP each).
 
-HiGHS's ``time_limit`` counts an instance's whole run time, so it is renewed
-before every solve (without that, every solve after the first two minutes of a
-design returned "time limit reached" and ``k*`` ran to the horizon).
+Every LP is one :class:`~servoshape.seek.solvers.highs.HighsLP` with a
+deterministic work limit (simplex iterations, never wall seconds), so a design
+is the same on an idle and on a loaded machine; an LP stopped by the limit is
+"unknown (work limit reached)", never infeasible.
 """
 
 from __future__ import annotations
@@ -54,6 +55,7 @@ import itertools
 import logging
 import math
 import time
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -62,8 +64,9 @@ import numpy as np
 from scipy import optimize, special
 
 from .budget import check_bytes, check_count, check_samples
-from .errors import ParameterError, check_finite
+from .errors import ParameterError, SolverError, check_finite
 from .lti import ContinuousModel, c2d, modal_sum
+from .metrics import NEVER, settle_indices, worst_settle
 from .plants import Plant, resolve_plant
 
 Array = np.ndarray
@@ -279,7 +282,9 @@ class PopulationSeek:
         Fresh drives that settle in the full band by ``k_star``.
     settle_samples : ndarray, shape (n_verify,)
         Settle sample of each fresh drive (first sample from which it stays
-        in the band; ``-1``: never within the record).
+        in the band, :func:`servoshape.metrics.settle_indices`;
+        :data:`~servoshape.metrics.NEVER`: never within the record, the worst
+        value under ``max``; formerly ``-1``, which ``max`` hid).
     n_support : int
         Size of the compression set: the scenarios the LP was finally
         solved on (the design on them is the design on the whole pool).
@@ -318,7 +323,7 @@ class PopulationSeek:
             "n_design": self.n_design,
             "n_verify": self.n_verify,
             "fraction_settled": self.fraction_settled,
-            "worst_settle_samples": int(self.settle_samples.max())
+            "worst_settle_samples": worst_settle(self.settle_samples)  # null: one never settles
             if self.settle_samples.size
             else None,
             "n_support": self.n_support,
@@ -393,34 +398,41 @@ def simulate_batch(A: Array, B: Array, C: Array, u: Array) -> Array:
 def settle_samples(Y: Array, target: float, band: float) -> Array:
     """Per row of ``Y``: first sample from which it stays within ``target +- band``.
 
-    ``-1`` where the last sample is outside.
+    The one settle rule (:func:`servoshape.metrics.settle_indices`, edge
+    tolerance ``SETTLE_RTOL``).  Deprecated: ``-1`` where the last sample is
+    outside (with a ``DeprecationWarning``; ``max`` hides it); call
+    :func:`~servoshape.metrics.settle_indices`, which returns
+    :data:`~servoshape.metrics.NEVER` there.
 
     Examples
     --------
-    >>> settle_samples(np.array([[0.0, 0.9, 1.0], [0.0, 1.0, 0.0]]), 1.0, 0.2)
-    array([ 1, -1])
+    >>> settle_samples(np.array([[0.0, 0.9, 1.0], [0.0, 1.0, 1.0]]), 1.0, 0.2)
+    array([1, 1])
     """
-    out = np.abs(Y - target) > band
-    L = Y.shape[1]
-    any_out = out.any(axis=1)
-    last = L - 1 - np.argmax(out[:, ::-1], axis=1)
-    res = np.where(any_out, last + 1, 0)
-    res[out[:, -1]] = -1
-    return res.astype(int)
+    k = settle_indices(Y, target, band, axis=1)
+    if np.any(k == NEVER):
+        warnings.warn(
+            "population.settle_samples: -1 marks a row that never settles, which max() hides; "
+            "use servoshape.metrics.settle_indices (NEVER, the worst value) instead; "
+            "settle_samples is removed in the next release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+    return np.where(k == NEVER, -1, k)
 
 
 def _settle_chunk(
     models: list[ContinuousModel], dt: float, u: Array, target: float, band: float
 ) -> list[int]:
     A, B, C = discretize_many(models, dt)
-    return [int(v) for v in settle_samples(simulate_batch(A, B, C, u), target, band)]
+    return [int(v) for v in settle_indices(simulate_batch(A, B, C, u), target, band)]
 
 
 # --------------------------------------------------------------------------- scenario LP
 
 
 class _ScenarioLP:
-    """Persistent HiGHS feasibility LP of an open-loop seek over a growing scenario set.
+    """Persistent feasibility LP of an open-loop seek over a growing scenario set.
 
     Variables: the plant input ``u`` (``M``), and ``p(k) = R u - target`` for
     ``k0 <= k < N`` (``R``: the nominal rigid body, shared by every drive).
@@ -428,7 +440,10 @@ class _ScenarioLP:
     flexible part (its Markov parameters minus the rigid body's): the drives'
     rows differ in small entries only, so the LP stays well conditioned.
     Rows with ``k < k*`` are freed by bounds, so the bisection over ``k*``
-    only changes row bounds (warm starts).
+    only changes row bounds (warm starts).  One
+    :class:`~servoshape.seek.solvers.highs.HighsLP` (the package's LP layer:
+    warm -> cold -> interior point, ``work_limit`` simplex iterations per
+    attempt, a stop at the limit is "unknown", never infeasible).
     """
 
     def __init__(
@@ -441,47 +456,47 @@ class _ScenarioLP:
         u_max: float,
         v_max: float | None,
         ka: float,
-        time_limit: float,
+        work_limit: int | None = None,
         hold: bool = False,
     ) -> None:
-        from .seek.solvers.highs import quiet_highs
+        from .seek.solvers.highs import HighsLP
 
         self.M, self.N, self.k0 = M, N, k0
         self.hold, self.u_max = bool(hold), float(u_max)
         self.hr = h_rigid
-        self.h = quiet_highs()
-        self.h.setOptionValue("output_flag", False)
-        self.time_limit = float(time_limit)
-        import highspy
-
-        self.inf = float(highspy.kHighsInf)
-        self._optimal = highspy.HighsModelStatus.kOptimal
-        self._infeasible = highspy.HighsModelStatus.kInfeasible
-        h = self.h
-        h.addVars(M, np.full(M, -u_max), np.full(M, u_max))
         nP = N - k0
-        h.addVars(nP, np.full(nP, -self.inf), np.full(nP, self.inf))
+        rows, lo, hi = [], [], []
         if v_max is not None:
             V = np.tril(np.ones((M, M)), -1)[1:] * ka
-            self._add(V, np.full(M - 1, -v_max), np.full(M - 1, v_max))
-        self._add(np.ones((1, M)), np.zeros(1), np.zeros(1))  # the drive stops: sum u = 0
+            rows.append(np.hstack([V, np.zeros((M - 1, nP))]))
+            lo.append(np.full(M - 1, -v_max))
+            hi.append(np.full(M - 1, v_max))
+        rows.append(np.hstack([np.ones((1, M)), np.zeros((1, nP))]))  # the drive stops
+        lo.append(np.zeros(1))
+        hi.append(np.zeros(1))
         R = _toeplitz(h_rigid, N, M)[k0:]
-        self._add(np.hstack([R, -np.eye(nP)]), np.full(nP, target), np.full(nP, target))
-        self.base = int(h.getNumRow())
+        rows.append(np.hstack([R, -np.eye(nP)]))
+        lo.append(np.full(nP, target))
+        hi.append(np.full(nP, target))
+        self.lp = HighsLP(
+            np.vstack(rows),
+            lo=np.concatenate(lo),
+            hi=np.concatenate(hi),
+            clo=np.concatenate([np.full(M, -u_max), np.full(nP, -np.inf)]),
+            chi=np.concatenate([np.full(M, u_max), np.full(nP, np.inf)]),
+            check=False,
+            work_limit=work_limit,
+        )
+        self.base = int(self.lp.n_rows)
         self.n_scen = 0
         self.k: int | None = None
         self.band = 0.0
-
-    def _add(self, A: Array, lo: Array, hi: Array) -> None:
-        nr, nc = A.shape
-        starts = (np.arange(nr) * nc).astype(np.int32)
-        idx = np.tile(np.arange(nc, dtype=np.int32), nr)
-        self.h.addRows(nr, lo, hi, nr * nc, starts, idx, np.ascontiguousarray(A).ravel())
+        self.limit_hit = False
 
     def add(self, h_markov: Array) -> None:
         nP = self.N - self.k0
         F = _toeplitz(h_markov - self.hr, self.N, self.M)[self.k0 :]
-        self._add(np.hstack([F, np.eye(nP)]), np.full(nP, -self.inf), np.full(nP, self.inf))
+        self.lp.add_rows(np.hstack([F, np.eye(nP)]), np.full(nP, -np.inf), np.full(nP, np.inf))
         self.n_scen += 1
         self.k = None
 
@@ -489,35 +504,32 @@ class _ScenarioLP:
         nP = self.N - self.k0
         if self.k != k or self.band != band:
             on = np.arange(self.k0, self.N) >= k
-            lo = np.where(on, -band, -self.inf)
-            hi = np.where(on, band, self.inf)
-            for j in range(self.n_scen):
-                r0 = self.base + j * nP
-                rows = np.arange(r0, r0 + nP, dtype=np.int32)
-                self.h.changeRowsBounds(nP, rows, lo, hi)
+            lo = self.lp.lo.copy()
+            hi = self.lp.hi.copy()
+            scen = np.tile(on, self.n_scen)
+            lo[self.base :] = np.where(scen, -band, -np.inf)
+            hi[self.base :] = np.where(scen, band, np.inf)
+            self.lp.set_row_bounds(lo, hi)
             if self.hold:  # the command ends by k*: u(j) = 0 for j >= k
-                cols = np.arange(self.M, dtype=np.int32)
-                ub = np.where(cols < k, self.u_max, 0.0)
-                self.h.changeColsBounds(self.M, cols, -ub, ub)
+                ub = np.where(np.arange(self.M) < k, self.u_max, 0.0)
+                self.lp.set_col_bounds(
+                    np.concatenate([-ub, np.full(nP, -np.inf)]),
+                    np.concatenate([ub, np.full(nP, np.inf)]),
+                )
             self.k, self.band = k, band
-        t0 = time.perf_counter()
-        # HiGHS's time limit counts the instance's whole run time: renew it per solve
-        self.h.setOptionValue("time_limit", self.h.getRunTime() + self.time_limit)
-        self.h.run()
-        st = self.h.getModelStatus()
+        res = self.lp.solve()
         _log.debug(
-            "scenario LP k=%d band=%g scenarios=%d: %s in %.2f s",
+            "scenario LP k=%d band=%g scenarios=%d: %s, %d iterations",
             k,
             band,
             self.n_scen,
-            self.h.modelStatusToString(st),
-            time.perf_counter() - t0,
+            res.status,
+            res.iterations,
         )
-        if st == self._optimal:
-            return "feasible", np.asarray(self.h.getSolution().col_value)[: self.M].copy()
-        if st == self._infeasible:
-            return "infeasible", None
-        return "unknown", None
+        self.limit_hit = self.limit_hit or res.limit_reached
+        if res.state == "feasible" and res.x is not None:
+            return "feasible", res.x[: self.M].copy()
+        return res.state, None
 
 
 def _check_target(target: float, settle_band: float | None) -> None:
@@ -551,8 +563,11 @@ def _rigid_samples(target: float, u_max: float, v_max: float | None, ka: float) 
 
 
 def _toeplitz(h: Array, N: int, M: int) -> Array:
-    idx = np.arange(N)[:, None] - np.arange(M)[None, :]
-    return np.where(idx >= 0, h[np.clip(idx, 0, None)], 0.0)
+    """``(N, M)`` lower-triangular Toeplitz matrix of one SISO Markov sequence ``h``."""
+    from .seek.prediction import toeplitz
+
+    out: Array = toeplitz(np.asarray(h, dtype=float)[:N, None, None], N, M)[0]
+    return out
 
 
 def _min_k(
@@ -561,34 +576,44 @@ def _min_k(
     """Smallest ``k`` in ``(lo, hi]`` the LP finds feasible (monotone in ``k``).
 
     Gallops up from ``lo + 1`` (steps 1, 2, 4, ...: a round of the cutting
-    plane moves ``k*`` by a few samples), then bisects the last step.  An
-    unresolved solve counts as infeasible (a design must be shown feasible),
-    or with ``unknown_feasible`` as feasible (a lower bound must be proven;
-    ``x`` is then empty).
+    plane moves ``k*`` by a few samples), then bisects the last step
+    (:func:`~servoshape.seek.search.smallest_feasible`).  An unresolved solve
+    (a work limit reached) counts as not shown feasible (a design must be
+    shown feasible), or with ``unknown_feasible`` as feasible (a lower bound
+    must be proven; ``x`` is then empty).
     """
-    prev, step = lo, 1
-    empty = np.zeros(0)
-    while True:
-        c = min(lo + step, hi)
-        state, x = lp.feasible(c, band)
-        if state == "unknown" and unknown_feasible:
-            state, x = "feasible", empty
-        if state == "feasible" and x is not None:
-            best, best_x = c, x
-            break
-        if c >= hi:
-            return None
-        prev, step = c, 2 * step
-    while best - prev > 1:
-        c = (prev + best) // 2
-        state, x = lp.feasible(c, band)
-        if state == "unknown" and unknown_feasible:
-            state, x = "feasible", empty
-        if state == "feasible" and x is not None:
-            best, best_x = c, x
-        else:  # infeasible, or unknown (taken as not shown feasible)
-            prev = c
-    return best, best_x
+    from .seek.search import smallest_feasible
+
+    def test(k: int) -> tuple[str, Array | None]:
+        state, x = lp.feasible(k, band)
+        return state, (np.zeros(0) if x is None else x)
+
+    got = smallest_feasible(
+        test,
+        lo,
+        hi,
+        start="bottom",
+        unknown="feasible" if unknown_feasible else "infeasible",
+    )
+    if got.k is None:
+        return None
+    return got.k, got.x
+
+
+def _lp_work(lp_time_limit: float | None, lp_work_limit: int | None) -> int | None:
+    """The LP work limit; ``lp_time_limit`` (seconds) is deprecated and ignored."""
+    if lp_time_limit is not None:
+        warnings.warn(
+            "lp_time_limit (seconds) is deprecated and ignored: wall-clock limits made "
+            "answers depend on machine load; pass lp_work_limit (simplex iterations per "
+            "LP attempt)",
+            DeprecationWarning,
+            stacklevel=3,
+        )
+    if lp_work_limit is not None and int(lp_work_limit) < 1:
+        msg = f"lp_work_limit must be >= 1 simplex iteration; got {lp_work_limit!r}"
+        raise ParameterError(msg)
+    return None if lp_work_limit is None else int(lp_work_limit)
 
 
 def scenario_seek(
@@ -608,10 +633,11 @@ def scenario_seek(
     workers: int = 1,
     scheduler: str | None = None,
     tail: int = 3000,
-    lp_time_limit: float = 120.0,
+    lp_time_limit: float | None = None,
     hold: bool = True,
     corners: Sequence[int] | str = (),
     corner_threshold: float = 10.0,
+    lp_work_limit: int | None = None,
 ) -> PopulationSeek:
     """Design one open-loop seek for a drive population; verify it on fresh drives.
 
@@ -656,8 +682,12 @@ def scenario_seek(
         Verify on this dask scheduler instead.
     tail : int
         Samples simulated after ``N`` to judge settling.
-    lp_time_limit : float
-        Seconds per LP solve (HiGHS).
+    lp_time_limit : float, optional
+        Deprecated and ignored (wall seconds); use ``lp_work_limit``.
+    lp_work_limit : int, optional
+        Simplex iterations per LP attempt (default: the LP layer's, about 10
+        per row and column).  A deterministic limit: a design stopped by it
+        says "unknown (work limit reached)", never infeasible.
     hold : bool
         The command ends by ``k*`` (``u(k) = 0`` for ``k >= k*``, as
         ``seek(..., hold_from_settle=True)``): the seek is over at ``k*``.
@@ -694,6 +724,7 @@ def scenario_seek(
             msg = f"{name} must be >= 1; got {v!r}; pass a positive count"
             raise ParameterError(msg)
     _check_target(target, settle_band)
+    work = _lp_work(lp_time_limit, lp_work_limit)
     if not 0.0 <= margin < 1.0:
         msg = f"margin must be in [0, 1) (a band tightening); got {margin!r}"
         raise ParameterError(msg)
@@ -728,10 +759,30 @@ def scenario_seek(
 
     A0, B0, C0 = discretize_many([plant.nominal], dt)
     h_nom = markov(A0, B0, C0)[0]
-    lp_nom = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit, hold)
+    # a proof before any LP: |y(k)| <= u_max sum_j |h(j)| for every input |u| <= u_max
+    # (seek.precheck's reach bound), so the nominal drive cannot reach the band by N
+    reach = u_max * float(np.sum(np.abs(h_nom)))
+    if reach * (1.0 + 1e-3) < abs(target) - eps:
+        msg = (
+            f"u_max={u_max:g} cannot move the nominal drive {abs(target):g} (less the band "
+            f"{eps:g}): by the reach bound |y(k)| <= u_max * sum |h(j)| no input gets further "
+            f"than {reach:.3g} in the N={N} samples of the design; pass a longer "
+            f"control_horizon or a u_max >= {u_max * (abs(target) - eps) / reach * 1.002:.3g}"
+            if reach > 0
+            else f"u_max={u_max:g}: the nominal drive does not respond within N={N} samples"
+        )
+        raise ParameterError(msg)
+    lp_nom = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, work, hold)
     lp_nom.add(h_nom)
     got = _min_k(lp_nom, k0, M, eps)
     if got is None:
+        if lp_nom.limit_hit:
+            msg = (
+                f"scenario_seek: the nominal seek of {target:g} is unknown (work limit "
+                f"reached) within control_horizon={M}: an LP stopped at "
+                f"{lp_nom.lp.work_limit} simplex iterations; pass a larger lp_work_limit"
+            )
+            raise SolverError(msg)
         msg = (
             f"scenario_seek: the nominal seek of {target:g} is not feasible within "
             f"control_horizon={M}; pass a longer control_horizon"
@@ -754,7 +805,7 @@ def scenario_seek(
     Hp = markov(Ap, Bp, Cp)
     band_d = (1.0 - margin) * eps
     working: list[int] = []
-    lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit, hold)
+    lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, work, hold)
     lp.add(h_nom)
     for h in Hc:
         lp.add(h)
@@ -788,13 +839,20 @@ def scenario_seek(
             Hp = markov(Ap, Bp, Cp)
             if corner_models:
                 Hc = markov(*discretize_many(corner_models, dt))
-            lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, lp_time_limit, hold)
+            lp = _ScenarioLP(h_rigid, M, N, k0, target, u_max, v_max, ka, work, hold)
             lp.add(Hn[0])
             for h in Hc:
                 lp.add(h)
             for i in working:
                 lp.add(Hp[i])
             got = _min_k(lp, lo, M, band_d)
+        if got is None and lp.limit_hit:
+            msg = (
+                f"scenario_seek: unknown (work limit reached): an LP over the "
+                f"{len(working)} working scenarios stopped at {lp.lp.work_limit} simplex "
+                "iterations; pass a larger lp_work_limit"
+            )
+            raise SolverError(msg)
         if got is None:
             msg = (
                 f"scenario_seek: no input of {M} samples keeps the {len(working)} working "
@@ -807,8 +865,8 @@ def scenario_seek(
         k, x = got
         u[:M] = x
         # LP rows hold to its feasibility tolerance: judge with a hair above band_d
-        s_pool = settle_samples(simulate_batch(Ap, Bp, Cp, u), target, band_d + 1e-6 * eps)
-        bad_all = np.flatnonzero((s_pool < 0) | (s_pool > k))
+        s_pool = settle_indices(simulate_batch(Ap, Bp, Cp, u), target, band_d + 1e-6 * eps)
+        bad_all = np.flatnonzero(s_pool > k)  # NEVER > k
         bad = np.array([i for i in bad_all if i not in working], dtype=int)
         rounds.append(
             {
@@ -846,7 +904,7 @@ def scenario_seek(
         settles = _settle_chunk(fresh, dt, u, target, eps)
     verify_s = time.perf_counter() - t1
     s_arr = np.asarray(settles, dtype=int)
-    ok = (s_arr >= 0) & (s_arr <= k)
+    ok = s_arr <= k  # NEVER > k
     n_s = len(working)
     return PopulationSeek(
         k_star=int(k),
@@ -936,7 +994,8 @@ def population_bound(
     seed: int = 2,
     control_horizon: int | None = None,
     tail_rows: int = 250,
-    lp_time_limit: float = 120.0,
+    lp_time_limit: float | None = None,
+    lp_work_limit: int | None = None,
 ) -> PopulationBound:
     """Lower bound on the settle sample any one input can reach on a fraction of drives.
 
@@ -964,8 +1023,9 @@ def population_bound(
         The command ends by ``k`` (as :func:`scenario_seek`'s default).
     seed : int
         Tuple draws (distinct from the design's ``seed`` and ``seed + 1``).
-    control_horizon, tail_rows, lp_time_limit
-        As :func:`scenario_seek`.
+    control_horizon, tail_rows, lp_time_limit, lp_work_limit
+        As :func:`scenario_seek` (an LP stopped by the work limit counts as
+        feasible here: the bound stays valid).
 
     Returns
     -------
@@ -990,6 +1050,7 @@ def population_bound(
             msg = f"{name} must be >= 1; got {v!r}; pass a positive count"
             raise ParameterError(msg)
     _check_target(target, settle_band)
+    work = _lp_work(lp_time_limit, lp_work_limit)
     if not 0.0 < coverage < 1.0:
         msg = f"coverage must be in (0, 1) (a fraction of drives); got {coverage!r}"
         raise ParameterError(msg)
@@ -1019,7 +1080,7 @@ def population_bound(
     H = _markov(*discretize_many(draws, float(plant.input_dt)), N)
     ks = []
     for j in range(n):
-        lp = _ScenarioLP(h_rigid, M, N, k0, float(target), u_max, v_max, ka, lp_time_limit, hold)
+        lp = _ScenarioLP(h_rigid, M, N, k0, float(target), u_max, v_max, ka, work, hold)
         for h in H[j * m : (j + 1) * m]:
             lp.add(h)
         got = _min_k(lp, k0, M, eps, unknown_feasible=True)
@@ -1106,7 +1167,7 @@ def _dask_map(
             return list(client.gather(client.map(task, chunks, pure=False)))
     with (
         LocalCluster(
-            n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=None
+            n_workers=int(workers), threads_per_worker=1, processes=True, dashboard_address=":0"
         ) as cluster,
         Client(cluster) as client,
     ):

@@ -25,12 +25,12 @@ slower).  Prepared decompositions are kept in a small LRU cache keyed by the
 bytes of ``(A, B, C, D)``, so repeated calls on one model skip preparation.
 
 The NSS-type closed loops (multirate benchmark loop, the track-following
-evaluation) are built on this engine in :mod:`servoshape.track_following`.
+evaluation) are built on this engine in :mod:`servoshape.loops.track_following`.
 """
 
 from __future__ import annotations
 
-__all__ = ["simulate", "simulate_many"]
+__all__ = ["simulate", "simulate_many", "uses_fallback"]
 
 import cmath
 import hashlib
@@ -461,7 +461,7 @@ def _run_block(blk: _Block, U: Array, x0: Array | None) -> Array:
     for j in range(N):
         X[:, j] = x
         x = blk.A @ x + Bu[:, j]
-    return blk.C @ X
+    return np.asarray(blk.C @ X)
 
 
 def _loop(model: DiscreteModel, U: Array, x0: Array | None) -> Array:
@@ -689,6 +689,21 @@ def simulate(model: DiscreteModel, u: Any, *, x0: Any = None) -> Array:
     """
     U, X0 = _check_inputs(model, u, x0)
     return np.ascontiguousarray(_run(_prepared(model), U, X0).T)
+
+
+def uses_fallback(model: DiscreteModel) -> bool:
+    """Whether :func:`simulate` runs ``model`` by the plain state recursion (a diagnostic).
+
+    The exact block-diagonal path is refused for models whose modal
+    decomposition fails its impulse-response check (defective or badly
+    conditioned eigenvectors); those run by the slower, always-exact loop.
+
+    Examples
+    --------
+    >>> uses_fallback(DiscreteModel([[0.5]], [[1.0]], [[1.0]], [[0.0]], 1.0))
+    False
+    """
+    return bool(_prepared(model).fallback)
 
 
 def simulate_many(models: Sequence[DiscreteModel], u: Any, *, x0: Any = None) -> Array:

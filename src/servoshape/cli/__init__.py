@@ -18,12 +18,18 @@ code  meaning
 143   terminated (SIGTERM)
 ====  ==============================================================
 
-Output files are all-or-nothing: a failing command leaves none of its
-outputs behind (:func:`servoshape._io.output_set`).
+Output files are all-or-nothing: every command runs inside
+:func:`servoshape._io.staged_outputs`, and its files (``--out``, ``--plot``)
+are committed only when it ends with status 0 -- a bad input, an error, an
+interrupt or a result the command calls failed (unstable, infeasible,
+unverified) leaves none of its outputs behind.  Sweeps and reports write
+through :func:`servoshape._io.unstaged` (a sweep's stored parts persist; a
+report reads back what it wrote).
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import signal
 import threading
@@ -34,6 +40,7 @@ from typing import Any
 
 import typer
 
+from .._io import OutputSet, staged_outputs
 from ..errors import ServoshapeError
 from . import (
     _compare,
@@ -60,6 +67,7 @@ from ._common import (
     Terminated,
     echo_err,
     ensure_encodable_streams,
+    stdout_error,
 )
 
 __all__ = ["app", "main"]
@@ -168,10 +176,21 @@ def main(argv: list[str] | None = None) -> int:
     """
     ensure_encodable_streams()
     try:
-        with _signals_raise():
-            return _run(argv)
+        with _signals_raise(), staged_outputs() as files:
+            code = _run(argv)
+            return _commit(files) if code == 0 else code  # a failed command leaves no file
     except KeyboardInterrupt as exc:  # a signal that arrived outside the command
         return _interrupt_code(exc)
+
+
+def _commit(files: OutputSet) -> int:
+    """Commit the files a successful command staged (every ``--out``); 2 if that fails."""
+    try:
+        files.commit()
+    except ServoshapeError as exc:
+        echo_err(f"error: {exc}")
+        return EXIT_FAILED
+    return 0
 
 
 def _run(argv: list[str] | None) -> int:
@@ -208,6 +227,9 @@ def _run(argv: list[str] | None) -> int:
 
         if exc.filename is not None:
             echo_err(f"error: {os_error_message(exc.filename, exc, 'use')}")
+            return EXIT_FAILED
+        if exc.errno in (errno.EPIPE, errno.ENOSPC, errno.EDQUOT):  # stdout, outside emit
+            echo_err(f"error: {stdout_error(exc)}")
             return EXIT_FAILED
         echo_err(f"error: {type(exc).__name__}: {exc} (set SERVOSHAPE_DEBUG=1 for a traceback)")
         return EXIT_INTERNAL

@@ -21,15 +21,24 @@ code  meaning
 A command reports a failed result with ``emit(data, as_json, human, ok=False,
 failure="why")``: the data are printed as usual, then :class:`ResultFailed`
 is raised, which :func:`servoshape.cli.main` turns into the one-line reason
-and the exit code.  Outputs (``--out``) are written only for a result that
-succeeded: stage them in :func:`servoshape._io.output_set` and emit the
-failure before committing.
+and the exit code.  Outputs (``--out``, ``--plot``) are written only for a
+result that succeeded: :func:`servoshape.cli.main` runs every command inside
+:func:`servoshape._io.staged_outputs`, so every file written through
+:mod:`servoshape._io` (``export_arrays``, firmware headers, ``write_json``,
+figures) is staged and committed only when the command ends with status 0.
+A command still should not build outputs for a result it calls failed (no
+firmware for an unstable loop); files that must persist at once (sweep
+parts, reports read back) go through :func:`servoshape._io.unstaged`.
+Errors writing standard output (a full disk, a closed pipe) are one line
+(:func:`stdout_error`), exit 2.
 """
 
 from __future__ import annotations
 
 import codecs
+import contextlib
 import json
+import math
 import sys
 import tomllib
 import typing
@@ -41,7 +50,7 @@ import pydantic
 import typer
 
 from .._io import read_text, to_jsonable
-from ..errors import ConfigError
+from ..errors import ConfigError, ParameterError, PathError
 
 __all__ = [
     "CLICK_ERRORS",
@@ -55,10 +64,13 @@ __all__ = [
     "JsonOpt",
     "ResultFailed",
     "Terminated",
+    "check_band_below_distance",
+    "check_seed",
     "echo_err",
     "emit",
     "ensure_encodable_streams",
     "resolve_config",
+    "stdout_error",
 ]
 
 EXIT_OK = 0
@@ -134,6 +146,66 @@ def echo_err(message: str) -> None:
     sys.stderr.flush()
 
 
+SEED_MAX = 2**32 - 1  # numpy's legacy seeds and SeedSequence words are 32-bit
+
+
+def check_seed(option: str, value: Any, *, offsets: int = 0) -> int | None:
+    """An integer seed in ``0 .. 2**32 - 1 - offsets`` (``None`` passes: a fresh seed).
+
+    ``offsets`` reserves room for the derived seeds ``seed + 1 .. seed + offsets``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``option``, the range and the value received.
+
+    Examples
+    --------
+    >>> check_seed("--seed", 7)
+    7
+    """
+    if value is None:
+        return None
+    top = SEED_MAX - int(offsets)
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= top:
+        msg = (
+            f"{option} must be an integer seed in 0..{top}"
+            + (f" (seed + {offsets} is used too)" if offsets else "")
+            + f"; got {value!r}; e.g. {option} 0"
+        )
+        raise ParameterError(msg)
+    return int(value)
+
+
+def check_band_below_distance(band: Any, distance: Any, *, source: str = "--settle-band") -> None:
+    """Refuse a settle band at least as wide as the seek (it starts settled: nothing to show).
+
+    Both in output units; ``source`` names where the band came from (the
+    option, or the plant's ``[seek]`` settings).  Non-finite or non-positive
+    values are left to the commands' own checks.
+
+    Raises
+    ------
+    ParameterError
+        When ``band >= |distance|``.
+
+    Examples
+    --------
+    >>> check_band_below_distance(0.1, 2e4)
+    """
+    try:
+        b, d = float(band), abs(float(distance))
+    except (TypeError, ValueError):
+        return
+    if math.isfinite(b) and math.isfinite(d) and b > 0 and d > 0 and not b < d:
+        msg = (
+            f"{source} {b:g} must be smaller than the seek --distance {d:g} (a seek that "
+            "starts inside its settle band has nothing to settle); pass a narrower "
+            "--settle-band or a longer --distance"
+        )
+        raise ParameterError(msg)
+
+
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
 ConfigOpt = Annotated[
     Path | None,
@@ -182,13 +254,43 @@ def emit(
     """
     if not ok and isinstance(data, dict) and "status" not in data:
         data = {**data, "status": "failed"}
-    if as_json or human is None:
-        sys.stdout.write(json.dumps(to_jsonable(data)) + "\n")
+    try:
+        if as_json or human is None:
+            sys.stdout.write(json.dumps(to_jsonable(data)) + "\n")
+        else:
+            human()
         sys.stdout.flush()
-    else:
-        human()
+    except OSError as exc:  # a full disk or a closed pipe behind stdout
+        raise stdout_error(exc) from exc
     if not ok:
         raise ResultFailed(failure or "the result failed (see its status)", code=code, data=data)
+
+
+def stdout_error(exc: OSError) -> PathError:
+    """The one-line error for a failed write on standard output (ENOSPC, EPIPE, EIO).
+
+    Standard output is pointed at ``/dev/null`` afterwards, so that the
+    interpreter's final flush cannot print a second error.
+    """
+    import errno
+    import os
+
+    from .._io import os_error_message
+
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, sys.stdout.fileno())
+        os.close(null)
+    if exc.errno == errno.EPIPE:
+        text = (
+            "cannot write standard output: the reading end of the pipe was closed; "
+            "read the whole output or write it to a file (--out / > FILE)"
+        )
+    else:
+        text = os_error_message("standard output", exc).replace(
+            "choose a writable path", "redirect the output elsewhere"
+        )
+    return PathError(text, path="<stdout>")
 
 
 _ASCII = {

@@ -35,7 +35,11 @@ def compare_cmd(
     ] = None,
     settle_band: Annotated[
         float | None,
-        typer.Option("--settle-band", help="Half-width of the settle band (tracks), default 0.1."),
+        typer.Option(
+            "--settle-band",
+            help="Half-width of the settle band (output units, < --distance; default: the "
+            "plant's [seek] settings).",
+        ),
     ] = None,
     no_variants: Annotated[
         bool,
@@ -114,7 +118,15 @@ def compare_cmd(
         for f in files:
             con.print(f"wrote {f}")
 
-    emit(res.to_dict(), bool(p["json_out"]), human)
+    # the seek that was compared (the band may be the plant's default), then the table
+    data = {
+        "plant": res.plant,
+        "distance": res.distance,
+        "settle_band": res.settle_band,
+        **res.to_dict(),
+        "files": files,
+    }
+    emit(data, bool(p["json_out"]), human)
 
 
 def register(app: typer.Typer) -> None:

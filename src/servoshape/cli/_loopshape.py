@@ -9,12 +9,14 @@ from typing import Annotated, Any
 
 import typer
 
-from ..errors import ParameterError
+from ..errors import ParameterError, ServoshapeError, check_positive
 from ..export import export_arrays
-from ..loopshape import LoopshapeAnalysis, QDesign, design_q
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ..loopshape import LoopshapeAnalysis, QDesign, analyse_baseline, design_q
+from ._common import ConfigOpt, JsonOpt, echo_err, emit, resolve_config
 
-__all__ = ["register"]
+__all__ = ["margin_warnings", "register"]
+
+DEFAULT_FS = 26400.0  # Hz, the NSS benchmark's controller rate (without --plant)
 
 
 def _plots(out: Path, q: QDesign, analysis: LoopshapeAnalysis | None) -> list[str]:
@@ -46,6 +48,67 @@ def _db(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:.2f}"
 
 
+#: default thresholds of the margin warnings: GM (dB), PM (deg), peak |S| (dB)
+MIN_GAIN_MARGIN_DB = 6.0
+MIN_PHASE_MARGIN_DEG = 30.0
+MAX_SENSITIVITY_PEAK_DB = 6.0
+
+
+def margin_warnings(
+    analysis: LoopshapeAnalysis,
+    *,
+    min_gain_margin_db: float = MIN_GAIN_MARGIN_DB,
+    min_phase_margin_deg: float = MIN_PHASE_MARGIN_DEG,
+    max_sensitivity_peak_db: float = MAX_SENSITIVITY_PEAK_DB,
+) -> list[str]:
+    """One line per margin of the loop with ``Q`` beyond its threshold (worst stable case).
+
+    The gain margin (dB), phase margin (deg) and peak ``|S|`` (dB) of every
+    case that is stable with ``Q`` (the nominal loop first) are compared with
+    the thresholds; each violated margin gives one line with its worst value,
+    the case, the nominal value before ``Q``, the option and the fix.
+
+    Parameters
+    ----------
+    analysis : LoopshapeAnalysis
+        The design on its baseline loop.
+    min_gain_margin_db, min_phase_margin_deg, max_sensitivity_peak_db : float
+        Thresholds (dB, deg, dB).
+
+    Returns
+    -------
+    list of str
+        Empty when every margin is within its threshold.
+    """
+    stable = [i for i, a in enumerate(analysis.after) if a.stable]
+    checks = (
+        ("gain margin", "gain_margin_db", "dB", min_gain_margin_db, "--min-gain-margin", False),
+        (
+            "phase margin",
+            "phase_margin_deg",
+            "deg",
+            min_phase_margin_deg,
+            "--min-phase-margin",
+            False,
+        ),
+        ("peak |S|", "peak_s_db", "dB", max_sensitivity_peak_db, "--max-sensitivity-peak", True),
+    )
+    lines = []
+    for what, key, unit, limit, opt, is_max in checks:
+        values = [(float(getattr(analysis.after[i], key)), i) for i in stable]
+        values = [(v, i) for v, i in values if not math.isnan(v)]
+        if not values:
+            continue
+        value, i = max(values) if is_max else min(values)
+        if (value > limit) if is_max else (value < limit):
+            before = float(getattr(analysis.before[i], key))
+            lines.append(
+                f"{what} {value:.2f} {unit} {'>' if is_max else '<'} {limit:g} {unit} ({opt}) "
+                f"on case {analysis.labels[i]!r} ({_db(before)} {unit} there before Q)"
+            )
+    return lines
+
+
 def loopshape(
     ctx: typer.Context,
     band: Annotated[
@@ -53,7 +116,14 @@ def loopshape(
     ] = None,
     alpha: Annotated[float, typer.Option("--alpha", help="Pole radius alpha in (0, 1).")] = 0.945,
     delay: Annotated[int, typer.Option("--delay", help="Delay m in samples (>= 1).")] = 1,
-    fs: Annotated[float, typer.Option("--fs", help="Sample rate in Hz.")] = 26400.0,
+    fs: Annotated[
+        float | None,
+        typer.Option(
+            "--fs",
+            help="Sample rate in Hz (default: the plant's controller rate with --plant, "
+            "else 26400; a --fs that differs from the plant's is refused).",
+        ),
+    ] = None,
     b0: Annotated[
         str, typer.Option("--b0", help="Fixed zeros, e.g. 1+z^-1, 1-z^-2, notch:FREQ:BETA.")
     ] = "1",
@@ -74,32 +144,111 @@ def loopshape(
         Path | None,
         typer.Option("--out", help="Write Q and K coefficients (.csv, .npz, .json or .h)."),
     ] = None,
+    min_gain_margin: Annotated[
+        float,
+        typer.Option(
+            "--min-gain-margin",
+            help="Warn (JSON warnings, stderr) when a stable case's gain margin with Q is "
+            "below this (dB).",
+        ),
+    ] = MIN_GAIN_MARGIN_DB,
+    min_phase_margin: Annotated[
+        float,
+        typer.Option(
+            "--min-phase-margin",
+            help="Warn when a stable case's phase margin with Q is below this (deg).",
+        ),
+    ] = MIN_PHASE_MARGIN_DEG,
+    max_sensitivity_peak: Annotated[
+        float,
+        typer.Option(
+            "--max-sensitivity-peak",
+            help="Warn when a stable case's peak |S| with Q is above this (dB).",
+        ),
+    ] = MAX_SENSITIVITY_PEAK_DB,
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> None:
-    """Design a band-limited Q filter from the Diophantine equation (Chen et al. 2013)."""
+    """Design a band-limited Q filter from the Diophantine equation (Chen et al. 2013).
+
+    With --plant the loop with Q is analysed on every case of the plant: an
+    unstable nominal loop is a failed result (exit 2, nothing written), and
+    margins beyond --min-gain-margin / --min-phase-margin /
+    --max-sensitivity-peak are warned about (one line each on stderr and in
+    the JSON "warnings").
+    """
     opts = resolve_config(ctx, config, loopshape)
     bands = opts["band"]
     if not bands:
         msg = "--band: give at least one band centre in Hz, e.g. --band 880 --band 1600"
         raise ParameterError(msg)
-    q = design_q(
-        list(bands),
-        opts["alpha"],
-        opts["delay"],
-        opts["fs"],
-        b0=opts["b0"],
-        bandpass=opts["bandpass"],
-        gain=opts["gain"],
-    )
-    analysis: LoopshapeAnalysis | None = None
-    loop = None
+    thresholds = {}
+    for opt, key, unit in (
+        ("--min-gain-margin", "min_gain_margin", "dB"),
+        ("--min-phase-margin", "min_phase_margin", "deg"),
+        ("--max-sensitivity-peak", "max_sensitivity_peak", "dB"),
+    ):
+        value = float(opts[key])
+        if not math.isfinite(value):
+            msg = f"{opt} must be a finite number ({unit}); got {value!r}; e.g. {opt} 6"
+            raise ParameterError(msg)
+        thresholds[key] = value
+    base = None
+    fs = opts["fs"]
+    if fs is not None:
+        fs = check_positive("--fs", fs, unit="Hz")
     if opts["plant"] is not None:
-        from ..plants.nss_loop import baseline_loop
+        from ..loops.nss import baseline_loop
 
         base = baseline_loop(opts["plant"])
-        analysis = base.analyse(q)
+        if fs is None:
+            fs = base.fs
+        elif abs(fs - base.fs) > 1e-6 * base.fs:
+            msg = (
+                f"--fs {fs:g} Hz: plant {base.name!r} runs its controller at {base.fs:g} Hz "
+                f"(dt = {1.0 / base.fs:g} s); omit --fs (the plant's rate is used) or pass "
+                f"--fs {base.fs:g}"
+            )
+            raise ParameterError(msg)
+    if fs is None:
+        fs = DEFAULT_FS
+    try:
+        q = design_q(
+            list(bands),
+            opts["alpha"],
+            opts["delay"],
+            fs,
+            b0=opts["b0"],
+            bandpass=opts["bandpass"],
+            gain=opts["gain"],
+        )
+    except ServoshapeError as exc:
+        text = " ".join(str(exc).split())
+        if "--" in text:  # already names the option
+            raise
+        msg = (
+            f"--band {list(bands)} Hz, --alpha {opts['alpha']!r}, --delay {opts['delay']}, "
+            f"--fs {fs:g} Hz: {text}"
+        )
+        if not isinstance(exc, ParameterError):  # the design failed its verification
+            msg += "; move --alpha toward 0.9-0.99 and the bands into (0, fs/2), above fs * 1e-6"
+        raise ParameterError(msg) from exc
+    analysis: LoopshapeAnalysis | None = None
+    loop = None
+    if base is not None:
+        analysis = analyse_baseline(base, q)
         loop = base.loop(q)
+    unstable = analysis is not None and not analysis.stable
+    warnings = (
+        []
+        if analysis is None or unstable
+        else margin_warnings(
+            analysis,
+            min_gain_margin_db=thresholds["min_gain_margin"],
+            min_phase_margin_deg=thresholds["min_phase_margin"],
+            max_sensitivity_peak_db=thresholds["max_sensitivity_peak"],
+        )
+    )
     att = q.attenuation_db()
     data: dict[str, Any] = {
         **q.to_dict(),
@@ -107,12 +256,18 @@ def loopshape(
         "max_amplification_db": q.verification["max_amplification_db"],
         "stable": None if analysis is None else analysis.stable,
         "robust_all_variants": None if analysis is None else analysis.robust_all_variants,
+        "warnings": warnings,
+        "thresholds": {
+            "min_gain_margin_db": thresholds["min_gain_margin"],
+            "min_phase_margin_deg": thresholds["min_phase_margin"],
+            "max_sensitivity_peak_db": thresholds["max_sensitivity_peak"],
+        },
     }
     if analysis is not None:
         data["analysis"] = analysis.to_dict()
-    if opts["plot"] is not None:
+    if opts["plot"] is not None and not unstable:
         data["plots"] = _plots(Path(opts["plot"]), q, analysis)
-    if opts["out"] is not None:
+    if opts["out"] is not None and not unstable:  # no firmware for a failed design
         # firmware form: coefficients in ascending powers of z^-1, int16 scaling in the header
         meta = {
             "bands_hz": list(q.bands_hz),
@@ -130,7 +285,7 @@ def loopshape(
             "q_sections": q.sections,
         }
         fw = None
-        if loop is not None:  # the whole add-on: z^-m P^-1, m, Q, k (+ C step, verified)
+        if loop is not None and base is not None:  # the add-on: z^-m P^-1, m, Q, k (+ C step)
             from ..firmware import addon_firmware, write_addon
 
             fw = addon_firmware(
@@ -200,15 +355,20 @@ def loopshape(
         elif not analysis.robust_all_variants:
             con.print("some cases are unstable with this Q (see the stable column)")
 
-    unstable = analysis is not None and not analysis.stable
+    if warnings:  # one line on stderr, one JSON entry per margin
+        echo_err(
+            f"warning: the loop with this Q is beyond {len(warnings)} margin threshold(s): "
+            + "; ".join(warnings)
+            + "; lower --gain, move the band or change --alpha (or set the thresholds)"
+        )
     emit(
         data,
         opts["json_out"],
         human,
         ok=not unstable,
         failure=(
-            f"the nominal loop of {opts['plant']!r} with this Q is unstable; lower --gain, move "
-            "the band or change --alpha / --delay"
+            f"the nominal loop of {opts['plant']!r} with this Q is unstable (nothing written); "
+            "lower --gain, move the band or change --alpha / --delay"
         ),
     )
 

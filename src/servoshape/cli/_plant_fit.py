@@ -3,21 +3,26 @@
 Reads the FRF table (:func:`servoshape.frf.read_frf`), fits the modal model
 (:func:`servoshape.frf.fit_frf`) and writes a modal plant file that
 ``servoshape plant show`` and :func:`servoshape.load_plant_file` accept; each
-``variant`` of the CSV becomes a variant of the plant.  The file is checked by
-loading it before it is moved into place, so a failed fit writes nothing.
+``variant`` of the CSV becomes a variant of the plant, and the file's
+``[uncertainty]`` section holds the fit's parameter uncertainties (and the
+line's spread when there are several drives).  The units of the columns are
+checked (a ``phase_deg`` column in radians, a frequency column in kHz or
+rad/s) and a fit whose residual is far above the noise of the data is
+refused unless ``--accept-poor-fit`` is given (then it is written with the
+warning in the JSON ``warnings`` and a comment in the file).  The file is
+checked by loading it before it is moved into place, so a failed fit writes
+nothing, and errors name the user's files, never a temporary one.
 """
 
 from __future__ import annotations
 
-import tempfile
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
-from .._io import atomic_write_text
-from ..errors import ParameterError, check_positive
-from ..frf import MAX_ORDER, fit_frf
+from ..errors import ConfigError, ParameterError, check_positive
+from ..frf import FRF, MAX_ORDER, fit_frf, read_frf
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 
 __all__ = ["fit"]
@@ -60,9 +65,36 @@ def _rigid(text: str, option: str = "--rigid-body") -> bool | str:
     return table[t]
 
 
+def _read_drives(paths: list[Path]) -> list[FRF]:
+    """The drives of every file; with several files a file without ``variant`` is its stem."""
+    drives: list[FRF] = []
+    seen: dict[str, str] = {}
+    for p in paths:
+        for d in read_frf(p):
+            if len(paths) > 1 and d.label == "nominal":
+                d = FRF(d.freq, d.response, p.stem, d.source, d.lines, d.freq_column)
+            if d.label in seen:
+                msg = (
+                    f"{p}: drive {d.label!r} is also in {seen[d.label]}; give each drive its own "
+                    "label (file name or variant column)"
+                )
+                raise ConfigError(msg)
+            seen[d.label] = str(p)
+            drives.append(d)
+    return drives
+
+
 def fit(
     ctx: typer.Context,
-    frf: Annotated[Path, typer.Argument(help="FRF table (.csv): freq_hz + mag_db,phase_deg ...")],
+    frf: Annotated[
+        list[Path],
+        typer.Argument(
+            help=(
+                "FRF table(s) (.csv): freq_hz + mag_db,phase_deg ...; several files (or a "
+                "variant column) are several drives of one line, the first is the nominal."
+            )
+        ),
+    ],
     dt: Annotated[
         float | None,
         typer.Option("--dt", help="The drive's controller sample period, s (required)."),
@@ -95,6 +127,13 @@ def fit(
     units_out: Annotated[
         str | None, typer.Option("--units-out", help="Plant output unit, e.g. um.")
     ] = None,
+    accept_poor_fit: Annotated[
+        bool,
+        typer.Option(
+            "--accept-poor-fit",
+            help="Write a fit whose residual is far above the data's noise (with a warning).",
+        ),
+    ] = False,
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
 ) -> None:
@@ -117,24 +156,29 @@ def fit(
     if params["units_out"]:
         units["output"] = str(params["units_out"])
     result = fit_frf(
-        Path(params["frf"]),
+        _read_drives([Path(p) for p in params["frf"]]),
         dt=period,
         order=_order(params["order"]),  # type: ignore[arg-type]
         delay=_delay(params["delay"]),  # type: ignore[arg-type]
         rigid_body=_rigid(params["rigid_body"]),  # type: ignore[arg-type]
         residue_s=_rigid(params["residue_s"], "--residue-s"),  # type: ignore[arg-type]
         max_order=int(params["max_order"]),
+        accept_poor_fit=bool(params["accept_poor_fit"]),
     )
     text = result.to_toml(name=params["name"], units=units or None)
-    # check the file loads before it replaces anything
-    from ..plants.files import load_plant_file
+    # the file is loaded (as the target, so errors name it) before it replaces anything
+    from ..plants.files import write_modal_plant_file
 
-    with tempfile.TemporaryDirectory() as tmp:
-        probe = Path(tmp) / target.name
-        probe.write_text(text, encoding="utf-8")
-        load_plant_file(probe)
-    atomic_write_text(target, text)
+    write_modal_plant_file(target, text)
     data: dict[str, Any] = {**result.to_dict(), "out": str(target)}
+    uset, how = result.uncertainty_set()
+    data["uncertainty"] = None if uset is None else uset.to_dict()
+    data["uncertainty_note"] = how
+    if result.warnings:
+        import sys
+
+        for w in result.warnings:
+            print(f"warning: {w}", file=sys.stderr)
 
     def human() -> None:
         from rich.console import Console
@@ -151,15 +195,26 @@ def fit(
             )
             for col in ("#", "freq [Hz]", "zeta", "residue", "residue_s"):
                 t.add_column(col, justify="right")
-            for i, m in enumerate(v.modes):
+            sig = v.uncertainty.modes if v.uncertainty is not None else (None,) * len(v.modes)
+            for i, (m, sm) in enumerate(zip(v.modes, sig, strict=True)):
+
+                def pm(x: float, dx: float | None, fmt: str) -> str:
+                    return f"{x:{fmt}}" + (f" ± {dx:.2g}" if dx else "")
+
                 t.add_row(
                     str(i),
-                    f"{m.freq:.6g}",
-                    f"{m.zeta:.4g}",
-                    f"{m.residue:.6g}",
+                    pm(m.freq, None if sm is None else sm.freq, ".6g"),
+                    pm(m.zeta, None if sm is None else sm.zeta, ".4g"),
+                    pm(m.residue, None if sm is None else sm.residue, ".6g"),
                     f"{m.residue_s:.4g}",
                 )
             con.print(t)
+            u = v.uncertainty
+            if u is not None:
+                con.print(
+                    f"uncertainty (1 sigma, Jacobian): gain {u.gain:.3g}, delay {u.delay:.3g} s; "
+                    + ("reliable" if u.reliable else f"unreliable: {u.note}")
+                )
             con.print(
                 f"gain {v.gain:.6g}; fit error over {v.band[0]:.4g}-{v.band[1]:.4g} Hz "
                 f"({v.n_points} points): {v.err_db_rms:.3g} dB RMS, {v.err_db_max:.3g} dB max, "

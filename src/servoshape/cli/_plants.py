@@ -16,7 +16,7 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from ..errors import check_positive
+from ..errors import ParameterError, ServoshapeError, check_positive
 from ..lti import ContinuousModel
 from ..plants import Plant, get_plant, list_plants
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
@@ -199,6 +199,36 @@ def _show(
     emit(data, json_out, human)
 
 
+def _discrete(p: Plant, index: int, period: float, *, given: bool) -> Any:
+    """``p.discrete(index, period)``, refusing a period whose model is not finite (names --dt)."""
+    from ..budget import check_samples
+
+    delay = float(p.variant(index).delay)
+    if given and delay > 0:  # the input delay becomes delay / dt states
+        check_samples("--dt", delay / period, what="delay states", fix="pass a larger --dt")
+    try:
+        G = p.discrete(index, period)
+        finite = all(np.all(np.isfinite(m)) for m in (G.A, G.B, G.C, G.D))
+    except (ServoshapeError, ValueError, OverflowError, MemoryError) as exc:
+        if not given:
+            raise
+        finite = False
+        reason = (
+            "the matrices hold NaN or inf"
+            if isinstance(exc, ServoshapeError)
+            else f"{type(exc).__name__}: {' '.join(str(exc).split())}"
+        )
+    else:
+        reason = "the matrices hold NaN or inf"
+    if not finite:
+        msg = (
+            f"--dt {period:g} s: the ZOH model of {p.name!r} at this period is not finite "
+            f"({reason}); pass a period near the plant's input_dt {p.input_dt:g} s"
+        )
+        raise ParameterError(msg)
+    return G
+
+
 def _export(
     ctx: typer.Context,
     name: NameArg,
@@ -216,7 +246,7 @@ def _export(
     index = int(params["variant"])
     p.variant(index)  # clear error for a bad index before anything else
     period = p.input_dt if params["dt"] is None else check_positive("--dt", params["dt"], unit="s")
-    G = p.discrete(index, period)
+    G = _discrete(p, index, period, given=params["dt"] is not None)
     data = {"A": G.A, "B": G.B, "C": G.C, "D": G.D, "dt": G.dt}
 
     def human() -> None:

@@ -7,7 +7,14 @@ from typing import Annotated
 import typer
 
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import (
+    ConfigOpt,
+    JsonOpt,
+    check_band_below_distance,
+    check_seed,
+    emit,
+    resolve_config,
+)
 
 __all__ = ["register"]
 
@@ -23,7 +30,10 @@ def population_cmd(
     ] = 2e4,
     settle_band: Annotated[
         float | None,
-        typer.Option("--settle-band", help="Half-width of the settle band (default: the plant's)."),
+        typer.Option(
+            "--settle-band",
+            help="Half-width of the settle band (default: the plant's [seek] settings).",
+        ),
     ] = None,
     freq_scatter: Annotated[
         float,
@@ -87,6 +97,7 @@ def population_cmd(
     from ..population import PlantFamily, population_bound, scenario_seek
 
     p = resolve_config(ctx, config, population_cmd)
+    p["seed"] = check_seed("--seed", p["seed"], offsets=2)  # fresh drives seed + 1, bound + 2
     if p["plant"] is None:
         msg = "population needs PLANT (a plant name or file); e.g. servoshape population zhou2005"
         raise ParameterError(msg)
@@ -111,6 +122,12 @@ def population_cmd(
         zeta_spread=float(p["damping_scatter"]),
         gain_spread=float(p["gain_scatter"]),
     )
+    band = p["settle_band"]
+    check_band_below_distance(
+        fam.plant.seek_defaults.settle_band if band is None else band,
+        p["distance"],
+        source="--settle-band" if band is not None else f"the settle band of {fam.plant.name!r}",
+    )
     res = scenario_seek(
         fam,
         float(p["distance"]),
@@ -127,6 +144,10 @@ def population_cmd(
     data = res.to_dict()
     data.pop("rounds", None)
     data["rounds"] = len(res.diagnostics["rounds"])
+    # the designed command itself: the plant input, one value per sample (zero after it)
+    data["command"] = [float(v) for v in res.r]
+    data["command_dt"] = float(fam.plant.input_dt)
+    data["command_units"] = fam.plant.units.get("input", "")
     if int(p["bound_tuples"]) > 0:
         b = population_bound(
             fam,

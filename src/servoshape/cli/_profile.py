@@ -128,11 +128,14 @@ def profile_cmd(
         )
         raise ParameterError(msg)
     # samples units at any dt: Kb = K/dt^2 with Ka = K keeps v in tracks/sample
-    kb = k / step**2 if step * step > 0 else math.inf
-    if not math.isfinite(kb):
+    try:
+        kb = k / step**2 if step * step > 0 else math.inf
+    except OverflowError:  # step**2 beyond the float range
+        kb = 0.0
+    if not math.isfinite(kb) or not kb > 0:
         msg = (
-            f"--dt {step!r} s: the position gain --gain/dt^2 = {k:g}/{step:g}^2 overflows; "
-            "pass a larger --dt"
+            f"--dt {step!r} s: the position gain --gain/dt^2 = {k:g}/{step:g}^2 is outside "
+            "the float range; pass a --dt nearer the drive's sample period (e.g. 2e-5)"
         )
         raise ParameterError(msg)
     base = time_optimal_profile(
@@ -192,7 +195,10 @@ def profile_cmd(
                 (f"peak |v| ({unit}/sample)", res.peak_v),
                 ("shapers", ", ".join(data["shapers"]) or None),
                 *(
-                    (f"settle on {row['variant']} (samples)", row["settle_samples"])
+                    (
+                        f"settle on {row['variant']} (samples)",
+                        "never" if row["settle_samples"] is None else row["settle_samples"],
+                    )
                     for row in (data.get("plant") or {}).get("variants", [])
                 ),
             ],
@@ -232,10 +238,14 @@ def _verify_int16(drive: Any, u: Any, distance: float) -> dict[str, Any]:
     for a, b in zip(fl, qd, strict=True):
         sf, sq = a.get("settle_samples"), b.get("settle_samples")
         rows.append({"variant": a["variant"], "settle_float": sf, "settle_int16": sq})
-        if sf is not None and sq is not None and sq > sf + 1 and not message:
+        # None: never settles (the key is absent without a settle band)
+        never = "settle_samples" in b and sq is None and sf is not None
+        if (never or (sf is not None and sq is not None and sq > sf + 1)) and not message:
+            v = a["variant"]
+            what = f"never settles on {v!r}" if sq is None else f"settles on {v!r} at sample {sq}"
             message = (
-                f"--out: the int16 command (shift {int(shift)}) settles on {a['variant']!r} at "
-                f"sample {sq}, the float one at {sf} (more than 1 later); nothing written; "
+                f"--out: the int16 command (shift {int(shift)}) {what}, the float one at "
+                f"{sf} (more than 1 later); nothing written; "
                 "export float (.csv/.npz/.json) or widen the settle band"
             )
     return {
@@ -250,7 +260,7 @@ def _verify_int16(drive: Any, u: Any, distance: float) -> dict[str, Any]:
 
 def _simulate_on(drive: Any, u: Any, distance: float) -> dict[str, Any]:
     """The command applied open loop to every variant: settle sample and residual p-p."""
-    from ..metrics import settle_time
+    from ..metrics import settle_index
     from ..sim import simulate
 
     cmd = np.asarray(u, dtype=float)
@@ -267,9 +277,9 @@ def _simulate_on(drive: Any, u: Any, distance: float) -> dict[str, Any]:
             "final_position": float(y[-1]),
         }
         if eps is not None:
-            k, _ = settle_time(y, distance, float(eps))
-            row["settle_samples"] = int(max(k, n))
-            row["settle_ms"] = row["settle_samples"] * drive.input_dt * 1e3
+            k = settle_index(y, distance, float(eps))  # None (null): never in the simulation
+            row["settle_samples"] = None if k is None else int(max(k, n))
+            row["settle_ms"] = None if k is None else int(max(k, n)) * drive.input_dt * 1e3
         rows.append(row)
     return {
         "name": drive.name,

@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 
+from .._io import unstaged
 from ..studies.runner import run_studies
 from ._common import ConfigOpt, JsonOpt, echo_err, emit, resolve_config
 
@@ -58,9 +59,10 @@ def register(app: typer.Typer) -> None:
         names = list(p["study"])
         out_dir = Path(p["out"])
         is_quick = bool(p["quick"])
-        result = run_studies(
-            names, out_dir, quick=is_quick, command=_command_line(names, out_dir, is_quick)
-        )
+        with unstaged():  # each study's files persist; the report reads them back
+            result = run_studies(
+                names, out_dir, quick=is_quick, command=_command_line(names, out_dir, is_quick)
+            )
 
         def human() -> None:
             from rich.console import Console

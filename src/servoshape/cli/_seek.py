@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import numpy as np
 import typer
@@ -13,6 +13,9 @@ from .._io import atomic_open, read_text, write_json
 from ..errors import ConfigError, ParameterError
 from ..seek.solvers import SolverName
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..seek import SeekResult
 
 
 def _loop_from_model(path: Path) -> Any:
@@ -51,22 +54,26 @@ def _loop_from_model(path: Path) -> Any:
     return ClosedLoop.from_model(model, y_outputs=[y_idx], u_outputs=[u_idx], r2_inputs=r2)
 
 
-def _write_out(out: Path, data: dict[str, Any]) -> None:
+def _write_out(out: Path, data: dict[str, Any], res: SeekResult) -> None:
+    """``seek.json`` and ``seek.csv``: ``k``, the designed reference(s), ``y``, ``u``.
+
+    The reference column holds exactly what was designed for every ``k``
+    (``SeekResult.reference``: ``r`` for ``k < M``, the residual ``r_s`` after).
+    """
     out = Path(out)
     write_json(out / "seek.json", data)
-    r = np.asarray(data.get("r") or [], dtype=float)
-    r = r.reshape(r.shape[0], -1) if r.size else np.zeros((0, 1))
-    y = np.asarray(data.get("y") or [], dtype=float)
-    u = np.asarray(data.get("u") or [], dtype=float)
+    y = np.asarray(res.y, dtype=float).reshape(-1)
+    u = np.asarray(res.u, dtype=float).reshape(-1)
+    n = max(y.size, int(np.asarray(res.r).shape[0]))
+    r = res.reference(n)
     n_r = r.shape[1]
     names = ["r"] if n_r == 1 else [f"r{j + 1}" for j in range(n_r)]
     with atomic_open(out / "seek.csv") as fh:
         fh.write(",".join(["k", *names, "y", "u"]) + "\n")
-        for k in range(max(y.size, r.shape[0])):
-            row = r[k] if k < r.shape[0] else (r[-1] if r.shape[0] else np.full(n_r, np.nan))
+        for k in range(n):
             yv = y[k] if k < y.size else float("nan")
             uv = u[k] if k < u.size else float("nan")
-            fh.write(",".join([str(k), *(f"{v:.12g}" for v in row), f"{yv:.12g}", f"{uv:.12g}"]))
+            fh.write(",".join([str(k), *(f"{v:.17g}" for v in r[k]), f"{yv:.12g}", f"{uv:.12g}"]))
             fh.write("\n")
 
 
@@ -109,6 +116,21 @@ def seek_command(
     ] = 0.1,
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
     robust: Annotated[bool, typer.Option("--robust", help="Every plant variant at once.")] = False,
+    uncertainty: Annotated[
+        bool,
+        typer.Option(
+            "--uncertainty",
+            help="Verify the design on drives drawn from the plant file's [uncertainty] set.",
+        ),
+    ] = False,
+    drawn_drives: Annotated[
+        int, typer.Option("--drawn-drives", help="Drives drawn for --uncertainty (>= 1).")
+    ] = 1000,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    required_yield: Annotated[
+        float,
+        typer.Option("--yield", help="Fraction of drawn drives that must settle by k* + 1 (0..1]."),
+    ] = 0.99,
     out: Annotated[
         Path | None, typer.Option("--out", help="Write seek.json and seek.csv here.")
     ] = None,
@@ -128,6 +150,19 @@ def seek_command(
     if not p["min_time"] and p["k_star"] is None:
         msg = "seek: pass --min-time (minimum settle time) or --k-star K (fixed settle sample)"
         raise ParameterError(msg)
+    if p["uncertainty"]:
+        if p["plant"] is None:
+            msg = "seek: --uncertainty needs --plant FILE (a plant file with an [uncertainty] set)"
+            raise ParameterError(msg)
+        if not (isinstance(p["drawn_drives"], int) and 1 <= p["drawn_drives"] <= 100_000):
+            msg = f"--drawn-drives must be an integer in 1..100000; got {p['drawn_drives']!r}"
+            raise ParameterError(msg)
+        if not (0 <= p["seed"] < 2**32):
+            msg = f"--seed must be an integer in 0..2^32-1; got {p['seed']!r}"
+            raise ParameterError(msg)
+        if not (0.0 < p["required_yield"] <= 1.0):
+            msg = f"--yield must be a fraction in (0, 1]; got {p['required_yield']!r}"
+            raise ParameterError(msg)
     w = p["weights"] or None
     run_kw: dict[str, Any] = {
         "k_star": p["k_star"],
@@ -181,8 +216,30 @@ def seek_command(
     data = res.to_dict()
     if setup is not None:
         data["setup"] = setup
-    if p["out"] is not None and res.feasible:  # no header-only files for a failed seek
-        _write_out(p["out"], data)
+    drawn = None
+    failure = f"seek infeasible: {res.diagnosis or res.status}"
+    if p["uncertainty"] and res.feasible and res.k_star is not None and eps is not None:
+        from ..drive_yield import seek_yield
+        from ..plants import resolve_plant
+
+        # the claim answers the user's question: does the design hold on the drive line?
+        drawn = seek_yield(
+            resolve_plant(p["plant"]), res, p["target"], float(eps), n=p["drawn_drives"],
+            seed=p["seed"],
+        )  # fmt: skip
+        data["drawn_drives"] = drawn.to_dict()
+        data["drawn_drives"]["required_yield"] = p["required_yield"]
+        if drawn.by_k_star_plus_1 < p["required_yield"]:
+            failure = (
+                f"seek --uncertainty: the design settles by k*+1 = {res.k_star + 1} on "
+                f"{100 * drawn.by_k_star_plus_1:.1f} % of {drawn.n_drives} drawn drives, below "
+                f"--yield {p['required_yield']:g}; design for the variants (--robust), widen "
+                "--settle-band, or fit a plant file whose uncertainty set is narrower"
+            )
+            data["status"] = "verification_failed"
+    ok = bool(res.feasible) and data["status"] != "verification_failed"
+    if p["out"] is not None and ok:  # no files for a failed seek
+        _write_out(p["out"], data, res)
 
     def human() -> None:
         from rich.console import Console
@@ -195,8 +252,13 @@ def seek_command(
                 f"k* = {res.k_star} samples (settles at {res.settle_samples}), energy "
                 f"{res.energy:.6g}, {res.solver}, {res.solve_ms:.1f} ms"
             )
+            if res.claim:
+                con.print(f"k* = {res.k_star}: {res.claim}")
             if n_loops > 1:
                 con.print(f"worst settle over {n_loops} models: {res.worst_settle_samples}")
+            if drawn is not None:
+                con.print(f"drawn drives: {drawn.claim} (by k*+1: "
+                          f"{100 * drawn.by_k_star_plus_1:.1f} %)")  # fmt: skip
         else:
             con.print(f"[bold red]infeasible[/bold red]: {res.diagnosis}")
 
@@ -204,8 +266,8 @@ def seek_command(
         data,
         bool(p["json_out"]),
         human,
-        ok=bool(res.feasible),
-        failure=f"seek infeasible: {res.diagnosis or res.status}",
+        ok=ok,
+        failure=failure,
     )
 
 

@@ -13,6 +13,7 @@ import typer
 from ..errors import InfeasibleError, ParameterError
 from ..export import c_identifier
 from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, verify_seek_table
+from ..metrics import NEVER, settle_json
 from ._common import ConfigOpt, JsonOpt, emit, resolve_config
 from ._seek import _loop_from_model
 
@@ -256,12 +257,12 @@ def seek_table_command(
         tab = seek_table(loop, L, eps, **opts)
         ideal = tab
         if p["out"] is not None and tab.feasible_count == tab.lengths.size:
-            check = verify_seek_table(tab, [loop, *others], eps)
+            check = verify_seek_table(tab, [loop, *others], eps, u_max=u_max_v)
     dt = float(loop.model.dt)
-    feasible, certified = ideal.feasible_count, int(np.sum(ideal.minimal))
+    feasible = ideal.feasible_count
     n = ideal.lengths.size
     if feasible < n:
-        i = int(np.flatnonzero(ideal.k_star < 0)[0])
+        i = int(np.flatnonzero(ideal.k_star == NEVER)[0])
         failure = failure or (
             f"seek-table: row {i} (length {ideal.lengths[i]:g}) does not settle within "
             f"±{eps:g} inside the horizon M = {ideal.control_horizon}, N = "
@@ -271,30 +272,38 @@ def seek_table_command(
     if check is not None and header and not check.ok:
         failure = f"seek-table --out {p['out']}: {check.message}"
     status = "ok" if not failure else ("infeasible" if feasible < n else "verification_failed")
+    # the table the user gets: the exported (int16-guarded) one for a header, so the
+    # JSON, the printed table and the header's arrays and metadata say the same k*, M, N
+    prod = tab if header and not failure else ideal
+    # minimal for the band eps: the float design's certificate, where the row kept its k*
+    minimal = np.asarray(ideal.minimal, dtype=bool) & (prod.k_star == ideal.k_star)
     data: dict[str, Any] = {
         "status": status,
-        "lengths": ideal.lengths.tolist(),
-        "k_star": ideal.k_star.tolist(),
-        "minimal": ideal.minimal.tolist(),
+        "lengths": prod.lengths.tolist(),
+        "k_star": settle_json(prod.k_star),  # null: infeasible
+        "minimal": minimal.tolist(),
         "feasible": feasible,
-        "certified": certified,
-        "control_horizon": ideal.control_horizon,
-        "horizon": ideal.horizon,
+        "certified": int(np.sum(minimal)),
+        "control_horizon": int(prod.control_horizon),
+        "horizon": int(prod.horizon),
+        "control_horizons": np.asarray(prod.control_horizons).tolist(),
+        "horizons": np.asarray(prod.horizons).tolist(),
+        "k_star_design": settle_json(ideal.k_star),
         "solve_ms": tab.solve_ms + (ideal.solve_ms if ideal is not tab else 0.0),
         "lp_count": tab.lp_count,
         "out": None,
     }
     if check is not None:
         data["verification"] = check.to_dict()
-        data["settle_float"] = check.settle_float[0].tolist()
-        data["settle_int16"] = check.settle_int16[0].tolist() if header else None
+        data["settle_float"] = settle_json(check.settle_float[0])
+        data["settle_int16"] = settle_json(check.settle_int16[0]) if header else None
         data["prefix"] = prefix
     if failure:
         data["error"] = failure
     if p["out"] is not None and not failure and check is not None:
         meta: dict[str, Any] = {
-            "control_horizon": int(tab.control_horizon),
-            "horizon": int(tab.horizon),
+            "control_horizon": int(prod.control_horizon),
+            "horizon": int(prod.horizon),
         }
         for key, value in (
             ("u_max", u_max_v),
@@ -310,7 +319,7 @@ def seek_table_command(
             prefix=prefix,
             units=unit_name or "output units",
             metadata=meta,
-            minimal=tab.minimal.astype(int),
+            minimal=minimal.astype(int),
         )
         data["out"] = str(p["out"])
 
@@ -319,7 +328,7 @@ def seek_table_command(
         from rich.table import Table
 
         con = Console()
-        t = Table(title=f"seek table, band ±{eps:g}, M = {ideal.control_horizon}")
+        t = Table(title=f"seek table, band ±{eps:g}, M = {prod.control_horizon}")
         t.add_column("length", justify="right")
         t.add_column("k*", justify="right")
         t.add_column("time (ms)", justify="right")
@@ -327,23 +336,24 @@ def seek_table_command(
         if check is not None:
             t.add_column("settle float", justify="right")
             t.add_column("settle int16" if header else "", justify="right")
-        for i in _rows(ideal.lengths.size):
-            k = int(ideal.k_star[i])
-            ok = k >= 0
+        for i in _rows(prod.lengths.size):
+            k = int(prod.k_star[i])
+            ok = k != NEVER
             cells = [
-                f"{ideal.lengths[i]:g}",
+                f"{prod.lengths[i]:g}",
                 str(k) if ok else "infeasible",
                 f"{k * dt * 1e3:.3f}" if ok else "-",
-                ("yes" if ideal.minimal[i] else "unproven") if ok else "-",
+                ("yes" if minimal[i] else "unproven") if ok else "-",
             ]
             if check is not None:
-                cells.append(str(int(check.settle_float[0, i])))
-                cells.append(str(int(check.settle_int16[0, i])) if header else "")
+                sf, sq = int(check.settle_float[0, i]), int(check.settle_int16[0, i])
+                cells.append("never" if sf == NEVER else str(sf))
+                cells.append(("never" if sq == NEVER else str(sq)) if header else "")
             t.add_row(*cells)
         con.print(t)
         con.print(
-            f"{feasible}/{tab.lengths.size} feasible, {certified} certified minimal; "
-            f"M = {ideal.control_horizon}, N = {ideal.horizon}; {data['lp_count']} LPs, "
+            f"{feasible}/{prod.lengths.size} feasible, {data['certified']} certified minimal; "
+            f"M = {prod.control_horizon}, N = {prod.horizon}; {data['lp_count']} LPs, "
             f"{data['solve_ms']:.0f} ms"
             + (f"; written to {data['out']}" if data["out"] else "")
             + (f"; int16 scaling: {check.scaling}" if check is not None and header else "")

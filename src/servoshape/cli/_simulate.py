@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, check_seed, emit, resolve_config
 
 # float64 records held per closed-loop case and sample while simulating (PES, command,
 # feedback and the disturbance inputs), with margin for the filter states
@@ -66,10 +66,11 @@ def simulate_cmd(
     For the dual-stage atsumi2022 plant: the benchmark's own evaluation (3σ of the
     head position y_c and the PZT stroke per case).
     """
+    from ..loops.track_following import evaluate_track_following
     from ..plants import resolve_plant
-    from ..track_following import evaluate_track_following
 
     params = resolve_config(ctx, config, simulate_cmd)
+    params["seed"] = check_seed("--seed", params["seed"])
     p = resolve_plant(str(params["plant"]))
     if p.controller is None:
         msg = (
@@ -133,7 +134,7 @@ def simulate_cmd(
 
 def _simulate_dual(p: Any, json_out: bool) -> None:
     """The atsumi2022 benchmark evaluation: 3 sigma of y_c and PZT stroke per case."""
-    from ..plants.atsumi_loop import evaluate_atsumi
+    from ..loops.atsumi import evaluate_atsumi
 
     res = evaluate_atsumi(p)
     data: dict[str, Any] = {"plant": p.name, **res.summary()}

@@ -124,10 +124,16 @@ def sweep(
         )
     except SweepInterrupted as exc:
         name = signal.Signals(exc.signum).name
-        echo_err(
-            f"interrupted by {name}: {exc.n_stored} of {exc.n_tasks} tasks stored in "
-            f"{exc.store}; `{again} --resume` finishes it"
-        )
+        if exc.n_stored >= exc.n_tasks:
+            echo_err(
+                f"interrupted by {name}: all {exc.n_tasks} tasks stored in {exc.store}; "
+                "the sweep is complete (sweep-status shows it)"
+            )
+        else:
+            echo_err(
+                f"interrupted by {name}: {exc.n_stored} of {exc.n_tasks} tasks stored in "
+                f"{exc.store}; `{again} --resume` finishes it"
+            )
         raise typer.Exit(exc.exit_code) from None
     data = res.to_dict()
     emit(data, p["json_out"], lambda: _table(f"sweep {res.name}", data))

@@ -5,10 +5,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, c2d
+
+if TYPE_CHECKING:
+    from .uncertainty import UncertaintySet
 
 __all__ = [
     "Plant",
@@ -131,6 +134,9 @@ class Plant:
     seek : SeekDefaults
         The plant's seek set-up (limits, settle band, horizons, references);
         by default the ``u_max`` / ``v_max`` / ``du_max`` of ``limits``.
+    uncertainty : UncertaintySet or None
+        The line's scatter around the nominal modal table (a plant file's
+        ``[uncertainty]``); :meth:`draw` gives drives from it.
 
     Examples
     --------
@@ -153,6 +159,7 @@ class Plant:
     input_filter: DiscreteModel | None = None
     extras: dict[str, Any] = field(default_factory=dict)
     seek: SeekDefaults | None = None
+    uncertainty: UncertaintySet | None = None
 
     def __post_init__(self) -> None:
         if self.seek is None:
@@ -251,6 +258,106 @@ class Plant:
             return None
         return float(nom.gain * sum(m.residue for m in rigid)) * self.input_dt**2
 
+    def draw(self, n: int, seed: int | None = 0) -> list[Plant]:
+        """``n`` drives drawn from the plant's uncertainty set, each a one-variant plant.
+
+        Every parameter of the nominal modal table (variant 0) is drawn
+        independently from :attr:`uncertainty` (see
+        :mod:`servoshape.plants.uncertainty`); each draw is a valid plant
+        (resonances in ``(0, 0.5/input_dt)``, damping > 0, the gain's sign
+        kept, delay in ``[0, 100 dt)``; draws outside are redrawn).  The
+        controller, input filter, loop gains and seek set-up are the plant's.
+
+        Parameters
+        ----------
+        n : int
+            Number of drives (>= 1).
+        seed : int, optional
+            Seed of the ``numpy.random.Generator``; the same seed gives the
+            same drives.
+
+        Returns
+        -------
+        list of Plant
+            Variant 0 of each is the drawn model (label ``"draw i"``); its
+            ``extras["draw"]`` holds the drawn ``gain``, ``modes`` and ``delay``.
+
+        Raises
+        ------
+        ParameterError
+            The plant declares no uncertainty set (a plant without one has
+            only its listed variants: add an ``[uncertainty]`` section, or
+            ``servoshape plant fit`` writes one), has no modal table, or the
+            set is too wide to give valid plants.
+
+        Examples
+        --------
+        >>> import dataclasses
+        >>> from servoshape.plants.files import EXAMPLE_PLANT, load_plant_file
+        >>> from servoshape.plants.uncertainty import Scatter, UncertaintySet
+        >>> spread = UncertaintySet(gain=Scatter("normal", 0.05, relative=True))
+        >>> line = dataclasses.replace(load_plant_file(EXAMPLE_PLANT), uncertainty=spread)
+        >>> drives = line.draw(3, seed=1)
+        >>> len(drives), drives[0].variant_labels
+        (3, ('draw 0',))
+        """
+        import dataclasses
+
+        import numpy as np
+
+        from ..lti import Mode, modal_sum
+        from .uncertainty import draw_tables
+
+        if self.uncertainty is None:
+            msg = (
+                f"plant {self.name!r} declares no uncertainty set, so there is nothing to draw "
+                "drives from (its variants are a list, not a distribution); add an "
+                "[uncertainty] section to the plant file (docs/own-plant.md) or fit the FRF "
+                "with servoshape plant fit, which writes one"
+            )
+            raise ParameterError(msg)
+        nom = self.nominal
+        if not nom.modes:
+            msg = f"plant {self.name!r}: draw needs a modal table (modes); this plant has none"
+            raise ParameterError(msg)
+        from .files import MAX_DELAY_SAMPLES
+
+        rng = np.random.default_rng(seed)
+        gains, tables, delays = draw_tables(
+            self.uncertainty,
+            nom.gain,
+            nom.modes,
+            nom.delay,
+            n,
+            rng,
+            nyquist=0.5 / self.input_dt,
+            max_delay=MAX_DELAY_SAMPLES * self.dt,
+        )
+        out = []
+        for i in range(gains.size):
+            modes = tuple(Mode(*(float(v) for v in row)) for row in tables[i])
+            model = modal_sum(float(gains[i]), modes, delay=float(delays[i]))
+            extras = {
+                **self.extras,
+                "draw": {
+                    "index": i,
+                    "seed": seed,
+                    "gain": float(gains[i]),
+                    "modes": modes,
+                    "delay": float(delays[i]),
+                },
+            }
+            out.append(
+                dataclasses.replace(
+                    self,
+                    variants=(model,),
+                    variant_labels=(f"draw {i}",),
+                    extras=extras,
+                    uncertainty=None,
+                )
+            )
+        return out
+
     def cases(self) -> list[tuple[int, float]]:
         """All evaluation cases as ``(variant, loop_gain)`` pairs, gain loop inner."""
         return [(v, g) for v in range(self.n_variants) for g in self.loop_gains]
@@ -309,6 +416,29 @@ _FILE_CACHE: dict[tuple[str, int, int], Plant] = {}
 _PLANT_SUFFIXES = (".toml", ".json")
 
 
+def _plant_file_format(path: Any) -> str | None:
+    """``"toml"`` or ``"json"`` when ``path`` holds a plant file's text, else None."""
+    import json
+    import tomllib
+
+    try:
+        raw = path.read_bytes()[: 1 << 20].decode("utf-8-sig")
+    except (OSError, UnicodeDecodeError):
+        return None
+    try:
+        data = tomllib.loads(raw)
+        if isinstance(data, dict) and data:
+            return "toml"
+    except tomllib.TOMLDecodeError:
+        pass
+    try:
+        if isinstance(json.loads(raw), dict):
+            return "json"
+    except ValueError:
+        pass
+    return None
+
+
 def resolve_plant(spec: Any) -> Plant:
     """A plant from a built-in name, a plant file path, or a :class:`Plant` itself.
 
@@ -346,6 +476,13 @@ def resolve_plant(spec: Any) -> Plant:
     path = Path(text)
     suffix = path.suffix.lower()
     if suffix in (".csv", ".txt", ".tsv"):
+        holds = _plant_file_format(path)
+        if holds is not None:  # a plant file under a table's extension
+            msg = (
+                f"plant {text!r} holds a {holds.upper()} plant file but ends in {path.suffix!r}; "
+                f"the extension picks the reader: rename it to {path.with_suffix('.' + holds)}"
+            )
+            raise ParameterError(msg)
         msg = (
             f"plant {text!r} is a table, not a plant file; fit a measured FRF first: "
             f"servoshape plant fit {text} --dt DT --out plant.toml"

@@ -37,8 +37,8 @@ controller's (dimensionless) command.
   = F_m,pzt (10 states).  Both paths see the same error ``e = -y + d_RRO``;
   head position ``y_c = y_vcm + y_pzt + d_p``.  Their sample periods are the
   exact ``Ts`` and ``Ts/2`` (the port writes 1.9841e-05 and 9.9206e-06).
-  **Close both paths** (:func:`servoshape.plants.atsumi_loop.dual_stage_loop`,
-  evaluation :func:`~servoshape.plants.atsumi_loop.evaluate_atsumi`): the
+  **Close both paths** (:func:`servoshape.loops.atsumi.dual_stage_loop`,
+  evaluation :func:`~servoshape.loops.atsumi.evaluate_atsumi`): the
   single-path NSS loop (``sim.closed_loop_cases``) closes only ``controller`` /
   ``input_filter`` on the VCM, which is unstable (pole modulus 1.1135).
 * Limits: PZT stroke ``|y_pzt| < 50 nm`` (``limits["pzt_stroke"]``, m).
@@ -503,7 +503,7 @@ def atsumi_rro() -> np.ndarray:
     ((420,), 0.511)
     """
     vals = np.array(_RRO_TEXT.split(), dtype=float)
-    return vals * RRO_SCALE
+    return np.asarray(vals * RRO_SCALE)
 
 
 def _label(case: int) -> str:

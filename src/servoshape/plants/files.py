@@ -87,13 +87,41 @@ controller, its seek set-up and its units::
 A controller is checked against every variant when the file is loaded: a
 loop that is unstable for any variant is an error naming the variant.
 
+**An uncertainty set** (modal tables only): the scatter of the drive line
+around the nominal table, which :meth:`Plant.draw` draws drives from
+(``servoshape plant fit`` writes it from the fit's uncertainty and, with
+several drives, the line's spread)::
+
+    [uncertainty]
+    relative = false             # default of every entry: absolute widths
+    gain = {distribution = "normal", sigma = 2.5e6}   # gain units
+    delay = {distribution = "uniform", half_width = 1e-6}   # s
+    [[uncertainty.modes]]        # one per entry of modes, in order (or none)
+    residue = 0.01               # a bare number: normal, sigma = 0.01
+    [[uncertainty.modes]]
+    freq = {distribution = "normal", sigma = 0.01, relative = true}   # 1 % of freq
+    zeta = {distribution = "uniform", half_width = 0.3, relative = true}
+    residue = {distribution = "normal", sigma = 0.02}
+
+``normal`` takes ``sigma``, ``uniform`` takes ``half_width`` (>= 0);
+``relative = true`` makes a width a fraction of the nominal value.  The rigid
+body (``freq = 0``) takes no ``freq`` or ``zeta`` scatter; a relative delay
+needs a nominal delay > 0.
+
 The delay rule: finite, ``>= 0`` and ``< 100 dt`` (a longer delay is almost
 always a unit mistake, ms for s, and would add 100+ states).
 """
 
 from __future__ import annotations
 
-__all__ = ["EXAMPLE_DRIVE", "EXAMPLE_PLANT", "MAX_DELAY_SAMPLES", "load_plant_file"]
+__all__ = [
+    "EXAMPLE_DRIVE",
+    "EXAMPLE_PLANT",
+    "MAX_DELAY_SAMPLES",
+    "load_plant_file",
+    "modal_plant_toml",
+    "write_modal_plant_file",
+]
 
 import json
 import math
@@ -107,10 +135,11 @@ import pydantic
 import scipy.linalg as sla
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
-from .._io import read_text
-from ..errors import ConfigError
+from .._io import atomic_write_text, read_text
+from ..errors import ConfigError, ParameterError
 from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum
 from ._base import Plant
+from .uncertainty import ModeScatter, Scatter, UncertaintySet
 
 EXAMPLE_PLANT = Path(__file__).with_name("examples") / "example_plant.toml"
 #: a whole servo: plant, [controller], [seek] and units
@@ -204,6 +233,44 @@ class _SeekSpec(_Spec):
     references: Literal["r1", "r2", "both"] = "r1"
 
 
+class _DistSpec(_Spec):
+    distribution: Literal["normal", "uniform"] = "normal"
+    sigma: _NonNeg | None = None
+    half_width: _NonNeg | None = None
+    relative: bool | None = None
+
+
+def _as_dist(value: Any) -> Any:
+    if isinstance(value, int | float) and not isinstance(value, bool):
+        return {"sigma": value}
+    return value
+
+
+class _ModeUncSpec(_Spec):
+    freq: _DistSpec | None = None
+    zeta: _DistSpec | None = None
+    residue: _DistSpec | None = None
+    residue_s: _DistSpec | None = None
+
+    @field_validator("freq", "zeta", "residue", "residue_s", mode="before")
+    @classmethod
+    def _number(cls, value: Any) -> Any:
+        return _as_dist(value)
+
+
+class _UncertaintySpec(_Spec):
+    relative: bool = False
+    source: str = ""
+    gain: _DistSpec | None = None
+    delay: _DistSpec | None = None
+    modes: list[_ModeUncSpec] = []
+
+    @field_validator("gain", "delay", mode="before")
+    @classmethod
+    def _number(cls, value: Any) -> Any:
+        return _as_dist(value)
+
+
 class _CommonSpec(_Spec):
     name: str | None = None
     description: str = ""
@@ -222,6 +289,7 @@ class _ModalSpec(_CommonSpec):
     gain: _Finite = 1.0
     modes: Annotated[list[_ModeSpec], Field(min_length=1)]
     variants: list[_VariantSpec] = []
+    uncertainty: _UncertaintySpec | None = None
 
 
 _Row = list[_Finite]
@@ -288,6 +356,14 @@ def _validate(label: str, spec: type[_Spec], data: dict[str, Any]) -> Any:
             allowed = sorted(_ControllerSpec.model_fields)
         elif first["type"] == "extra_forbidden" and loc[0] == "seek":
             allowed = sorted(_SeekSpec.model_fields)
+        elif first["type"] == "extra_forbidden" and loc[0] == "uncertainty":
+            by_depth: dict[int, type[_Spec]] = {
+                2: _UncertaintySpec,
+                3: _DistSpec,
+                4: _ModeUncSpec,
+                5: _DistSpec,
+            }
+            allowed = sorted(by_depth.get(len(loc), _DistSpec).model_fields)
         else:
             allowed = []
         more = f" (and {len(errs) - 1} more problem(s))" if len(errs) > 1 else ""
@@ -384,6 +460,11 @@ def _modal_plant(label: str, name: str, spec: _ModalSpec, path: Path) -> Plant:
         _check_delay(label, f"{where}.delay", delay, dt)
         models.append(modal_sum(spec.gain * v.gain_scale, scaled, delay=delay))
         labels.append(v.label or f"variant {j + 1}")
+    uncertainty = (
+        None
+        if spec.uncertainty is None
+        else _uncertainty(label, spec.uncertainty, base, spec.delay)
+    )
     plant = Plant(
         name=name,
         description=spec.description,
@@ -396,8 +477,91 @@ def _modal_plant(label: str, name: str, spec: _ModalSpec, path: Path) -> Plant:
         units=dict(spec.units),
         limits=dict(spec.limits),
         extras={"file": str(path)},
+        uncertainty=uncertainty,
     )
+    if uncertainty is not None:
+        _check_draws(label, plant)
     return _servo(label, plant, spec)
+
+
+def _scatter(label: str, key: str, d: _DistSpec | None, relative: bool) -> Scatter | None:
+    """One entry of ``[uncertainty]`` (checked: the width key matches the distribution)."""
+    if d is None:
+        return None
+    want, other = ("sigma", "half_width") if d.distribution == "normal" else ("half_width", "sigma")
+    width = getattr(d, want)
+    if getattr(d, other) is not None:
+        msg = (
+            f"{label}: {key}.{other}: distribution {d.distribution!r} takes {want}, not "
+            f"{other} (got {other} = {getattr(d, other)!r}); write "
+            f'{{distribution = "{d.distribution}", {want} = ...}}'
+            + (
+                f' or {{distribution = "{"uniform" if want == "sigma" else "normal"}", '
+                f"{other} = {getattr(d, other)!r}}}"
+            )
+        )
+        raise ConfigError(msg)
+    if width is None:
+        msg = (
+            f"{label}: {key}: distribution {d.distribution!r} needs {want} (>= 0); write "
+            f'{{distribution = "{d.distribution}", {want} = ...}}'
+        )
+        raise ConfigError(msg)
+    return Scatter(d.distribution, float(width), relative if d.relative is None else d.relative)
+
+
+def _uncertainty(
+    label: str, spec: _UncertaintySpec, modes: list[Mode], delay: float
+) -> UncertaintySet:
+    """The file's ``[uncertainty]`` as an :class:`UncertaintySet` (checked against the table)."""
+    rel = spec.relative
+    if spec.modes and len(spec.modes) != len(modes):
+        msg = (
+            f"{label}: uncertainty.modes: {len(spec.modes)} entries for the {len(modes)} "
+            "modes of the table; give one [[uncertainty.modes]] per [[modes]], in order "
+            "(an empty one for a mode that does not scatter), or none"
+        )
+        raise ConfigError(msg)
+    out = []
+    for i, (ms, m) in enumerate(zip(spec.modes, modes, strict=False)):
+        where = f"uncertainty.modes[{i}]"
+        sc = {k: _scatter(label, f"{where}.{k}", getattr(ms, k), rel) for k in _UNC_KEYS}
+        if m.freq == 0.0:
+            for k in ("freq", "zeta"):
+                x = sc[k]
+                if x is not None and x.width != 0.0:
+                    msg = (
+                        f"{label}: {where}.{k}: modes[{i}] is the rigid body (freq 0), which "
+                        f"takes no {k} scatter, got width {x.width!r}; remove it (scatter the "
+                        "gain or the residue instead)"
+                    )
+                    raise ConfigError(msg)
+        out.append(ModeScatter(**sc))
+    dl = _scatter(label, "uncertainty.delay", spec.delay, rel)
+    if dl is not None and dl.relative and delay == 0.0 and dl.width > 0:
+        msg = (
+            f"{label}: uncertainty.delay: relative to a nominal delay of 0 s is no scatter "
+            f"(width {dl.width!r}); give it in seconds with relative = false"
+        )
+        raise ConfigError(msg)
+    return UncertaintySet(
+        modes=tuple(out),
+        gain=_scatter(label, "uncertainty.gain", spec.gain, rel),
+        delay=dl,
+        source=spec.source,
+    )
+
+
+_UNC_KEYS = ("freq", "zeta", "residue", "residue_s")
+
+
+def _check_draws(label: str, plant: Plant) -> None:
+    """The set must give valid plants (a few draws, refused with the file named if too wide)."""
+    try:
+        plant.draw(64, seed=0)
+    except ParameterError as exc:
+        msg = f"{label}: {exc}"
+        raise ConfigError(msg) from exc
 
 
 def _matrix(label: str, key: str, rows: list[list[float]]) -> np.ndarray:
@@ -553,9 +717,10 @@ def _controller(label: str, spec: _ControllerSpec, dt: float) -> DiscreteModel:
                 f"got {spec.prewarp!r}"
             )
             raise ConfigError(msg)
-        method = "bilinear" if spec.method == "tustin" else spec.method
         try:
-            sys = control.ss(control.sample_system(ct, dt, method=method, prewarp_frequency=w))
+            if spec.method == "tustin":
+                return _tustin(label, spec.continuous.num, spec.continuous.den, dt, w)
+            sys = control.ss(control.sample_system(ct, dt, method=spec.method))
         except (ValueError, np.linalg.LinAlgError) as exc:
             msg = f"{label}: controller.continuous: cannot discretise ({exc})"
             raise ConfigError(msg) from exc
@@ -587,6 +752,69 @@ def _controller(label: str, spec: _ControllerSpec, dt: float) -> DiscreteModel:
     A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (sys.A, sys.B, sys.C, sys.D))
     n = A.shape[0] if A.size else 0
     return DiscreteModel(A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n), D.reshape(1, 1), dt)
+
+
+def _tustin(
+    label: str, num: list[float], den: list[float], dt: float, prewarp: float | None
+) -> DiscreteModel:
+    """Tustin (bilinear) discretisation of ``num(s)/den(s)`` on a balanced realisation.
+
+    The companion realisation of a controller with a lead, an integrator and a
+    roll-off spans many decades (entries up to ~1e13 at 20 kHz), and the
+    bilinear solve ``(I - A T/2)^-1`` on it is what made scipy print its
+    ``LinAlgWarning`` on every command.  The realisation is balanced first
+    (a diagonal similarity, :func:`scipy.linalg.matrix_balance`), the solve is
+    done on the balanced, well-conditioned matrix, and the result is checked
+    against ``num/den`` at the prewarped frequencies (relative error < 1e-6).
+
+    Parameters
+    ----------
+    num, den : list of float
+        Descending powers of s; ``len(num) <= len(den)``.
+    dt : float
+        Sample period, s.
+    prewarp : float, optional
+        Prewarp frequency, rad/s (matched exactly); ``None``: plain Tustin.
+    """
+    import control
+
+    ct = control.ss(control.tf(num, den))
+    A, B, C, D = (np.atleast_2d(np.asarray(m, dtype=float)) for m in (ct.A, ct.B, ct.C, ct.D))
+    n = A.shape[0] if A.size else 0
+    if n == 0:
+        return DiscreteModel(np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), D, dt)
+    A, B, C = A.reshape(n, n), B.reshape(n, 1), C.reshape(1, n)
+    _, (scale, _perm) = sla.matrix_balance(A, permute=False, separate=True)
+    A = A * scale[None, :] / scale[:, None]
+    B = B / scale[:, None]
+    C = C * scale[None, :]
+    T = dt if prewarp is None else 2.0 * math.tan(prewarp * dt / 2.0) / prewarp
+    ima = np.eye(n) - A * (T / 2.0)
+    if not np.linalg.cond(ima) < 1e12:
+        msg = (
+            f"{label}: controller.continuous: a pole lies at s = 2/dt (the Tustin map is "
+            "singular there); use method = 'zoh' or move the pole"
+        )
+        raise ConfigError(msg)
+    Ad = np.linalg.solve(ima, np.eye(n) + A * (T / 2.0))
+    Bd = np.linalg.solve(ima, B * T)
+    Cd = np.linalg.solve(ima.T, C.T).T
+    Dd = D + 0.5 * (C @ Bd)
+    out = DiscreteModel(Ad, Bd, Cd, Dd, dt)
+    # explicit accuracy check: H_d(e^{j w dt}) = H_c(j (2/T) tan(w dt / 2))
+    wq = np.linspace(0.05, 0.95, 19) * math.pi / dt
+    sc = 1j * (2.0 / T) * np.tan(wq * dt / 2.0)
+    hc = np.polyval(num, sc) / np.polyval(den, sc)
+    hd = out.freqresp(wq / (2 * math.pi))[:, 0, 0]
+    err = float(np.max(np.abs(hd - hc) / np.maximum(np.abs(hc), 1e-300)))
+    if not err < 1e-6:
+        msg = (
+            f"{label}: controller.continuous: the Tustin discretisation is inaccurate "
+            f"(relative error {err:.2g} against num/den); give the controller in a "
+            "better-scaled form (e.g. pid/notches/lowpass or discrete A/B/C/D)"
+        )
+        raise ConfigError(msg)
+    return out
 
 
 def _pid(pid: _PIDSpec, dt: float) -> Any:
@@ -635,12 +863,13 @@ def _servo(label: str, plant: Plant, spec: _CommonSpec) -> Plant:
 
 def _check_stable(label: str, plant: Plant) -> None:
     """Every variant's loop with the file's controller must be stable (named if not)."""
-    from ..seek import ClosedLoop
+    from ..lti import feedback
 
+    assert plant.controller is not None
     for i in range(plant.n_variants):
         for g in plant.loop_gains:
-            loop = ClosedLoop.from_plant(plant.loop_plant(i, g), plant.controller, references="r1")
-            rho = float(np.max(np.abs(loop.poles()))) if loop.model.n_states else 0.0
+            cl = feedback(plant.loop_plant(i, g), plant.controller)
+            rho = float(np.max(np.abs(cl.poles()))) if cl.n_states else 0.0
             if not rho < 1.0 - 1e-9:
                 msg = (
                     f"{label}: controller: does not stabilise variant {i} "
@@ -686,6 +915,12 @@ def load_plant_file(path: str | os.PathLike[str]) -> Plant:
     if "modes" in data:
         spec = _validate(label, _ModalSpec, data)
         return _modal_plant(label, name or p.stem, spec, p)
+    if "A" in data and "uncertainty" in data:
+        msg = (
+            f"{label}: uncertainty: only a modal plant file (modes) can declare an uncertainty "
+            "set; give the plant as a modal table, or remove the section"
+        )
+        raise ConfigError(msg)
     if "A" in data:
         ss = _validate(label, _StateSpaceSpec, data)
         return _state_space_plant(label, name or p.stem, ss, p)
@@ -694,3 +929,126 @@ def load_plant_file(path: str | os.PathLike[str]) -> Plant:
         "'A', 'B', 'C', 'D' (state-space plant); see servoshape.plants.files for the format"
     )
     raise ConfigError(msg)
+
+
+# ---------------------------------------------------------------- writing
+
+
+def _toml_str(v: str) -> str:
+    return json.dumps(v, ensure_ascii=False)
+
+
+def _toml_float(v: float) -> str:
+    return repr(float(v))
+
+
+def _mode_lines(m: Mode) -> list[str]:
+    out = [
+        f"freq = {_toml_float(m.freq)}",
+        f"zeta = {_toml_float(m.zeta)}",
+        f"residue = {_toml_float(m.residue)}",
+    ]
+    if m.residue_s:
+        out.append(f"residue_s = {_toml_float(m.residue_s)}")
+    return out
+
+
+def modal_plant_toml(
+    *,
+    name: str,
+    dt: float,
+    gain: float,
+    modes: tuple[Mode, ...] | list[Mode],
+    delay: float = 0.0,
+    description: str = "",
+    source: str = "",
+    units: dict[str, str] | None = None,
+    variants: tuple[tuple[str, float, float, tuple[Mode, ...]], ...] = (),
+    uncertainty: UncertaintySet | None = None,
+    comments: tuple[str, ...] = (),
+) -> str:
+    """A modal plant file (the format of this module) as TOML text.
+
+    Parameters
+    ----------
+    name, description, source : str
+        The plant's name and its one-line description and citation.
+    dt : float
+        Controller / measurement period, s.
+    gain : float
+        Overall gain.
+    modes : sequence of Mode
+        The nominal table (residues relative to ``gain``).
+    delay : float
+        Input delay, s.
+    units : dict, optional
+        ``{"input": ..., "output": ...}``.
+    variants : tuple of (label, gain_scale, delay, modes)
+        Further variants, each with its own mode table.
+    uncertainty : UncertaintySet, optional
+        Written as the ``[uncertainty]`` section.
+    comments : tuple of str
+        ``#`` lines at the top.
+
+    Examples
+    --------
+    >>> text = modal_plant_toml(name="d", dt=5e-5, gain=1e9, modes=[Mode(0.0, 0.0, 1.0)])
+    >>> text.splitlines()[1]
+    'dt = 5e-05'
+    """
+    lines = [f"# {c}" for c in comments]
+    lines += [f"name = {_toml_str(name)}"]
+    if description:
+        lines.append(f"description = {_toml_str(description)}")
+    if source:
+        lines.append(f"source = {_toml_str(source)}")
+    lines += [f"dt = {_toml_float(dt)}", f"delay = {_toml_float(delay)}"]
+    lines.append(f"gain = {_toml_float(gain)}")
+    if units:
+        inner = ", ".join(f"{k} = {_toml_str(v)}" for k, v in units.items())
+        lines.append(f"units = {{{inner}}}")
+    for m in modes:
+        lines += ["", "[[modes]]", *_mode_lines(m)]
+    for label, gain_scale, vdelay, vmodes in variants:
+        lines += [
+            "",
+            "[[variants]]",
+            f"label = {_toml_str(label)}",
+            f"gain_scale = {_toml_float(gain_scale)}",
+            f"delay = {_toml_float(vdelay)}",
+        ]
+        for m in vmodes:
+            lines += ["[[variants.modes]]", *_mode_lines(m)]
+    if uncertainty is not None:
+        lines += ["", *uncertainty.to_toml()]
+    return "\n".join(lines) + "\n"
+
+
+def write_modal_plant_file(path: str | os.PathLike[str], text: str) -> Path:
+    """Write a plant file's text atomically after checking it loads (nothing written if not).
+
+    The check loads the text as the file it will become, so an error names
+    ``path`` (never a temporary file).
+
+    Raises
+    ------
+    ParameterError
+        ``path`` does not end in ``.toml``.
+    ConfigError
+        The text is not a valid plant file (named as ``path``).
+    """
+    import tempfile
+
+    p = Path(path)
+    if p.suffix.lower() != ".toml":
+        msg = f"--out: a plant file must end in .toml, got {str(p)!r}"
+        raise ParameterError(msg)
+    with tempfile.TemporaryDirectory() as tmp:
+        probe = Path(tmp) / p.name
+        probe.write_text(text, encoding="utf-8")
+        try:
+            load_plant_file(probe)
+        except ConfigError as exc:
+            msg = str(exc).replace(str(probe), str(p))
+            raise ConfigError(msg) from None
+    return atomic_write_text(p, text)

@@ -63,17 +63,13 @@ def _e(text: object) -> str:
 # ---------------------------------------------------------------- loading
 
 
-def _registry_order() -> list[str]:
-    try:
-        from .. import studies
+def load_summaries(
+    out_dir: str | os.PathLike[str], *, order: Sequence[str] = ()
+) -> list[tuple[str, dict[str, Any]]]:
+    """Read every ``out_dir/NAME/summary.json``, the names in ``order`` first, then by name.
 
-        return list(studies.STUDIES)
-    except Exception:  # pragma: no cover - registry import problems must not stop a report
-        return []
-
-
-def load_summaries(out_dir: str | os.PathLike[str]) -> list[tuple[str, dict[str, Any]]]:
-    """Read every ``out_dir/NAME/summary.json``, registry order first, then by name.
+    ``order`` is the caller's study order (the studies runner passes its
+    registry); the report layer does not import the studies.
 
     An unreadable summary (bad JSON, not an object) is returned as a failed
     study whose ``"error"`` says what is wrong, so the report still shows it.
@@ -111,9 +107,9 @@ def load_summaries(out_dir: str | os.PathLike[str]) -> list[tuple[str, dict[str,
                 "error": f"summary.json holds a {type(data).__name__}, expected a JSON object",
             }
         found[name] = data
-    order = [n for n in _registry_order() if n in found]
-    order += sorted(n for n in found if n not in order)
-    return [(n, found[n]) for n in order]
+    names = [n for n in order if n in found]
+    names += sorted(n for n in found if n not in names)
+    return [(n, found[n]) for n in names]
 
 
 # ---------------------------------------------------------------- values
@@ -486,6 +482,7 @@ def render_report(
     command: str | None = None,
     title: str = "servoshape reproduction report",
     now: _dt.datetime | None = None,
+    order: Sequence[str] = (),
 ) -> str:
     """Return the report page for the study directories in ``out_dir`` as a string.
 
@@ -520,7 +517,7 @@ def render_report(
         msg = f"out_dir must be a directory; got the file {str(root)!r}; pass the --out directory"
         raise ParameterError(msg)
     when = (now or _dt.datetime.now(_dt.UTC)).replace(microsecond=0)
-    summaries = load_summaries(root) if root.is_dir() else []
+    summaries = load_summaries(root, order=order) if root.is_dir() else []
     used: set[str] = set()
     studies = [(name, _anchor(name, used), s) for name, s in summaries]
     counter = _Counter()
@@ -586,6 +583,7 @@ def build_report(
     *,
     command: str | None = None,
     title: str = "servoshape reproduction report",
+    order: Sequence[str] = (),
 ) -> Path:
     """Write ``out_dir/report.html`` from every study summary found in ``out_dir``.
 
@@ -623,7 +621,7 @@ def build_report(
     ('report.html', True, True)
     """
     root = Path(out_dir)
-    page = render_report(root, command=command, title=title)
+    page = render_report(root, command=command, title=title, order=order)
     return atomic_write_text(root / "report.html", page)
 
 

@@ -14,7 +14,7 @@
 
 from __future__ import annotations
 
-from .closedloop import ClosedLoop
+from ..loops.closed import ClosedLoop
 from .constraints import ConstraintStack, reference_rate_matrix
 from .prediction import Prediction, prediction
 from .problem import SeekResult, seek

@@ -15,7 +15,7 @@ paper's layout.
 
 from __future__ import annotations
 
-__all__ = ["Prediction", "prediction", "prediction_bytes"]
+__all__ = ["Prediction", "prediction", "prediction_bytes", "toeplitz"]
 
 from dataclasses import dataclass
 from typing import Any
@@ -110,6 +110,37 @@ def markov_step(model: DiscreteModel, n: int) -> tuple[Array, Array]:
     return H, np.cumsum(H, axis=0)
 
 
+def toeplitz(H: Array, N: int, M: int) -> Array:
+    """Block lower-triangular Toeplitz matrix of Markov parameters: ``Psi`` of eq. (13).
+
+    ``Psi[s, k, i*nr + j] = H[k - i, s, j]`` for ``k >= i``, zero above.
+
+    Parameters
+    ----------
+    H : ndarray, shape (>= N, ny, nr)
+        Markov parameters ``D, CB, CAB, ...``.
+    N, M : int
+        Rows (samples) and block columns.
+
+    Returns
+    -------
+    ndarray, shape (ny, N, M * nr)
+
+    Examples
+    --------
+    >>> toeplitz(np.array([1.0, 2.0, 3.0])[:, None, None], 3, 2)[0].tolist()
+    [[1.0, 0.0], [2.0, 1.0], [3.0, 2.0]]
+    """
+    H = np.asarray(H)[:N]
+    _, ny, nr = H.shape
+    k = np.arange(N)[:, None]
+    i = np.arange(M)[None, :]
+    lag = k - i
+    Hpad = np.concatenate([H, np.zeros((1, ny, nr))], axis=0)
+    T = Hpad[np.where(lag >= 0, lag, H.shape[0])]  # (N, M, ny, nr)
+    return np.ascontiguousarray(T.transpose(2, 0, 1, 3).reshape(ny, N, M * nr))
+
+
 def prediction(
     model: DiscreteModel,
     N: int,
@@ -175,13 +206,7 @@ def prediction(
         msg = f"x0 must have {n} entries (closed-loop states); got shape {x.shape}"
         raise DimensionError(msg)
     H = model.markov(N) if markov is None else np.asarray(markov)[:N]
-    # Psi[s, k, i*nr + j] = H[k - i, s, j] for k >= i (zero above the diagonal)
-    k = np.arange(N)[:, None]
-    i = np.arange(M)[None, :]
-    lag = k - i
-    Hpad = np.concatenate([H, np.zeros((1, ny, nr))], axis=0)
-    T = Hpad[np.where(lag >= 0, lag, N)]  # (N, M, ny, nr)
-    Psi = np.ascontiguousarray(T.transpose(2, 0, 1, 3).reshape(ny, N, M * nr))
+    Psi = toeplitz(H, N, M)
     # Omega: C A^k by recurrence
     if omega is None:
         Om = np.empty((N, ny, n))

@@ -21,7 +21,7 @@ nothing else, so the feasible set only grows with ``k*``; hence one proof at
 
 from __future__ import annotations
 
-__all__ = ["SeekResult", "seek"]
+__all__ = ["HorizonBound", "SeekResult", "bound_window", "k_star_bound", "seek", "with_bound"]
 
 import math
 import time
@@ -34,10 +34,10 @@ import numpy as np
 
 from ..budget import check_bytes
 from ..errors import DimensionError, InfeasibleError, ParameterError, ServoshapeWarning
+from ..loops.closed import ClosedLoop
 from ..lti import DiscreteModel
-from ..metrics import settle_index
+from ..metrics import settle_index, worst_settle
 from ._progress import Progress
-from .closedloop import ClosedLoop
 from .constraints import ConstraintStack, Limit, as_limit
 from .prediction import Prediction, prediction, prediction_bytes
 from .solvers import (
@@ -84,7 +84,9 @@ class SeekResult:
         Cost ``y'^T P1 y' + r^T P2 r`` of eq. (32) (mean over the models).
     settle_samples : int or None
         First sample from which ``y_G`` stays in the band, by simulation to
-        ``verify_samples`` (nominal model).
+        ``verify_samples`` (nominal model; :func:`~servoshape.metrics.settle_index`);
+        ``None`` (JSON ``null``) when it never settles (formerly
+        ``verify_samples``).
     status : str
         ``"optimal"``, ``"feasible"`` (LP point, no QP), ``"infeasible"``,
         ``"unknown"`` or ``"tail_violation"`` (the reference meets the rows
@@ -105,7 +107,9 @@ class SeekResult:
     horizon, control_horizon : int
         ``N`` and ``M`` used.
     k_star_minimal : bool or None
-        For minimum time: ``k*`` feasible and ``k* - 1`` proven infeasible.
+        For minimum time: ``k*`` equals the horizon-independent bound
+        ``k_star_bound``, so no horizon settles sooner (``minimal_for_horizon``
+        is the weaker claim for this ``(N, M)`` alone).
     trace : tuple
         ``(k*, state)`` of every feasibility solve, in order: ``"feasible"``
         (checked point), ``"infeasible"`` (proven: certificate or HiGHS),
@@ -113,9 +117,10 @@ class SeekResult:
     model_y, model_u, model_du : ndarray, shape (n_models, N)
         Per-model outputs (robust designs; one row otherwise).
     model_settle : tuple of int or None
-        Per-model settle samples.
+        Per-model settle samples (``None``: never settles).
     worst_settle_samples : int or None
-        Maximum over the models.
+        Maximum over the models; ``None`` when one of them never settles
+        (:func:`~servoshape.metrics.worst_settle`).
     verify_samples : int
         Length of the verification simulation.
     references : tuple of str
@@ -136,6 +141,23 @@ class SeekResult:
         ``"dense"`` (this module) or ``"sparse"`` (:func:`~servoshape.seek.sparse_seek`,
         chosen by :meth:`~servoshape.seek.PlantSeek.run` for seeks longer than
         the plant's default horizons reach).
+    k_star_bound : int or None
+        Minimum time: a lower bound on ``k*`` that holds for **every** horizon
+        (:func:`k_star_bound`: no reference settles by ``k_star_bound - 1``
+        with any control horizon ``M`` and any ``N >= bound_window``).
+        ``None`` for a fixed ``k*`` or an infeasible seek.
+    bound_window : int
+        Samples ``0 .. bound_window - 1`` the bound's relaxed problem constrains.
+    minimal_for_horizon : bool or None
+        ``k* - 1`` proven infeasible for this result's ``(N, M)``.
+    claim : str
+        What ``k*`` is proven to be, in words: ``"minimal over every horizon"``
+        when ``k* == k_star_bound`` (then ``k_star_minimal`` is True), else
+        ``"minimal for M = ..., N = ... (bound B for any horizon)"``.
+    r_final : ndarray, shape (n_r,)
+        The residual reference ``r_s`` the design holds from ``k = M`` on
+        (``r1 = target``, ``r2 = 0`` unless ``r_final`` was given); empty when
+        no design was made.  :meth:`reference` extends ``r`` with it.
     """
 
     feasible: bool
@@ -169,6 +191,41 @@ class SeekResult:
     r_hf: float | None = None
     overshoot: float | None = None
     formulation: str = "dense"
+    r_final: Array = field(default_factory=lambda: np.zeros(0))
+    k_star_bound: int | None = None
+    bound_window: int = 0
+    minimal_for_horizon: bool | None = None
+    claim: str = ""
+
+    def reference(self, n: int) -> Array:
+        """The designed reference for ``k = 0 .. n-1``: ``r(k)`` for ``k < M``, ``r_s`` after.
+
+        The one definition of the design's reference extension (eq. 10-13):
+        what the optimiser assumed after the control horizon, and what
+        ``seek --out`` writes to ``seek.csv``.
+
+        Parameters
+        ----------
+        n : int
+            Number of samples (>= 0).
+
+        Returns
+        -------
+        ndarray, shape (n, n_r)
+        """
+        n = int(n)
+        R = np.asarray(self.r, dtype=float)
+        R = R.reshape(R.shape[0], -1) if R.size else np.zeros((0, max(self.r_final.size, 1)))
+        if n <= R.shape[0]:
+            return R[:n].copy()
+        if self.r_final.size != R.shape[1]:
+            msg = (
+                f"reference(n={n}): this result holds no residual reference r_final "
+                f"(got {self.r_final.size} values for {R.shape[1]} channel(s)), so the "
+                "reference after the control horizon is not defined; use a feasible design"
+            )
+            raise ParameterError(msg)
+        return np.vstack([R, np.tile(self.r_final, (n - R.shape[0], 1))])
 
     def to_dict(self) -> dict[str, Any]:
         """The CLI's JSON keys (plus diagnostics)."""
@@ -194,6 +251,11 @@ class SeekResult:
             "r_hf": self.r_hf,
             "overshoot": self.overshoot,
             "formulation": self.formulation,
+            "r_final": self.r_final.tolist(),
+            "k_star_bound": self.k_star_bound,
+            "bound_window": self.bound_window,
+            "minimal_for_horizon": self.minimal_for_horizon,
+            "claim": self.claim,
         }
         if not self.feasible:
             d["diagnosis"] = self.diagnosis
@@ -250,8 +312,15 @@ class _Problem:
         N: int,
         M: int,
         progress: Progress | None = None,
+        relaxed: bool = False,
     ) -> None:
         self.loops, self.spec, self.N, self.M = loops, spec, N, M
+        #: the horizon-free relaxation of :func:`k_star_bound` (``N = M``: rows on the
+        #: window only, no terminal rows, no step to ``r_s``, ``r_s`` inside the r/dr limits)
+        self.relaxed = bool(relaxed)
+        if self.relaxed and N != M:
+            msg = f"the relaxed seek problem needs N == M (the window); got N={N}, M={M}"
+            raise ParameterError(msg)
         nom = loops[0]
         self.n_r, self.ny, self.nu = nom.n_r, nom.n_y, nom.n_u
         self.nv = M * self.n_r
@@ -508,7 +577,7 @@ class _Problem:
                 res2 = solve_qp("piqp", H, f, self.stack.G, lo, hi, clo, chi)
                 return res2 if res2.optimal else res
             return res
-        return solve_qp(solver, H, f, self.stack.G, lo, hi, clo, chi)  # type: ignore[arg-type]
+        return solve_qp(solver, H, f, self.stack.G, lo, hi, clo, chi)
 
     def active(self, x: Array, k: int) -> dict[str, int]:
         lo, hi, clo, chi, _ = self.stack.bounds(k)
@@ -531,13 +600,15 @@ class _Problem:
         return out
 
     # -- verification by simulation
-    def verify(self, x: Array, k: int) -> tuple[list[dict[str, Array]], list[int], bool, int]:
+    def verify(
+        self, x: Array, k: int
+    ) -> tuple[list[dict[str, Array]], list[int | None], bool, int]:
         """Simulate every model with ``r`` then ``r_s`` well past ``N``."""
         R = x.reshape(self.M, self.n_r)
         L = max(10 * self.N, 2000)
         L = min(L, 40000)
         sims: list[dict[str, Array]] = []
-        settles: list[int] = []
+        settles: list[int | None] = []
         ok = True
         for i, lp in enumerate(self.loops):
             x0 = self.spec.x0[i]
@@ -548,10 +619,9 @@ class _Problem:
             ny, nu = lp.n_y, lp.n_u
             y, u, du = Y[:, :ny], Y[:, ny : ny + nu], Y[:, ny + nu :]
             # the one settle rule (metrics.in_band): what every front end reports
-            k_in = settle_index(y, self.spec.target, self.spec.eps)
-            settle = y.shape[0] if k_in is None else int(k_in)
+            settle = settle_index(y, self.spec.target, self.spec.eps)  # None: never
             settles.append(settle)
-            if settle > k:
+            if settle is None or settle > k:
                 ok = False
             for lim, sig in ((self.spec.u, u), (self.spec.du, du)):
                 if lim is not None:
@@ -756,7 +826,7 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
             s = ny + 2 * nu + oi
             add(pred.Psi[s], pred.q[s], lim[0], lim[1], names.index(gname), False, mi, s)
     for mi, (_lp, mdl) in enumerate(zip(pb.loops, pb.models)):
-        W = _marginal_left_basis(mdl.A)
+        W = None if pb.relaxed else _marginal_left_basis(mdl.A)
         if W is None:
             continue
         if "terminal" not in names:
@@ -776,7 +846,11 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
     if spec.dr is not None:
         names.append("dr")
         E, qd = pb.rate_rows()
-        add(E, qd, spec.dr[0], spec.dr[1], names.index("dr"), False, -1, -1)
+        dlo, dhi = spec.dr
+        if pb.relaxed:  # no step to r_s at the window's end; a held r_s makes zero steps
+            E, qd = E[: M * pb.n_r], qd[: M * pb.n_r]
+            dlo, dhi = min(dlo, 0.0), max(dhi, 0.0)
+        add(E, qd, dlo, dhi, names.index("dr"), False, -1, -1)
     G = np.vstack(G_l)
     q = np.concatenate(q_l)
     scale = np.max(np.abs(G), axis=1) if G.size else np.zeros(0)
@@ -795,6 +869,10 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
     if spec.r is not None:
         names.append("r")
         col_lo[:], col_hi[:] = spec.r
+        if pb.relaxed:  # a design holds r_s (unconstrained) from its own M on
+            rs = np.tile(np.asarray(pb.r_s, dtype=float).reshape(-1), M)
+            col_lo[:] = np.minimum(col_lo, rs)
+            col_hi[:] = np.maximum(col_hi, rs)
     col_k: Array | None = None
     col_hold: Array | None = None
     if spec.hold:
@@ -843,22 +921,13 @@ def _bisect(pb: _Problem, lo: int, hi: int, solver: str) -> tuple[int | None, Ar
 
     Returns ``(k_min, x, minimal)``; ``minimal`` is True when ``k_min - 1`` was
     proven infeasible (or is below the range).  ``unknown`` answers are never
-    taken as infeasible: they move the lower end but clear ``minimal``.
+    taken as infeasible: they move the lower end but clear ``minimal``
+    (:func:`~servoshape.seek.search.smallest_feasible`).
     """
-    state, x = pb.feasible(hi, solver=solver)
-    if state != "feasible":
-        return None, None, False
-    best, best_x = hi, x
-    lo_proven = lo < 0
-    while best - lo > 1:
-        mid = (best + lo) // 2
-        state, xm = pb.feasible(mid, solver=solver)
-        if state == "feasible":
-            best, best_x = mid, xm
-        else:
-            lo = mid
-            lo_proven = state == "infeasible"
-    return best, best_x, lo_proven
+    from .search import smallest_feasible
+
+    got = smallest_feasible(lambda k: pb.feasible(k, solver=solver), lo, hi)
+    return got.k, got.x, got.proven
 
 
 def _search(
@@ -1118,6 +1187,8 @@ def seek(
     raise_infeasible: bool = False,
     progress: bool | None = None,
     hold_from_settle: bool = False,
+    grow_horizons: bool | None = None,
+    max_control_horizon: int | None = None,
 ) -> SeekResult:
     """Design the reference of a closed-loop seek (Boettcher et al. 2012).
 
@@ -1195,6 +1266,15 @@ def seek(
         that ends by the settle sample, so the seek is over at ``k*`` (the
         ``compare`` bound); raising ``k*`` frees columns, so the bisection
         stays valid.
+    grow_horizons : bool, optional
+        Minimum time: after the first design, double ``M`` (``N`` by the
+        default policy) until ``k*`` meets the horizon-independent bound
+        :func:`k_star_bound` or ``M`` reaches ``max_control_horizon``
+        (a deterministic size budget).  Default: True when
+        ``control_horizon`` is not given; with True a given
+        ``control_horizon`` / ``horizon`` is where the growth starts.
+    max_control_horizon : int, optional
+        Largest ``M`` the growth tries (default 1000).
 
     Returns
     -------
@@ -1225,6 +1305,8 @@ def seek(
     ...            horizon=30)
     >>> res.feasible, res.k_star, res.k_star_minimal, res.settle_samples <= res.k_star
     (True, 6, True, True)
+    >>> res.k_star_bound, res.claim.split(" (")[0]
+    (6, 'minimal over every horizon')
     """
     t0 = time.perf_counter()
     if not isinstance(loop, ClosedLoop):
@@ -1265,12 +1347,234 @@ def seek(
     steady = _steady_state_block(loops, spec)
     if steady is not None:
         return _blocked_result(loops, spec, steady, solver, t0, raise_infeasible)
+    grow = control_horizon is None if grow_horizons is None else bool(grow_horizons)
+    max_M = _MAX_M if max_control_horizon is None else int(max_control_horizon)
+    if max_M < 1:
+        msg = f"max_control_horizon must be an integer >= 1 (samples); got {max_control_horizon!r}"
+        raise ParameterError(msg)
     bar = Progress(progress, label=f"seek {float(np.max(np.abs(spec.target))):g}")
     try:
-        return _seek(loops, spec, k_star, horizon, control_horizon, objective, solver,
-                     raise_infeasible, bar, t0)  # fmt: skip
+        res = _seek(loops, spec, k_star, horizon, control_horizon, objective, solver,
+                    raise_infeasible, bar, t0)  # fmt: skip
+        if k_star is not None or not res.feasible or res.k_star is None:
+            return res
+        bound = _k_bound(loops, spec, bound_window(res.k_star), bar)
+        probe = None
+        if grow and res.k_star > bound.k and _sparse_bound_ok(loops, spec):
+            # the sparse LP finds the M that meets the bound at a fraction of the dense cost
+            probe = _sparse_probe(loops[0], spec, res.control_horizon, bound.k, max_M)
+        while grow and res.k_star is not None and res.k_star > bound.k:
+            M2 = min(2 * res.control_horizon, max_M)
+            if probe is not None and probe > res.control_horizon:
+                M2, probe = probe, None
+            if M2 <= res.control_horizon:
+                break
+            nxt = _seek(loops, spec, None, None, M2, objective, solver, False, bar, t0,
+                        floor=bound.k)  # fmt: skip
+            if not (nxt.feasible and nxt.k_star is not None and nxt.k_star <= res.k_star):
+                break
+            res = nxt
+        return with_bound(res, bound, t0)
     finally:
         bar.close()
+
+
+# ---------------------------------------------------------------------- horizon-free bound
+
+
+@dataclass(frozen=True)
+class HorizonBound:
+    """A lower bound on the minimum ``k*`` that holds for every horizon.
+
+    Attributes
+    ----------
+    k : int
+        No reference settles by ``k - 1`` (``k*_min >= k`` for any control
+        horizon ``M`` and any ``N >= window``); 0 when nothing was proven.
+    window : int
+        Samples ``0 .. window - 1`` of the relaxed problem.
+    formulation : str
+        ``"dense"`` or ``"sparse"``: the back end that solved the relaxation.
+    """
+
+    k: int
+    window: int
+    formulation: str
+
+
+def bound_window(k: int) -> int:
+    """The window of :func:`k_star_bound` for a design that settles at ``k``.
+
+    ``k`` plus a tail of ``max(100, k / 4)`` samples held in the band: a
+    short tail lets the relaxation park the output in the band while the
+    loop's slow states still move (boettcher2012, 1 track: bound 4 on 16
+    samples, 5 -- the minimum -- on 120); a longer window only tightens
+    the bound.
+
+    Examples
+    --------
+    >>> bound_window(27), bound_window(1126)
+    (128, 1409)
+    """
+    k = max(int(k), 0)
+    return k + max(100, math.ceil(k / 4)) + 1
+
+
+def _sparse_probe(loop: ClosedLoop, spec: _Spec, M0: int, floor: int, max_M: int) -> int | None:
+    """The first ``M = 2^j M0 <= max_M`` whose sparse minimum ``k*`` meets ``floor``.
+
+    Else the ``M`` of the smallest ``k*`` found; ``None`` when no sparse
+    solve succeeded (the dense growth doubles instead).
+    """
+    from .sparse import sparse_seek
+
+    best: tuple[int, int] | None = None
+    M = int(M0)
+    while M < max_M:
+        M = min(2 * M, max_M)
+        sp = sparse_seek(loop, float(spec.target[0]), float(spec.eps[0]), u_max=spec.u,
+                         du_max=spec.du, control_horizon=M, guess=floor)  # fmt: skip
+        if sp.k_star is None:
+            continue
+        if best is None or sp.k_star < best[0]:
+            best = (int(sp.k_star), M)
+        if sp.k_star <= floor:
+            break
+    return None if best is None else best[1]
+
+
+def _sparse_bound_ok(loops: list[ClosedLoop], spec: _Spec) -> bool:
+    from .sparse import sparse_supported
+
+    plain = (
+        len(loops) == 1
+        and spec.target.size == 1
+        and spec.r is None
+        and spec.dr is None
+        and spec.y_bounds is None
+        and not spec.outputs
+        and spec.x0[0] is None
+        and not spec.hold
+        and spec.r_final is None
+    )
+    return plain and sparse_supported(loops[0], {}) is None
+
+
+def _k_bound(
+    loops: list[ClosedLoop], spec: _Spec, window: int, bar: Progress | None = None
+) -> HorizonBound:
+    """:func:`k_star_bound` on a built spec (sparse reach LP when it poses it, else dense)."""
+    W = max(int(window), 1)
+    if _sparse_bound_ok(loops, spec):
+        from .sparse import SparseReachLP, SparseScan
+
+        t = float(spec.target[0])
+        T = abs(t) if t != 0 else 1.0
+        lp = SparseReachLP(loops[0], W, W, T, float(spec.eps[0]), u_max=spec.u, du_max=spec.du)
+        k, _R, ev = SparseScan(lp).kstar(t / T, max(W - 1, 0))
+        if ev == "infeasible":
+            return HorizonBound(W, W, "sparse")
+        if k is not None and ev in ("proof", "bottom"):
+            return HorizonBound(int(k), W, "sparse")
+    pb = _Problem(loops, spec, W, W, bar, relaxed=True)
+    _search(pb, -1, W - 1, "daqp")
+    proven = [k for k, state in pb.trace if state == "infeasible"]
+    return HorizonBound(max(proven) + 1 if proven else 0, W, "dense")
+
+
+def k_star_bound(
+    loop: ClosedLoop,
+    target: Any,
+    settle_band: Any,
+    *,
+    window: int,
+    u_max: Any = None,
+    du_max: Any = None,
+    r_max: Any = None,
+    dr_max: Any = None,
+    y_bounds: Any = None,
+    output_bounds: dict[str, Any] | None = None,
+    models: Sequence[ClosedLoop] | None = None,
+    x0: Any = None,
+    r_final: Any = None,
+    r_prev: Any = None,
+    hold_from_settle: bool = False,
+) -> HorizonBound:
+    """A lower bound on the minimum settle sample ``k*`` that holds for every horizon.
+
+    The relaxed problem keeps every constraint of :func:`seek` on the samples
+    ``0 .. window - 1`` only -- targeting before ``k``, the settle band from
+    ``k`` to ``window - 1``, the limits on ``u``, ``du``, ``r``, ``dr`` and the
+    bounded outputs -- with the references free on the whole window (no
+    control horizon, no terminal rows, the residual ``r_s`` admitted by the
+    ``r`` / ``dr`` limits since a design holds it unconstrained after its
+    ``M``).  Every design of :func:`seek` that settles by ``k``, with any
+    control horizon ``M`` and any ``N >= window``, restricted to the window,
+    is a point of it; so when the relaxation at ``k`` is infeasible (proven:
+    a checked Farkas certificate, HiGHS, or the sparse LP's checked duals),
+    no horizon settles by ``k``.  Its feasible set grows with ``k`` (as the
+    full problem's), so a bisection finds the bound; a longer window only
+    tightens it.
+
+    Parameters
+    ----------
+    loop, target, settle_band, u_max, du_max, r_max, dr_max, y_bounds, output_bounds, models,
+    x0, r_final, r_prev, hold_from_settle
+        As :func:`seek`.
+    window : int
+        Samples constrained (>= 1).
+
+    Returns
+    -------
+    HorizonBound
+
+    Examples
+    --------
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> k_star_bound(ClosedLoop.from_plant(G), 10.0, 0.1, u_max=1.0, window=20).k
+    6
+    """
+    if int(window) != window or window < 1:
+        msg = f"window must be an integer >= 1 (samples); got {window!r}"
+        raise ParameterError(msg)
+    loops = [loop] + [m for m in (models or []) if m is not loop]
+    spec = _make_spec(
+        loops, target, settle_band, u_max, du_max, r_max, dr_max, y_bounds, output_bounds,
+        None, x0, r_final, r_prev, SMOOTHING, hold_from_settle,
+    )  # fmt: skip
+    return _k_bound(loops, spec, int(window))
+
+
+def with_bound(res: SeekResult, bound: HorizonBound, t0: float | None = None) -> SeekResult:
+    """``res`` with the horizon-free bound, ``k_star_minimal`` and the claim set from it."""
+    import dataclasses
+
+    k = res.k_star
+    if k is None:
+        return res
+    own = res.k_star_minimal if res.minimal_for_horizon is None else res.minimal_for_horizon
+    at = f"M = {res.control_horizon}, N = {res.horizon}"
+    if k <= bound.k:
+        claim = (
+            f"minimal over every horizon (k*-1 = {k - 1} settles on no horizon: "
+            f"{bound.formulation} bound on {bound.window} samples; designed at {at})"
+        )
+    elif own:
+        claim = f"minimal for {at} (bound {bound.k} for any horizon)"
+    else:
+        claim = f"feasible at {at}, not proven minimal there (bound {bound.k} for any horizon)"
+    extra: dict[str, Any] = {}
+    if t0 is not None:
+        extra["solve_ms"] = (time.perf_counter() - t0) * 1e3
+    return dataclasses.replace(
+        res,
+        k_star_bound=int(bound.k),
+        bound_window=int(bound.window),
+        minimal_for_horizon=own,
+        k_star_minimal=bool(res.feasible and k <= bound.k),
+        claim=claim,
+        **extra,
+    )
 
 
 def _seek(
@@ -1284,7 +1588,10 @@ def _seek(
     raise_infeasible: bool,
     bar: Progress,
     t0: float,
+    floor: int | None = None,
 ) -> SeekResult:
+    """One design on one horizon policy; ``floor``: a proven horizon-free bound on ``k*``
+    (the search starts there and needs no proof below it)."""
     auto_M = control_horizon is None
     auto_N = horizon is None
     M = (
@@ -1308,8 +1615,15 @@ def _seek(
         minimal: bool | None = None
         if k_star is None:
             can_grow = auto_M and M < _MAX_M
+            lo_s = -1 if floor is None else int(floor) - 1
             k, x, minimal_b = _search(
-                pb, -1, min(M, N - 1), lp_solver, hint, grow=can_grow, lo_guess=lo_guess
+                pb,
+                lo_s,
+                min(M, N - 1),
+                lp_solver,
+                hint if hint is not None else floor,
+                grow=can_grow,
+                lo_guess=lo_guess,
             )
             minimal = minimal_b
             if k is None and can_grow:
@@ -1348,9 +1662,11 @@ def _seek(
     nom = sims[0]
     diagnosis = None
     if not ok:
+        worst = worst_settle(settles)
+        settled = "never settles" if worst is None else f"settles at sample {worst}"
         diagnosis = (
             f"the reference meets every row up to the horizon N={N}, but the simulated answer "
-            f"leaves the settle band or a limit after it (settles at sample {max(settles)} "
+            f"leaves the settle band or a limit after it ({settled} "
             f"of {L} simulated, k*={k}); pass a longer horizon, or check the model's "
             "steady state"
         )
@@ -1382,13 +1698,14 @@ def _seek(
         model_u=np.vstack([s["u"][:N, 0] for s in sims]),
         model_du=np.vstack([s["du"][:N, 0] for s in sims]),
         model_settle=tuple(settles),
-        worst_settle_samples=max(settles),
+        worst_settle_samples=worst_settle(settles),
         verify_samples=L,
         references=tuple(loops[0].model.inputs),
         smoothing=float(spec.smoothing) if objective == "energy" else 0.0,
         smoothing_weights=tuple(float(v) for v in lam) if objective == "energy" else (),
         r_hf=hf_rms(R, pb.r_s),
         overshoot=ov,
+        r_final=np.asarray(pb.r_s, dtype=float).reshape(-1).copy(),
     )
     _warn_overshoot(result, loops[0], spec)
     return result

@@ -8,7 +8,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from ..errors import ParameterError
-from .closedloop import ClosedLoop
+from ..loops.closed import ClosedLoop
 from .problem import SeekResult, seek
 
 

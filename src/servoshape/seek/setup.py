@@ -37,15 +37,18 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ..errors import ParameterError
+from ..loops.closed import ClosedLoop
 from ..lti import DiscreteModel
-from .closedloop import ClosedLoop
 
 Array = np.ndarray
 
 # the sparse fallback of PlantSeek.run: its search stops here (a 1e5-track boettcher2012
-# seek needs M = 1713 and about 10 s)
+# seek needs M = 1713); the budget is a work count (simplex iterations over every LP of
+# the search), never wall seconds, so the answer does not depend on the machine's load
 _SPARSE_MAX_M = 5000
-_SPARSE_SECONDS = 60.0
+_SPARSE_WORK = 400_000  # the 1e5-track seek: 19k
+# the size budget of the growth towards the horizon-free bound (sparse form)
+_GROW_MAX_M = 5000
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..plants import Plant
@@ -138,18 +141,46 @@ class PlantSeek:
             raise ParameterError(msg)
         kw = self.seek_kwargs()
         kw.update(kwargs)
+        self._precheck(target, eps, kw, self._may_go_sparse(kwargs))
+        if self._horizons_free(kwargs):
+            # the plant's horizons are where a minimum-time seek starts, not a limit: M
+            # grows until k* meets the bound that holds for every horizon
+            kw.setdefault("grow_horizons", True)
         res = seek(self.loops[0], target, eps, **kw)
         if res.feasible or res.status != "infeasible" or not self._may_go_sparse(kwargs):
             return res
         return self._sparse(target, float(eps), res)
 
+    def _precheck(self, target: Any, eps: Any, kw: dict[str, Any], sparse: bool) -> None:
+        """Proofs before any LP: the band > 0 and the target within the reach of ``u_max``.
+
+        The horizon cap is the longest any step of :meth:`run` may pose: the
+        dense seek's, or the sparse fallback's (``M <= _SPARSE_MAX_M``, ``N <= 5 M``).
+        """
+        from .precheck import check_reach, check_settle_band
+        from .problem import _MAX_N
+
+        check_settle_band(eps)
+        if kw.get("k_star") is not None or np.ndim(target) > 0:
+            return
+        horizon = kw.get("horizon")
+        cap = max(_MAX_N, int(horizon or 0))
+        if sparse:  # the fallback's horizons: M <= _SPARSE_MAX_M, N <= sparse_N(M) <= 5 M
+            cap = max(cap, 5 * _SPARSE_MAX_M)
+        for loop in self.loops:
+            check_reach(loop, [target], eps, kw.get("u_max"), cap)
+
+    def _horizons_free(self, kwargs: dict[str, Any]) -> bool:
+        """Minimum time with no horizon given by the caller (the plant's are a start)."""
+        if any(kwargs.get(k) is not None for k in ("horizon", "control_horizon", "k_star")):
+            return False
+        return "argument" not in (self.sources.get("horizon"), self.sources.get("control_horizon"))
+
     def _may_go_sparse(self, kwargs: dict[str, Any]) -> bool:
         """A minimum-time seek on the plant's own horizons, which the sparse LP can pose."""
         from .sparse import sparse_supported
 
-        if any(kwargs.get(k) is not None for k in ("horizon", "control_horizon", "k_star")):
-            return False
-        if "argument" in (self.sources.get("horizon"), self.sources.get("control_horizon")):
+        if not self._horizons_free(kwargs):
             return False
         if len(self.loops) > 1 or self.output_bounds or not self.closed_loop:
             return False
@@ -168,6 +199,7 @@ class PlantSeek:
         import time
 
         from ..metrics import settle_index
+        from .problem import bound_window, k_star_bound, with_bound
         from .sparse import sparse_seek
 
         t0 = time.perf_counter()
@@ -179,27 +211,61 @@ class PlantSeek:
             u_max=self.options.get("u_max"),
             du_max=self.options.get("du_max"),
             max_control_horizon=_SPARSE_MAX_M,
-            time_budget=_SPARSE_SECONDS,
+            work_budget=_SPARSE_WORK,
         )
         if sp.k_star is None:
+            if sp.evidence == "infeasible":
+                note = (
+                    f"; the sparse formulation proves no k* within M={sp.control_horizon} "
+                    "either: pass --horizon and --control-horizon for a longer search"
+                )
+                return dataclasses.replace(dense, diagnosis=(dense.diagnosis or "") + note)
+            # the search stopped at its horizon cap or work budget: nothing is proven
+            # beyond the plant's default horizons, so the answer is "unknown"
+            why = "work limit" if sp.iterations > _SPARSE_WORK else "horizon cap"
             note = (
-                f"; the sparse formulation found no k* either (control horizons grown to "
-                f"M={sp.control_horizon}, at most {_SPARSE_MAX_M} / {_SPARSE_SECONDS:g} s here): "
-                "pass --horizon and --control-horizon for a longer search"
+                f"unknown ({why} reached): the plant's default horizons are too short and "
+                "the sparse formulation found no k* within its limits (control horizons "
+                f"grown to M={sp.control_horizon}, at most M={_SPARSE_MAX_M} and "
+                f"{_SPARSE_WORK:,} simplex iterations, {sp.iterations:,} spent); pass "
+                "--horizon and --control-horizon for a longer search"
             )
-            return dataclasses.replace(dense, diagnosis=(dense.diagnosis or "") + note)
+            return dataclasses.replace(
+                dense, status="unknown", diagnosis=note, blocking=None, suggestion=None
+            )
+        # the bound for every horizon, then M grown (x1.5, deterministic size budget)
+        # until the sparse k* meets it
+        u_lim, du_lim = self.options.get("u_max"), self.options.get("du_max")
+        bound = k_star_bound(
+            loop, float(target), eps, window=bound_window(sp.k_star), u_max=u_lim, du_max=du_lim
+        )
+        M2, misses = sp.control_horizon, 0
+        while sp.k_star > bound.k and M2 < _GROW_MAX_M:
+            M2 = min(math.ceil(1.5 * M2), _GROW_MAX_M)
+            nxt = sparse_seek(
+                loop, float(target), eps, u_max=u_lim, du_max=du_lim, control_horizon=M2,
+                guess=bound.k,
+            )  # fmt: skip
+            if nxt.k_star is None or nxt.k_star > sp.k_star:
+                misses += 1  # a solve that decided nothing: one more M, then stop
+                if misses > 1:
+                    break
+                continue
+            sp, misses = nxt, 0
+        k_sp = sp.k_star
+        assert k_sp is not None  # only a found k* replaces sp
         N, M = sp.horizon, sp.control_horizon
         r_s = np.asarray(loop.residual(np.array([float(target)])), dtype=float).reshape(-1)
         R = np.asarray(sp.r, dtype=float).reshape(M, -1)
         sim = loop.simulate(np.vstack([R, np.tile(r_s, (N - M, 1))]))
         y, u, du = sim["y"][:, 0], sim["u"][:, 0], sim["du"][:, 0]
         settle = settle_index(y, float(target), eps)
-        ok = settle is not None and settle <= sp.k_star
+        ok = settle is not None and settle <= k_sp
         for key, sig in (("u_max", u), ("du_max", du)):
             lim = self.options.get(key)
             if lim is not None:
                 ok = ok and float(np.max(np.abs(sig))) <= float(np.max(lim)) * (1.0 + 1e-6)
-        return dataclasses.replace(
+        res = dataclasses.replace(
             dense,
             feasible=ok,
             k_star=sp.k_star,
@@ -218,7 +284,6 @@ class PlantSeek:
             suggestion=None if ok else "pass a longer horizon",
             horizon=N,
             control_horizon=M,
-            k_star_minimal=sp.minimal if ok else None,
             model_y=y[None, :],
             model_u=u[None, :],
             model_du=du[None, :],
@@ -228,7 +293,11 @@ class PlantSeek:
             r_hf=None,
             overshoot=None,
             formulation="sparse",
+            r_final=r_s,
+            k_star_minimal=None,
+            minimal_for_horizon=sp.minimal if ok else None,
         )
+        return with_bound(res, bound) if ok else res
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready record of the set-up (what a result reports it was designed with)."""

@@ -37,7 +37,7 @@ from __future__ import annotations
 __all__ = ["SparseReachLP", "SparseSeek", "sparse_seek", "sparse_supported"]
 
 import math
-import time
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,13 +45,13 @@ import numpy as np
 
 from ..budget import check_bytes, check_samples
 from ..errors import ParameterError
-from .closedloop import ClosedLoop
-from .solvers.highs import change_row_bounds, quiet_highs
+from ..loops.closed import ClosedLoop
+from .solvers import SolverStatus
+from .solvers.highs import HighsLP
 
 Array = np.ndarray
 Limit = tuple[float, float]
 _TAU_CAP = 64.0
-_BUDGET = 1.5  # seconds of HiGHS time per 10^4 rows and attempt (see SparseReachLP._run)
 _WARM_JUMP = 16  # samples of k* beyond which a solve starts cold
 _SHRINK = 1e-7  # the LP's band and box are shrunk by this (relative) for a margin on rows
 
@@ -136,6 +136,10 @@ class SparseReachLP:
         Settle half-width (output units).
     u_max, du_max : float or (lo, hi), optional
         Plant input and input-rate limits (plant units).
+    work_limit : int, optional
+        Simplex iterations per solve attempt (default ``max(20000, rows +
+        columns)``): a deterministic limit; a solve stopped by it is
+        ``"unknown"``, never infeasible.
 
     Examples
     --------
@@ -158,8 +162,8 @@ class SparseReachLP:
         *,
         u_max: Any = None,
         du_max: Any = None,
+        work_limit: int | None = None,
     ) -> None:
-        import highspy
         import scipy.sparse as sp
 
         N, M = int(N), int(M)
@@ -183,7 +187,6 @@ class SparseReachLP:
             what=f"the sparse seek model (N={N}, M={M}, {n} states)",
             fix="shorten horizon / control_horizon",
         )
-        self._hs = highspy
         self.loop, self.N, self.M, self.n, self.nu = loop, N, M, n, nu
         self.T = float(T)
         self.eps = float(settle_band) / self.T
@@ -311,48 +314,44 @@ class SparseReachLP:
         self.cur_k: int | None = None
         self.n_solves = 0
         self.n_certs = 0
+        self.iterations = 0
+        self.limit_hit = False
+        # simplex iterations per attempt: a cold solve took ~0.1 pivot per row and column
+        self.work_limit = (
+            int(work_limit) if work_limit is not None else max(20_000, row0 + self.ncol)
+        )
         self._lu: Any = None
         self._bases: dict[tuple[int, float], Any] = {}
         self._build()
 
     def _build(self) -> None:
-        hs = self._hs
-        inf = float(hs.kHighsInf)
         Ah = self.A.copy()
         # entries far below their row's scale (1e-20 couplings of the balanced
         # rigid body) upset HiGHS's presolve; the exact matrix keeps them
         rmax = np.asarray(abs(self.A_csr).max(axis=1).todense()).reshape(-1)
         Ah.data[np.abs(Ah.data) < 1e-13 * rmax[Ah.indices]] = 0.0
         Ah.eliminate_zeros()
-        h = quiet_highs()
-        h.setOptionValue("primal_feasibility_tolerance", 1e-9)
-        h.setOptionValue("dual_feasibility_tolerance", 1e-9)
-        # Devex pricing: after a move of k* the default steepest-edge weights are
-        # recomputed from scratch (one B^-T solve per row), 3 s of a 3.5 s warm solve
-        # at N = 1226; Devex took 0.5 s there (more pivots, none of that set-up)
-        h.setOptionValue("simplex_dual_edge_weight_strategy", 1)
-        lp = hs.HighsLp()
-        lp.num_col_, lp.num_row_ = self.ncol, self.n_rows
-        lp.col_cost_ = np.zeros(self.ncol)
         cl, cu = self.col_lo.copy(), self.col_hi.copy()
         box = np.isfinite(cl[: self.nv])
         mid = 0.5 * (cl[: self.nv] + cu[: self.nv])
         half = 0.5 * (cu[: self.nv] - cl[: self.nv]) * (1 - _SHRINK)
         cl[: self.nv] = np.where(box, mid - half, cl[: self.nv])
         cu[: self.nv] = np.where(box, mid + half, cu[: self.nv])
-        lp.col_lower_ = np.clip(cl, -inf, inf)
-        lp.col_upper_ = np.clip(cu, -inf, inf)
         lo, hi = self._lp_bounds(None)
-        lp.row_lower_ = np.clip(lo, -inf, inf)
-        lp.row_upper_ = np.clip(hi, -inf, inf)
-        lp.a_matrix_.format_ = hs.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = Ah.indptr.astype(np.int32)
-        lp.a_matrix_.index_ = Ah.indices.astype(np.int32)
-        lp.a_matrix_.value_ = Ah.data.astype(float)
-        lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = self.ncol, self.n_rows
-        h.passModel(lp)
-        self.h = h
-        self._lo_cur, self._hi_cur = lo, hi
+        # Devex pricing: after a move of k* the default steepest-edge weights are
+        # recomputed from scratch (one B^-T solve per row), 3 s of a 3.5 s warm solve
+        # at N = 1226; Devex took 0.5 s there (more pivots, none of that set-up)
+        self.lp = HighsLP(
+            Ah,
+            lo=lo,
+            hi=hi,
+            clo=cl,
+            chi=cu,
+            options={"simplex_dual_edge_weight_strategy": 1},
+            check=False,
+            work_limit=self.work_limit,
+        )
+        self._cost = np.zeros(self.ncol)
 
     def bounds(self, k: int | None) -> tuple[Array, Array]:
         """Exact row bounds at ``k*`` (settle rows active for ``k >= k*``)."""
@@ -372,60 +371,42 @@ class SparseReachLP:
         if k == self.cur_k:
             return
         lo, hi = self._lp_bounds(k)
-        change_row_bounds(self.h, lo, hi, self._lo_cur, self._hi_cur)
-        self._lo_cur, self._hi_cur = lo, hi
+        self.lp.set_row_bounds(lo, hi)
         self.cur_k = k
 
-    def _run(self) -> Any:
-        """Warm solve, then cold (presolve + dual), then the interior point: each time-limited.
-
-        A warm dual simplex can stall on degenerate vertices for minutes; the
-        limits scale with the model (``_BUDGET`` s per 10^4 rows, at least 2 s).
-        """
-        hs = self._hs
-        done = (hs.HighsModelStatus.kOptimal, hs.HighsModelStatus.kInfeasible)
-        budget = max(2.0, _BUDGET * self.n_rows / 1e4)
-        for attempt, factor in enumerate((1.0, 2.0, 4.0)):
-            if attempt:
-                self.h.clearSolver()
-            if attempt == 2:
-                self.h.setOptionValue("solver", "ipm")
-            self.h.setOptionValue("time_limit", self.h.getRunTime() + factor * budget)
-            self.h.run()
-            self.n_solves += 1
-            ms = self.h.getModelStatus()
-            if attempt == 2:
-                self.h.setOptionValue("solver", "simplex")
-            if ms in done:
-                return ms
-        return ms
-
     def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, SparseDual | None]:
-        """Max (``sense=1``) or min of ``tau`` at ``k*``: status, tau, LP point, duals."""
-        hs = self._hs
+        """Max (``sense=1``) or min of ``tau`` at ``k*``: status, tau, LP point, duals.
+
+        Status ``"optimal"``, ``"infeasible"`` (HiGHS's proof) or ``"unknown"``:
+        every attempt of the ladder (warm, cold, interior point) stopped at
+        the work limit (:attr:`work_limit` simplex iterations each) or failed.
+        """
         # the dual simplex is fast when k* only tightens rows (start from the optimum
         # of the nearest solved k* above, same sense); loosening rows it falls back to a
         # primal simplex that took seconds for 60 pivots here, and a long jump costs
         # more pivots than a cold solve (presolve + dual)
         above = [kk for (kk, ss) in self._bases if ss == sense and k <= kk <= k + _WARM_JUMP]
         if above:
-            self.h.setBasis(self._bases[(min(above), sense)])
+            self.lp.set_basis(self._bases[(min(above), sense)])
         elif self.cur_k is None or k > self.cur_k or k < self.cur_k - _WARM_JUMP:
-            self.h.clearSolver()
+            self.lp.clear()
         self.set_k(k)
-        self.h.changeColCost(self.ncol - 1, -float(sense))
-        ms = self._run()
-        if ms == hs.HighsModelStatus.kOptimal:
-            self._bases[(k, float(sense))] = self.h.getBasis()
-        if ms == hs.HighsModelStatus.kInfeasible:
+        self._cost[-1] = -float(sense)
+        self.lp.set_cost(self._cost)
+        res = self.lp.solve(duals=True)
+        self.n_solves += res.attempts
+        self.iterations += res.iterations
+        if res.status is SolverStatus.OPTIMAL:
+            self._bases[(k, float(sense))] = self.lp.basis()
+        if res.status is SolverStatus.INFEASIBLE:
             return "infeasible", math.nan, None, None
-        if ms != hs.HighsModelStatus.kOptimal:
+        if res.status is not SolverStatus.OPTIMAL or res.x is None or res.row_dual is None:
+            self.limit_hit = self.limit_hit or res.limit_reached
             return "unknown", math.nan, None, None
-        sol = self.h.getSolution()
-        z = np.asarray(sol.col_value, dtype=float)
+        z = res.x
         tau = float(z[-1])
         lo, hi = self.bounds(k)
-        d = SparseDual(np.asarray(sol.row_dual, dtype=float), lo, hi, float(sense))
+        d = SparseDual(np.asarray(res.row_dual, dtype=float), lo, hi, float(sense))
         return "optimal", tau, z, d
 
     def certify(self, d: SparseDual) -> float:
@@ -498,8 +479,11 @@ class SparseReachLP:
         """The unit-target reference ``R`` meets every row of ``k*`` for length ``tau``.
 
         Simulates the original closed loop over ``N`` samples (``r = r_s tau``
-        after ``M``); the band and limits are allowed ``rtol`` of their size.
+        after ``M``); settled by ``k`` under the one settle rule
+        (:func:`~servoshape.metrics.settle_indices`, edge tolerance
+        ``SETTLE_RTOL``); the limits are allowed ``rtol`` of their size.
         """
+        from ..metrics import settle_indices
         from .problem import _tail
 
         lp = self.loop
@@ -509,8 +493,7 @@ class SparseReachLP:
         Y = np.vstack([head, Yt]) / self.T
         ny, nu = lp.n_y, self.nu
         y = Y[:, 0]
-        band = np.abs(y[k:] - tau) <= self.eps * (1 + rtol)
-        ok = bool(np.all(band))
+        ok = bool(settle_indices(y, tau, self.eps) <= k)
         if self.u_lim is not None:
             uu = Y[:, ny : ny + nu]
             a, b = self.u_lim[0] / self.T, self.u_lim[1] / self.T
@@ -550,6 +533,8 @@ class SparseSeek:
         ``N`` and ``M`` used.
     lp_count : int
         LP solves.
+    iterations : int
+        Simplex + interior-point iterations of every LP (the work done).
     """
 
     k_star: int | None
@@ -559,6 +544,7 @@ class SparseSeek:
     horizon: int
     control_horizon: int
     lp_count: int
+    iterations: int = 0
 
 
 class SparseScan:
@@ -721,6 +707,7 @@ def sparse_seek(
     first_control_horizon: int = 100,
     max_control_horizon: int = 10**6,
     time_budget: float | None = None,
+    work_budget: int | None = None,
 ) -> SparseSeek:
     """Minimum ``k*`` of one SISO seek on the sparse reach LP, certified.
 
@@ -729,7 +716,9 @@ def sparse_seek(
     unless ``horizon`` is given), from ``first_control_horizon``; ``guess``
     is where the search over ``k*`` starts.  The growth stops (``k_star``
     None, evidence ``"unknown"``) before ``M`` would pass
-    ``max_control_horizon`` or once ``time_budget`` seconds have gone.
+    ``max_control_horizon`` or once ``work_budget`` simplex iterations have
+    been spent (a deterministic budget: the same answer on an idle and on a
+    loaded machine).  ``time_budget`` (seconds) is deprecated and ignored.
 
     Examples
     --------
@@ -741,30 +730,43 @@ def sparse_seek(
     >>> res.k_star, res.minimal
     (6, True)
     """
+    if time_budget is not None:
+        warnings.warn(
+            "sparse_seek(time_budget=...) is deprecated and ignored (wall-clock limits made "
+            "answers depend on machine load); pass work_budget (simplex iterations)",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+    from .precheck import check_reach, check_settle_band
+
+    check_settle_band(settle_band)
+    top = int(control_horizon) if control_horizon is not None else int(max_control_horizon)
+    cap = max(5 * top, int(horizon or 0))  # N <= sparse_N(M) <= 5 M, or the horizon given
+    check_reach(loop, [target], settle_band, u_max, cap)
     T = abs(float(target)) if target != 0 else 1.0
     tau = float(target) / T
     M = int(control_horizon) if control_horizon is not None else int(first_control_horizon)
     grow = control_horizon is None
     g = guess
     lps = 0
-    t0 = time.perf_counter()
+    spent = 0
     while True:
         N = int(horizon) if horizon is not None and int(horizon) >= M else sparse_N(loop, M)
         lp = SparseReachLP(loop, N, M, T, settle_band, u_max=u_max, du_max=du_max)
         scan = SparseScan(lp)
         k, R, ev = scan.kstar(tau, min(M, N - 1) if g is None else g)
         lps += lp.n_solves
+        spent += lp.iterations
         if grow and (k is None or math.ceil(1.3 * k) + margin > M) and M < 10**6:
             nxt = math.ceil(1.5 * M) if k is None else math.ceil(1.3 * k) + margin
-            spent = time.perf_counter() - t0
-            if nxt > max_control_horizon or (time_budget is not None and spent > time_budget):
-                return SparseSeek(None, np.zeros((0, lp.nu)), False, "unknown", N, M, lps)
+            if nxt > max_control_horizon or (work_budget is not None and spent > work_budget):
+                return SparseSeek(None, np.zeros((0, lp.nu)), False, "unknown", N, M, lps, spent)
             M, g = nxt, k
             continue
         break
     if k is None or R is None:
-        return SparseSeek(None, np.zeros((0, lp.nu)), False, ev, N, M, lps)
-    return SparseSeek(k, R * T, ev in ("proof", "bottom"), ev, N, M, lps)
+        return SparseSeek(None, np.zeros((0, lp.nu)), False, ev, N, M, lps, spent)
+    return SparseSeek(k, R * T, ev in ("proof", "bottom"), ev, N, M, lps, spent)
 
 
 def _guess(
@@ -835,7 +837,16 @@ def sparse_lengths(
     >>> [(r.k_star, r.evidence) for r in rows]
     [(4, 'proof'), (6, 'proof'), (6, 'proof')]
     """
+    from .precheck import check_reach, check_settle_band, horizon_cap
+
     L = np.asarray(lengths, dtype=float).reshape(-1)
+    check_settle_band(settle_band)
+    cap = (
+        horizon_cap(loop, sparse=True, horizon=tail)
+        if control_horizon is None
+        else int(control_horizon) + (int(tail) if tail is not None else 4 * int(control_horizon))
+    )
+    check_reach(loop, L, settle_band, u_max, cap)
     info = {"lps": 0, "certificates": 0, "builds": 0}
     out: list[SparseRow | None] = [None] * L.size
     order = np.argsort(np.abs(L), kind="stable")

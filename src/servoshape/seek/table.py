@@ -26,7 +26,10 @@ the settle rows at one sample change, so each solve is a warm dual simplex.
 With ``M`` far beyond ``k*`` (a long hold of a tight band while the PID
 integrator discharges) the dual simplex can stall on degenerate vertices; the
 solve then restarts from the same basis with the primal simplex, and an
-interior point run is the last resort (each attempt time-limited).
+interior point run is the last resort (each attempt limited to a number of
+simplex iterations -- a deterministic work limit -- by the one LP layer,
+:class:`~servoshape.seek.solvers.highs.HighsLP`; a stop at the limit is
+"unknown", never infeasible).
 Rows after the control horizon depend on ``r`` only through the state
 ``x(M)``: they are posed on ``z = x(M)`` (``n`` columns instead of ``M``) with
 the equality ``Gamma r = z``, which cuts the non-zeros about three-fold.
@@ -38,16 +41,17 @@ __all__ = ["SeekTable", "seek_table"]
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 from ..errors import ParameterError
-from .closedloop import ClosedLoop
+from ..loops.closed import ClosedLoop
+from ..metrics import NEVER
 from .problem import _MAX_M, SMOOTHING, _check_solver, _default_N, _make_spec, _Problem
-from .solvers import SolverName
-from .solvers.highs import change_row_bounds, quiet_highs
+from .solvers import SolverName, SolverStatus
+from .solvers.highs import HighsLP, LPResult, Step
 
 Array = np.ndarray
 _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
@@ -56,7 +60,11 @@ _TAU_CAP = 64.0  # |t| <= 64 x the longest length in the reach LPs
 # (boettcher2012: the 10-track minimum of 10 samples needs M >= 90)
 _TABLE_M0 = 100
 _DENSE_M = 360  # formulation="auto": the dense reach LPs up to this control horizon
+_WORK_MIN = 4000  # simplex iterations per reach-LP attempt, at least (see _ReachLP)
+_WORK_PER_ROW = 1  # ... and per row and column of the LP
 _MAX_UNKNOWN = 3  # failed reach LPs in a row before a table walk stops looking lower
+# the size budget of a table's growth towards the horizon-free bounds (control horizon)
+_TABLE_MAX_M = 2000
 
 
 @dataclass(frozen=True)
@@ -68,13 +76,17 @@ class SeekTable:
     lengths : ndarray, shape (L,)
         Seek lengths (targets, output units).
     k_star : ndarray of int, shape (L,)
-        Minimum settle sample per length (-1 if infeasible within the horizon).
+        Minimum settle sample per length; :data:`servoshape.metrics.NEVER` if
+        infeasible within the horizon (no reference settles; formerly ``-1``,
+        JSON ``null`` through :func:`servoshape.metrics.settle_json`).
     energy : ndarray, shape (L,)
         QP cost per length (NaN without QP or infeasible).
     r : list of ndarray
         Reference per length, shape (M, n_r) (empty when infeasible).
     minimal : ndarray of bool, shape (L,)
-        ``k*`` feasible and ``k* - 1`` proven infeasible.
+        ``k*`` feasible and equal to ``k_star_bound``: no horizon settles the
+        length sooner (``minimal_for_horizon``: ``k* - 1`` proven infeasible
+        at the row's own horizon only).
     lp_count : int
         LP solves made (reach LPs, QPs not counted).
     solve_ms : float
@@ -84,8 +96,9 @@ class SeekTable:
     horizons, control_horizons : ndarray of int, shape (L,)
         ``N`` and ``M`` per length (all equal: one problem serves the table).
     k_star_minimal : tuple of bool or None
-        Per length: ``True`` (``k* - 1`` proven infeasible or ``k* = 0``),
-        ``False`` (the proof was inconclusive), ``None`` (infeasible).
+        Per length: ``True`` (``k* == k_star_bound``: minimal over every
+        horizon), ``False`` (above the bound, or not proven), ``None``
+        (infeasible).
     evidence : tuple of str
         Per length, what decided ``k* - 1``: ``"proof"`` (checked dual
         certificate, or HiGHS found no length at all feasible there),
@@ -104,6 +117,20 @@ class SeekTable:
         cover every reference: the plant input box is exact there).
     formulations : tuple of str
         Per length, ``"dense"`` or ``"sparse"`` (see ``formulation``).
+    k_star_bound : ndarray of int, shape (L,)
+        Per length, a lower bound on ``k*`` for **every** horizon
+        (:func:`~servoshape.seek.problem.k_star_bound`, one window for the
+        table); 0 where none was proven.  ``minimal`` / ``k_star_minimal``
+        are True only where ``k* == k_star_bound``.
+    minimal_for_horizon : ndarray of bool, shape (L,)
+        ``k* - 1`` proven infeasible for the row's own ``(N, M)`` (the weaker
+        claim; scaled rows inherit it from the row they were scaled from).
+    scaled_from : ndarray of int, shape (L,)
+        Index of the longer length whose design, scaled by the length ratio,
+        is this row's reference (it settles sooner than the row's own
+        design); -1 for the row's own design.
+    bound_window : int
+        Samples the bounds' relaxed problem constrains.
     """
 
     lengths: Array
@@ -125,11 +152,15 @@ class SeekTable:
     reach_k: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
     x_bound: float = 0.0
     formulations: tuple[str, ...] = ()
+    k_star_bound: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    minimal_for_horizon: Array = field(default_factory=lambda: np.zeros(0, dtype=bool))
+    scaled_from: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
+    bound_window: int = 0
 
     @property
     def feasible_count(self) -> int:
         """Number of lengths with a feasible reference."""
-        return int(np.sum(self.k_star >= 0))
+        return int(np.sum(self.k_star != NEVER))
 
 
 # ---------------------------------------------------------------------- the reach LP
@@ -170,9 +201,6 @@ class _ReachLP:
     """
 
     def __init__(self, pb: _Problem, T: float, tau_lo: float, tau_hi: float, x_bound: float):
-        import highspy
-
-        self._hs = highspy
         st = pb.stack
         self.nv = pb.nv
         self.tau_lo, self.tau_hi, self.x_bound = tau_lo, tau_hi, x_bound
@@ -259,6 +287,8 @@ class _ReachLP:
         self.cur_k: int | None = None
         self.n_solves = 0
         self.n_certs = 0
+        self.iterations = 0
+        self.work_limit: int | None = None  # simplex iterations per attempt (see _build_highs)
         self._build_highs(pb)
 
     # -- HiGHS model
@@ -289,8 +319,6 @@ class _ReachLP:
     def _build_highs(self, pb: _Problem) -> None:
         import scipy.sparse as sp
 
-        hs = self._hs
-        inf = float(hs.kHighsInf)
         nv = self.nv
         Ax = self.A[:, :nv]
         tau = self.A[:, nv]
@@ -317,31 +345,23 @@ class _ReachLP:
             )
             Afull = sp.vstack([top, eq])
         self.n_z = n_z
-        A = sp.csc_matrix(Afull)
-        A.eliminate_zeros()
-        h = quiet_highs()
-        h.setOptionValue("primal_feasibility_tolerance", 1e-9)
-        h.setOptionValue("dual_feasibility_tolerance", 1e-9)
-        lp = hs.HighsLp()
         ncol = nv + n_z + 1
-        nrow = A.shape[0]
-        lp.num_col_, lp.num_row_ = ncol, nrow
-        lp.col_cost_ = np.zeros(ncol)
-        cl = np.concatenate([self.col_lo[:nv], np.full(n_z, -inf), [self.tau_lo]])
-        cu = np.concatenate([self.col_hi[:nv], np.full(n_z, inf), [self.tau_hi]])
-        lp.col_lower_ = np.clip(cl, -inf, inf)
-        lp.col_upper_ = np.clip(cu, -inf, inf)
-        lp.row_lower_ = np.concatenate([np.full(self.n_rows, -inf), np.zeros(n_z)])
-        lp.row_upper_ = np.concatenate([np.full(self.n_rows, inf), np.zeros(n_z)])
-        lp.a_matrix_.format_ = hs.MatrixFormat.kColwise
-        lp.a_matrix_.start_ = A.indptr.astype(np.int32)
-        lp.a_matrix_.index_ = A.indices.astype(np.int32)
-        lp.a_matrix_.value_ = A.data.astype(float)
-        lp.a_matrix_.num_col_, lp.a_matrix_.num_row_ = ncol, nrow
-        h.passModel(lp)
-        self.h = h
+        cl = np.concatenate([self.col_lo[:nv], np.full(n_z, -np.inf), [self.tau_lo]])
+        cu = np.concatenate([self.col_hi[:nv], np.full(n_z, np.inf), [self.tau_hi]])
+        self.lp = HighsLP(
+            Afull,
+            lo=np.concatenate([np.full(self.n_rows, -np.inf), np.zeros(n_z)]),
+            hi=np.concatenate([np.full(self.n_rows, np.inf), np.zeros(n_z)]),
+            clo=cl,
+            chi=cu,
+            check=False,
+        )
         self.ncol = ncol
+        # a warm reach LP takes tens to hundreds of pivots; a stalled dual simplex is cut
+        # after about one pivot per row and column and the other strategy takes over
+        self.work_limit = max(_WORK_MIN, _WORK_PER_ROW * (self.lp.n_rows + ncol))
         self._first = 0
+        self._cost = np.zeros(ncol)
         self._lo_cur = np.full(self.n_rows, -np.inf)
         self._hi_cur = np.full(self.n_rows, np.inf)
 
@@ -356,7 +376,9 @@ class _ReachLP:
         if k == self.cur_k:
             return
         lo, hi = self.bounds(k)
-        change_row_bounds(self.h, lo, hi, self._lo_cur, self._hi_cur)
+        self.lp.set_row_bounds(
+            np.concatenate([lo, np.zeros(self.n_z)]), np.concatenate([hi, np.zeros(self.n_z)])
+        )
         self._lo_cur, self._hi_cur = lo, hi
         self.cur_k = k
 
@@ -368,53 +390,42 @@ class _ReachLP:
 
     # -- solves
     def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, _Dual | None]:
-        """Max (``sense=1``) or min (``-1``) of ``tau`` at ``k*``: status, tau, r, duals."""
-        hs = self._hs
+        """Max (``sense=1``) or min (``-1``) of ``tau`` at ``k*``: status, tau, r, duals.
+
+        Status ``"optimal"``, ``"infeasible"`` (HiGHS's proof) or ``"unknown"``
+        (the work limit was reached, or no attempt answered: never taken as
+        infeasible).
+        """
         self.set_k(k)
-        self.h.changeColCost(self.ncol - 1, -sense)
-        ms = self._run()
-        if ms == hs.HighsModelStatus.kInfeasible:
+        self._cost[-1] = -sense
+        self.lp.set_cost(self._cost)
+        res = self._run()
+        if res.status is SolverStatus.INFEASIBLE:
             return "infeasible", math.nan, None, None
-        if ms != hs.HighsModelStatus.kOptimal:
+        if res.status is not SolverStatus.OPTIMAL or res.x is None or res.row_dual is None:
             return "unknown", math.nan, None, None
-        sol = self.h.getSolution()
-        col = np.asarray(sol.col_value)
+        col = res.x
         x, tau = col[: self.nv], float(col[-1])
         if sense * tau >= (self.tau_hi if sense > 0 else -self.tau_lo) - 1e-12:
             return "optimal", tau, x, None  # at the cap: nothing to certify
-        ydual = np.array(sol.row_dual)[: self.n_rows]
+        ydual = np.array(res.row_dual)[: self.n_rows]
         return "optimal", tau, x, _Dual(ydual, self._lo_cur, self._hi_cur, sense, np.append(x, tau))
 
-    # simplex strategies: dual (HiGHS 1) is fast while k* only tightens rows, but on
-    # this loop it can stall for seconds on short k* (degenerate vertices) where
-    # the primal simplex (4) from the same basis takes ~0.1 s; the one that last
-    # worked goes first, and an interior point run (cold) is the last resort
-    _STRATEGIES = (("simplex_strategy", 1), ("simplex_strategy", 4))
-    BUDGET = 0.5  # seconds per attempt, relative to HiGHS's run clock (it is cumulative)
+    # simplex strategies: dual is fast while k* only tightens rows, but on this loop it
+    # can stall on short k* (degenerate vertices) where the primal simplex from the
+    # same basis is quick; the one that last worked goes first, and an interior
+    # point run (cold) is the last resort -- each attempt within the LP's work limit
+    _STRATEGIES: tuple[Step, Step] = ("dual", "primal")
 
-    def _run(self) -> Any:
-        hs = self._hs
-        done = (hs.HighsModelStatus.kOptimal, hs.HighsModelStatus.kInfeasible)
-        basis = self.h.getBasis()  # the previous k*'s optimum: each attempt starts there
-        for n, i in enumerate((self._first, 1 - self._first)):
-            if n:
-                self.h.setBasis(basis)
-            key, val = self._STRATEGIES[i]
-            self.h.setOptionValue(key, val)
-            self.h.setOptionValue("time_limit", self.h.getRunTime() + self.BUDGET)
-            self.h.run()
-            self.n_solves += 1
-            ms = self.h.getModelStatus()
-            if ms in done:
-                self._first = i
-                return ms
-        self.h.clearSolver()
-        self.h.setOptionValue("solver", "ipm")
-        self.h.setOptionValue("time_limit", self.h.getRunTime() + 10 * self.BUDGET)
-        self.h.run()
-        self.n_solves += 1
-        self.h.setOptionValue("solver", "simplex")
-        return self.h.getModelStatus()
+    def _run(self) -> LPResult:
+        first = self._STRATEGIES[self._first]
+        other = self._STRATEGIES[1 - self._first]
+        res = self.lp.solve(duals=True, ladder=(first, other, "ipm"), work_limit=self.work_limit)
+        self.n_solves += res.attempts
+        self.iterations += res.iterations
+        if res.step in self._STRATEGIES:
+            self._first = self._STRATEGIES.index(res.step)
+        return res
 
     def certify(self, d: _Dual, *, refine: bool) -> float:
         """Certified bound on ``sense * tau`` from the LP duals ``d`` (``inf`` if none).
@@ -630,10 +641,217 @@ def seek_table(
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1, user_api="blas"):
-        return _seek_table(
+        t0 = time.perf_counter()
+        tab = _seek_table(
             loop, lengths, settle_band, horizon, control_horizon, energy, solver, grow, margin,
             smoothing, formulation, limits,
         )  # fmt: skip
+        tab = _bounded(_monotone(tab, limits), loop, float(settle_band), limits)
+        if grow is None:
+            grow = control_horizon is None
+        # rows above their horizon-free bound: a longer control horizon (x2, up to the
+        # deterministic size budget), so a certified row's k* is the minimum over every
+        # horizon whatever the other lengths of the table
+        while grow:
+            # a row stopped by its work limit ("unknown") is not helped by a longer
+            # horizon: only rows proven infeasible within M, or above their bound, regrow
+            undecided = np.array([e == "unknown" for e in tab.evidence], dtype=bool)
+            todo = np.flatnonzero(
+                ((tab.k_star == NEVER) | (tab.k_star > tab.k_star_bound)) & ~undecided
+            )
+            if not todo.size:
+                break
+            M0 = int(np.max(tab.control_horizons[todo]))
+            M2 = min(2 * M0, _TABLE_MAX_M)
+            if M2 <= M0:
+                break
+            sub = _seek_table(
+                loop, tab.lengths[todo], settle_band, None, M2, energy, solver, False, margin,
+                smoothing, formulation, limits,
+            )  # fmt: skip
+            tab = _bounded(_monotone(_merge(tab, todo, sub), limits), loop, float(settle_band),
+                           limits)  # fmt: skip
+        return replace(tab, solve_ms=(time.perf_counter() - t0) * 1e3)
+
+
+def _with_rows(
+    tab: SeekTable,
+    ks: Array,
+    en: Array,
+    rs: list[Any],
+    Ms: Array,
+    Ns: Array,
+    mins: list[Any],
+    ev: list[str],
+    forms: list[str],
+    own: Array,
+    src: Array,
+    **extra: Any,
+) -> SeekTable:
+    """``tab`` with its per-row fields replaced (the table's M, N: the largest row's)."""
+    big = int(np.argmax(Ms))
+    return replace(
+        tab,
+        k_star=ks,
+        energy=en,
+        r=rs,
+        control_horizons=Ms,
+        horizons=Ns,
+        control_horizon=int(Ms[big]),
+        horizon=int(Ns[big]),
+        k_star_minimal=tuple(mins),
+        evidence=tuple(ev),
+        formulations=tuple(forms),
+        minimal=own,
+        minimal_for_horizon=own.copy(),
+        scaled_from=src,
+        **extra,
+    )
+
+
+def _merge(tab: SeekTable, idx: Array, sub: SeekTable) -> SeekTable:
+    """``tab`` with rows ``idx`` replaced by ``sub``'s rows where those settle sooner."""
+    ks, en = tab.k_star.copy(), tab.energy.copy()
+    rs = list(tab.r)
+    Ms, Ns = tab.control_horizons.copy(), tab.horizons.copy()
+    mins, ev, forms = list(tab.k_star_minimal), list(tab.evidence), list(tab.formulations)
+    own = (tab.minimal_for_horizon if tab.minimal_for_horizon.size else tab.minimal).copy()
+    src = tab.scaled_from.copy() if tab.scaled_from.size == ks.size else np.full(ks.size, -1)
+    for j, i in enumerate(int(v) for v in idx):
+        k = int(sub.k_star[j])
+        if k == NEVER or (ks[i] != NEVER and ks[i] <= k):
+            continue
+        ks[i], en[i], rs[i] = k, sub.energy[j], sub.r[j]
+        Ms[i], Ns[i] = sub.control_horizons[j], sub.horizons[j]
+        mins[i], ev[i], forms[i] = sub.k_star_minimal[j], sub.evidence[j], sub.formulations[j]
+        own[i] = bool(sub.minimal[j])
+        src[i] = -1
+    return _with_rows(
+        tab,
+        ks,
+        en,
+        rs,
+        Ms,
+        Ns,
+        mins,
+        ev,
+        forms,
+        own,
+        src,
+        lp_count=tab.lp_count + sub.lp_count,
+        proofs=tab.proofs + sub.proofs,
+        rebuilds=tab.rebuilds + sub.rebuilds,
+    )
+
+
+def _limits_hold_zero(limits: dict[str, Any]) -> bool:
+    """Every limit (and the targeting bounds) admits 0, so a scaled-down design meets it."""
+    for key in ("u_max", "du_max", "r_max", "dr_max", "y_bounds"):
+        v = limits.get(key)
+        if v is None or np.ndim(v) == 0:
+            continue  # a number is a symmetric limit
+        lo, hi = (float(x) for x in v)
+        if not lo <= 0.0 <= hi:
+            return False
+    return True
+
+
+def _monotone(tab: SeekTable, limits: dict[str, Any]) -> SeekTable:
+    """A longer seek never settles sooner: rows take a longer length's design, scaled.
+
+    The loop is linear, ``x0 = 0`` and the band is absolute (``t +- eps``):
+    scaling the reference of length ``t2`` by ``a = t1 / t2`` (``0 < a <= 1``)
+    scales every output, so ``|a y - t1| = a |y - t2| <= eps`` from its
+    ``k*`` on, and ``a u``, ``a du``, ``a r``, ``a dr`` stay inside every limit
+    that admits 0 (the residual ``r_s`` scales with the length too).  So
+    ``k*(t1) <= k*(t2)``; a row whose own design settles later takes the
+    scaled one (``scaled_from``).
+    """
+    n = tab.lengths.size
+    src = tab.scaled_from.copy() if tab.scaled_from.size == n else np.full(n, -1)
+    if not n or not _limits_hold_zero(limits):
+        own0 = tab.minimal_for_horizon if tab.minimal_for_horizon.size else tab.minimal
+        return replace(tab, scaled_from=src, minimal_for_horizon=own0.copy())
+    ks = tab.k_star.copy()
+    rs = list(tab.r)
+    en = tab.energy.copy()
+    Ms, Ns = tab.control_horizons.copy(), tab.horizons.copy()
+    mins, ev, forms = list(tab.k_star_minimal), list(tab.evidence), list(tab.formulations)
+    own = (tab.minimal_for_horizon if tab.minimal_for_horizon.size else tab.minimal).copy()
+    L = tab.lengths
+    for sign in (1.0, -1.0):
+        idx = [int(i) for i in np.flatnonzero(np.sign(L) == sign)]
+        idx.sort(key=lambda i: -abs(float(L[i])))  # longest first
+        best = -1
+        for i in idx:
+            if best >= 0 and ks[best] != NEVER and (ks[i] == NEVER or ks[best] < ks[i]):
+                a = float(L[i]) / float(L[best])
+                ks[i] = ks[best]
+                rs[i] = np.asarray(tab.r[best]) * a
+                en[i] = math.nan
+                Ms[i], Ns[i] = Ms[best], Ns[best]
+                mins[i], ev[i], forms[i] = mins[best], f"scaled:{ev[best]}", forms[best]
+                own[i] = bool(own[best])
+                src[i] = best if src[best] < 0 else src[best]
+                continue
+            if ks[i] != NEVER and (best < 0 or ks[i] <= ks[best]):
+                best = i
+    return _with_rows(tab, ks, en, rs, Ms, Ns, mins, ev, forms, own, src)
+
+
+def _bounded(tab: SeekTable, loop: ClosedLoop, eps: float, limits: dict[str, Any]) -> SeekTable:
+    """Per length the horizon-free bound; ``minimal`` only where ``k*`` meets it.
+
+    One window for the table (:func:`~servoshape.seek.problem.bound_window`
+    of the largest feasible ``k*``; a longer window only tightens a bound),
+    on the sparse reach LP with the length as a variable when it poses the
+    loop (one reach per ``k*`` serves every length), else the dense
+    relaxation per length.
+    """
+    from .problem import _k_bound, bound_window
+    from .sparse import SparseReachLP, SparseScan, sparse_supported
+
+    n = tab.lengths.size
+    ks = tab.k_star
+    feas = ks[ks != NEVER]
+    W = bound_window(int(feas.max()) if feas.size else int(tab.control_horizon))
+    bound = np.zeros(n, dtype=int)
+    L = tab.lengths
+    plain = all(limits.get(k) is None for k in ("r_max", "dr_max", "y_bounds"))
+    if plain and sparse_supported(loop, {}) is None and n:
+        T = float(np.max(np.abs(L))) or 1.0
+        scan = SparseScan(
+            SparseReachLP(loop, W, W, T, eps, u_max=limits.get("u_max"),
+                          du_max=limits.get("du_max"))
+        )  # fmt: skip
+        for i in np.argsort(-np.abs(L)):
+            if ks[i] == NEVER:  # no design to certify (infeasible or undecided row)
+                continue
+            k, _R, evd = scan.kstar(float(L[i]) / T, int(ks[i]))
+            if evd == "infeasible":
+                bound[i] = W
+            elif k is not None and evd in ("proof", "bottom"):
+                bound[i] = int(k)
+    else:
+        get = limits.get
+        for i in range(n):
+            if ks[i] == NEVER:
+                continue
+            spec = _make_spec(
+                [loop], float(L[i]), eps, get("u_max"), get("du_max"), get("r_max"),
+                get("dr_max"), get("y_bounds"), None, None, None, None, None, SMOOTHING,
+            )  # fmt: skip
+            bound[i] = _k_bound([loop], spec, W).k
+    # the bound is monotone in the length too (the same scaling argument)
+    for sign in (1.0, -1.0) if _limits_hold_zero(limits) else ():
+        idx = sorted(np.flatnonzero(np.sign(L) == sign), key=lambda i: abs(float(L[i])))
+        run = 0
+        for i in idx:
+            run = max(run, int(bound[i]))
+            bound[i] = run
+    meets = (ks != NEVER) & (ks <= bound)
+    mins = tuple(None if ks[i] == NEVER else bool(meets[i]) for i in range(n))
+    return replace(tab, k_star_bound=bound, minimal=meets, k_star_minimal=mins, bound_window=W)
 
 
 def _seek_table(
@@ -684,6 +902,12 @@ def _seek_table(
         raise ParameterError(msg)
     tail = None if horizon is None else int(horizon) - M
     get = limits.get
+    from .precheck import check_reach, check_settle_band, horizon_cap
+
+    # proofs before any LP: a band > 0, and lengths within the reach of u_max
+    check_settle_band(settle_band)
+    cap = horizon_cap(loop, sparse=formulation != "dense", horizon=horizon)
+    check_reach(loop, L, settle_band, get("u_max"), cap)
 
     def build(m: int) -> _Problem:
         spec = _make_spec(
@@ -776,7 +1000,7 @@ def _seek_table(
         )  # fmt: skip
         srows = dict(zip(st, rows_))
     n = L.size
-    ks = np.full(n, -1)
+    ks = np.full(n, NEVER, dtype=np.int64)
     en = np.full(n, np.nan)
     Ms = np.zeros(n, dtype=int)
     Ns = np.zeros(n, dtype=int)
@@ -790,7 +1014,7 @@ def _seek_table(
             row = srows[float(t)]
             forms.append("sparse")
             Ms[i], Ns[i] = row.control_horizon, row.horizon
-            ks[i] = -1 if row.k_star is None else row.k_star
+            ks[i] = NEVER if row.k_star is None else row.k_star
             ev.append(row.evidence)
             mins.append(None if row.k_star is None else row.evidence in ("proof", "bottom"))
             rs.append(row.r)

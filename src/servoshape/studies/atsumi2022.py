@@ -1,7 +1,7 @@
 """atsumi2022: the benchmark's own evaluation, then Chen's Q filter on the fan vibration.
 
 Evaluation (the benchmark's)
-    :func:`servoshape.plants.atsumi_loop.evaluate_atsumi` with the example
+    :func:`servoshape.loops.atsumi.evaluate_atsumi` with the example
     "Dual: VCM + Micro." controllers: worst case over the nine cases of 3 sigma
     of the continuous head position ``y_c`` (% of track), and the PZT stroke
     ``max |y_cp|`` (limit 50 nm).
@@ -55,16 +55,16 @@ import numpy as np
 from scipy import signal
 
 from .._io import atomic_open
-from ..loopshape import _interconnect, assemble_loop, design_q, stable_inverse
-from ..lti import DiscreteModel, c2d, lift
-from ..plants import get_plant
-from ..plants.atsumi import TRACK_PITCH, TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
-from ..plants.atsumi_loop import (
+from ..loops.atsumi import (
     addon_controller,
     dual_stage_loop,
     evaluate_atsumi,
     sampled_pes,
 )
+from ..loopshape import assemble_loop, design_q, stable_inverse
+from ..lti import DiscreteModel, c2d, interconnect, lift
+from ..plants import get_plant
+from ..plants.atsumi import TRACK_PITCH, TS, atsumi_controllers, atsumi_pzt, atsumi_vcm
 from ..qopt import OptimisedQ, optimise_q
 
 BANDS_HZ = (5850.0, 6660.0)
@@ -114,7 +114,7 @@ def pzt_equivalent_plant(case: int = 2) -> DiscreteModel:
     mx = np.zeros((3, 3))
     nx = np.zeros((3, 1))
     nx[0, 0], mx[1, 2], mx[2, 0], mx[2, 1] = 1.0, 1.0, -1.0, -1.0
-    g = _interconnect([pp, pv, c["cd_vcm"]], mx, nx, np.array([[1.0, 1.0, 0.0]]), np.zeros((1, 1)))
+    g = interconnect([pp, pv, c["cd_vcm"]], mx, nx, np.array([[1.0, 1.0, 0.0]]), np.zeros((1, 1)))
     return DiscreteModel(g.A, g.B, g.C, g.D, TS, ("u_pzt",), ("y",))
 
 
@@ -136,7 +136,7 @@ def optimised_design(
         Simulated time of the spectrum's record (s; a quarter, at most 0.1 s, discarded).
     seed : int
         Noise realisation of the record
-        (:func:`servoshape.plants.atsumi_loop.atsumi_disturbances`).
+        (:func:`servoshape.loops.atsumi.atsumi_disturbances`).
     cases : sequence of int
         Benchmark cases carrying the certificate (case 2 is the nominal model).
 

@@ -9,7 +9,7 @@ HDD audio-vibration rejection (Sec. 4.1, Table 2, Figs. 3-9)
     notched plant lifted to ``Ts`` is ``P`` of Fig. 2.
 
     The baseline loop (notched plant, controller, inverse) is built in
-    :mod:`servoshape.plants.nss_loop` and re-exported here.
+    :mod:`servoshape.loops.nss` and re-exported here.
 
     *Baseline controller* (ours; the paper's is not published beyond "PID,
     1.19 kHz"): ``C(z) = g/1665 [4 + 0.05 z^-1/(1 - z^-1) + 120 (1 - z^-1)]
@@ -59,6 +59,17 @@ Robust design over the 30 nss-v1 cases (beyond the paper)
     on all 30 cases, also with ``Q`` scaled by 1.5, wins; it is then
     simulated like the Table 2 designs (extra row, ``robust:`` label).
 
+Optimised Q that survives the next drive (beyond the paper)
+    :func:`optimised_design` (:func:`servoshape.optimise_q`): robust rows on
+    the uncertainty disc of every case (:func:`case_radius`: each mode
+    ``UNC_FREQ`` in frequency, ``UNC_ZETA`` in damping, a sampled cover),
+    ``Q`` itself stable and balanced.  The headline is the worst simulated
+    PES 3 sigma over the 30 cases (nominal beside it); the design is checked
+    on ``DRAW_N`` drives drawn ``DRAW_FREQ`` / ``DRAW_ZETA`` around the cases
+    by their closed-loop poles (:func:`evaluate_optimised`); beside the
+    converged MV bound (2^17 grid) the bound reachable with the ZPETC inverse
+    (:func:`servoshape.qopt.achievable_bound`).
+
 EPS harmonic cancellation (Sec. 4.2)
     ``G(s) = 1/(J s + B)`` with ``J = 5e-4 kg m^2``, ``B = 5e-3 N m s/rad``
     (a 0.1 s mechanical time constant, plausible for an EPS assist motor),
@@ -77,6 +88,7 @@ EPS harmonic cancellation (Sec. 4.2)
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -88,6 +100,14 @@ from scipy import signal
 
 from .._io import atomic_open, write_json
 from ..errors import ParameterError
+from ..loops.nss import (
+    CROSSOVER_HZ,
+    baseline_controller,
+    hdd_inverse,
+    nominal_loop,
+    notched_model,
+    notched_plant,
+)
 from ..loopshape import (
     AddOnLoop,
     InverseModel,
@@ -105,27 +125,28 @@ from ..loopshape import (
     robust_stability,
     stable_inverse,
 )
-from ..lti import ContinuousModel, DiscreteModel, c2d
+from ..lti import ContinuousModel, DiscreteModel, Mode, c2d, modal_sum
 from ..metrics import sigma3
 from ..plants import Plant, get_plant
-from ..plants.nss_loop import (
-    CROSSOVER_HZ,
-    baseline_controller,
-    hdd_inverse,
-    nominal_loop,
-    notched_plant,
-)
-from ..qopt import OptimisedQ, optimise_q
+from ..qopt import OptimisedQ, achievable_bound, optimise_q
 from ..report.figures import save_figure
 
 __all__ = [
     "BASELINE_3SIGMA_PCT",
+    "DRAW_FREQ",
+    "DRAW_N",
+    "DRAW_SEED",
+    "DRAW_ZETA",
+    "GOAL_DRAWN_FRACTION",
+    "GOAL_WORST_PCT",
     "HDD_ALPHA",
     "HDD_BANDS",
     "HDD_DELAY",
     "HDD_GAIN",
     "OPT_DELTA",
     "OPT_N_FIR",
+    "OPT_OBJECTIVE",
+    "OPT_Q_DELTA",
     "OPT_RADII",
     "OPT_ROTATIONS",
     "PAPER_TABLE2",
@@ -133,9 +154,18 @@ __all__ = [
     "ROBUST_GAIN_MARGIN",
     "ROBUST_MARGIN",
     "TABLE2_DESIGNS",
+    "UNC_FREQ",
+    "UNC_GAIN",
+    "UNC_INFLATE",
+    "UNC_JOINT",
+    "UNC_ZETA",
     "baseline_controller",
+    "case_psd",
+    "case_radius",
+    "drawn_drives",
     "eps_loop",
     "eps_simulate",
+    "evaluate_optimised",
     "hdd_designs",
     "hdd_inverse",
     "nominal_loop",
@@ -186,9 +216,28 @@ ROBUST_MARGIN = 1e-4  # every closed-loop pole radius <= 1 - 1e-4, all 30 cases
 ROBUST_GAIN_MARGIN = 1.5  # ... also with Q scaled by 1.5
 # optimised Q (beyond the paper): Youla basis, certificate, sequential rotations (servoshape.qopt)
 OPT_N_FIR = 128
-OPT_RADII = (0.9, 0.95, 0.98, 0.99)
+OPT_RADII = (0.9, 0.95, 0.98)  # fixed pole pairs of R, all inside |z| <= 0.98
 OPT_DELTA = 0.1
-OPT_ROTATIONS = 10
+OPT_Q_DELTA = 0.05  # Re(1 - R g_0) >= OPT_Q_DELTA: Q itself stable
+OPT_ROTATIONS = 0  # fixed half-planes: the convex certificate (rotations need phase resolution)
+# the nominal objective under the robust rows: the worst-case objective (optimise_q's
+# "worst") lowers the worst case further (20.8 vs 24.2 %TP predicted with 24 taps) but its
+# Gauss-Newton steps took 4-15 min on the shared 2-core machine against 9 s
+OPT_OBJECTIVE = "nominal"
+# the certified uncertainty set around every case (each mode's frequency / damping, gain)
+UNC_FREQ = 0.02
+UNC_ZETA = 0.3
+UNC_GAIN = 0.0
+UNC_INFLATE = 1.25  # covers the gaps between the samples
+UNC_JOINT = 24  # random joint moves of all modes per mechanical variant
+# the verification drives drawn around the 30 cases
+DRAW_FREQ = 0.01
+DRAW_ZETA = 0.3
+DRAW_N = 1000
+DRAW_SEED = 17
+# the issue's goal: worst case over the 30 below the grid design's, >= 99.9 % of drawn drives
+GOAL_WORST_PCT = 29.23
+GOAL_DRAWN_FRACTION = 0.999
 
 # synthetic audio vibration: target PES peaks, resonator -3 dB widths (Hz)
 _AUDIO_PEAKS = (880.0, 1600.0)
@@ -271,19 +320,333 @@ def robust_design(
     )
 
 
+@functools.lru_cache(maxsize=4)
+def _grid_parts(nfft: int) -> dict[str, Any]:
+    """Responses shared by every variant on the half grid: hold + notches, C, inverse."""
+    p = _plant()
+    fs = 1.0 / p.dt
+    f = np.arange(nfft // 2 + 1) * fs / nfft
+    f[0] = 1e-9 * fs
+    nu = (f, f - fs)
+    assert p.input_filter is not None
+    hold = [
+        (1.0 + np.exp(-2j * np.pi * v * p.input_dt)) * p.input_filter.freqresp(v)[:, 0, 0] / 2.0
+        for v in nu
+    ]
+    inv = hdd_inverse()
+    return {
+        "f": f,
+        "nu": nu,
+        "hold": hold,
+        "C": baseline_controller().freqresp(f)[:, 0, 0],
+        "M": inv.freqresp(f),
+        "zm": np.exp(-2j * np.pi * f / fs * inv.delay),
+    }
+
+
+def _mode_parts(variant: int, nfft: int) -> list[tuple[Mode, list[np.ndarray]]]:
+    """Per-mode pieces of the notched, held, lifted plant on the half grid of ``nfft`` points.
+
+    The lifted plant at ``Ts`` is ``P(f) = 1/2 sum_{l=0,1} H(nu_l) (1 + z_f^-1)``
+    over the two fast-rate images ``nu_0 = f``, ``nu_1 = f - fs`` (``H`` the
+    notches times the mode at ``Ts/2``, ``z_f`` the fast shift), exactly; each
+    mode contributes one such pair (the plant is a modal sum).
+    """
+    p = _plant()
+    gp = _grid_parts(nfft)
+    m = p.variant(variant)
+    out = []
+    for md in m.modes:
+        Pd = c2d(modal_sum(m.gain, [md], delay=m.delay), p.input_dt)
+        out.append((md, [gp["hold"][k] * Pd.freqresp(gp["nu"][k])[:, 0, 0] for k in range(2)]))
+    return out
+
+
+def _moved(pr: list[np.ndarray], s: list[np.ndarray], md: Mode, a: Any, z: Any) -> np.ndarray:
+    """The mode's lifted response moved to frequency ``a f_j`` and damping ``z`` (broadcasting)."""
+    w = 2.0 * np.pi * md.freq
+    w2 = a * w
+    return np.asarray(
+        sum(
+            pr[k]
+            * (s[k] ** 2 + 2.0 * md.zeta * w * s[k] + w * w)
+            / (s[k] ** 2 + 2.0 * z * w2 * s[k] + w2 * w2)
+            for k in range(2)
+        )
+    )
+
+
+def _g_of(P: np.ndarray, gp: dict[str, Any]) -> np.ndarray:
+    """``g = (M P - z^-m)/(1 + C P)`` from responses (broadcasting over leading axes)."""
+    return np.asarray((gp["M"] * P - gp["zm"]) / (1.0 + gp["C"] * P))
+
+
+def case_radius(
+    *,
+    freq_spread: float = UNC_FREQ,
+    zeta_spread: float = UNC_ZETA,
+    gain_spread: float = UNC_GAIN,
+    nfft: int = 1 << 15,
+    joint: int = UNC_JOINT,
+    seed: int = _SEED,
+) -> np.ndarray:
+    """Frequency-wise radius of ``g = S_o (z^-m P_hat^-1 P - z^-m)`` over the uncertainty set.
+
+    The set around each of the 30 cases: every flexible mode moved in
+    frequency by up to ``freq_spread`` and in damping by up to
+    ``zeta_spread`` (relative), all at once, and the gain by up to
+    ``gain_spread``.  For every mode a grid of its frequency (steps of
+    ``0.5 zeta_min``, half the half-power width, near the mode; the two
+    extremes everywhere, where the response is monotone in the frequency)
+    and damping (low, nominal, high) gives perturbed plants ``P_i + Delta
+    P_j`` (the plant is a modal sum; :func:`_mode_parts` is the exact
+    fast-rate decomposition, the moved mode its continuous-time denominator
+    ratio at each fast-rate image), and their ``g`` exactly (a Moebius map
+    of ``P``).  The radius is the larger of (a) the sum over the modes of
+    each mode's largest ``|g - g_i|`` plus the gain's and (b) the largest
+    over ``joint`` random joint moves of all modes and the gain (``g`` is not
+    linear in ``P`` where ``|1 + C P|`` is small), times ``UNC_INFLATE`` for
+    the gaps between the samples.  A dense cover, not a proof for the whole
+    continuous set: the tests check it against exact drawn drives, and every
+    design is verified on drawn drives by its closed-loop poles.
+
+    Parameters
+    ----------
+    freq_spread, zeta_spread, gain_spread : float
+        Relative spreads of mode frequency, mode damping and gain.
+    nfft : int
+        Full-circle grid (the radius is on its half grid).
+    joint : int
+        Random joint moves per mechanical variant.
+    seed : int
+        Seed of the joint moves.
+
+    Returns
+    -------
+    numpy.ndarray
+        Radius of ``g`` (dimensionless), shape (30, nfft/2 + 1), in ``Plant.cases()`` order.
+
+    Examples
+    --------
+    >>> case_radius(nfft=1 << 10, joint=2).shape
+    (30, 513)
+    """
+    p = _plant()
+    fs = 1.0 / p.dt
+    cases = p.cases()
+    gp = _grid_parts(int(nfft))
+    f = gp["f"]
+    s = [2j * np.pi * f, 2j * np.pi * (f - fs)]
+    rng = np.random.default_rng(seed)
+    out = np.zeros((len(cases), f.size))
+    for v in sorted({v for v, _g in cases}):
+        parts = _mode_parts(v, int(nfft))
+        idx = [i for i, (vv, _g) in enumerate(cases) if vv == v]
+        G = np.array([cases[i][1] for i in idx])[:, None]
+        P0: np.ndarray = np.sum([pr[0] + pr[1] for _md, pr in parts], axis=0)
+        g0 = _g_of(G * P0, gp)
+        dev = np.zeros((len(idx), f.size))
+        for md, pr in parts:
+            if md.freq <= 0.0:
+                continue
+            pj = pr[0] + pr[1]
+            zetas = (md.zeta * (1.0 - zeta_spread), md.zeta, md.zeta * (1.0 + zeta_spread))
+            nfs = max(3, math.ceil(2.0 * freq_spread / (0.5 * zetas[0])) + 1)
+            near = np.flatnonzero(
+                np.abs(f - md.freq) <= (3.0 * freq_spread + 20.0 * md.zeta) * md.freq
+            )
+            dj = np.zeros((len(idx), f.size))
+            a_all = np.linspace(1.0 - freq_spread, 1.0 + freq_spread, nfs)
+            for j, a in enumerate(a_all):
+                sel = np.arange(f.size) if j in (0, nfs - 1) else near
+                sub = {k: gp[k][sel] for k in ("M", "zm", "C")}
+                for z in zetas:
+                    pp = _moved([pr[0][sel], pr[1][sel]], [s[0][sel], s[1][sel]], md, a, z)
+                    gq = _g_of(G * (P0[sel] + pp - pj[sel]), sub)
+                    dj[:, sel] = np.maximum(dj[:, sel], np.abs(gq - g0[:, sel]))
+            dev += dj
+        for eps in (-gain_spread, gain_spread):
+            if eps:
+                dev += np.abs(_g_of(G * (1.0 + eps) * P0, gp) - g0)
+        jmax = np.zeros((len(idx), f.size))
+        for _ in range(int(joint)):
+            Pj = sum(
+                _moved(
+                    pr,
+                    s,
+                    md,
+                    rng.uniform(1.0 - freq_spread, 1.0 + freq_spread),
+                    md.zeta * rng.uniform(1.0 - zeta_spread, 1.0 + zeta_spread),
+                )
+                if md.freq > 0.0
+                else pr[0] + pr[1]
+                for md, pr in parts
+            )
+            eps = rng.uniform(-gain_spread, gain_spread) if gain_spread else 0.0
+            jmax = np.maximum(jmax, np.abs(_g_of(G * (1.0 + eps) * Pj, gp) - g0))
+        out[idx] = UNC_INFLATE * np.maximum(dev, jmax)
+    return out
+
+
+def drawn_drives(
+    n: int,
+    seed: int,
+    *,
+    freq_spread: float = DRAW_FREQ,
+    zeta_spread: float = DRAW_ZETA,
+) -> list[tuple[int, DiscreteModel]]:
+    """``n`` drives drawn around the 30 ``nss-v1`` cases (case ``k mod 30`` for draw ``k``).
+
+    Every mode's frequency scaled by ``U(1 - freq_spread, 1 + freq_spread)``
+    and damping by ``U(1 - zeta_spread, 1 + zeta_spread)``, independently;
+    the case's loop gain kept.  Built exactly (modal sum, notches, hold, lift).
+
+    Returns
+    -------
+    list of (int, DiscreteModel)
+        The case index and the loop plant (input A, output track) of each drive.
+
+    Examples
+    --------
+    >>> [k for k, _P in drawn_drives(3, seed=1)]
+    [0, 1, 2]
+    """
+    p = _plant()
+    cases = p.cases()
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(int(n)):
+        ci = k % len(cases)
+        v, g = cases[ci]
+        m = p.variant(v)
+        modes = [
+            Mode(
+                md.freq * rng.uniform(1.0 - freq_spread, 1.0 + freq_spread),
+                md.zeta * rng.uniform(1.0 - zeta_spread, 1.0 + zeta_spread),
+                md.residue,
+                md.residue_s,
+            )
+            if md.freq > 0.0
+            else md
+            for md in m.modes
+        ]
+        model = modal_sum(m.gain, modes, delay=m.delay)
+        out.append((ci, notched_model(model, force=False).scale_output(g)))
+    return out
+
+
+def _grid_case_three_sigma(
+    q: QDesign, variants: list[DiscreteModel], per_case: np.ndarray
+) -> list[float]:
+    """Predicted 3 sigma of a structured ``Q`` on every case: ``mean(Phi_o,i |S_i/S_o,i|^2)``."""
+    N = per_case.shape[1]
+    f = np.arange(N // 2 + 1) / (N * _plant().dt)
+    f[0] = 1e-6 / (N * _plant().dt)
+    wts = np.full(f.size, 2.0 / N)
+    wts[0] = wts[-1] = 1.0 / N
+    C, inv = baseline_controller(), hdd_inverse()
+    out = []
+    for Pv, pc in zip(variants, per_case, strict=True):
+        r = AddOnLoop(Pv, C, q, inv).sensitivity(f) / AddOnLoop(Pv, C).sensitivity(f)
+        out.append(3.0 * math.sqrt(float(np.sum(wts * pc[: N // 2 + 1] * np.abs(r) ** 2))))
+    return out
+
+
+def evaluate_optimised(
+    oq: OptimisedQ,
+    variants: list[DiscreteModel],
+    w: np.ndarray,
+    discard: int,
+    *,
+    n_drawn: int = DRAW_N,
+    seed: int = DRAW_SEED,
+    all_cases: bool = True,
+) -> dict[str, Any]:
+    """Time-domain worst case and drawn-drive stability of an optimised ``Q``.
+
+    The PES 3 sigma (``metrics.sigma3``, in the units of ``w`` x 100) is
+    simulated on every case (``all_cases``) or on the case of the largest
+    predicted variance; ``worst_three_sigma_pct`` is the largest simulated.
+    ``n_drawn`` drives from :func:`drawn_drives` are checked by the
+    closed-loop poles of the add-on loop with ``Q``'s shipped (balanced)
+    realisation.
+
+    Returns
+    -------
+    dict
+        ``worst_three_sigma_pct``, ``worst_case``, ``case_three_sigma_pct``
+        (simulated, per simulated case), ``drawn_drives``,
+        ``drawn_stable_fraction``, ``drawn_worst_pole_radius``,
+        ``drawn_unstable_cases``, ``q_stable``, ``q_pole_radius``,
+        ``q_states``, ``q_max_entry``, ``drawn_check_seconds``.
+    """
+    order = (
+        list(range(len(variants)))
+        if all_cases
+        else [int(np.argmax(oq.case_variance))]
+        if oq.case_variance.size
+        else []
+    )
+    sims = {
+        i: sigma3(_simulate(oq.closed_loop(variants[i]), w)[discard:, 0] * 100.0) for i in order
+    }
+    worst_i = max(sims, key=lambda i: sims[i]) if sims else None
+    t0 = time.perf_counter()
+    rad = []
+    bad = []
+    for ci, P in drawn_drives(n_drawn, seed):
+        r = float(np.max(np.abs(oq.closed_loop(P).poles())))
+        rad.append(r)
+        if not r < 1.0:
+            bad.append(ci)
+    radius = np.array(rad)
+    return {
+        "worst_three_sigma_pct": math.nan if worst_i is None else sims[worst_i],
+        "worst_case": None if worst_i is None else oq.labels[worst_i],
+        "case_three_sigma_pct": {oq.labels[i]: v for i, v in sims.items()},
+        "worst_predicted_three_sigma_pct": oq.worst_three_sigma,
+        "drawn_drives": int(n_drawn),
+        "drawn_stable_fraction": float(np.mean(radius < 1.0)) if radius.size else math.nan,
+        "drawn_worst_pole_radius": float(np.max(radius, initial=0.0)),
+        "drawn_unstable_cases": sorted({oq.labels[c] for c in bad}),
+        "q_stable": oq.q_stable,
+        "q_pole_radius": oq.q_pole_radius,
+        "q_states": oq.q_model.n_states,
+        "q_max_entry": oq.q_max_entry,
+        "drawn_check_seconds": time.perf_counter() - t0,
+    }
+
+
+def case_psd(
+    variants: list[DiscreteModel], filt: Any, scale: float, sig: dict[str, float], nfft: int
+) -> np.ndarray:
+    """Each case's own baseline PES spectrum (full circle, track^2), shape (n, nfft)."""
+    C = baseline_controller()
+    return np.array([_pes_psd_full(AddOnLoop(Pv, C), filt, scale, sig, nfft) for Pv in variants])
+
+
 def optimised_design(
     baseline_psd: np.ndarray,
     *,
     variants: list[DiscreteModel] | None = None,
     n_fir: int = OPT_N_FIR,
     rotations: int = OPT_ROTATIONS,
+    objective: str = OPT_OBJECTIVE,
+    per_case_psd: np.ndarray | None = None,
+    g_radius: np.ndarray | None = None,
+    robust: bool = True,
 ) -> OptimisedQ:
     """The convex-optimised ``Q`` on ``nss-v1`` (beyond the paper; :mod:`servoshape.qopt`).
 
     :func:`servoshape.qopt.optimise_q` with ``m = 3``: ``R`` = ``n_fir`` FIR
     taps plus fixed pole pairs at the two audio bands (radii
-    :data:`OPT_RADII`), certificate ``Re(1 + R Delta_g_i) >= OPT_DELTA`` on
-    all 30 cases, ``rotations`` sequential half-plane rotations.
+    :data:`OPT_RADII`, all ``<= 0.98``), minimising ``objective``
+    (:data:`OPT_OBJECTIVE`: the nominal predicted variance; ``"worst"``: the
+    worst over the 30 cases, each through its own ``S``), certificate
+    ``Re(1 + R Delta_g_i) - r_i |R| >= OPT_DELTA`` with ``r_i`` the radius of
+    every case's uncertainty set (:func:`case_radius`: modes ``UNC_FREQ`` in frequency,
+    ``UNC_ZETA`` in damping, gain ``UNC_GAIN``), ``Q`` itself stable
+    (``Re(1 - R g_0) >= OPT_Q_DELTA``), ``rotations`` half-plane rotations.
 
     Parameters
     ----------
@@ -295,6 +658,16 @@ def optimised_design(
         FIR taps of the basis.
     rotations : int
         Half-plane rotations.
+    objective : {"worst", "nominal"}
+        What is minimised (:func:`servoshape.optimise_q`).
+    per_case_psd : numpy.ndarray, optional
+        Each case's baseline PES spectrum, shape (30, N) (default: the nominal
+        disturbance through each case's baseline loop).
+    g_radius : numpy.ndarray, optional
+        The uncertainty radius of ``Delta g``, shape (30, N/2 + 1) (default
+        :func:`case_radius` on the grid of ``baseline_psd`` when ``robust``).
+    robust : bool
+        Certify the uncertainty discs (False: the 30 cases only).
 
     Returns
     -------
@@ -304,12 +677,15 @@ def optimised_design(
     --------
     >>> w = 2 * np.pi * np.arange(4096) / 4096
     >>> oq = optimised_design(1.0 + 0.0 * w, n_fir=2, rotations=0)
-    >>> oq.all_stable, oq.pole_radius.size
-    (True, 30)
+    >>> oq.all_stable, oq.q_stable, oq.pole_radius.size
+    (True, True, 30)
     """
     p = _plant()
     cases = p.cases()
     plants = [notched_plant(v, g) for v, g in cases] if variants is None else variants
+    rad = g_radius
+    if rad is None and robust:
+        rad = case_radius(nfft=int(np.asarray(baseline_psd).size))
     return optimise_q(
         nominal_loop(),
         hdd_inverse(),
@@ -321,6 +697,10 @@ def optimised_design(
         delta=OPT_DELTA,
         labels=[f"variant {v + 1}, gain {g:g}" for v, g in cases],
         rotations=rotations,
+        objective=objective,
+        case_psd=per_case_psd,
+        g_radius=rad,
+        q_delta=OPT_Q_DELTA,
     )
 
 
@@ -555,9 +935,6 @@ def _eps_figures(
     fs: float,
     discard: int,
 ) -> list[dict[str, str]]:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     figs = []
@@ -599,9 +976,6 @@ def _hdd_figures(
     pes: dict[str, np.ndarray],
     fs: float,
 ) -> list[dict[str, str]]:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     figs: list[dict[str, str]] = []
@@ -698,9 +1072,6 @@ def _robust_figure(
     fs: float,
 ) -> list[dict[str, str]]:
     """|S| of the paper's B0 = 1 design and of the robust design on all 30 cases."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     f = np.linspace(5.0, fs / 2, 3000)
@@ -743,19 +1114,39 @@ def _optimised_figure(
     s0: float,
     fs: float,
 ) -> list[dict[str, str]]:
-    """3 sigma of every design beside the bound, and the PES spectra (optimised vs the rest)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
+    """3 sigma of every design beside the bounds, and the PES spectra (optimised vs the rest)."""
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
-    labels = ["baseline", *(str(r["b0"]).split(":")[0] for r in rows), "optimised"]
-    vals = [s0, *(float(r["three_sigma_pct"]) for r in rows), float(opt["three_sigma_pct"])]
-    ok = [True, *(bool(r["stable_all_variants"]) for r in rows), bool(opt["stable_all_variants"])]
+    labels = [
+        "baseline",
+        *(str(r["b0"]).split(":")[0] for r in rows),
+        "optimised (nominal)",
+        "optimised (worst of 30)",
+    ]
+    vals = [
+        s0,
+        *(float(r["three_sigma_pct"]) for r in rows),
+        float(opt["three_sigma_pct"]),
+        float(opt["worst_three_sigma_pct"]),
+    ]
+    ok = [
+        True,
+        *(bool(r["stable_all_variants"]) for r in rows),
+        bool(opt["stable_all_variants"]),
+        bool(opt["stable_all_variants"]),
+    ]
     ax[0].bar(range(len(vals)), vals, color=["C0" if o else "C3" for o in ok])
     ax[0].axhline(bound, color="k", ls="--", lw=1.0, label=f"MV bound {bound:.2f}")
-    ax[0].axhline(1.15 * bound, color="k", ls=":", lw=1.0, label="1.15 x bound")
+    ach = float(opt["achievable_bound_three_sigma_pct"])
+    ax[0].axhline(ach, color="C2", ls=":", lw=1.2, label=f"reachable with the inverse {ach:.2f}")
+    ax[0].axhline(
+        float(opt["goal_worst_three_sigma_pct"]),
+        color="C1",
+        ls="-.",
+        lw=1.0,
+        label=f"grid design, worst case {opt['goal_worst_three_sigma_pct']:.2f}",
+    )
     ax[0].set_xticks(range(len(vals)))
     ax[0].set_xticklabels(labels, rotation=30, fontsize=7)
     ax[0].set_ylabel("PES 3 sigma (%TP)")
@@ -780,7 +1171,10 @@ def _optimised_figure(
             "caption": (
                 "Beyond the paper: simulated PES 3 sigma of the Table 2 designs (red: unstable "
                 "on some of the 30 cases), the grid-searched robust Q and the convex-optimised "
-                "Q beside the minimum-variance bound; PES spectra on the nominal plant"
+                "Q (nominal plant and worst of the 30 cases) beside the minimum-variance bound "
+                "and the bound reachable with the chosen inverse; PES spectra on the nominal "
+                f"plant. Optimised Q stable on {100 * opt['drawn_stable_fraction']:.1f} % of "
+                f"{opt['drawn_drives']} drawn drives"
             ),
         }
     ]
@@ -980,24 +1374,57 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
     # beyond the paper: Q by convex optimisation (Youla basis), verified by simulation
     t0 = time.perf_counter()
     # quick: a short basis (smoke test of the path; the full run is the measured design)
-    q_kw = {"n_fir": 24, "rotations": 2} if quick else {}
-    oq = optimised_design(psd * tp_pct**2, variants=variants, **q_kw)
+    q_kw: dict[str, Any] = {"n_fir": 24, "rotations": 0} if quick else {}
+    per_case = case_psd(variants, filt, scale, sig, nfft) * tp_pct**2
+    oq = optimised_design(psd * tp_pct**2, variants=variants, per_case_psd=per_case, **q_kw)
     opt_s = time.perf_counter() - t0
     pes["optimised"] = _simulate(oq.closed_loop(notched_plant()), w)[discard:, 0] * tp_pct
     s_opt = sigma3(pes["optimised"])
+    opt_eval = evaluate_optimised(
+        oq, variants, w, discard, n_drawn=60 if quick else DRAW_N, all_cases=not quick
+    )
+    # the bounds: MV (converged on a finer grid in the full run) and the reachable one
+    # with the chosen inverse (qopt.achievable_bound), each on the grid it was computed on
+    fine = nfft if quick else 1 << 17
+    psd_fine = psd if fine == nfft else _pes_psd_full(base, filt, scale, sig, fine)
+    mv_fine = mv_bound_from_psd(psd_fine * tp_pct**2, HDD_DELAY).three_sigma
+    ach = 3.0 * math.sqrt(achievable_bound(base, inv, psd_fine * tp_pct**2))
+    grid_worst = max(_grid_case_three_sigma(rd.q, variants, per_case))
     # the design's own verification: closed-loop poles of the nominal loop and every case
     opt_radius = [oq.nominal_pole_radius, *(float(r) for r in oq.pole_radius)]
     optimised_summary = {
         **oq.to_dict(),
+        **opt_eval,
         "three_sigma_pct": s_opt,
+        "nominal_three_sigma_pct": s_opt,
         "reduction_pct": 100.0 * (1.0 - s_opt / s0),
-        "ratio_to_mv_bound": s_opt / mv_spec.three_sigma,
-        "goal_three_sigma_pct": 1.15 * mv_spec.three_sigma,
-        "meets_goal": bool(s_opt <= 1.15 * mv_spec.three_sigma and max(opt_radius) < 1.0),
+        "mv_bound_three_sigma_pct": mv_spec.three_sigma,
+        "mv_bound_converged_three_sigma_pct": mv_fine,
+        "mv_bound_grid": {"coarse": nfft, "converged": fine},
+        "achievable_bound_three_sigma_pct": ach,
+        "ratio_to_achievable_bound": s_opt / ach,
+        "worst_ratio_to_achievable_bound": opt_eval["worst_three_sigma_pct"] / ach,
+        "grid_design_worst_predicted_three_sigma_pct": grid_worst,
+        "goal_worst_three_sigma_pct": GOAL_WORST_PCT,
+        "goal_drawn_stable_fraction": GOAL_DRAWN_FRACTION,
+        "meets_goal": bool(
+            opt_eval["worst_three_sigma_pct"] < GOAL_WORST_PCT
+            and opt_eval["drawn_stable_fraction"] >= GOAL_DRAWN_FRACTION
+            and oq.q_stable
+            and max(opt_radius) < 1.0
+        ),
         "stable_all_variants": bool(max(opt_radius[1:]) < 1.0),
         "nominal_pole_radius_check": opt_radius[0],
         "pole_radius_per_case": opt_radius[1:],
         "case_labels": list(oq.labels),
+        "uncertainty_set": {
+            "freq_spread": UNC_FREQ,
+            "zeta_spread": UNC_ZETA,
+            "gain_spread": UNC_GAIN,
+            "inflate": UNC_INFLATE,
+            "joint_samples": UNC_JOINT,
+        },
+        "drawn_set": {"freq_spread": DRAW_FREQ, "zeta_spread": DRAW_ZETA, "seed": DRAW_SEED},
         "design_seconds": opt_s,
         "grid_search_seconds": search_s,
         "max_s_db_all_variants": float(
@@ -1090,18 +1517,26 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         {
             "claim": (
                 "beyond the paper: Q by convex optimisation (Youla basis, "
-                f"{oq.n_fir} FIR taps + {len(oq.poles)} pole pairs, certificate on all "
-                f"{len(variants)} cases): simulated 3 sigma %TP vs 1.15 x MV bound, design s"
+                f"{oq.n_fir} FIR taps + {len(oq.poles)} pole pairs, certificate on the "
+                f"uncertainty discs of all {len(variants)} cases, Q itself stable): worst "
+                "simulated 3 sigma over the cases %TP (nominal), drawn-drive stability"
             ),
-            "paper": f"- (MV bound {mv_spec.three_sigma:.2f}; grid search {s_rob:.2f} "
-            f"in {search_s:.1f} s)",
+            "paper": (
+                f"- (grid design's worst {GOAL_WORST_PCT:.2f}; MV bound "
+                f"{mv_fine:.2f}, reachable with the ZPETC inverse {ach:.2f})"
+            ),
             "ours": (
-                f"{s_opt:.2f} (bound x {s_opt / mv_spec.three_sigma:.3f}; convex optimum of "
-                f"the basis, fixed half-planes {3 * math.sqrt(oq.halfplane_variance):.2f}, "
-                f"predicted {oq.predicted_three_sigma:.2f}), {opt_s:.1f} s"
+                f"{opt_eval['worst_three_sigma_pct']:.2f} ({s_opt:.2f}); stable on "
+                f"{100 * opt_eval['drawn_stable_fraction']:.2f} % of "
+                f"{opt_eval['drawn_drives']} drives (+-{100 * DRAW_FREQ:g} % frequency, "
+                f"+-{100 * DRAW_ZETA:g} % damping); Q pole radius {oq.q_pole_radius:.5f}; "
+                f"design {opt_s:.1f} s"
             ),
-            "plant": "nss-v1, 30 cases",
-            "tolerance": "goal <= 1.15 x bound, all 30 cases stable by their poles",
+            "plant": "nss-v1, 30 cases + drawn drives",
+            "tolerance": (
+                f"goal: worst < {GOAL_WORST_PCT} %TP, >= {100 * GOAL_DRAWN_FRACTION:g} % of "
+                "drawn drives stable, Q stable"
+            ),
             "ok": optimised_summary["meets_goal"],
         }
     )

@@ -96,7 +96,7 @@ import numpy as np
 from .._io import atomic_open
 from ..errors import ParameterError, SolverError, check_finite, check_positive
 from ..lti import DiscreteModel, c2d
-from ..metrics import in_band, settle_time
+from ..metrics import in_band, settle_index, worst_settle
 from ..plants import Plant
 from ..profiles import Profile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, convolve, ei, rect, si, zv, zvd
@@ -145,16 +145,20 @@ class CompareRow:
     worst_settle_ms_over_variants : float or None
         Worst settle time over the plant variants (ms); ``None`` without
         variants.  ``inf`` when a variant never settles in the simulation.
-    settle_samples : int
-        Nominal settle time in samples.
+    settle_samples : int or None
+        Nominal settle time in samples; ``None`` (JSON ``null``) when it never
+        settles in the simulation (formerly ``-1``).
     worst_settle_samples : int or None
-        Worst settle time over the variants in samples.
+        Worst settle time over the variants in samples; ``None`` without
+        variants or when a variant never settles (formerly ``-1``; tell them
+        apart by ``worst_settle_ms_over_variants``: ``None`` or ``inf``).
     command_samples : int
         Length of the command (feedforward input, or reference until it is
         constant).
     position_settle_samples : int
         Nominal settle from the position alone (the last sample outside the
-        band plus one), without the command-end rule; -1 if never.
+        band plus one), without the command-end rule; ``None`` if never
+        (formerly ``-1``).
     limits_ok : bool
         The plant input (and the command velocity) stayed within the limits.
     kind : str
@@ -168,10 +172,10 @@ class CompareRow:
     peak_input: float
     energy: float
     worst_settle_ms_over_variants: float | None
-    settle_samples: int
+    settle_samples: int | None
     worst_settle_samples: int | None
     command_samples: int
-    position_settle_samples: int
+    position_settle_samples: int | None
     limits_ok: bool
     kind: str
 
@@ -445,9 +449,8 @@ def _quick_variants(plant: Plant) -> list[int]:
 
 
 # --------------------------------------------------------------------------- measurement
-def _settle(y: Array, target: float, eps: float) -> int:
-    n, _ = settle_time(y, target, eps)
-    return int(n)
+def _settle(y: Array, target: float, eps: float) -> int | None:
+    return settle_index(y, target, eps)  # the one rule; None: never within the simulation
 
 
 def _last_active(u: Array, tol: float) -> int:
@@ -467,15 +470,13 @@ class _Run:
 
 def _measure(bench: _Bench, method: str, run: _Run, distance: float, eps: float) -> CompareRow:
     ended = bench.controller is None and run.kind == "feedforward"
-    settles = []
-    pos0 = -1
+    settles: list[int | None] = []
+    pos0: int | None = None
     for i, y in enumerate(run.y):
         s = _settle(y, distance, eps)
-        if s >= y.size:
-            s = -1  # never settles within the simulation
         if i == 0:
             pos0 = s
-        if ended and s >= 0:
+        if ended and s is not None:
             s = max(s, run.command)
         settles.append(s)
     nom = settles[0]
@@ -485,12 +486,12 @@ def _measure(bench: _Bench, method: str, run: _Run, distance: float, eps: float)
     start = min(max(run.command, arrival), y0.size - 1)
     seg = y0[start:]
     ms = bench.dt * 1e3
-    nominal_ms = nom * ms if nom >= 0 else math.inf
+    nominal_ms = nom * ms if nom is not None else math.inf
     worst: float | None = None
     worst_n: int | None = None
     if len(run.y) > 1:
-        worst_n = -1 if any(s < 0 for s in settles) else max(settles)
-        worst = worst_n * ms if worst_n >= 0 else math.inf
+        worst_n = worst_settle(settles)  # None: a variant never settles
+        worst = worst_n * ms if worst_n is not None else math.inf
     u = run.u
     ok = bool(np.max(np.abs(u)) <= bench.u_max * (1 + 1e-6)) if u.size else True
     if ok and bench.v_max is not None and run.kind == "feedforward" and u.size:
@@ -704,6 +705,13 @@ def compare(
         eps = float(sb)
     else:
         eps = check_positive("settle_band", settle_band)
+    if not eps < dist:
+        msg = (
+            f"settle_band must be smaller than the distance {dist:g} (a seek that starts "
+            f"inside its band has nothing to settle); got {eps:g}; pass a smaller "
+            "settle_band or a longer distance"
+        )
+        raise ParameterError(msg)
     dt = bench.dt
     runs: dict[str, _Run] = {}
     diag: dict[str, Any] = {}

@@ -181,7 +181,7 @@ def run_studies(
             results[name] = _run_one(name, root, quick=quick)
             if progress:
                 console.print(_line(name, results[name]), markup=False)
-    report = build_report(root, command=command)
+    report = build_report(root, command=command, order=list(_studies.STUDIES))
     return {"out": str(root), "studies": results, "report": str(report)}
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from .._io import atomic_open
 from ..export import export_arrays
 from ..lti import DiscreteModel
-from ..metrics import settle_time
+from ..metrics import settle_index
 from ..plants import get_plant
 from ..profiles import Method, Profile, time_optimal_profile
 from ..report.figures import save_figure
@@ -70,15 +70,13 @@ def _simulate(model: DiscreteModel, u: Array, tail: int = TAIL) -> Array:
         return np.asarray(y)
 
 
-def _metrics(
-    y: Array, n_cmd: int, target: float, dt: float, band: float = BAND
-) -> dict[str, float]:
+def _metrics(y: Array, n_cmd: int, target: float, dt: float, band: float = BAND) -> dict[str, Any]:
     pos = y[:, 0]
-    last, _ = settle_time(pos, target, band)
+    last = settle_index(pos, target, band)  # None: never within the record
     after = pos[n_cmd:]
     return {
         "settle_samples": last,
-        "settle_ms": last * dt * 1e3,
+        "settle_ms": last * dt * 1e3 if last is not None else math.inf,
         "residual_pp_tracks": float(after.max() - after.min()),
         "final_error_tracks": float(pos[-1] - target),
     }

@@ -44,10 +44,13 @@ def simulate_siso(model: Any, u: np.ndarray, n: int) -> np.ndarray:
 def settle(err: np.ndarray, band: float) -> int:
     """Samples until ``err`` stays within ``band`` (``err.size`` if it never does).
 
-    The one settle rule (:func:`servoshape.metrics.settle_time`, edge tolerance
-    ``SETTLE_RTOL``) applied to the error signal.
+    The one settle rule (:func:`servoshape.metrics.settle_indices`, edge
+    tolerance ``SETTLE_RTOL``) applied to the error signal.  A row stores
+    ``err.size`` for "never" beside its ``settled`` flag (the store's integer
+    column; :data:`~servoshape.metrics.NEVER` would not fit the int16 table
+    export of a profile store).
     """
-    from ..metrics import settle_time
+    from ..metrics import NEVER, settle_indices
 
-    n, _ = settle_time(err, 0.0, band)
-    return int(n)
+    n = int(settle_indices(err, 0.0, band))
+    return err.size if n == NEVER else n

@@ -389,7 +389,7 @@ class SweepConfig:
         out or leaving it implicit is the same sweep).  ``name``,
         ``description`` and the store path are not part of it.
         """
-        from .. import __version__
+        from .._version import __version__
 
         kind = get_kind(self.kind)
         tasks = self.tasks()

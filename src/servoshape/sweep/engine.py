@@ -5,12 +5,13 @@
 writes the manifest and submits only the tasks not yet stored; each result
 is written as its own part the moment it arrives.
 
-**Interrupts.**  SIGINT (Ctrl-C) and SIGTERM stop a running sweep cleanly:
-results already received are stored (a part is never half written: writes
-are atomic and a signal that arrives during one waits for it), results that
-workers finished but had not yet sent are collected, the cluster is shut
-down, and :class:`SweepInterrupted` (a ``KeyboardInterrupt``) is raised with
-the counts; a resume finishes the sweep.  The worker processes of a local
+**Interrupts.**  SIGINT (Ctrl-C) and SIGTERM stop a running sweep at once:
+results already stored stay (a part is never half written: writes are atomic
+and a signal that arrives during one waits for it), every task not yet
+finished is cancelled, results that workers had finished are stored for at
+most ``_DRAIN_S`` (1 s; the rest are recomputed by a resume), the cluster is
+shut down, and :class:`SweepInterrupted` (a ``KeyboardInterrupt``) is raised
+with the count of stored tasks; a resume finishes the sweep.  The worker processes of a local
 cluster ignore both signals (they are stopped by the client), so a Ctrl-C in
 a terminal prints no worker tracebacks.  A second signal while results are
 being stored stops at once (the store stays consistent: it is all-or-nothing
@@ -34,12 +35,16 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
+from .._io import unstaged
 from ..errors import ParameterError
 from .config import SweepConfig, load_config
 from .registry import Scalar, Task, TaskContext, TaskKind, get_kind, make_task, missing_extra
 from .store import StorePlan, apply_plan, check_store_path, lock, plan_store, write_part
 
 # ------------------------------------------------------------------ signals
+
+#: seconds a SIGINT / SIGTERM still spends storing results that workers had finished
+_DRAIN_S = 1.0
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -410,7 +415,7 @@ def run_sweep(
     info: dict[str, Any] = {"where": "none", "digest": "", "moved": [], "notes": ()}
     sig = _Signals()
     stopped: int | None = None
-    with sig:
+    with unstaged(), sig:  # every part persists at once (a resume reads them)
         try:
             try:
                 path.mkdir(parents=True, exist_ok=True)
@@ -498,6 +503,12 @@ def _run(
         if serial:
             info["where"] = "serial"
         else:
+            import logging
+
+            # an interrupt silences dask's shutdown chatter (the cluster is closed after it,
+            # so this callback, registered first, restores the level last)
+            dask_log = logging.getLogger("distributed")
+            stack.callback(dask_log.setLevel, dask_log.level)
             client, info["where"] = _connect(stack, sig, scheduler, n_workers, timeout)
         with sig.deferred():
             info["moved"] = apply_plan(plan, cfg)
@@ -512,7 +523,17 @@ def _run(
                     record(_execute(kind, t, plan.digest))
                     bar.advance(job)
             else:
-                _run_dask(client, kind, todo, plan.digest, record, sig, counts, bar.advance, job)
+                _run_dask(
+                    client,
+                    kind,
+                    todo,
+                    plan.digest,
+                    record,
+                    sig,
+                    counts,
+                    bar.advance,
+                    job,
+                )
 
 
 def _connect(
@@ -605,11 +626,23 @@ def _run_dask(
             fut.release()
             advance(job)
     except _Stop:
-        # store what the workers already finished, then let the cluster shut down
+        # every task not finished is cancelled at once; results already computed are
+        # stored for at most _DRAIN_S (storing a backlog of thousands of parts would
+        # keep a Ctrl-C waiting); the rest are left to a resume
+        import logging
+
+        logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
         with sig.deferred():
-            for fut in futures:
-                if fut.key in handled or fut.status != "finished":
-                    continue
+            done = [f for f in futures if f.key not in handled and f.status == "finished"]
+            pending = [f for f in futures if f.key not in handled and f.status != "finished"]
+            with contextlib.suppress(Exception):
+                client.cancel(pending, force=True)
+            until = time.monotonic() + _DRAIN_S
+            for fut in done:
+                if time.monotonic() > until:
+                    break
                 with contextlib.suppress(Exception):
-                    record(fut.result(timeout=5))
+                    record(fut.result(timeout=max(0.0, until - time.monotonic())))
+            with contextlib.suppress(Exception):
+                client.cancel(done, force=True)
         raise

@@ -22,7 +22,7 @@ def _nss_loop() -> ModuleType:
 
     It provides ``notched_plant``, ``baseline_controller`` and ``hdd_inverse``.
     """
-    from ..plants import nss_loop
+    from ..loops import nss as nss_loop
 
     return nss_loop
 

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pydantic
 
+from ..metrics import NEVER
 from ..seek.solvers import SolverName
 from ._plant import check_plant
 from .registry import Params, TaskContext, register_task_kind
@@ -108,7 +109,7 @@ class SeekParams(Params):
         return self
 
 
-def _int_or(v: int | None, missing: int = -1) -> int:
+def _int_or(v: int | None, missing: int = NEVER) -> int:
     return missing if v is None else int(v)
 
 
@@ -134,14 +135,17 @@ def _int_or(v: int | None, missing: int = -1) -> int:
         "r_hf",
         "overshoot",
     ],
+    version=2,  # 2: NEVER (was -1) for a missing k* / settle sample
     description="closed-/open-loop seek reference by LP bisection + QP (servoshape.seek)",
 )
 def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
     """One seek; an infeasible design is a result (``feasible = False``), not an error.
 
-    Integers that do not exist (no ``k*``, never settles) are ``-1``, floats
-    ``NaN``; ``peak_u`` is the largest ``|u_G|`` over every model;
-    ``blocking`` names the blocking constraint group when infeasible.
+    Integers that do not exist (no ``k*``, never settles) are
+    :data:`servoshape.metrics.NEVER` (the worst value under ``max``/``sort``;
+    ``-1`` before kind version 2), floats ``NaN``; ``peak_u`` is the largest
+    ``|u_G|`` over every model; ``blocking`` names the blocking constraint
+    group when infeasible.
     """
     setup = _setup(
         p.plant,
@@ -164,7 +168,7 @@ def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
         "k_star_used": _int_or(res.k_star),
         "k_star_minimal": bool(res.k_star_minimal),
         "settle_samples": settle,
-        "settle_ms": settle * setup.dt * 1e3 if settle >= 0 else math.nan,
+        "settle_ms": settle * setup.dt * 1e3 if settle != NEVER else math.nan,
         "worst_settle_samples": _int_or(res.worst_settle_samples),
         "energy": float(res.energy) if res.feasible else math.nan,
         "peak_u": float(np.max(np.abs(u_all))) if u_all.size else math.nan,

@@ -3,9 +3,10 @@
 One module per back end, each with an exact map from its solver's own
 status codes to :class:`SolverStatus` and the Python modules it needs:
 
-* :mod:`.highs` -- :class:`HighsLP` (one persistent highspy model; between
-  bisection steps only bounds change, so re-solves start from the previous
-  basis) and :func:`qp_highs`;
+* :mod:`.highs` -- :class:`HighsLP`, the one LP layer (one persistent
+  highspy model per LP; bound, cost and row edits keep the basis; one retry
+  ladder; deterministic work limits -- a stop by the limit is "unknown",
+  never infeasible; SIGINT / SIGTERM stop a run) and :func:`qp_highs`;
 * :mod:`.daqp` -- :func:`qp_daqp` (condensed dense QP, dual active set) and
   :class:`DaqpFeasibility` (fast claims + phase-1 LP with checked Farkas
   certificates);

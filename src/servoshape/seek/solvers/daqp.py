@@ -420,4 +420,4 @@ def _certificate(
 def _small_lp(G: Array, lo: Array, hi: Array, clo: Array, chi: Array) -> str:
     """Feasibility of a small row subset with HiGHS (cold, dense-to-sparse): the state only."""
     lp = HighsLP(G)
-    return lp.solve(lo, hi, clo, chi)[0]
+    return lp.solve(lo, hi, clo, chi).state

@@ -1,28 +1,53 @@
-"""HiGHS back end (highspy): the persistent feasibility LP and the QP (active set).
+"""HiGHS back end (highspy): the one persistent LP layer and the QP (active set).
 
-Needs ``highspy`` (a core dependency).  Status map: HiGHS's
-``HighsModelStatus`` names to :class:`~._base.SolverStatus`; a feasible
-answer of the LP is also checked against its rows before it is used.
+Needs ``highspy`` (a core dependency; no module outside :mod:`servoshape.seek.solvers`
+imports it).  :class:`HighsLP` is every LP of the package: bound, cost and row
+edits that keep the basis, one retry ladder (warm -> cold -> interior point,
+or the dual / primal strategies from one basis), and :class:`LPResult`.
+
+* **Deterministic limits.**  Each attempt may take ``work_limit`` simplex
+  iterations (HiGHS's ``simplex_iteration_limit``; ``ipm_iteration_limit``
+  for the interior point); ``time_limit`` is infinite, so one input gives
+  one answer and one iteration count on an idle and on a loaded machine.  A
+  stop by the limit is :attr:`~._base.SolverStatus.MAX_ITER`, which callers
+  report as "unknown (work limit reached)" -- never as infeasible; only
+  HiGHS's proven infeasible status (or a checked dual certificate) is.
+* **Interrupts.**  SIGINT / SIGTERM stop a run through HiGHS's interrupt
+  callback (:mod:`._interrupt`) and reach the handler installed before the
+  solve (exit 130 / 143 in the CLI).  Works with highspy 1.7 to 1.16.
+* **Status map**: HiGHS's ``HighsModelStatus`` names to
+  :class:`~._base.SolverStatus`; a feasible answer of the seek LP is checked
+  against its rows before it is used.
 """
 
 from __future__ import annotations
 
 __all__ = [
     "HIGHS_STATUS",
+    "LIMIT_TEXT",
     "MODULES",
+    "WORK",
     "HighsLP",
+    "LPResult",
+    "arm_interrupts",
     "change_row_bounds",
     "highs_status",
     "qp_highs",
     "quiet_highs",
+    "run_guarded",
 ]
 
+import math
 import os
 import sys
+from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import Any, Literal
 
 import numpy as np
 
+from ...errors import ParameterError
+from . import _interrupt
 from ._base import BIG, QPResult, SolverStatus, finite_rows, map_status
 
 Array = np.ndarray
@@ -124,7 +149,7 @@ def change_row_bounds(h: Any, lo: Array, hi: Array, lo_cur: Array, hi_cur: Array
         )
 
 
-def _csc(G: Array) -> tuple[Array, Array, Array]:
+def _csc(G: Any) -> tuple[Array, Array, Array]:
     import scipy.sparse as sp
 
     A = sp.csc_matrix(G)
@@ -132,47 +157,235 @@ def _csc(G: Array) -> tuple[Array, Array, Array]:
     return A.indptr.astype(np.int32), A.indices.astype(np.int32), A.data.astype(float)
 
 
+#: Simplex iterations per attempt when the caller gives no ``work_limit``:
+#: ``max(WORK_MIN, WORK_PER_ROW x (rows + columns))`` -- a cold solve of these
+#: LPs takes about one pivot per row, a warm one far fewer.
+WORK_MIN = 20_000
+WORK_PER_ROW = 10
+#: Interior-point iterations of an ``"ipm"`` attempt, at most (HiGHS's IPM converges
+#: in ~20-100; the attempt's ``work_limit`` caps it too).
+IPM_ITERATIONS = 1000
+LIMIT_TEXT = "unknown (work limit reached)"
+
+#: The steps of :meth:`HighsLP.solve`'s retry ladder.
+Step = Literal["warm", "dual", "primal", "cold", "ipm"]
+_STRATEGY = {"dual": 1, "primal": 4}
+
+
+@dataclass(frozen=True)
+class LPResult:
+    """Outcome of one :meth:`HighsLP.solve` (every attempt of its ladder).
+
+    Attributes
+    ----------
+    status : SolverStatus
+        :attr:`~SolverStatus.OPTIMAL` (a point, checked against the rows when
+        the LP checks), :attr:`~SolverStatus.INFEASIBLE` (HiGHS's proof),
+        :attr:`~SolverStatus.MAX_ITER` (an attempt stopped at the work limit
+        and none finished: *unknown*, never infeasible), or another failure.
+    x : ndarray or None
+        Column values (only when optimal).
+    row_dual, col_dual : ndarray or None
+        Duals (only when optimal and asked for).
+    iterations : int
+        Simplex + interior-point iterations of all attempts (the work done:
+        the same on an idle and on a loaded machine).
+    attempts : int
+        HiGHS runs made.
+    step : str
+        The ladder step that gave the answer (``""`` when none did).
+    """
+
+    status: SolverStatus
+    x: Array | None
+    row_dual: Array | None = None
+    col_dual: Array | None = None
+    iterations: int = 0
+    attempts: int = 0
+    step: str = ""
+
+    @property
+    def state(self) -> Feasibility:
+        """``"feasible"``, ``"infeasible"`` (proven) or ``"unknown"``."""
+        if self.status is S.OPTIMAL and self.x is not None:
+            return "feasible"
+        if self.status is S.INFEASIBLE:
+            return "infeasible"
+        return "unknown"
+
+    @property
+    def limit_reached(self) -> bool:
+        """An attempt stopped at the work limit and none answered."""
+        return self.status is S.MAX_ITER
+
+    def __iter__(self) -> Iterator[Any]:
+        """``state, x = lp.solve(...)``: the tuple form of earlier releases."""
+        return iter((self.state, self.x))
+
+
+@dataclass
+class WorkCounter:
+    """Process-wide totals of every :class:`HighsLP` run (see :data:`WORK`)."""
+
+    runs: int = 0
+    iterations: int = 0
+    limit_stops: int = 0
+
+    def reset(self) -> None:
+        """Set every total to zero."""
+        self.runs = self.iterations = self.limit_stops = 0
+
+    def snapshot(self) -> tuple[int, int, int]:
+        """``(runs, iterations, limit_stops)``."""
+        return self.runs, self.iterations, self.limit_stops
+
+
+#: Totals over the process (a deterministic measure of the work of a command).
+WORK = WorkCounter()
+
+_CALLBACKS: tuple[Any, ...] | None = None
+
+
+def _interrupt_types() -> tuple[Any, ...]:
+    """HiGHS's simplex / IPM interrupt callback types (empty: this highspy has none)."""
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        try:
+            from highspy import cb
+
+            types = getattr(cb, "HighsCallbackType", cb)
+            _CALLBACKS = tuple(
+                getattr(types, n)
+                for n in ("kCallbackSimplexInterrupt", "kCallbackIpmInterrupt")
+                if hasattr(types, n)
+            )
+        except ImportError:  # pragma: no cover - highspy without callbacks
+            _CALLBACKS = ()
+    return _CALLBACKS
+
+
+def arm_interrupts(h: Any) -> bool:
+    """Let SIGINT / SIGTERM stop a run of ``h`` (see :mod:`._interrupt`); False if unsupported.
+
+    Examples
+    --------
+    >>> arm_interrupts(quiet_highs())
+    True
+    """
+    types = _interrupt_types()
+    if not types or not hasattr(h, "setCallback"):  # pragma: no cover - old highspy
+        return False
+    h.setCallback(_interrupt.poll, None)
+    for t in types:
+        h.startCallback(t)
+    return True
+
+
+def run_guarded(h: Any) -> SolverStatus:
+    """``h.run()`` with signals recorded, not raised, inside HiGHS; then delivered.
+
+    A SIGINT / SIGTERM during the run stops it (``kInterrupt``) and is handed
+    to the handler that was installed before (``KeyboardInterrupt``, the
+    CLI's exit 130 / 143); a handler that does not raise leaves the status
+    :attr:`~SolverStatus.INTERRUPTED`.
+    """
+    with _interrupt.guard() as saved:
+        h.run()
+    _interrupt.redeliver(saved)
+    return highs_status(h.getModelStatus())
+
+
 class HighsLP:
-    """Persistent HiGHS feasibility LP ``find x: lo <= G x <= hi, clo <= x <= chi``.
+    """Persistent HiGHS LP ``min c'x: lo <= G x <= hi, clo <= x <= chi`` (the one LP layer).
+
+    Every LP of the package (the seek feasibility LP, the reach LPs of the
+    tables, the sparse reach LP, the scenario LPs of the populations) is one
+    of these.  Bound, cost and row edits keep HiGHS's basis, so the next
+    :meth:`solve` is warm.  Limits are deterministic: each attempt may take
+    ``work_limit`` simplex iterations (HiGHS's ``simplex_iteration_limit``;
+    ``time_limit`` stays infinite), so one input gives one answer and one
+    iteration count on an idle and on a loaded machine; a stop by the limit
+    is :attr:`~SolverStatus.MAX_ITER` ("unknown (work limit reached)"),
+    never infeasible.  SIGINT / SIGTERM stop a run (see :func:`run_guarded`).
 
     Parameters
     ----------
-    G : ndarray, shape (R, nv)
-        Constraint rows (scaled).
+    G : ndarray or scipy sparse matrix, shape (R, nv)
+        Constraint rows (scaled; ``R`` may be 0).
     cost : ndarray, shape (nv,), optional
         Linear cost (default 0: pure feasibility).
+    lo, hi : ndarray, shape (R,), optional
+        Row bounds (default free).
+    clo, chi : ndarray, shape (nv,), optional
+        Column bounds (default free).
+    options : dict, optional
+        Further HiGHS options (e.g. ``simplex_dual_edge_weight_strategy``).
+    check : bool
+        Accept an optimal point only if it meets the rows and columns within
+        1e-7 (scaled units); otherwise the next step of the ladder runs.
+    work_limit : int, optional
+        Default simplex iterations per attempt (see :data:`WORK_MIN`).
 
     Examples
     --------
     >>> lp = HighsLP(np.array([[1.0, 1.0]]))
-    >>> lp.solve(np.array([1.0]), np.array([2.0]), np.zeros(2), np.ones(2))[0]
+    >>> lp.solve(np.array([1.0]), np.array([2.0]), np.zeros(2), np.ones(2)).state
     'feasible'
-    >>> lp.solve(np.array([3.0]), np.array([4.0]), np.zeros(2), np.ones(2))[0]
-    'infeasible'
+    >>> res = lp.solve(np.array([3.0]), np.array([4.0]), np.zeros(2), np.ones(2))
+    >>> res.status, res.state
+    (<SolverStatus.INFEASIBLE: 'infeasible'>, 'infeasible')
     >>> lp.last_status[-1]
     <SolverStatus.INFEASIBLE: 'infeasible'>
     """
 
-    TIME_LIMIT = 60.0  # seconds per run; a stall ends as "unknown"
-
-    def __init__(self, G: Array, cost: Array | None = None) -> None:
+    def __init__(
+        self,
+        G: Any,
+        cost: Array | None = None,
+        *,
+        lo: Array | None = None,
+        hi: Array | None = None,
+        clo: Array | None = None,
+        chi: Array | None = None,
+        options: dict[str, Any] | None = None,
+        check: bool = True,
+        work_limit: int | None = None,
+    ) -> None:
         import highspy
+        import scipy.sparse as sp
 
         self._hs = highspy
-        self.G = np.ascontiguousarray(G, dtype=float)
+        self.inf = float(highspy.kHighsInf)
+        if sp.issparse(G):
+            self.G: Any = sp.csr_matrix(G, dtype=float)
+        else:
+            self.G = np.ascontiguousarray(G, dtype=float)
         R, nv = self.G.shape
         self.n_rows, self.n_cols = R, nv
+        self.check = bool(check)
         self.h = quiet_highs()
         self.h.setOptionValue("primal_feasibility_tolerance", 1e-9)
         self.h.setOptionValue("dual_feasibility_tolerance", 1e-9)
+        self.h.setOptionValue("time_limit", math.inf)  # deterministic limits only
+        self._strategy = 1
+        for key, val in (options or {}).items():
+            self.h.setOptionValue(key, val)
+            if key == "simplex_strategy":
+                self._strategy = int(val)
+        self.interruptible = arm_interrupts(self.h)
+        self.lo = np.full(R, -np.inf) if lo is None else np.asarray(lo, dtype=float).copy()
+        self.hi = np.full(R, np.inf) if hi is None else np.asarray(hi, dtype=float).copy()
+        self.clo = np.full(nv, -np.inf) if clo is None else np.asarray(clo, dtype=float).copy()
+        self.chi = np.full(nv, np.inf) if chi is None else np.asarray(chi, dtype=float).copy()
+        self.cost = np.zeros(nv) if cost is None else np.asarray(cost, dtype=float).copy()
         lp = highspy.HighsLp()
         lp.num_col_ = nv
         lp.num_row_ = R
-        lp.col_cost_ = np.zeros(nv) if cost is None else np.asarray(cost, float)
-        lp.col_lower_ = np.full(nv, -highspy.kHighsInf)
-        lp.col_upper_ = np.full(nv, highspy.kHighsInf)
-        lp.row_lower_ = np.full(R, -highspy.kHighsInf)
-        lp.row_upper_ = np.full(R, highspy.kHighsInf)
+        lp.col_cost_ = self.cost.copy()
+        lp.col_lower_ = self._inf(self.clo)
+        lp.col_upper_ = self._inf(self.chi)
+        lp.row_lower_ = self._inf(self.lo)
+        lp.row_upper_ = self._inf(self.hi)
         start, index, value = _csc(self.G)
         lp.a_matrix_.format_ = highspy.MatrixFormat.kColwise
         lp.a_matrix_.start_ = start
@@ -183,56 +396,197 @@ class HighsLP:
         self.h.passModel(lp)
         self._rows = np.arange(R, dtype=np.int32)
         self._cols = np.arange(nv, dtype=np.int32)
+        self._extra: list[Any] = []  # rows added after construction (for the checks)
+        self.work_limit = (
+            int(work_limit) if work_limit is not None else max(WORK_MIN, WORK_PER_ROW * (R + nv))
+        )
         self.n_solves = 0
         self.iterations = 0
+        self.limit_stops = 0
         self.last_status: list[SolverStatus] = []
 
     def _inf(self, v: Array) -> Array:
-        inf = float(self._hs.kHighsInf)
-        return np.asarray(np.clip(np.asarray(v, dtype=float), -inf, inf))
+        return np.asarray(np.clip(np.asarray(v, dtype=float), -self.inf, self.inf))
 
+    # -- edits (each keeps the basis)
+    def set_row_bounds(self, lo: Array, hi: Array) -> None:
+        """Set every row's bounds; only those that differ are sent to HiGHS."""
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        diff = np.flatnonzero((lo != self.lo) | (hi != self.hi))
+        if diff.size:
+            self.h.changeRowsBounds(
+                int(diff.size), diff.astype(np.int32), self._inf(lo[diff]), self._inf(hi[diff])
+            )
+            self.lo[diff], self.hi[diff] = lo[diff], hi[diff]
+
+    def set_col_bounds(self, clo: Array, chi: Array) -> None:
+        """Set every column's bounds; only those that differ are sent to HiGHS."""
+        clo = np.asarray(clo, dtype=float)
+        chi = np.asarray(chi, dtype=float)
+        diff = np.flatnonzero((clo != self.clo) | (chi != self.chi))
+        if diff.size:
+            self.h.changeColsBounds(
+                int(diff.size), diff.astype(np.int32), self._inf(clo[diff]), self._inf(chi[diff])
+            )
+            self.clo[diff], self.chi[diff] = clo[diff], chi[diff]
+
+    def set_cost(self, cost: Array) -> None:
+        """Set the linear cost; only the entries that differ are sent."""
+        cost = np.asarray(cost, dtype=float)
+        diff = np.flatnonzero(cost != self.cost)
+        if diff.size:
+            self.h.changeColsCost(int(diff.size), diff.astype(np.int32), cost[diff])
+            self.cost[diff] = cost[diff]
+
+    def add_rows(self, A: Array, lo: Array, hi: Array) -> None:
+        """Append rows ``lo <= A x <= hi`` (dense ``A``, shape (r, nv))."""
+        A = np.ascontiguousarray(A, dtype=float)
+        lo = np.asarray(lo, dtype=float)
+        hi = np.asarray(hi, dtype=float)
+        r, nc = A.shape
+        if nc != self.n_cols:
+            msg = f"add_rows: A has {nc} columns; the LP has {self.n_cols}"
+            raise ParameterError(msg)
+        starts = (np.arange(r) * nc).astype(np.int32)
+        idx = np.tile(np.arange(nc, dtype=np.int32), r)
+        self.h.addRows(r, self._inf(lo), self._inf(hi), r * nc, starts, idx, A.ravel())
+        self._extra.append(A)
+        self.lo = np.concatenate([self.lo, lo])
+        self.hi = np.concatenate([self.hi, hi])
+        self.n_rows += r
+        self._rows = np.arange(self.n_rows, dtype=np.int32)
+
+    def basis(self) -> Any:
+        """HiGHS's current basis (for :meth:`set_basis`)."""
+        return self.h.getBasis()
+
+    def set_basis(self, basis: Any) -> None:
+        """Start the next solve from ``basis``."""
+        self.h.setBasis(basis)
+
+    def clear(self) -> None:
+        """Drop the basis: the next solve is cold (presolve + dual simplex)."""
+        self.h.clearSolver()
+
+    # -- solves
     def solve(
+        self,
+        lo: Array | None = None,
+        hi: Array | None = None,
+        clo: Array | None = None,
+        chi: Array | None = None,
+        *,
+        cold: bool = False,
+        work_limit: int | None = None,
+        duals: bool = False,
+        ladder: tuple[Step, ...] = ("warm", "cold", "ipm"),
+    ) -> LPResult:
+        """Set the bounds given and solve; each ladder step tries until one answers.
+
+        Steps: ``"warm"`` (from the current basis), ``"dual"`` / ``"primal"``
+        (dual / primal simplex from the basis the solve started from),
+        ``"cold"`` (basis dropped: presolve + simplex), ``"ipm"`` (cold
+        interior point).  ``cold=True`` starts cold (a warm dual simplex can
+        stall near the feasibility boundary where a cold solve with presolve
+        is quick).  The ladder stops at an optimal point (checked when
+        :attr:`check`) or at HiGHS's infeasibility proof; an attempt that
+        reaches ``work_limit`` simplex iterations (default
+        :attr:`work_limit`) passes to the next step, and if none answers the
+        result is :attr:`~SolverStatus.MAX_ITER`.
+
+        Returns
+        -------
+        LPResult
+            ``duals=True`` adds the row and column duals of an optimal point.
+        """
+        if lo is not None and hi is not None:
+            self.set_row_bounds(lo, hi)
+        if clo is not None and chi is not None:
+            self.set_col_bounds(clo, chi)
+        limit = self.work_limit if work_limit is None else int(work_limit)
+        if limit < 1:
+            msg = f"work_limit must be >= 1 simplex iteration; got {work_limit!r}"
+            raise ParameterError(msg)
+        steps = list(ladder)
+        if cold and steps and steps[0] == "warm":
+            steps[0] = "cold"
+        start_basis = None
+        iters = 0
+        statuses: list[SolverStatus] = []
+        h = self.h
+        h.setOptionValue("simplex_iteration_limit", limit)
+        h.setOptionValue("ipm_iteration_limit", min(IPM_ITERATIONS, limit))
+        for n, step in enumerate(steps):
+            if step in _STRATEGY:
+                if n and start_basis is not None:
+                    h.setBasis(start_basis)
+                h.setOptionValue("simplex_strategy", _STRATEGY[step])
+            elif step in ("cold", "ipm"):
+                h.clearSolver()
+            if step == "ipm":
+                h.setOptionValue("solver", "ipm")
+            if n == 0 and len(steps) > 1 and steps[1] in _STRATEGY:
+                start_basis = h.getBasis()
+            try:
+                status = run_guarded(h)
+            finally:
+                if step == "ipm":
+                    h.setOptionValue("solver", "choose")
+                if step in _STRATEGY:
+                    h.setOptionValue("simplex_strategy", self._strategy)
+            info = h.getInfo()
+            done = max(int(info.simplex_iteration_count), 0) + max(int(info.ipm_iteration_count), 0)
+            iters += done
+            self.n_solves += 1
+            self.iterations += done
+            WORK.runs += 1
+            WORK.iterations += done
+            if status is S.TIME_LIMIT:  # pragma: no cover - time_limit is infinite here
+                status = S.MAX_ITER
+            if status is S.MAX_ITER:
+                self.limit_stops += 1
+                WORK.limit_stops += 1
+            statuses.append(status)
+            self.last_status.append(status)
+            if status is S.INTERRUPTED:
+                break
+            if status is S.OPTIMAL:
+                x = np.asarray(h.getSolution().col_value, dtype=float)
+                if not self.check or self._check(x):
+                    rd = cd = None
+                    if duals:
+                        sol = h.getSolution()
+                        rd = np.asarray(sol.row_dual, dtype=float)
+                        cd = np.asarray(sol.col_dual, dtype=float)
+                    return LPResult(S.OPTIMAL, x, rd, cd, iters, n + 1, step)
+                statuses[-1] = S.INACCURATE
+            elif status is S.INFEASIBLE:
+                return LPResult(S.INFEASIBLE, None, None, None, iters, n + 1, step)
+        if S.INTERRUPTED in statuses:
+            final = S.INTERRUPTED
+        elif S.MAX_ITER in statuses:
+            final = S.MAX_ITER
+        elif S.INACCURATE in statuses:
+            final = S.INACCURATE
+        else:
+            final = statuses[-1] if statuses else S.UNKNOWN
+        return LPResult(final, None, None, None, iters, len(statuses), "")
+
+    def feasibility(
         self, lo: Array, hi: Array, clo: Array, chi: Array, *, cold: bool = False
     ) -> tuple[Feasibility, Array | None]:
-        """Set the bounds and solve; return ``(state, x)`` (``x`` only when feasible).
+        """``(state, x)`` of :meth:`solve` (``x`` only when feasible)."""
+        res = self.solve(lo, hi, clo, chi, cold=cold)
+        return res.state, res.x
 
-        ``"feasible"`` needs status optimal *and* a point that meets the rows
-        (tolerance 1e-7 in scaled units); ``"infeasible"`` is HiGHS's
-        infeasible status; every other status is ``"unknown"``.  An unknown
-        answer is retried once from a cold start and once with the
-        interior-point method before it is reported.  ``cold=True`` drops the
-        previous basis first: near the feasibility boundary a warm dual
-        simplex can stall for minutes (pitfall P4) where a cold solve with
-        presolve takes a fraction of a second.
-        """
-        if self.n_rows:
-            self.h.changeRowsBounds(self.n_rows, self._rows, self._inf(lo), self._inf(hi))
-        self.h.changeColsBounds(self.n_cols, self._cols, self._inf(clo), self._inf(chi))
-        for attempt in range(3):
-            if attempt == 1 or (attempt == 0 and cold):
-                self.h.clearSolver()
-            if attempt == 2:
-                self.h.setOptionValue("solver", "ipm")
-            # HiGHS's time limit is on the model's cumulative run clock: re-arm it
-            # per run (60 s), or one stall would leave every later run "unknown"
-            self.h.setOptionValue("time_limit", self.h.getRunTime() + self.TIME_LIMIT)
-            self.h.run()
-            self.n_solves += 1
-            self.iterations += int(self.h.getInfo().simplex_iteration_count)
-            status = highs_status(self.h.getModelStatus())
-            self.last_status.append(status)
-            if attempt == 2:
-                self.h.setOptionValue("solver", "choose")
-            if status is S.OPTIMAL:
-                x = np.asarray(self.h.getSolution().col_value, dtype=float)
-                if self._check(x, lo, hi, clo, chi):
-                    return "feasible", x
-            elif status is S.INFEASIBLE:
-                return "infeasible", None
-        return "unknown", None
-
-    def _check(self, x: Array, lo: Array, hi: Array, clo: Array, chi: Array) -> bool:
-        g = self.G @ x if self.n_rows else np.zeros(0)
+    def _check(self, x: Array) -> bool:
+        lo, hi, clo, chi = self.lo, self.hi, self.clo, self.chi
+        parts = []
+        if self.G.shape[0]:
+            parts.append(np.asarray(self.G @ x).reshape(-1))
+        parts += [A @ x for A in self._extra]
+        g = np.concatenate(parts) if parts else np.zeros(0)
         tol = 1e-7
         return bool(
             np.all(g >= lo - tol)
@@ -271,12 +625,10 @@ def qp_highs(
     inf = highspy.kHighsInf
     lo2 = np.where(lof <= -BIG, -inf, lof)
     hi2 = np.where(hif >= BIG, inf, hif)
-    if lp.n_rows:
-        lp.h.changeRowsBounds(lp.n_rows, lp._rows, lo2, hi2)
-    lp.h.changeColsBounds(lp.n_cols, lp._cols, lp._inf(clo), lp._inf(chi))
-    lp.h.run()
+    lp.set_row_bounds(lo2, hi2)
+    lp.set_col_bounds(clo, chi)
+    st = run_guarded(lp.h)
     raw = lp.h.getModelStatus()
-    st = highs_status(raw)
     text = str(lp.h.modelStatusToString(raw))
     if st is S.OPTIMAL:
         x = np.asarray(lp.h.getSolution().col_value, float)
