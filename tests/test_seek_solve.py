@@ -308,17 +308,22 @@ def test_bound_matches_independent_window_lp_and_holds_for_every_horizon(
         assert ref is None or ref >= b.k
 
 
-def test_dense_and_sparse_bounds_agree() -> None:
+def test_dense_and_sparse_bounds_agree(monkeypatch: pytest.MonkeyPatch) -> None:
     """The relaxation is one problem: the dense and the sparse back end give one bound."""
+    from servoshape.seek import problem
     from servoshape.seek.problem import _k_bound, k_star_bound
 
     loop = _loop(1.0, 0.02, 0.2)
     spec = _make_spec([loop], 10.0, 0.1, 1.0, None, None, None, None, None, None, None, None, None)
+    searched_dense = _k_bound([loop], spec, 30)
+    # short windows search dense; with the threshold at 0 the sparse LP takes them
+    monkeypatch.setattr(problem, "_DENSE_BOUND_SEARCH_WINDOW", 0)
     sparse = k_star_bound(loop, 10.0, 0.1, u_max=1.0, window=30)
     # an r limit far away keeps the dense relaxation (the sparse form takes no r limit)
     dense = k_star_bound(loop, 10.0, 0.1, u_max=1.0, r_max=1e6, window=30)
     assert (sparse.formulation, dense.formulation) == ("sparse", "dense")
-    assert sparse.k == dense.k == _k_bound([loop], spec, 30).k
+    assert searched_dense.formulation == "dense"
+    assert sparse.k == dense.k == searched_dense.k
 
 
 def test_claim_names_the_horizon_when_k_star_is_above_the_bound() -> None:

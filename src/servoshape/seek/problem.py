@@ -23,6 +23,7 @@ from __future__ import annotations
 
 __all__ = ["HorizonBound", "SeekResult", "bound_window", "k_star_bound", "seek", "with_bound"]
 
+import dataclasses
 import math
 import time
 import warnings
@@ -60,6 +61,12 @@ _DEFAULT_M = 60
 SMOOTHING = 0.1
 Objective = Literal["energy", "feasible"]
 _MAX_M = 1000
+# up to this window (samples) the horizon-free bound first tries one dense proof at the
+# design's k* - 1 (boettcher2012, 10 tracks: 6 ms, where the sparse scan takes 150 ms)
+_DENSE_BOUND_MAX_WINDOW = 600
+# and up to this one it searches dense (10 tracks, 125 samples: 25 ms vs the sparse
+# scan's 150 ms; 100 tracks, 235 samples: 7.5 s vs 0.5 s)
+_DENSE_BOUND_SEARCH_WINDOW = 160
 _MAX_N = 4000
 
 
@@ -1358,22 +1365,18 @@ def seek(
                     raise_infeasible, bar, t0)  # fmt: skip
         if k_star is not None or not res.feasible or res.k_star is None:
             return res
-        bound = _k_bound(loops, spec, bound_window(res.k_star), bar)
-        probe = None
-        if grow and res.k_star > bound.k and _sparse_bound_ok(loops, spec):
-            # the sparse LP finds the M that meets the bound at a fraction of the dense cost
-            probe = _sparse_probe(loops[0], spec, res.control_horizon, bound.k, max_M)
-        while grow and res.k_star is not None and res.k_star > bound.k:
-            M2 = min(2 * res.control_horizon, max_M)
-            if probe is not None and probe > res.control_horizon:
-                M2, probe = probe, None
-            if M2 <= res.control_horizon:
-                break
-            nxt = _seek(loops, spec, None, None, M2, objective, solver, False, bar, t0,
-                        floor=bound.k)  # fmt: skip
-            if not (nxt.feasible and nxt.k_star is not None and nxt.k_star <= res.k_star):
-                break
-            res = nxt
+        bound = _k_bound(loops, spec, bound_window(res.k_star), bar, hint=res.k_star)
+        M = res.control_horizon
+        while grow and res.k_star > bound.k and M < max_M:
+            # one fixed-k design per doubled M: k = the bound is minimal over every horizon
+            # once feasible, and no per-horizon proof is spent on the M in between
+            M = min(2 * M, max_M)
+            if not _claimed(loops, spec, bound.k, M, bar):
+                continue
+            nxt = _seek(loops, spec, bound.k, None, M, objective, solver, False, bar, t0,
+                        diagnose=False)  # fmt: skip
+            if nxt.feasible and nxt.k_star is not None:
+                res = dataclasses.replace(nxt, k_star_minimal=None)
         return with_bound(res, bound, t0)
     finally:
         bar.close()
@@ -1420,27 +1423,16 @@ def bound_window(k: int) -> int:
     return k + max(100, math.ceil(k / 4)) + 1
 
 
-def _sparse_probe(loop: ClosedLoop, spec: _Spec, M0: int, floor: int, max_M: int) -> int | None:
-    """The first ``M = 2^j M0 <= max_M`` whose sparse minimum ``k*`` meets ``floor``.
+def _claimed(loops: list[ClosedLoop], spec: _Spec, k: int, M: int, bar: Progress) -> bool:
+    """A DAQP claim (not a proof) that ``k`` settles with control horizon ``M``.
 
-    Else the ``M`` of the smallest ``k*`` found; ``None`` when no sparse
-    solve succeeded (the dense growth doubles instead).
+    The growth's screen: a claim costs a fraction of a proven infeasibility
+    on a long horizon (boettcher2012, 100 tracks, M = 404: the proof 59 s).
     """
-    from .sparse import sparse_seek
-
-    best: tuple[int, int] | None = None
-    M = int(M0)
-    while M < max_M:
-        M = min(2 * M, max_M)
-        sp = sparse_seek(loop, float(spec.target[0]), float(spec.eps[0]), u_max=spec.u,
-                         du_max=spec.du, control_horizon=M, guess=floor)  # fmt: skip
-        if sp.k_star is None:
-            continue
-        if best is None or sp.k_star < best[0]:
-            best = (int(sp.k_star), M)
-        if sp.k_star <= floor:
-            break
-    return None if best is None else best[1]
+    N = _default_N(loops, M, k)
+    if N <= k:
+        return False
+    return _Problem(loops, spec, N, M, bar).claim(k)[0] == "feasible"
 
 
 def _sparse_bound_ok(loops: list[ClosedLoop], spec: _Spec) -> bool:
@@ -1461,11 +1453,25 @@ def _sparse_bound_ok(loops: list[ClosedLoop], spec: _Spec) -> bool:
 
 
 def _k_bound(
-    loops: list[ClosedLoop], spec: _Spec, window: int, bar: Progress | None = None
+    loops: list[ClosedLoop],
+    spec: _Spec,
+    window: int,
+    bar: Progress | None = None,
+    hint: int | None = None,
 ) -> HorizonBound:
-    """:func:`k_star_bound` on a built spec (sparse reach LP when it poses it, else dense)."""
+    """:func:`k_star_bound` on a built spec: dense on short windows, else the sparse reach LP.
+
+    ``hint``: a ``k`` known feasible (a design's ``k*``); the dense search
+    starts there, so a minimal design costs one proof at ``hint - 1``.
+    """
     W = max(int(window), 1)
-    if _sparse_bound_ok(loops, spec):
+    pb: _Problem | None = None
+    if hint is not None and 0 < hint < W <= _DENSE_BOUND_MAX_WINDOW:
+        # a minimal design's bound is one dense proof at hint - 1
+        pb = _Problem(loops, spec, W, W, bar, relaxed=True)
+        if pb.prove(int(hint) - 1)[0] == "infeasible":
+            return HorizonBound(int(hint), W, "dense")
+    if W > _DENSE_BOUND_SEARCH_WINDOW and _sparse_bound_ok(loops, spec):
         from .sparse import SparseReachLP, SparseScan
 
         t = float(spec.target[0])
@@ -1476,8 +1482,9 @@ def _k_bound(
             return HorizonBound(W, W, "sparse")
         if k is not None and ev in ("proof", "bottom"):
             return HorizonBound(int(k), W, "sparse")
-    pb = _Problem(loops, spec, W, W, bar, relaxed=True)
-    _search(pb, -1, W - 1, "daqp")
+    if pb is None:
+        pb = _Problem(loops, spec, W, W, bar, relaxed=True)
+    _search(pb, -1, W - 1, "daqp", None if hint is None or hint >= W - 1 else int(hint))
     proven = [k for k, state in pb.trace if state == "infeasible"]
     return HorizonBound(max(proven) + 1 if proven else 0, W, "dense")
 
@@ -1589,9 +1596,12 @@ def _seek(
     bar: Progress,
     t0: float,
     floor: int | None = None,
+    *,
+    diagnose: bool = True,
 ) -> SeekResult:
     """One design on one horizon policy; ``floor``: a proven horizon-free bound on ``k*``
-    (the search starts there and needs no proof below it)."""
+    (the search starts there and needs no proof below it); ``diagnose=False``: an
+    infeasible answer skips the blocking-constraint search (a probe's, not the user's)."""
     auto_M = control_horizon is None
     auto_N = horizon is None
     M = (
@@ -1638,7 +1648,7 @@ def _seek(
             if state != "feasible":
                 k = None
         if k is None or x is None:
-            return _infeasible(pb, k_star, solver, t0, raise_infeasible)
+            return _infeasible(pb, k_star, solver, t0, raise_infeasible, diagnose=diagnose)
         used = lp_solver + ("+highs" if pb.used_highs and lp_solver == "daqp" else "")
         status = "feasible"
         if objective == "energy":
@@ -1963,11 +1973,20 @@ def _first_feasible(pb: _Problem, lo: int, hi: int) -> int | None:
 
 
 def _infeasible(
-    pb: _Problem, k_star: int | None, solver: SolverName, t0: float, raise_it: bool
+    pb: _Problem,
+    k_star: int | None,
+    solver: SolverName,
+    t0: float,
+    raise_it: bool,
+    *,
+    diagnose: bool = True,
 ) -> SeekResult:
     k = pb.M if k_star is None else int(k_star)
     k = min(k, pb.N - 1)
-    diagnosis, blocking, suggestion = _diagnose(pb, k)
+    if diagnose:
+        diagnosis, blocking, suggestion = _diagnose(pb, k)
+    else:
+        diagnosis, blocking, suggestion = f"no design settles by {k}", None, None
     if k_star is None:
         diagnosis = f"minimum time: no k* <= {k} is feasible; " + diagnosis
     if raise_it:
