@@ -8,6 +8,13 @@ skips only; the tests of those modules skip themselves with the extra's name.
 from __future__ import annotations
 
 import importlib.util
+import os
+
+# one BLAS thread per process: the suite runs on pytest-xdist workers (one per core), and a
+# BLAS pool per worker on top oversubscribes the cores (the small dense products here gain
+# nothing from it).  Set before anything imports numpy; the workers inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
 # module -> the import it needs (extras: sweep = dask[distributed] + pyarrow, conic = cvxpy)
 _NEEDS = {

@@ -218,23 +218,37 @@ def _line_file(tmp_path: Path, sigma: float) -> Path:
 
 
 @pytest.mark.parametrize(
-    ("sigma", "rc", "status"), [(1e-12, 0, "optimal"), (0.2, 2, "verification_failed")]
+    ("sigma", "design", "rc", "status"),
+    [
+        (1e-12, [], 0, "optimal"),
+        # no scenarios, no margin: the nominal design, verified only -- it misses
+        (0.2, ["--scenarios", "0", "--tighten", "0", "--rounds", "1"], 2, "verification_failed"),
+        # the scenario design holds the yield on the fresh drives
+        (0.05, ["--scenarios", "4", "--yield", "0.9"], 0, "optimal"),
+    ],
 )
 def test_seek_uncertainty_verifies_on_drawn_drives(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], sigma: float, rc: int, status: str
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    sigma: float,
+    design: list[str],
+    rc: int,
+    status: str,
 ) -> None:
-    """A set too narrow to matter holds on every drawn drive; a 20 % gain scatter does not."""
+    """A set too narrow to matter holds on every drawn drive; a 20 % gain scatter defeats a
+    nominal design; a 5 % one is met by the scenario design."""
     path = _line_file(tmp_path, sigma)
     argv = ["seek", "--plant", str(path), "--target", "10", "--min-time", "--json"]
-    got = main([*argv, "--uncertainty", "--drawn-drives", "30", "--seed", "3"])
+    got = main([*argv, "--uncertainty", "--drawn-drives", "30", "--seed", "3", *design])
     data = json.loads(capsys.readouterr().out)
     assert got == rc
     assert data["status"] == status
     dd = data["drawn_drives"]
     assert dd["n_drives"] == 30
-    assert dd["seed"] == 3
-    assert (dd["by_k_star_plus_1"] >= 0.99) == (rc == 0)
+    assert dd["seed"] % 1000 == 3  # the last round's fresh drives (seed + 1000 per round)
+    assert (dd["by_k_star_plus_1"] >= dd["required_yield"]) == (rc == 0)
     assert dd["claim"].startswith(f"settles by k* = {data['k_star']} on ")
+    assert data["scenario_design"]["claim"].startswith(dd["claim"])
 
 
 def test_seek_uncertainty_needs_a_plant_file(

@@ -368,3 +368,44 @@ def test_seek_yield_counts_drives_that_miss_and_needs_a_set() -> None:
     assert y.to_dict()["n_drives"] == 40
     with pytest.raises(ParameterError, match="declares no uncertainty set"):
         seek_yield(dataclasses.replace(line, uncertainty=None), res, 10.0, 0.05, n=5)
+
+
+def test_scenario_seek_holds_on_fresh_drives_where_the_nominal_design_fails() -> None:
+    """5 % gain + butterfly scatter: the nominal design misses on most drives; the scenario
+    design (tightened band, failing drives added per round) settles >= 95 % of fresh ones,
+    every scenario and variant settles by its k*, and its k* is the margin's cost (>=)."""
+    from servoshape.drive_yield import scenario_seek, seek_yield
+    from servoshape.metrics import settle_indices
+    from servoshape.seek import plant_seek_setup
+
+    line = _drive_line(0.05)
+    nominal = plant_seek_setup(line).run(10.0, 0.05)
+    before = seek_yield(line, nominal, 10.0, 0.05, n=60, seed=11)
+    sc = scenario_seek(line, 10.0, 0.05, scenarios=8, n_verify=60, seed=11, required_yield=0.95)
+    res = sc.result
+    assert before.by_k_star_plus_1 < 0.95
+    assert sc.verified.by_k_star_plus_1 >= 0.95, sc.history
+    assert sc.verified.seed == 11 + 1000 * (sc.rounds - 1)  # never a design round's drives
+    assert res.k_star >= nominal.k_star
+    assert sc.design_band == pytest.approx(0.8 * 0.05)
+    # every model of the design settles in the tightened band by k* (its own claim)
+    settle = settle_indices(np.asarray(res.model_y), 10.0, sc.design_band, axis=-1)
+    assert np.all(settle <= res.k_star)
+    assert sc.history[0][0] == 8
+    assert sc.claim.startswith(f"settles by k* = {res.k_star} on ")
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"tighten": 1.0}, r"tighten must be a fraction in \[0, 1\); got 1.0"),
+        ({"scenarios": -1}, r"scenarios must be an integer in 0..10000; got -1"),
+        ({"n_verify": 0}, r"n_verify must be an integer in 1..100000; got 0"),
+        ({"required_yield": 0.0}, r"required_yield must be a fraction in \(0, 1\]; got 0.0"),
+    ],
+)
+def test_scenario_seek_names_a_bad_parameter(kw: dict[str, float], match: str) -> None:
+    from servoshape.drive_yield import scenario_seek
+
+    with pytest.raises(ParameterError, match=match):
+        scenario_seek(_drive_line(0.05), 10.0, 0.05, **kw)  # type: ignore[arg-type]

@@ -10,15 +10,24 @@ counts the drives that settle by the claimed ``k*`` by the one settle rule
 :data:`~servoshape.metrics.NEVER`, the worst).  The claim reads "settles by k* on
 X % of drives".
 
-Wiring (not done here): ``servoshape seek --plant FILE --uncertainty`` would
-call ``seek_yield(plant, result, target, band, n=1000, seed=0)`` after the
-design and add ``result.to_dict()`` as ``"drawn_drives"`` to its JSON and the
-claim to its human output.
+
+:func:`scenario_seek` designs for the line, not for one model: one reference
+that settles every *scenario* drive (drawn with its own seed) within a
+tightened band, then verified on fresh drives the design never saw; a round
+that misses the yield adds the drives that failed to the scenarios and is
+verified again on new fresh drives.  ``servoshape seek --uncertainty`` runs it.
 """
 
 from __future__ import annotations
 
-__all__ = ["SeekYield", "drawn_loops", "play_on_loops", "seek_yield"]
+__all__ = [
+    "ScenarioSeek",
+    "SeekYield",
+    "drawn_loops",
+    "play_on_loops",
+    "scenario_seek",
+    "seek_yield",
+]
 
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,6 +41,8 @@ from .seek import ClosedLoop
 from .sim import simulate_many
 
 Array = np.ndarray
+# failing drives added to the scenarios per round of scenario_seek (the worst first)
+_ADD_PER_ROUND = 8
 
 
 @dataclass(frozen=True)
@@ -146,14 +157,206 @@ def seek_yield(
         raise ParameterError(msg)
     _check_band(settle_band)
     loops = drawn_loops(p, n, seed, references=references)
-    R = np.asarray(result.r, dtype=float)
-    R = R.reshape(R.shape[0], -1)
-    length = int(max(getattr(result, "verify_samples", 0) or 0, 10 * R.shape[0], 2000))
     limit = p.seek_defaults.u_max if u_max is None else u_max
-    settle, bad = play_on_loops(loops, R, target, settle_band, length, u_max=limit)
-    k = int(result.k_star)
-    frac = float(np.mean(settle <= k))
-    frac1 = float(np.mean(settle <= k + 1))
+    return _verify(loops, result, target, settle_band, seed, limit)
+
+
+@dataclass(frozen=True)
+class ScenarioSeek:
+    """A seek designed on scenario drives and verified on fresh ones.
+
+    Attributes
+    ----------
+    result : SeekResult
+        The design (its models: the nominal variants and the scenario drives).
+    verified : SeekYield
+        The last round's verification, on drives no round designed on.
+    scenarios : int
+        Scenario drives of the final design.
+    design_band : float
+        The tightened half-band the design settles in (output units).
+    rounds : int
+        Design rounds run (each adds the drives that failed to the scenarios).
+    history : tuple of (int, float)
+        Per round: scenario count and the fresh drives' fraction settled by ``k* + 1``.
+    claim : str
+        What the verification supports, with the drives it was verified on.
+    """
+
+    result: Any
+    verified: SeekYield
+    scenarios: int
+    design_band: float
+    rounds: int
+    history: tuple[tuple[int, float], ...]
+    claim: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "scenarios": self.scenarios,
+            "design_band": self.design_band,
+            "rounds": self.rounds,
+            "history": [{"scenarios": k, "by_k_star_plus_1": f} for k, f in self.history],
+            "claim": self.claim,
+        }
+
+
+def scenario_seek(
+    plant: str | Plant,
+    target: float,
+    settle_band: float,
+    *,
+    scenarios: int = 8,
+    tighten: float = 0.2,
+    n_verify: int = 1000,
+    seed: int = 0,
+    required_yield: float = 0.99,
+    max_rounds: int = 4,
+    robust: bool = True,
+    setup: Any = None,
+    **seek_options: Any,
+) -> ScenarioSeek:
+    """One seek reference for a drive line: scenario design, then verification on fresh drives.
+
+    The design settles the plant's variants and ``scenarios`` drives drawn
+    from its uncertainty set by ``k*`` inside the band ``(1 - tighten) *
+    settle_band`` (the margin for the drives it did not see; the QP's
+    reference smoothing -- ``smoothing``, on by default -- keeps the design off
+    the band edge between samples).  It is then played on ``n_verify`` fresh
+    drives (another seed) and counted in the full band.  Below
+    ``required_yield`` (by ``k* + 1``) the worst failing drives (8) join the scenarios
+    and the next round is verified on new fresh drives, at most ``max_rounds``
+    rounds.  The scenario count is empirical, not a scenario-theory
+    guarantee (that needs thousands of drives for an M-sample reference):
+    the claim is the verification's.
+
+    Parameters
+    ----------
+    plant : str or Plant
+        A plant (file) with an ``[uncertainty]`` set.
+    target, settle_band : float
+        Seek length and settle half-band (output units, band > 0).
+    scenarios : int
+        Drives drawn for the first design (>= 0).
+    tighten : float
+        Band fraction kept as margin, in ``[0, 1)``.
+    n_verify : int
+        Fresh drives per verification (>= 1).
+    seed : int
+        Seed of the verification draw; the design draws use ``seed + 1000 * round + 1``.
+    required_yield : float
+        Fraction of fresh drives that must settle by ``k* + 1``, in ``(0, 1]``.
+    max_rounds : int
+        Design rounds (>= 1).
+    robust : bool
+        Constrain every variant of the plant as well (``--robust``).
+    setup : PlantSeek, optional
+        The seek set-up to design with (default: ``plant_seek_setup(plant,
+        robust=robust)``; the CLI passes its own, with the user's limits).
+    **seek_options
+        Limits and options of :meth:`PlantSeek.run` (``u_max``, ``k_star``,
+        ``smoothing``, ...).
+
+    Returns
+    -------
+    ScenarioSeek
+
+    Raises
+    ------
+    ParameterError
+        A parameter out of range, or a plant without an uncertainty set.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from servoshape.plants.files import EXAMPLE_DRIVE, load_plant_file
+    >>> from servoshape.plants.uncertainty import Scatter, UncertaintySet
+    >>> line = dataclasses.replace(
+    ...     load_plant_file(EXAMPLE_DRIVE),
+    ...     uncertainty=UncertaintySet(gain=Scatter("normal", 0.02, relative=True)))
+    >>> sc = scenario_seek(line, 10.0, 0.05, scenarios=5, n_verify=50)
+    >>> sc.verified.n_drives, sc.verified.by_k_star_plus_1 >= 0.99
+    (50, True)
+    """
+    from .seek import plant_seek_setup
+
+    p = resolve_plant(plant)
+    _check_band(settle_band)
+    checks = (
+        ("scenarios", scenarios, isinstance(scenarios, int) and 0 <= scenarios <= 10_000,
+         "an integer in 0..10000"),
+        ("tighten", tighten, 0.0 <= tighten < 1.0, "a fraction in [0, 1)"),
+        ("n_verify", n_verify, isinstance(n_verify, int) and 1 <= n_verify <= 100_000,
+         "an integer in 1..100000"),
+        ("required_yield", required_yield, 0.0 < required_yield <= 1.0, "a fraction in (0, 1]"),
+        ("max_rounds", max_rounds, isinstance(max_rounds, int) and 1 <= max_rounds <= 20,
+         "an integer in 1..20"),
+    )  # fmt: skip
+    for name, val, ok, rule in checks:
+        if not ok:
+            msg = f"{name} must be {rule}; got {val!r}"
+            raise ParameterError(msg)
+    if setup is None:
+        setup = plant_seek_setup(p, robust=robust)
+    refs = p.seek_defaults.references
+    band = float(settle_band) * (1.0 - float(tighten))
+    u_lim = setup.options.get("u_max")
+    pool = drawn_loops(p, scenarios, seed + 1, references=refs) if scenarios else []
+    history: list[tuple[int, float]] = []
+    res: Any = None
+    verified: SeekYield | None = None
+    for rnd in range(max_rounds):
+        kw = dict(setup.seek_kwargs())
+        kw["models"] = list(kw.get("models") or []) + pool
+        kw.update(seek_options)
+        kw.pop("grow_horizons", None)
+        # many models: the claims' k* (the margin, not the proof, is what the line needs)
+        kw.setdefault("prove_minimal", False)
+        res = setup.run(target, band, **kw)
+        if not res.feasible or res.k_star is None:
+            msg = (
+                f"scenario design: no reference settles the {len(pool)} scenario drives and "
+                f"{len(setup.loops)} variant(s) within the tightened band {band:g}: "
+                f"{res.diagnosis or res.status}; pass a smaller tighten, a wider settle band, "
+                "or a narrower uncertainty set"
+            )
+            raise ParameterError(msg)
+        fresh_seed = seed + 1000 * rnd
+        fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
+        verified = _verify(fresh, res, target, float(settle_band), fresh_seed, u_lim)
+        history.append((len(pool), verified.by_k_star_plus_1))
+        if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
+            break
+        # the worst drives this design failed on become scenarios (a cutting-plane step:
+        # few but active rows, so the robust LP stays small)
+        miss = np.flatnonzero(verified.settle > verified.k_star + 1)
+        worst = miss[np.argsort(-verified.settle[miss], kind="stable")][:_ADD_PER_ROUND]
+        pool = pool + [fresh[i] for i in worst]
+    assert verified is not None
+    claim = (
+        f"{verified.claim} (fresh drives, seed {verified.seed}; designed on "
+        f"{history[-1][0]} scenario drives + {len(setup.loops)} variant(s) in the band "
+        f"±{band:g}, {len(history)} round(s))"
+    )
+    return ScenarioSeek(res, verified, history[-1][0], band, len(history), tuple(history), claim)
+
+
+def _verify(
+    loops: list[ClosedLoop],
+    res: Any,
+    target: float,
+    band: float,
+    seed: int | None,
+    u_max: float | None,
+) -> SeekYield:
+    """:func:`seek_yield` on loops already drawn."""
+    R = np.asarray(res.r, dtype=float)
+    R = R.reshape(R.shape[0], -1)
+    length = int(max(getattr(res, "verify_samples", 0) or 0, 10 * R.shape[0], 2000))
+    settle, bad = play_on_loops(loops, R, target, band, length, u_max=u_max)
+    k = int(res.k_star)
+    frac, frac1 = float(np.mean(settle <= k)), float(np.mean(settle <= k + 1))
     claim = f"settles by k* = {k} on {100 * frac:.1f} % of {len(loops)} drawn drives"
     return SeekYield(len(loops), seed, k, settle, frac, frac1, int(np.sum(bad)), length, claim)
 

@@ -120,9 +120,25 @@ def seek_command(
         bool,
         typer.Option(
             "--uncertainty",
-            help="Verify the design on drives drawn from the plant file's [uncertainty] set.",
+            help=(
+                "Design on drives drawn from the plant file's [uncertainty] set (scenarios, "
+                "tightened band) and verify on --drawn-drives fresh ones."
+            ),
         ),
     ] = False,
+    scenarios: Annotated[
+        int, typer.Option("--scenarios", help="Scenario drives of the --uncertainty design.")
+    ] = 8,
+    rounds: Annotated[
+        int,
+        typer.Option(
+            "--rounds", help="Scenario design rounds of --uncertainty (1: design and verify once)."
+        ),
+    ] = 4,
+    tighten: Annotated[
+        float,
+        typer.Option("--tighten", help="Band fraction kept as margin by --uncertainty, [0, 1)."),
+    ] = 0.2,
     drawn_drives: Annotated[
         int, typer.Option("--drawn-drives", help="Drives drawn for --uncertainty (>= 1).")
     ] = 1000,
@@ -163,6 +179,15 @@ def seek_command(
         if not (0.0 < p["required_yield"] <= 1.0):
             msg = f"--yield must be a fraction in (0, 1]; got {p['required_yield']!r}"
             raise ParameterError(msg)
+        if not (isinstance(p["scenarios"], int) and 0 <= p["scenarios"] <= 10_000):
+            msg = f"--scenarios must be an integer in 0..10000; got {p['scenarios']!r}"
+            raise ParameterError(msg)
+        if not (isinstance(p["rounds"], int) and 1 <= p["rounds"] <= 20):
+            msg = f"--rounds must be an integer in 1..20; got {p['rounds']!r}"
+            raise ParameterError(msg)
+        if not (0.0 <= p["tighten"] < 1.0):
+            msg = f"--tighten must be a fraction in [0, 1) of the band; got {p['tighten']!r}"
+            raise ParameterError(msg)
     w = p["weights"] or None
     run_kw: dict[str, Any] = {
         "k_star": p["k_star"],
@@ -172,6 +197,8 @@ def seek_command(
         "progress": False if p["json_out"] else None,
     }
     setup: dict[str, Any] | None = None
+    drawn: Any = None
+    sc: Any = None
     if p["plant"] is not None:
         ps = plant_seek_setup(
             p["plant"],
@@ -185,7 +212,19 @@ def seek_command(
             horizon=p["horizon"],
             control_horizon=p["control_horizon"],
         )
-        res = ps.run(p["target"], **run_kw)
+        if p["uncertainty"]:
+            from ..drive_yield import scenario_seek
+
+            eps0 = ps.settle_band if ps.settle_band is not None else float("nan")
+            sc = scenario_seek(
+                p["plant"], p["target"], float(eps0), scenarios=p["scenarios"],
+                tighten=p["tighten"], n_verify=p["drawn_drives"], seed=p["seed"],
+                required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps,
+                **run_kw,
+            )  # fmt: skip
+            res, drawn = sc.result, sc.verified
+        else:
+            res = ps.run(p["target"], **run_kw)
         setup = ps.to_dict()
         eps = ps.settle_band
         n_loops = len(ps.loops)
@@ -216,25 +255,19 @@ def seek_command(
     data = res.to_dict()
     if setup is not None:
         data["setup"] = setup
-    drawn = None
     failure = f"seek infeasible: {res.diagnosis or res.status}"
-    if p["uncertainty"] and res.feasible and res.k_star is not None and eps is not None:
-        from ..drive_yield import seek_yield
-        from ..plants import resolve_plant
-
+    if drawn is not None and res.k_star is not None:
         # the claim answers the user's question: does the design hold on the drive line?
-        drawn = seek_yield(
-            resolve_plant(p["plant"]), res, p["target"], float(eps), n=p["drawn_drives"],
-            seed=p["seed"],
-        )  # fmt: skip
         data["drawn_drives"] = drawn.to_dict()
         data["drawn_drives"]["required_yield"] = p["required_yield"]
+        data["scenario_design"] = sc.to_dict()
         if drawn.by_k_star_plus_1 < p["required_yield"]:
             failure = (
                 f"seek --uncertainty: the design settles by k*+1 = {res.k_star + 1} on "
-                f"{100 * drawn.by_k_star_plus_1:.1f} % of {drawn.n_drives} drawn drives, below "
-                f"--yield {p['required_yield']:g}; design for the variants (--robust), widen "
-                "--settle-band, or fit a plant file whose uncertainty set is narrower"
+                f"{100 * drawn.by_k_star_plus_1:.1f} % of {drawn.n_drives} fresh drawn drives "
+                f"after {sc.rounds} scenario round(s), below --yield {p['required_yield']:g}; "
+                "pass more --scenarios, a larger --tighten, a wider --settle-band, or fit a "
+                "plant file whose uncertainty set is narrower"
             )
             data["status"] = "verification_failed"
     ok = bool(res.feasible) and data["status"] != "verification_failed"
@@ -257,7 +290,7 @@ def seek_command(
             if n_loops > 1:
                 con.print(f"worst settle over {n_loops} models: {res.worst_settle_samples}")
             if drawn is not None:
-                con.print(f"drawn drives: {drawn.claim} (by k*+1: "
+                con.print(f"drive line: {sc.claim} (by k*+1: "
                           f"{100 * drawn.by_k_star_plus_1:.1f} %)")  # fmt: skip
         else:
             con.print(f"[bold red]infeasible[/bold red]: {res.diagnosis}")

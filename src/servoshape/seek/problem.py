@@ -67,6 +67,8 @@ _DENSE_BOUND_MAX_WINDOW = 600
 # and up to this one it searches dense (10 tracks, 125 samples: 25 ms vs the sparse
 # scan's 150 ms; 100 tracks, 235 samples: 7.5 s vs 0.5 s)
 _DENSE_BOUND_SEARCH_WINDOW = 160
+# above this many models the bound is the nominal model's, and the horizons do not grow
+_BOUND_MAX_MODELS = 6
 _MAX_N = 4000
 
 
@@ -946,6 +948,7 @@ def _search(
     *,
     grow: bool = False,
     lo_guess: int | None = None,
+    prove: bool = True,
 ) -> tuple[int | None, Array | None, bool]:
     """Minimum ``k*`` in ``(lo, hi]``: fast DAQP claims, then a proof at ``k* - 1``.
 
@@ -1010,7 +1013,7 @@ def _search(
         step = 1
         while gallop and best - lo > 1:
             k = max(best - step, lo + 1)
-            if k == best - 1 and pb.prove_first:  # the neighbour: prove it directly
+            if k == best - 1 and pb.prove_first and prove:  # the neighbour: prove it directly
                 state, x = pb.prove(k, best_x)
                 if state == "infeasible":
                     return best, best_x, True
@@ -1026,7 +1029,7 @@ def _search(
                 break
         while best - lo > 1:
             mid = (best + lo) // 2
-            if mid == best - 1 and pb.prove_first:
+            if mid == best - 1 and pb.prove_first and prove:
                 break  # proven just below
             state, x = pb.claim(mid)
             if state == "feasible":
@@ -1035,6 +1038,8 @@ def _search(
                 lo = mid
         if best - 1 <= lo0:
             return best, best_x, True
+        if not prove:  # the caller takes the claims' k* (not proven minimal)
+            return best, best_x, False
         state, x = pb.prove(best - 1, best_x)
         if state == "infeasible":
             return best, best_x, True
@@ -1196,6 +1201,7 @@ def seek(
     hold_from_settle: bool = False,
     grow_horizons: bool | None = None,
     max_control_horizon: int | None = None,
+    prove_minimal: bool = True,
 ) -> SeekResult:
     """Design the reference of a closed-loop seek (Boettcher et al. 2012).
 
@@ -1282,6 +1288,11 @@ def seek(
         ``control_horizon`` / ``horizon`` is where the growth starts.
     max_control_horizon : int, optional
         Largest ``M`` the growth tries (default 1000).
+    prove_minimal : bool
+        ``False``: take the search's DAQP claims for ``k*`` without the proof
+        at ``k* - 1`` (``k_star_minimal`` stays unproven unless the
+        horizon-free bound meets it) -- for designs on many models (scenario
+        drives), whose proof is a large LP the answer does not need.
 
     Returns
     -------
@@ -1362,12 +1373,13 @@ def seek(
     bar = Progress(progress, label=f"seek {float(np.max(np.abs(spec.target))):g}")
     try:
         res = _seek(loops, spec, k_star, horizon, control_horizon, objective, solver,
-                    raise_infeasible, bar, t0)  # fmt: skip
+                    raise_infeasible, bar, t0, prove=prove_minimal)  # fmt: skip
         if k_star is not None or not res.feasible or res.k_star is None:
             return res
         bound = _k_bound(loops, spec, bound_window(res.k_star), bar, hint=res.k_star)
         M = res.control_horizon
-        while grow and res.k_star > bound.k and M < max_M:
+        own = len(loops) <= _BOUND_MAX_MODELS  # the bound is this problem's, not the nominal's
+        while grow and own and res.k_star > bound.k and M < max_M:
             # one fixed-k design per doubled M: k = the bound is minimal over every horizon
             # once feasible, and no per-horizon proof is spent on the M in between
             M = min(2 * M, max_M)
@@ -1397,7 +1409,9 @@ class HorizonBound:
     window : int
         Samples ``0 .. window - 1`` of the relaxed problem.
     formulation : str
-        ``"dense"`` or ``"sparse"``: the back end that solved the relaxation.
+        ``"dense"`` or ``"sparse"``: the back end that solved the relaxation,
+        with ``", nominal model"`` when it holds the nominal model only (more
+        than six models: valid for all, since they include it, but weaker).
     """
 
     k: int
@@ -1465,6 +1479,11 @@ def _k_bound(
     starts there, so a minimal design costs one proof at ``hint - 1``.
     """
     W = max(int(window), 1)
+    if len(loops) > _BOUND_MAX_MODELS:
+        # many models (a scenario design): the nominal model's bound -- a reference that
+        # settles every model settles the nominal, so it holds, weaker but at 1/len cost
+        b = _k_bound(loops[:1], dataclasses.replace(spec, x0=spec.x0[:1]), W, bar, hint)
+        return HorizonBound(b.k, b.window, f"{b.formulation}, nominal model")
     pb: _Problem | None = None
     if hint is not None and 0 < hint < W <= _DENSE_BOUND_MAX_WINDOW:
         # a minimal design's bound is one dense proof at hint - 1
@@ -1598,6 +1617,7 @@ def _seek(
     floor: int | None = None,
     *,
     diagnose: bool = True,
+    prove: bool = True,
 ) -> SeekResult:
     """One design on one horizon policy; ``floor``: a proven horizon-free bound on ``k*``
     (the search starts there and needs no proof below it); ``diagnose=False``: an
@@ -1634,6 +1654,7 @@ def _seek(
                 hint if hint is not None else floor,
                 grow=can_grow,
                 lo_guess=lo_guess,
+                prove=prove,
             )
             minimal = minimal_b
             if k is None and can_grow:
@@ -1980,6 +2001,7 @@ def _infeasible(
     raise_it: bool,
     *,
     diagnose: bool = True,
+    prove: bool = True,
 ) -> SeekResult:
     k = pb.M if k_star is None else int(k_star)
     k = min(k, pb.N - 1)
