@@ -374,19 +374,24 @@ class SparseReachLP:
         self.lp.set_row_bounds(lo, hi)
         self.cur_k = k
 
-    def extreme(self, k: int, sense: float) -> tuple[str, float, Array | None, SparseDual | None]:
+    def extreme(
+        self, k: int, sense: float, *, cold: bool = False
+    ) -> tuple[str, float, Array | None, SparseDual | None]:
         """Max (``sense=1``) or min of ``tau`` at ``k*``: status, tau, LP point, duals.
 
         Status ``"optimal"``, ``"infeasible"`` (HiGHS's proof) or ``"unknown"``:
         every attempt of the ladder (warm, cold, interior point) stopped at
         the work limit (:attr:`work_limit` simplex iterations each) or failed.
+        ``cold=True``: start from no basis (presolve + dual simplex).
         """
         # the dual simplex is fast when k* only tightens rows (start from the optimum
         # of the nearest solved k* above, same sense); loosening rows it falls back to a
         # primal simplex that took seconds for 60 pivots here, and a long jump costs
         # more pivots than a cold solve (presolve + dual)
         above = [kk for (kk, ss) in self._bases if ss == sense and k <= kk <= k + _WARM_JUMP]
-        if above:
+        if cold:
+            self.lp.clear()
+        elif above:
             self.lp.set_basis(self._bases[(min(above), sense)])
         elif self.cur_k is None or k > self.cur_k or k < self.cur_k - _WARM_JUMP:
             self.lp.clear()
@@ -903,3 +908,85 @@ def sparse_lengths(
             if k is not None and k > 0 and (known is None or abs(L[i]) >= abs(known[1])):
                 known = (k, float(L[i]))
     return [o for o in out if o is not None], info
+
+
+def sparse_at_k(
+    loop: ClosedLoop,
+    lengths: Any,
+    ks: Any,
+    settle_band: float,
+    *,
+    control_horizon: int,
+    u_max: Any = None,
+    du_max: Any = None,
+    tail: int | None = None,
+) -> tuple[list[tuple[str, Array]], dict[str, int]]:
+    """Does each length settle by its own fixed ``k`` at control horizon ``M``?
+
+    No search over ``k*`` and no proof: lengths are grouped by ``|t|`` into
+    blocks spanning at most a factor 2 (as :func:`sparse_lengths`), each block
+    is one :class:`SparseReachLP` (``N = M + tail``, or :func:`sparse_N`), and
+    one max (or min) of the length per distinct ``k`` of the block, solved
+    from the largest ``k`` down (warm dual simplex), serves every length that
+    shares it.  A length inside its reach takes the reference of the LP point
+    (scaled, or blended with the other end), checked by simulation of the
+    closed loop (:meth:`SparseReachLP.check`: settled by ``k``, every limit).
+
+    Returns, in the order of ``lengths``, ``(status, r)`` with status
+    ``"feasible"`` (``r``: the checked reference, shape ``(M, n_r)``, plant
+    units), ``"infeasible"`` (outside the reach at this ``M``: no claim about
+    other horizons) or ``"unknown"`` (an LP stopped at its work limit or the
+    check failed; ``r`` empty) -- and counters (``lps``, ``builds``).
+
+    Examples
+    --------
+    >>> from servoshape.lti import DiscreteModel
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> K = DiscreteModel([[0.0]], [[1.0]], [[-0.4]], [[0.5]], 1.0)  # PD
+    >>> rows, info = sparse_at_k(ClosedLoop.from_plant(G, K, references="r1"),
+    ...                          [9.0, 9.0, -4.0], [6, 5, 4], 0.05, u_max=1.0, control_horizon=30)
+    >>> [s for s, _r in rows]
+    ['feasible', 'infeasible', 'feasible']
+    """
+    L = np.asarray(lengths, dtype=float).reshape(-1)
+    K = np.asarray(ks, dtype=np.int64).reshape(-1)
+    if K.shape != L.shape:
+        msg = f"ks must hold one k per length; got {K.size} for {L.size} lengths"
+        raise ParameterError(msg)
+    M = int(control_horizon)
+    N = M + int(tail) if tail is not None else sparse_N(loop, M)
+    info = {"lps": 0, "builds": 0}
+    out: list[tuple[str, Array]] = [("unknown", np.zeros((0, loop.n_u)))] * L.size
+    order = np.argsort(np.abs(L), kind="stable")
+    blocks: list[list[int]] = []
+    for i in order:
+        if blocks and abs(L[i]) <= _BLOCK_RATIO * max(abs(L[blocks[-1][0]]), 1e-300):
+            blocks[-1].append(int(i))
+        else:
+            blocks.append([int(i)])
+    for blk in blocks:
+        T = float(np.max(np.abs(L[blk]))) or 1.0
+        lp = SparseReachLP(loop, N, M, T, settle_band, u_max=u_max, du_max=du_max)
+        info["builds"] += 1
+        scan = SparseScan(lp)
+        for i in sorted(blk, key=lambda j: (-int(K[j]), -abs(L[j]))):
+            k, tau = int(K[i]), float(L[i]) / T
+            if not 0 <= k < N:
+                out[i] = ("infeasible", np.zeros((0, lp.nu)))
+                continue
+            sense = 1.0 if tau >= 0 else -1.0
+            if (k, sense) not in scan.pts:
+                # cold: k is far below M here, where the warm dual simplex from a
+                # neighbour's basis stalls (boettcher2012, M = 556, k 29 -> 24: 15.7 s
+                # warm, 1.6 s cold)
+                st, t_, z, d = lp.extreme(k, sense, cold=True)
+                scan.pts[(k, sense)] = _Pt(st, t_, z, d)
+            v = scan.reaches(k, tau)
+            p = scan.pts[(k, sense)]
+            if v is False:
+                out[i] = ("infeasible", np.zeros((0, lp.nu)))
+            elif v and p.z is not None:
+                R, ok = scan._point(k, tau, lp.reference(p.z), p)
+                out[i] = ("feasible", R * T) if ok else ("unknown", np.zeros((0, lp.nu)))
+        info["lps"] += lp.n_solves
+    return out, info

@@ -649,28 +649,11 @@ def seek_table(
         tab = _bounded(_monotone(tab, limits), loop, float(settle_band), limits)
         if grow is None:
             grow = control_horizon is None
-        # rows above their horizon-free bound: a longer control horizon (x2, up to the
-        # deterministic size budget), so a certified row's k* is the minimum over every
-        # horizon whatever the other lengths of the table
-        while grow:
-            # a row stopped by its work limit ("unknown") is not helped by a longer
-            # horizon: only rows proven infeasible within M, or above their bound, regrow
-            undecided = np.array([e == "unknown" for e in tab.evidence], dtype=bool)
-            todo = np.flatnonzero(
-                ((tab.k_star == NEVER) | (tab.k_star > tab.k_star_bound)) & ~undecided
-            )
-            if not todo.size:
-                break
-            M0 = int(np.max(tab.control_horizons[todo]))
-            M2 = min(2 * M0, _TABLE_MAX_M)
-            if M2 <= M0:
-                break
-            sub = _seek_table(
-                loop, tab.lengths[todo], settle_band, None, M2, energy, solver, False, margin,
-                smoothing, formulation, limits,
+        if grow:
+            tab = _grown(
+                tab, loop, float(settle_band), energy, solver, margin, smoothing, formulation,
+                limits,
             )  # fmt: skip
-            tab = _bounded(_monotone(_merge(tab, todo, sub), limits), loop, float(settle_band),
-                           limits)  # fmt: skip
         return replace(tab, solve_ms=(time.perf_counter() - t0) * 1e3)
 
 
@@ -799,14 +782,21 @@ def _monotone(tab: SeekTable, limits: dict[str, Any]) -> SeekTable:
     return _with_rows(tab, ks, en, rs, Ms, Ns, mins, ev, forms, own, src)
 
 
-def _bounded(tab: SeekTable, loop: ClosedLoop, eps: float, limits: dict[str, Any]) -> SeekTable:
+def _bounded(
+    tab: SeekTable,
+    loop: ClosedLoop,
+    eps: float,
+    limits: dict[str, Any],
+    prior: Array | None = None,
+) -> SeekTable:
     """Per length the horizon-free bound; ``minimal`` only where ``k*`` meets it.
 
     One window for the table (:func:`~servoshape.seek.problem.bound_window`
     of the largest feasible ``k*``; a longer window only tightens a bound),
     on the sparse reach LP with the length as a variable when it poses the
     loop (one reach per ``k*`` serves every length), else the dense
-    relaxation per length.
+    relaxation per length.  ``prior``: bounds proven before (kept where
+    larger; the window reported is then the larger of the two).
     """
     from .problem import _k_bound, bound_window
     from .sparse import SparseReachLP, SparseScan, sparse_supported
@@ -842,6 +832,9 @@ def _bounded(tab: SeekTable, loop: ClosedLoop, eps: float, limits: dict[str, Any
                 get("dr_max"), get("y_bounds"), None, None, None, None, None, SMOOTHING,
             )  # fmt: skip
             bound[i] = _k_bound([loop], spec, W).k
+    if prior is not None:
+        bound = np.maximum(bound, prior)
+        W = max(W, tab.bound_window)
     # the bound is monotone in the length too (the same scaling argument)
     for sign in (1.0, -1.0) if _limits_hold_zero(limits) else ():
         idx = sorted(np.flatnonzero(np.sign(L) == sign), key=lambda i: abs(float(L[i])))
@@ -849,9 +842,167 @@ def _bounded(tab: SeekTable, loop: ClosedLoop, eps: float, limits: dict[str, Any
         for i in idx:
             run = max(run, int(bound[i]))
             bound[i] = run
+    return _meets(replace(tab, k_star_bound=bound, bound_window=W))
+
+
+def _meets(tab: SeekTable) -> SeekTable:
+    """``minimal`` / ``k_star_minimal`` from the table's horizon-free bounds."""
+    ks, bound = tab.k_star, tab.k_star_bound
     meets = (ks != NEVER) & (ks <= bound)
-    mins = tuple(None if ks[i] == NEVER else bool(meets[i]) for i in range(n))
-    return replace(tab, k_star_bound=bound, minimal=meets, k_star_minimal=mins, bound_window=W)
+    mins = tuple(None if ks[i] == NEVER else bool(meets[i]) for i in range(ks.size))
+    return replace(tab, minimal=meets, k_star_minimal=mins)
+
+
+def _grown(
+    tab: SeekTable,
+    loop: ClosedLoop,
+    eps: float,
+    energy: bool,
+    solver: SolverName,
+    margin: int,
+    smoothing: float,
+    formulation: str,
+    limits: dict[str, Any],
+) -> SeekTable:
+    """Rows above their horizon-free bound: one fixed-``k`` test per doubled control horizon.
+
+    ``M`` doubles (up to the deterministic size budget ``_TABLE_MAX_M``) from
+    the largest ``M`` the pending rows were tried at.  A row with a design
+    but ``k*`` above its bound tests ``k = bound`` only (:func:`_at_bound`:
+    one reach LP per distinct ``k``): a design there is minimal over every
+    horizon by the bound's proof, so no search over ``k*`` and no per-``M``
+    proof is spent.  A row without a design yet (infeasible within its
+    ``M``) takes a full search at the new ``M`` (:func:`_seek_table`), then
+    its bound.  A row that never meets its bound keeps its earlier design
+    (minimal for its own horizon only); a row whose ``k* - 1`` was undecided
+    ("unknown": a work limit) is not regrown.  ``k*`` of a certified row is
+    its bound, whatever the other lengths of the table.
+    """
+    from .sparse import sparse_supported
+
+    L = tab.lengths
+    tried = tab.control_horizons.copy()  # the largest M each row was tried at
+    undecided = np.array([e == "unknown" for e in tab.evidence], dtype=bool)
+    sparse_ok = formulation != "dense" and sparse_supported(loop, limits) is None
+    while True:
+        ks, bound = tab.k_star, tab.k_star_bound
+        todo = np.flatnonzero(((ks == NEVER) | (ks > bound)) & ~undecided)
+        if not todo.size:
+            break
+        M0 = int(np.max(tried[todo]))
+        M2 = min(2 * M0, _TABLE_MAX_M)
+        if M2 <= M0:
+            break
+        tried[todo] = M2
+        never = todo[ks[todo] == NEVER]
+        above = todo[ks[todo] != NEVER]
+        if above.size:
+            sparse = sparse_ok and (formulation == "sparse" or M2 > _DENSE_M)
+            sub = _at_bound(
+                loop, L[above], bound[above], M2, eps, energy, solver, smoothing, limits, sparse
+            )
+            tab = _merge(tab, above, sub)
+        if never.size:  # no design yet: a full search at M2, as the first scan's
+            sub = _seek_table(
+                loop, L[never], eps, None, M2, energy, solver, False, margin, smoothing,
+                formulation, limits,
+            )  # fmt: skip
+            tab = _merge(tab, never, sub)
+            if np.any(sub.k_star != NEVER):  # new designs: their bounds
+                tab = _bounded(tab, loop, eps, limits, prior=tab.k_star_bound)
+        tab = _meets(_monotone(tab, limits))
+    return tab
+
+
+def _at_bound(
+    loop: ClosedLoop,
+    lengths: Array,
+    ks: Array,
+    M: int,
+    eps: float,
+    energy: bool,
+    solver: SolverName,
+    smoothing: float,
+    limits: dict[str, Any],
+    sparse: bool,
+) -> SeekTable:
+    """Rows for ``lengths`` designed at their own fixed ``k`` with control horizon ``M``.
+
+    Sparse: :func:`~servoshape.seek.sparse.sparse_at_k` (references checked
+    by simulation).  Dense: one reach LP (:class:`_ReachLP`) per distinct
+    ``k``; a length inside takes the interpolated reference, checked against
+    every row (or the feasibility LP when it misses one), then the QP with
+    ``energy``.  A row that does not settle by its ``k`` (or whose LP failed)
+    has ``k_star`` :data:`NEVER`; the others are minimal (``k`` is the
+    caller's proven bound) with evidence ``"proof"`` (``"bottom"`` at 0).
+    """
+    n = lengths.size
+    kk = np.full(n, NEVER, dtype=np.int64)
+    en = np.full(n, np.nan)
+    rs: list[Array] = [np.zeros((0, loop.n_r))] * n
+    lps = builds = 0
+    if sparse:
+        from .sparse import sparse_at_k, sparse_N
+
+        get = limits.get
+        rows, info = sparse_at_k(
+            loop, lengths, ks, eps, control_horizon=M, u_max=get("u_max"), du_max=get("du_max")
+        )
+        N = sparse_N(loop, M)
+        lps, builds = info["lps"], info["builds"]
+        for i, (status, r) in enumerate(rows):
+            if status == "feasible":
+                kk[i], rs[i] = int(ks[i]), r
+    else:
+        pb = _unit_problem(loop, eps, limits, smoothing, M, None)
+        N = pb.N
+        builds = 1
+        T = float(np.max(np.abs(lengths))) or 1.0
+        rsmax = float(np.max(np.abs(pb.r_s))) if pb.r_s.size else 0.0
+        lp = _ReachLP(pb, T, -_TAU_CAP, _TAU_CAP, 1e6 * max(1.0, T, T * rsmax))
+        e = float(pb.spec.eps[0])
+        K = min(pb.M, pb.N - 1)
+        for k in sorted({int(v) for v in ks}, reverse=True):
+            sel = [i for i in range(n) if int(ks[i]) == k]
+            if not 0 <= k <= K:
+                continue
+            taus = lengths[sel] / T
+            rc = lp.reach(k, bool(np.any(taus > 0)), bool(np.any(taus < 0)))
+            for i in sel:
+                tau = float(lengths[i]) / T
+                if not _inside(rc, tau):
+                    continue
+                pb.retarget(float(lengths[i]), e)
+                x = _checked(pb, k, _point(rc, tau))
+                if x is None:  # the interpolated point missed a row: solve it
+                    state, x = pb.feasible(k, log=False)
+                    if state != "feasible" or x is None:
+                        continue
+                if energy:
+                    res = pb.qp(k, solver, x)
+                    if res.optimal and res.x is not None:
+                        x = res.x
+                        en[i] = pb.energy(x)
+                kk[i], rs[i] = k, x.reshape(pb.M, pb.n_r)
+        lps = lp.n_solves
+    ok = kk != NEVER
+    return SeekTable(
+        lengths=lengths,
+        k_star=kk,
+        energy=en,
+        r=rs,
+        minimal=ok.copy(),
+        lp_count=lps,
+        solve_ms=0.0,
+        horizon=N,
+        control_horizon=M,
+        horizons=np.full(n, N),
+        control_horizons=np.full(n, M),
+        k_star_minimal=tuple(bool(v) if v else None for v in ok),
+        evidence=tuple(("bottom" if k == 0 else "proof") if k != NEVER else "unknown" for k in kk),
+        rebuilds=builds,
+        formulations=("sparse" if sparse else "dense",) * n,
+    )
 
 
 def _seek_table(
@@ -910,13 +1061,7 @@ def _seek_table(
     check_reach(loop, L, settle_band, get("u_max"), cap)
 
     def build(m: int) -> _Problem:
-        spec = _make_spec(
-            [loop], 1.0, settle_band, get("u_max"), get("du_max"), get("r_max"),
-            get("dr_max"), get("y_bounds"), None, get("weights"), None, None, None,
-            smoothing,
-        )  # fmt: skip
-        n = m + tail if tail is not None else _default_N([loop], m, m)
-        return _Problem([loop], spec, n, m)
+        return _unit_problem(loop, settle_band, limits, smoothing, m, tail)
 
     T = float(np.max(np.abs(L))) if np.any(L != 0) else 1.0
     taus = [float(t) for t in np.unique(L / T)]
@@ -1082,6 +1227,25 @@ def _seek_table(
     )
 
 
+def _unit_problem(
+    loop: ClosedLoop,
+    settle_band: float,
+    limits: dict[str, Any],
+    smoothing: float,
+    M: int,
+    tail: int | None,
+) -> _Problem:
+    """The dense problem of a unit target at control horizon ``M`` (``N = M + tail``)."""
+    get = limits.get
+    spec = _make_spec(
+        [loop], 1.0, settle_band, get("u_max"), get("du_max"), get("r_max"),
+        get("dr_max"), get("y_bounds"), None, get("weights"), None, None, None,
+        smoothing,
+    )  # fmt: skip
+    n = M + tail if tail is not None else _default_N([loop], M, M)
+    return _Problem([loop], spec, n, M)
+
+
 def _sparse_cover(
     loop: ClosedLoop,
     M: int,
@@ -1173,6 +1337,9 @@ class _Block:
         if not taus:
             return
         hi = self.first_k([max(taus), min(taus)], guess)
+        if len(taus) * 2 * max(hi.bit_length(), 1) < hi:
+            self._search_each(taus, hi)
+            return
         # smallest k* each pending length is known feasible at; an LP that fails
         # ("unknown") decides nothing, so the walk looks further down (a length in a
         # smaller k*'s reach is in every larger one) -- at most _MAX_UNKNOWN in a row
@@ -1191,6 +1358,28 @@ class _Block:
                 else:
                     self.kstar[t] = feas.pop(t)
         self.kstar.update(feas)  # k = 0 reached, or too many failed LPs in a row
+
+    def _search_each(self, taus: list[float], hi: int) -> None:
+        """``k*`` per length by a search from the next longer length's ``k*`` down.
+
+        For a few lengths far below ``hi`` (a walk costs one LP per ``k``, a
+        search about ``2 log2(hi)``).  Nested reaches: ``{k : tau in reach(k)}``
+        holds every ``k`` above the smallest, so a search finds it; a failed LP
+        counts as "not inside" (``k*`` may come out higher, never lower) and
+        ``k* - 1`` is decided by its own reach, as in the walk.
+        """
+        prev: dict[bool, tuple[int, float]] = {}  # per sign: (k*, |tau|) of the last length
+        for t in sorted(taus, key=abs, reverse=True):
+            top, guess = self.K, hi
+            last = prev.get(t >= 0)
+            if last is not None and _inside(self.get(last[0]), t):
+                top = last[0]  # the reach of the longer length's k* holds this one
+                guess = math.ceil(top * math.sqrt(abs(t) / last[1])) if last[1] > 0 else top
+            elif not _inside(self.get(top), t):
+                continue
+            k = _smallest(lambda k, t=t: _inside(self.get(k), t), -1, top, guess)
+            self.kstar[t] = k
+            prev[t >= 0] = (k, abs(t))
 
     def scan_all(self, taus: list[float]) -> None:
         """``k*`` as the smallest feasible ``k`` over the whole horizon (reaches not nested)."""
