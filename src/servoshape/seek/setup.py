@@ -200,7 +200,7 @@ class PlantSeek:
 
         from ..metrics import settle_index
         from .problem import bound_window, k_star_bound, with_bound
-        from .sparse import sparse_seek
+        from .sparse import SparseSeek, sparse_at_k, sparse_N, sparse_seek
 
         t0 = time.perf_counter()
         loop = self.loops[0]
@@ -234,24 +234,23 @@ class PlantSeek:
                 dense, status="unknown", diagnosis=note, blocking=None, suggestion=None
             )
         # the bound for every horizon, then M grown (x1.5, deterministic size budget)
-        # until the sparse k* meets it
+        # with one fixed-k design per M: k = the bound, minimal over every horizon once
+        # feasible (the bound's proof), so no search and no per-M proof is spent
         u_lim, du_lim = self.options.get("u_max"), self.options.get("du_max")
         bound = k_star_bound(
             loop, float(target), eps, window=bound_window(sp.k_star), u_max=u_lim, du_max=du_lim
         )
-        M2, misses = sp.control_horizon, 0
+        M2 = sp.control_horizon
         while sp.k_star > bound.k and M2 < _GROW_MAX_M:
             M2 = min(math.ceil(1.5 * M2), _GROW_MAX_M)
-            nxt = sparse_seek(
-                loop, float(target), eps, u_max=u_lim, du_max=du_lim, control_horizon=M2,
-                guess=bound.k,
+            rows, info = sparse_at_k(
+                loop, [float(target)], [bound.k], eps, control_horizon=M2, u_max=u_lim,
+                du_max=du_lim,
             )  # fmt: skip
-            if nxt.k_star is None or nxt.k_star > sp.k_star:
-                misses += 1  # a solve that decided nothing: one more M, then stop
-                if misses > 1:
-                    break
-                continue
-            sp, misses = nxt, 0
+            status, r = rows[0]
+            if status == "feasible":  # "infeasible" / "unknown" at this M: the next M
+                ev = "bottom" if bound.k == 0 else "proof"
+                sp = SparseSeek(bound.k, r, True, ev, sparse_N(loop, M2), M2, info["lps"])
         k_sp = sp.k_star
         assert k_sp is not None  # only a found k* replaces sp
         N, M = sp.horizon, sp.control_horizon

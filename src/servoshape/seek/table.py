@@ -897,7 +897,10 @@ def _grown(
         never = todo[ks[todo] == NEVER]
         above = todo[ks[todo] != NEVER]
         if above.size:
-            sparse = sparse_ok and (formulation == "sparse" or M2 > _DENSE_M)
+            # the sparse LP whenever it poses the loop: a cold dense reach LP at a k far
+            # below M stalls (boettcher2012, 25 tracks, k = 15 at M = 262: 4.6 s dense,
+            # 0.2 s sparse); dense only for rows that keep their QP (energy, M <= 360)
+            sparse = sparse_ok and (formulation == "sparse" or M2 > _DENSE_M or not energy)
             sub = _at_bound(
                 loop, L[above], bound[above], M2, eps, energy, solver, smoothing, limits, sparse
             )
@@ -1276,18 +1279,21 @@ def _sparse_cover(
     return out[0], out[1]
 
 
-def _smallest(pred: Any, lo: int, hi: int, guess: int) -> int:
+def _smallest(pred: Any, lo: int, hi: int, guess: int, *, halve: bool = False) -> int:
     """Smallest ``k`` in ``(lo, hi]`` with ``pred(k)`` (monotone, ``pred(hi)`` true).
 
     Gallops from ``guess`` (steps 1, 2, 4, ...) before bisecting: the warm-started
     LP pays for each jump in pivots, so short steps near the answer are cheap.
+    ``halve``: a step down never goes below half the last feasible ``k`` (on
+    the HDD loops a warm dual simplex from ``k = 19`` to ``3`` stalled at its
+    work limit: 1.4 s against 0.1 s for the steps around it).
     """
     g = min(max(guess, lo + 1), hi)
     step = 1
     if pred(g):
         hi = g
         while hi - lo > 1:
-            k = max(hi - step, lo + 1)
+            k = max(hi - step, lo + 1, hi // 2 if halve else 0)
             if not pred(k):
                 lo = k
                 break
@@ -1377,7 +1383,7 @@ class _Block:
                 guess = math.ceil(top * math.sqrt(abs(t) / last[1])) if last[1] > 0 else top
             elif not _inside(self.get(top), t):
                 continue
-            k = _smallest(lambda k, t=t: _inside(self.get(k), t), -1, top, guess)
+            k = _smallest(lambda k, t=t: _inside(self.get(k), t), -1, top, guess, halve=True)
             self.kstar[t] = k
             prev[t >= 0] = (k, abs(t))
 
