@@ -236,24 +236,34 @@ def test_a_failed_reach_lp_does_not_stop_the_walk(monkeypatch: pytest.MonkeyPatc
         assert tab.evidence[i] == expected, LENGTHS[i]
 
 
-def test_boettcher2012_table_is_non_decreasing_in_length() -> None:
+def test_boettcher2012_table_is_non_decreasing_in_length(monkeypatch: pytest.MonkeyPatch) -> None:
     """Sparse blocks with their own horizons once let 90 tracks settle after 130 (130 vs 107
     samples); the 130-track design scaled by 90/130 settles 90 tracks by the same k*, and
     the grown table is non-decreasing and certified over every horizon."""
     from servoshape.metrics import settle_index
     from servoshape.seek import plant_seek_setup
-    from servoshape.seek.table import _monotone, _seek_table
+    from servoshape.seek import table as tmod
 
     loop = plant_seek_setup("boettcher2012").loops[0]
     L = [60.0, 90.0, 130.0, 190.0, 270.0]
     lim = {"u_max": 3000.0}
-    raw = _seek_table(loop, L, 0.1, None, None, False, "auto", None, 20, 0.1, "sparse", lim)
+    seen: list[tmod.SeekTable] = []  # the raw first scan, as seek_table passes it on
+    monotone = tmod._monotone
+
+    def spy(tab: tmod.SeekTable, limits: dict[str, float]) -> tmod.SeekTable:
+        seen.append(tab)
+        return monotone(tab, limits)
+
+    monkeypatch.setattr(tmod, "_monotone", spy)
+    full = seek_table(loop, L, 0.1, u_max=3000.0, energy=False, formulation="sparse")
+    raw = seen[0]
+    assert raw.formulations == ("sparse",) * 5
     assert np.any(np.diff(raw.k_star) < 0), raw.k_star.tolist()  # the defect, before
-    mono = _monotone(raw, lim)
+    mono = monotone(raw, lim)
     assert np.all(np.diff(mono.k_star) >= 0), mono.k_star.tolist()
     assert mono.scaled_from.tolist()[:3] == [2, 2, -1], mono.scaled_from.tolist()
-    full = seek_table(loop, L, 0.1, u_max=3000.0, energy=False, formulation="sparse")
     assert np.all(np.diff(full.k_star) >= 0), full.k_star.tolist()
+    assert full.minimal.all(), (full.k_star.tolist(), full.k_star_bound.tolist())
     assert np.all(full.k_star <= mono.k_star)
     assert np.all(full.k_star_bound <= full.k_star)
     for tab in (mono, full):

@@ -926,11 +926,11 @@ def sparse_at_k(
     No search over ``k*`` and no proof: lengths are grouped by ``|t|`` into
     blocks spanning at most a factor 2 (as :func:`sparse_lengths`), each block
     is one :class:`SparseReachLP` (``N = M + tail``, or :func:`sparse_N`), and
-    one max (or min) of the length per distinct ``k`` of the block, solved
-    from the largest ``k`` down (warm dual simplex), serves every length that
-    shares it.  A length inside its reach takes the reference of the LP point
-    (scaled, or blended with the other end), checked by simulation of the
-    closed loop (:meth:`SparseReachLP.check`: settled by ``k``, every limit).
+    one max (or min) of the length per distinct ``k`` of the block (cold
+    solves) serves every length that shares it.  A length inside its reach
+    takes the reference of the LP point (scaled, or blended with the other
+    end), checked by simulation of the closed loop
+    (:meth:`SparseReachLP.check`: settled by ``k``, every limit).
 
     Returns, in the order of ``lengths``, ``(status, r)`` with status
     ``"feasible"`` (``r``: the checked reference, shape ``(M, n_r)``, plant
@@ -969,24 +969,27 @@ def sparse_at_k(
         lp = SparseReachLP(loop, N, M, T, settle_band, u_max=u_max, du_max=du_max)
         info["builds"] += 1
         scan = SparseScan(lp)
+        none = np.zeros((0, lp.nu))
         for i in sorted(blk, key=lambda j: (-int(K[j]), -abs(L[j]))):
             k, tau = int(K[i]), float(L[i]) / T
             if not 0 <= k < N:
-                out[i] = ("infeasible", np.zeros((0, lp.nu)))
+                out[i] = ("infeasible", none)
                 continue
             sense = 1.0 if tau >= 0 else -1.0
             if (k, sense) not in scan.pts:
                 # cold: k is far below M here, where the warm dual simplex from a
-                # neighbour's basis stalls (boettcher2012, M = 556, k 29 -> 24: 15.7 s
-                # warm, 1.6 s cold)
+                # neighbour's basis stalled (boettcher2012, M = 556, k 29 -> 24: 15.7 s
+                # warm, 1.6 s cold).  The max / min of the length, not the feasibility
+                # of one length: that took 1.6 s against 1.0 s when it settled but
+                # 4.8 s against 0.9 s to prove that it does not (M = 522, k = 53)
                 st, t_, z, d = lp.extreme(k, sense, cold=True)
                 scan.pts[(k, sense)] = _Pt(st, t_, z, d)
             v = scan.reaches(k, tau)
             p = scan.pts[(k, sense)]
             if v is False:
-                out[i] = ("infeasible", np.zeros((0, lp.nu)))
+                out[i] = ("infeasible", none)
             elif v and p.z is not None:
                 R, ok = scan._point(k, tau, lp.reference(p.z), p)
-                out[i] = ("feasible", R * T) if ok else ("unknown", np.zeros((0, lp.nu)))
+                out[i] = ("feasible", R * T) if ok else ("unknown", none)
         info["lps"] += lp.n_solves
     return out, info

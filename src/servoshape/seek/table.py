@@ -578,6 +578,14 @@ def seek_table(
     move) can settle much sooner, so firmware tables should fix
     ``control_horizon`` (the stored reference length) explicitly.
 
+    With the policy on, each row's ``k*`` is then compared with its
+    horizon-free bound (:func:`~servoshape.seek.problem.k_star_bound`, one
+    window for the table): a row above it is tried at ``k = bound`` only,
+    with ``M`` doubled per step up to 2000 (one reach LP per distinct ``k``,
+    the sparse one whenever the loop allows); a design there is minimal over
+    every horizon, whatever the other lengths, and a row that never meets
+    its bound keeps its design, minimal for its own horizon only.
+
     Parameters
     ----------
     loop : ClosedLoop
@@ -882,10 +890,10 @@ def _grown(
 
     L = tab.lengths
     tried = tab.control_horizons.copy()  # the largest M each row was tried at
-    undecided = np.array([e == "unknown" for e in tab.evidence], dtype=bool)
     sparse_ok = formulation != "dense" and sparse_supported(loop, limits) is None
     while True:
         ks, bound = tab.k_star, tab.k_star_bound
+        undecided = np.array([e == "unknown" for e in tab.evidence], dtype=bool)
         todo = np.flatnonzero(((ks == NEVER) | (ks > bound)) & ~undecided)
         if not todo.size:
             break
