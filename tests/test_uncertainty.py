@@ -370,18 +370,18 @@ def test_seek_yield_counts_drives_that_miss_and_needs_a_set() -> None:
         seek_yield(dataclasses.replace(line, uncertainty=None), res, 10.0, 0.05, n=5)
 
 
-def test_scenario_seek_holds_on_fresh_drives_where_the_nominal_design_fails() -> None:
+def test_line_seek_holds_on_fresh_drives_where_the_nominal_design_fails() -> None:
     """5 % gain + butterfly scatter: the nominal design misses on most drives; the scenario
     design (tightened band, failing drives added per round) settles >= 95 % of fresh ones,
     every scenario and variant settles by its k*, and its k* is the margin's cost (>=)."""
-    from servoshape.drive_yield import scenario_seek, seek_yield
+    from servoshape.drive_yield import line_seek, seek_yield
     from servoshape.metrics import settle_indices
     from servoshape.seek import plant_seek_setup
 
     line = _drive_line(0.05)
     nominal = plant_seek_setup(line).run(10.0, 0.05)
     before = seek_yield(line, nominal, 10.0, 0.05, n=60, seed=11)
-    sc = scenario_seek(line, 10.0, 0.05, scenarios=8, n_verify=60, seed=11, required_yield=0.95)
+    sc = line_seek(line, 10.0, 0.05, scenarios=8, n_verify=60, seed=11, required_yield=0.95)
     res = sc.result
     assert before.by_k_star_plus_1 < 0.95
     assert sc.verified.by_k_star_plus_1 >= 0.95, sc.history
@@ -404,8 +404,8 @@ def test_scenario_seek_holds_on_fresh_drives_where_the_nominal_design_fails() ->
         ({"required_yield": 0.0}, r"required_yield must be a fraction in \(0, 1\]; got 0.0"),
     ],
 )
-def test_scenario_seek_names_a_bad_parameter(kw: dict[str, float], match: str) -> None:
-    from servoshape.drive_yield import scenario_seek
+def test_line_seek_names_a_bad_parameter(kw: dict[str, float], match: str) -> None:
+    from servoshape.drive_yield import line_seek
 
     with pytest.raises(ParameterError, match=match):
-        scenario_seek(_drive_line(0.05), 10.0, 0.05, **kw)  # type: ignore[arg-type]
+        line_seek(_drive_line(0.05), 10.0, 0.05, **kw)  # type: ignore[arg-type]

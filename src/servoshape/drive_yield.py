@@ -11,7 +11,7 @@ counts the drives that settle by the claimed ``k*`` by the one settle rule
 X % of drives".
 
 
-:func:`scenario_seek` designs for the line, not for one model: one reference
+:func:`line_seek` designs for the line, not for one model: one reference
 that settles every *scenario* drive (drawn with its own seed) within a
 tightened band, then verified on fresh drives the design never saw; a round
 that misses the yield adds the drives that failed to the scenarios and is
@@ -21,11 +21,11 @@ verified again on new fresh drives.  ``servoshape seek --uncertainty`` runs it.
 from __future__ import annotations
 
 __all__ = [
-    "ScenarioSeek",
+    "LineSeek",
     "SeekYield",
     "drawn_loops",
+    "line_seek",
     "play_on_loops",
-    "scenario_seek",
     "seek_yield",
 ]
 
@@ -41,7 +41,7 @@ from .seek import ClosedLoop
 from .sim import simulate_many
 
 Array = np.ndarray
-# failing drives added to the scenarios per round of scenario_seek (the worst first)
+# failing drives added to the scenarios per round of line_seek (the worst first)
 _ADD_PER_ROUND = 8
 
 
@@ -162,7 +162,7 @@ def seek_yield(
 
 
 @dataclass(frozen=True)
-class ScenarioSeek:
+class LineSeek:
     """A seek designed on scenario drives and verified on fresh ones.
 
     Attributes
@@ -202,7 +202,7 @@ class ScenarioSeek:
         }
 
 
-def scenario_seek(
+def line_seek(
     plant: str | Plant,
     target: float,
     settle_band: float,
@@ -216,7 +216,7 @@ def scenario_seek(
     robust: bool = True,
     setup: Any = None,
     **seek_options: Any,
-) -> ScenarioSeek:
+) -> LineSeek:
     """One seek reference for a drive line: scenario design, then verification on fresh drives.
 
     The design settles the plant's variants and ``scenarios`` drives drawn
@@ -260,7 +260,7 @@ def scenario_seek(
 
     Returns
     -------
-    ScenarioSeek
+    LineSeek
 
     Raises
     ------
@@ -275,7 +275,7 @@ def scenario_seek(
     >>> line = dataclasses.replace(
     ...     load_plant_file(EXAMPLE_DRIVE),
     ...     uncertainty=UncertaintySet(gain=Scatter("normal", 0.02, relative=True)))
-    >>> sc = scenario_seek(line, 10.0, 0.05, scenarios=5, n_verify=50)
+    >>> sc = line_seek(line, 10.0, 0.05, scenarios=5, n_verify=50)
     >>> sc.verified.n_drives, sc.verified.by_k_star_plus_1 >= 0.99
     (50, True)
     """
@@ -339,7 +339,7 @@ def scenario_seek(
         f"{history[-1][0]} scenario drives + {len(setup.loops)} variant(s) in the band "
         f"±{band:g}, {len(history)} round(s))"
     )
-    return ScenarioSeek(res, verified, history[-1][0], band, len(history), tuple(history), claim)
+    return LineSeek(res, verified, history[-1][0], band, len(history), tuple(history), claim)
 
 
 def _verify(

@@ -213,10 +213,10 @@ def seek_command(
             control_horizon=p["control_horizon"],
         )
         if p["uncertainty"]:
-            from ..drive_yield import scenario_seek
+            from ..drive_yield import line_seek
 
             eps0 = ps.settle_band if ps.settle_band is not None else float("nan")
-            sc = scenario_seek(
+            sc = line_seek(
                 p["plant"], p["target"], float(eps0), scenarios=p["scenarios"],
                 tighten=p["tighten"], n_verify=p["drawn_drives"], seed=p["seed"],
                 required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps,
