@@ -22,7 +22,10 @@ pytest.importorskip("pyarrow")
 pytest.importorskip("distributed")
 
 PY = sys.executable
-_MAIN = "import sys; from servoshape.cli import main; sys.exit(main(sys.argv[1:]))"
+_MAIN = "from servoshape.cli import run; run()"  # the console script's entry point
+# a signal ends `servoshape sweep` within this many seconds (wall time from the signal to
+# the process's exit; about 0.1-0.4 s on a loaded 2-core machine, the bound is the promise)
+_EXIT_S = 1.0
 
 
 def _write(path: Path, text: str) -> Path:
@@ -179,9 +182,42 @@ def test_progress_bar_only_on_a_terminal(
     assert "3/3" in text.decode(errors="replace")
 
 
+def _live_in_group(pgid: int) -> list[str]:
+    """The processes of group ``pgid`` still running (zombies, reaped by init, excluded)."""
+    live = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            # pid (comm) state ppid pgrp ...: comm may hold spaces, split after its ')'
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+                live.append(stat.parent.name)
+    return live
+
+
+def _signal_and_wait(
+    proc: subprocess.Popen[bytes], sig: int, store: Path, n_parts: int
+) -> tuple[subprocess.CompletedProcess[bytes], float]:
+    """Wait for ``n_parts`` stored parts, signal the process group; (result, seconds to exit)."""
+    deadline = time.monotonic() + 120
+    while len(_parts(store)) < n_parts:
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < deadline, "the sweep stored nothing within 120 s"
+        time.sleep(0.01)
+    t0 = time.monotonic()
+    os.killpg(proc.pid, sig)  # the whole group, as a terminal's Ctrl-C does
+    out, err = proc.communicate(timeout=60)
+    waited = time.monotonic() - t0
+    if sys.platform.startswith("linux"):  # no worker outlives the sweep (they are killed)
+        until = time.monotonic() + 5  # a SIGKILLed worker is gone once the kernel reaps it
+        while _live_in_group(proc.pid) and time.monotonic() < until:
+            time.sleep(0.01)
+        assert not _live_in_group(proc.pid)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), waited
+
+
 def _interrupt_run(
     tmp_path: Path, sig: int, workers: int, n: int, seconds: float
-) -> tuple[subprocess.CompletedProcess[bytes], Path, Path]:
+) -> tuple[subprocess.CompletedProcess[bytes], Path, Path, float]:
     cfg = _sleep_config(tmp_path, n, seconds)
     store = tmp_path / "sleepy.sweep"
     proc = subprocess.Popen(
@@ -192,16 +228,24 @@ def _interrupt_run(
         cwd=tmp_path,
     )
     try:
-        deadline = time.monotonic() + 120
-        while len(_parts(store)) < 2:
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the sweep stored nothing within 120 s"
-            time.sleep(0.02)
-        os.killpg(proc.pid, sig)  # the whole group, as a terminal's Ctrl-C does
-        out, err = proc.communicate(timeout=60)
+        res, waited = _signal_and_wait(proc, sig, store, 2)
     finally:
         _kill_group(proc)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err), cfg, store
+    return res, cfg, store, waited
+
+
+def _resume_redoes_nothing(
+    tmp_path: Path, cfg: Path, store: Path, n: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--resume`` runs exactly the tasks not stored; every task ends stored once."""
+    done = {p.stem for p in _parts(store)}
+    assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    assert (data["n_skipped"], data["n_run"], data["complete"]) == (len(done), n - len(done), True)
+    rows = read_records(store, dedupe=False)
+    assert sorted(r["result"] for r in rows) == [float(v) for v in range(n)]  # nothing lost
+    starts = Counter(p.name.split(".")[0] for p in (tmp_path / "trace").glob("*.start"))
+    assert all(starts[t] == 1 for t in done)  # nothing stored was run again
 
 
 def _check_interrupted(res: subprocess.CompletedProcess[bytes], sig: int, store: Path) -> int:
@@ -222,23 +266,25 @@ def _check_interrupted(res: subprocess.CompletedProcess[bytes], sig: int, store:
 def test_interrupt_serial_then_resume(
     tmp_path: Path, sig: int, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    res, cfg, store = _interrupt_run(tmp_path, sig, 0, 8, 0.15)
+    res, cfg, store, waited = _interrupt_run(tmp_path, sig, 0, 8, 0.15)
     stored = _check_interrupted(res, sig, store)
+    assert waited <= _EXIT_S, f"{waited:.2f} s from the signal to the exit"
     assert stored < 8
-    assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json"]) == 0
-    data = json.loads(capsys.readouterr().out)
-    assert (data["n_skipped"], data["n_run"], data["complete"]) == (stored, 8 - stored, True)
+    _resume_redoes_nothing(tmp_path, cfg, store, 8, capsys)
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_ctrl_c_on_a_local_cluster_prints_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path, sig: int, capsys: pytest.CaptureFixture[str], dask_default_ports_held: object
 ) -> None:
-    res, cfg, store = _interrupt_run(tmp_path, signal.SIGINT, 1, 10, 0.3)
-    stored = _check_interrupted(res, signal.SIGINT, store)  # no worker tracebacks
-    assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json"]) == 0
-    data = json.loads(capsys.readouterr().out)
-    assert (data["n_skipped"], data["complete"]) == (stored, True)
+    # tasks of 1 s: the signal arrives while both workers are inside a task, which is
+    # not waited for (the workers are killed; a resume runs it again)
+    res, cfg, store, waited = _interrupt_run(tmp_path, sig, 2, 10, 1.0)
+    stored = _check_interrupted(res, sig, store)  # no worker tracebacks
+    assert stored < 10
+    assert waited <= _EXIT_S, f"{waited:.2f} s from the signal to the exit"
+    _resume_redoes_nothing(tmp_path, cfg, store, 10, capsys)
 
 
 def test_cli_sweep_json_and_resume_rule(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -538,18 +584,12 @@ def test_ctrl_c_cancels_the_backlog_and_the_message_counts_what_is_stored(
         cwd=tmp_path,
     )
     try:
-        deadline = time.monotonic() + 120
-        while len(_parts(store)) < 5:
-            assert proc.poll() is None, proc.communicate()
-            assert time.monotonic() < deadline, "the sweep stored nothing within 120 s"
-            time.sleep(0.01)
-        os.killpg(proc.pid, signal.SIGINT)
-        out, err = proc.communicate(timeout=60)
+        res, waited = _signal_and_wait(proc, signal.SIGINT, store, 5)
     finally:
         _kill_group(proc)
-    res = subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
     stored = _check_interrupted(res, signal.SIGINT, store)  # the count is what is stored
     assert 5 <= stored < n  # the tasks not stored by the signal were cancelled
+    assert waited <= _EXIT_S, f"{waited:.2f} s from the signal to the exit"
     assert main(["sweep", str(cfg), "--workers", "0", "--resume", "--json", "--no-fsync"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert (data["n_skipped"], data["n_run"], data["complete"]) == (stored, n - stored, True)

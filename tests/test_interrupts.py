@@ -101,7 +101,7 @@ def test_the_cli_exits_on_a_signal_inside_the_solver(
     errf = tmp_path / "err.txt"
     with errf.open("w") as fe:
         p = subprocess.Popen(
-            [sys.executable, "-c", "import sys; from servoshape.cli import main; sys.exit(main())",
+            [sys.executable, "-c", "from servoshape.cli import run; run()",
              "seek-table", "--plant", "boettcher2012", "--lengths", "100000", "--out", str(out)],
             stdout=subprocess.DEVNULL,
             stderr=fe,
@@ -123,8 +123,9 @@ def test_the_cli_exits_on_a_signal_inside_the_solver(
     err = errf.read_text()
     assert p.returncode == code, err
     assert err.strip().splitlines() == [word], err
-    # the work after the signal, in CPU seconds (wall time on a loaded 2-core machine
-    # is several times that): the solve stops at HiGHS's next callback
+    # the work after the signal, in CPU seconds: the solve stops at HiGHS's next
+    # callback, and the console script ends without the interpreter's teardown
     assert usage.ru_utime + usage.ru_stime - cpu0 < 1.0, (usage, cpu0)
-    assert waited < 20.0, waited
+    # the promise, in wall time from the signal to the exit (about 0.2-0.3 s here)
+    assert waited <= 1.0, waited
     assert not out.exists()

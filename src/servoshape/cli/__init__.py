@@ -32,11 +32,12 @@ from __future__ import annotations
 import errno
 import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from types import FrameType
-from typing import Any
+from typing import Any, NoReturn
 
 import typer
 
@@ -70,7 +71,7 @@ from ._common import (
     stdout_error,
 )
 
-__all__ = ["app", "main"]
+__all__ = ["app", "main", "run"]
 
 app = typer.Typer(
     name="servoshape",
@@ -181,6 +182,31 @@ def main(argv: list[str] | None = None) -> int:
             return _commit(files) if code == 0 else code  # a failed command leaves no file
     except KeyboardInterrupt as exc:  # a signal that arrived outside the command
         return _interrupt_code(exc)
+
+
+def run() -> NoReturn:
+    """The ``servoshape`` console script: run :func:`main` and end the process with its code.
+
+    A command ended by SIGINT / SIGTERM (130 / 143) ends the process at once
+    (``os._exit``, after flushing stdout, stderr and logging) instead of through the
+    interpreter's teardown of every imported module, which alone takes 0.3-0.9 s on a
+    loaded machine: a signal ends any command within 1 s.  Nothing is lost by it: the
+    one line is printed, an interrupted command has discarded its staged outputs,
+    and a sweep has stored its parts, released its lock and stopped its workers,
+    all before :func:`main` returns.  Other exit codes end the process normally.
+    """
+    code = main()
+    if code in (EXIT_INTERRUPTED, EXIT_TERMINATED):
+        import logging
+
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass  # a closed or broken stream: nothing more can be said
+        logging.shutdown()
+        os._exit(code)
+    sys.exit(code)
 
 
 def _commit(files: OutputSet) -> int:

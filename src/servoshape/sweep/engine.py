@@ -5,17 +5,19 @@
 writes the manifest and submits only the tasks not yet stored; each result
 is written as its own part the moment it arrives.
 
-**Interrupts.**  SIGINT (Ctrl-C) and SIGTERM stop a running sweep at once:
-results already stored stay (a part is never half written: writes are atomic
-and a signal that arrives during one waits for it), every task not yet
-finished is cancelled, results that workers had finished are stored for at
-most ``_DRAIN_S`` (1 s; the rest are recomputed by a resume), the cluster is
-shut down, and :class:`SweepInterrupted` (a ``KeyboardInterrupt``) is raised
-with the count of stored tasks; a resume finishes the sweep.  The worker processes of a local
-cluster ignore both signals (they are stopped by the client), so a Ctrl-C in
-a terminal prints no worker tracebacks.  A second signal while results are
-being stored stops at once (the store stays consistent: it is all-or-nothing
-per part).
+**Interrupts.**  SIGINT (Ctrl-C) and SIGTERM stop a running sweep at once
+(well within 1 s of the signal): results already stored stay (a part is never
+half written: writes are atomic and a signal that arrives during one waits for
+it), every task not yet finished is cancelled, results that workers had
+finished are stored for at most ``_DRAIN_S`` (0.2 s; the rest are recomputed
+by a resume), the worker processes of a local cluster are killed (they hold no
+part of the store: the client writes every part) and the client and cluster
+are closed with ``_CLOSE_S`` timeouts, and :class:`SweepInterrupted` (a
+``KeyboardInterrupt``) is raised with the count of stored tasks; a resume
+finishes the sweep.  The worker processes of a local cluster ignore both
+signals (they are stopped by the client), so a Ctrl-C in a terminal prints no
+worker tracebacks.  A second signal while results are being stored stops at
+once (the store stays consistent: it is all-or-nothing per part).
 """
 
 from __future__ import annotations
@@ -44,7 +46,9 @@ from .store import StorePlan, apply_plan, check_store_path, lock, plan_store, wr
 # ------------------------------------------------------------------ signals
 
 #: seconds a SIGINT / SIGTERM still spends storing results that workers had finished
-_DRAIN_S = 1.0
+_DRAIN_S = 0.2
+#: timeout (s) of closing the client and the cluster after a SIGINT / SIGTERM
+_CLOSE_S = 0.5
 
 
 class SweepInterrupted(KeyboardInterrupt):
@@ -509,7 +513,7 @@ def _run(
             # so this callback, registered first, restores the level last)
             dask_log = logging.getLogger("distributed")
             stack.callback(dask_log.setLevel, dask_log.level)
-            client, info["where"] = _connect(stack, sig, scheduler, n_workers, timeout)
+            client, info["where"], cluster = _connect(stack, sig, scheduler, n_workers, timeout)
         with sig.deferred():
             info["moved"] = apply_plan(plan, cfg)
             info["notes"] = plan.notes
@@ -523,17 +527,57 @@ def _run(
                     record(_execute(kind, t, plan.digest))
                     bar.advance(job)
             else:
-                _run_dask(
-                    client,
-                    kind,
-                    todo,
-                    plan.digest,
-                    record,
-                    sig,
-                    counts,
-                    bar.advance,
-                    job,
-                )
+                try:
+                    _run_dask(
+                        client,
+                        kind,
+                        todo,
+                        plan.digest,
+                        record,
+                        sig,
+                        counts,
+                        bar.advance,
+                        job,
+                    )
+                except _Stop:
+                    _shut_down(client, cluster)  # at once, before the stack closes them
+                    raise
+
+
+def _shut_down(client: Any, cluster: Any | None) -> None:
+    """End an interrupted sweep's dask side at once (the store is not touched).
+
+    The nannies of a local cluster are closed with their worker processes
+    killed (a graceful close waits for each nanny's timeouts, seconds in all;
+    a worker holds no part of the store, the client writes every part), then
+    the client and the cluster are closed with ``_CLOSE_S`` timeouts; the exit
+    stack's closes that follow are no-ops.
+    """
+    if cluster is not None:
+        nannies = list((getattr(cluster, "workers", None) or {}).values())
+        with contextlib.suppress(Exception):
+            cluster.sync(_kill_workers, nannies, callback_timeout=2 * _CLOSE_S)
+    with contextlib.suppress(Exception):
+        client.close(timeout=_CLOSE_S)
+    if cluster is not None:
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=_CLOSE_S)
+
+
+async def _kill_workers(nannies: list[Any]) -> None:
+    """Close ``nannies`` and kill their worker processes (on the cluster's event loop)."""
+    import asyncio
+
+    closes = [asyncio.ensure_future(n.close(timeout=_CLOSE_S)) for n in nannies]
+    await asyncio.sleep(0)  # each close has marked its nanny closing: no restart of a killed worker
+    kill = getattr(signal, "SIGKILL", signal.SIGTERM)
+    for n in nannies:
+        pid = getattr(n, "pid", None)
+        if isinstance(pid, int) and pid > 0 and pid != os.getpid():
+            with contextlib.suppress(OSError):
+                os.kill(pid, kill)
+    if closes:
+        await asyncio.wait(closes, timeout=2 * _CLOSE_S)
 
 
 def _connect(
@@ -542,8 +586,9 @@ def _connect(
     scheduler: str | None,
     n_workers: int,
     timeout: float,
-) -> tuple[Any, str]:
-    """Start a local cluster or connect to ``scheduler``; (client, description)."""
+) -> tuple[Any, str, Any | None]:
+    """Start a local cluster or connect to ``scheduler``; (client, description, local
+    cluster or ``None``)."""
     try:
         import distributed
     except ImportError as exc:
@@ -568,7 +613,7 @@ def _connect(
                 )
             )
             client = stack.enter_context(dist.Client(cluster))
-        return client, f"local:{n_workers}"
+        return client, f"local:{n_workers}", cluster
     sched_file = Path(scheduler)
     try:
         if sched_file.suffix == ".json":
@@ -592,7 +637,7 @@ def _connect(
         )
         raise ParameterError(msg) from exc
     stack.enter_context(client)
-    return client, str(getattr(client.scheduler, "address", scheduler))
+    return client, str(getattr(client.scheduler, "address", scheduler)), None
 
 
 def _run_dask(
