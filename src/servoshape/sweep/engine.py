@@ -9,7 +9,7 @@ is written as its own part the moment it arrives.
 (well within 1 s of the signal): results already stored stay (a part is never
 half written: writes are atomic and a signal that arrives during one waits for
 it), every task not yet finished is cancelled, results that workers had
-finished are stored for at most ``_DRAIN_S`` (0.2 s; the rest are recomputed
+finished are stored for at most ``_DRAIN_S`` (0.1 s; the rest are recomputed
 by a resume), the worker processes of a local cluster are killed (they hold no
 part of the store: the client writes every part) and the client and cluster
 are closed with ``_CLOSE_S`` timeouts, and :class:`SweepInterrupted` (a
@@ -46,7 +46,7 @@ from .store import StorePlan, apply_plan, check_store_path, lock, plan_store, wr
 # ------------------------------------------------------------------ signals
 
 #: seconds a SIGINT / SIGTERM still spends storing results that workers had finished
-_DRAIN_S = 0.2
+_DRAIN_S = 0.1
 #: timeout (s) of closing the client and the cluster after a SIGINT / SIGTERM
 _CLOSE_S = 0.5
 
