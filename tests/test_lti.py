@@ -272,12 +272,10 @@ def test_feedback_matches_python_control(seed: int) -> None:
     ours = feedback(G, K)
     ref = control.feedback(G.to_control() * K.to_control(), 1)
     f = np.array([1.0, 30.0, 170.0, 420.0])
+    # magnitude and phase: the response's `.complex` is python-control >= 0.10.2 only
+    mag, phase, _ = control.frequency_response(ref, 2 * np.pi * f)
     # both are exact state-space algebra on well-conditioned random models
-    assert_allclose(
-        ours.freqresp(f)[:, 0, 0],
-        control.frequency_response(ref, 2 * np.pi * f).complex,
-        rtol=1e-8,
-    )
+    assert_allclose(ours.freqresp(f)[:, 0, 0], mag * np.exp(1j * phase), rtol=1e-8)
 
 
 def test_interconnect_refuses_an_ill_posed_loop() -> None:

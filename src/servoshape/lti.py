@@ -330,8 +330,8 @@ class DiscreteModel:
         Examples
         --------
         >>> G = DiscreteModel([[0.5]], [[0.5]], [[1.0]], [[0.0]], dt=1.0)
-        >>> G.freqresp([0.0])[0, 0, 0]
-        np.complex128(1+0j)
+        >>> complex(G.freqresp([0.0])[0, 0, 0])
+        (1+0j)
         """
         f = np.atleast_1d(check_finite("freq", freq)).astype(float)
         z = np.exp(2j * np.pi * f * self.dt)

@@ -892,7 +892,7 @@ def _cutting_planes(
         rows.add(viol, R, rot, tol)
     msg = (
         f"optimise_q: the cutting planes did not settle in the rounds left "
-        f"(largest violation {float(np.max(viol, initial=np.inf)):.3g}); raise max_rounds"
+        f"(largest violation {float(np.max(viol, initial=-np.inf)):.3g}); raise max_rounds"
     )
     raise SolverError(msg)
 
