@@ -353,3 +353,33 @@ def test_boettcher2012_77_tracks_minimal_over_every_horizon() -> None:
     assert res.k_star_minimal is True
     assert res.settle_samples is not None
     assert res.settle_samples <= 27
+
+
+def test_unproven_search_finds_the_proven_k_star_and_says_so() -> None:
+    """prove_minimal=False takes the claims' k*: the same k* here, minimality not claimed
+    for the horizon (the independent LP confirms k* - 1 is infeasible at that N, M)."""
+    loop = _loop(1.0, 0.02, 0.2)
+    kw = {"u_max": 1.0, "horizon": 70, "control_horizon": 25, "objective": "feasible"}
+    proven = seek(loop, 10.0, 0.1, **kw)  # type: ignore[arg-type]
+    quick = seek(loop, 10.0, 0.1, prove_minimal=False, **kw)  # type: ignore[arg-type]
+    assert quick.k_star == proven.k_star == _independent_kmin(loop, 10.0, 0.1, 1.0, 70, 25)
+    assert proven.minimal_for_horizon is True
+    assert quick.minimal_for_horizon is False
+
+
+def test_many_models_take_the_nominal_models_bound() -> None:
+    """Above six models the horizon-free bound is the nominal model's: valid (the models
+    include it), named in the formulation, and no growth is spent chasing it."""
+    from servoshape.seek.problem import _BOUND_MAX_MODELS, k_star_bound
+
+    loops = [_loop(g, 0.02, 0.2) for g in np.linspace(0.95, 1.05, _BOUND_MAX_MODELS + 1)]
+    nominal = k_star_bound(loops[0], 10.0, 0.1, u_max=1.0, window=60)
+    many = k_star_bound(loops[0], 10.0, 0.1, u_max=1.0, window=60, models=loops[1:])
+    assert many.k == nominal.k
+    assert many.formulation == f"{nominal.formulation}, nominal model"
+    res = seek(loops[0], 10.0, 0.1, u_max=1.0, models=loops[1:], objective="feasible")
+    assert res.feasible
+    assert res.k_star_bound is not None
+    assert res.k_star >= res.k_star_bound
+    for y in np.asarray(res.model_y):  # every model settles by k*
+        assert np.all(np.abs(y[res.k_star :] - 10.0) <= 0.1 * (1 + 1e-6))
