@@ -1,11 +1,12 @@
 """Shared fixtures: a non-interactive matplotlib backend, seeded RNGs, a loop model file,
-dask's default ports held by "another cluster"."""
+dask's default ports held by "another cluster", SIGINT's default handler."""
 
 from __future__ import annotations
 
 import errno
 import json
 import os
+import signal
 import socket
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,6 +15,13 @@ import numpy as np
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+# A suite started in the background of a non-interactive shell inherits SIGINT ignored
+# (POSIX: asynchronous commands), and so would every process it starts; the interrupt
+# tests send SIGINT to such processes, so Python's own handler goes back in (exec turns
+# it into the default action, on which a child Python installs its KeyboardInterrupt).
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture
