@@ -251,12 +251,14 @@ def main(argv: list[str] | None = None) -> int:
         "Closed-loop seek (Boettcher 2012)",
         rows,
         "python benchmarks/seek.py",
-        notes=f"Loop: {which}.  Machine shared with other jobs: times are noisy.  Table k* "
-        "is the minimum for the table's one (N, M) (M grown from 100 until it covers "
-        "1.3 k*_max + 20); a longer M can only lower it.  Certified: k*-1 excluded by a "
-        "numpy-checked dual bound of the reach LP (for |r| <= 1e6 x the longest length).  "
-        "Before this change the same table took 377 s with no length certified "
-        "(per-length DAQP searches, horizons grown per length).",
+        notes=f"Loop: {which}.  Machine shared with other jobs (load average "
+        f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the end): times are noisy, "
+        "the ratios are of one run.  Table k* is minimal over every horizon: the first scan "
+        "(M grown from 100 until it covers 1.3 k*_max + 20), then the rows above their "
+        "horizon-free bound tested at k = bound with M doubled (one fixed-k sparse reach LP "
+        "per distinct k).  Certified: k*-1 excluded by a numpy-checked dual bound of the "
+        "reach LP, or k* = the bound.  The 10-track seek and zhou2005 also compute that "
+        "bound (zhou2005: M grown to meet it).",
     )
     print(json.dumps(res, default=float) if a.json else res)
     return 0
