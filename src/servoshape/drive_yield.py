@@ -244,7 +244,8 @@ def line_seek(
     n_verify : int
         Fresh drives per verification (>= 1).
     seed : int
-        Seed of the verification draw; the design draws use ``seed + 1000 * round + 1``.
+        Round ``r`` (from 0) is verified on drives drawn with ``seed + 1000 r``; the
+        first scenario drives are drawn with ``seed + 1``.
     required_yield : float
         Fraction of fresh drives that must settle by ``k* + 1``, in ``(0, 1]``.
     max_rounds : int
