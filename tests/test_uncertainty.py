@@ -364,7 +364,9 @@ def test_seek_yield_counts_drives_that_miss_and_needs_a_set() -> None:
     res = plant_seek_setup(line).run(10.0, 0.05)
     y = seek_yield(line, res, 10.0, 0.05, n=40, seed=0)
     assert y.by_k_star < 1.0
-    assert y.by_k_star == pytest.approx(np.mean(y.settle <= res.k_star))
+    # a drive counts when it settles by k* with its input inside u_max
+    assert y.by_k_star == pytest.approx(np.mean((y.settle <= res.k_star) & ~y.over))
+    assert y.u_violations == int(np.sum(y.over))
     assert y.to_dict()["n_drives"] == 40
     with pytest.raises(ParameterError, match="declares no uncertainty set"):
         seek_yield(dataclasses.replace(line, uncertainty=None), res, 10.0, 0.05, n=5)

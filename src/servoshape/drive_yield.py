@@ -61,13 +61,17 @@ class SeekYield:
         Each drive's settle sample (:data:`~servoshape.metrics.NEVER` if it
         never settles in ``samples``).
     by_k_star, by_k_star_plus_1 : float
-        Fraction of the drives settled by ``k*`` and by ``k* + 1``.
+        Fraction of the drives settled by ``k*`` and by ``k* + 1`` with their
+        plant input inside ``+-u_max`` (a drive over the limit counts as a
+        miss: its amplifier would clip the designed input).
     u_violations : int
         Drives whose plant input leaves ``+-u_max`` (0 without a limit).
     samples : int
         Length of each simulation.
     claim : str
         ``"settles by k* = K on X % of N drawn drives"``.
+    over : ndarray of bool, shape (n_drives,)
+        The drives whose plant input left ``+-u_max``.
     """
 
     n_drives: int
@@ -79,6 +83,7 @@ class SeekYield:
     u_violations: int
     samples: int
     claim: str
+    over: Array = field(repr=False, default_factory=lambda: np.zeros(0, dtype=bool))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary (median and worst settle instead of every drive)."""
@@ -331,7 +336,7 @@ def line_seek(
             break
         # the worst drives this design failed on become scenarios (a cutting-plane step:
         # few but active rows, so the robust LP stays small)
-        miss = np.flatnonzero(verified.settle > verified.k_star + 1)
+        miss = np.flatnonzero((verified.settle > verified.k_star + 1) | verified.over)
         worst = miss[np.argsort(-verified.settle[miss], kind="stable")][:_ADD_PER_ROUND]
         pool = pool + [fresh[i] for i in worst]
     assert verified is not None
@@ -357,9 +362,11 @@ def _verify(
     length = int(max(getattr(res, "verify_samples", 0) or 0, 10 * R.shape[0], 2000))
     settle, bad = play_on_loops(loops, R, target, band, length, u_max=u_max)
     k = int(res.k_star)
-    frac, frac1 = float(np.mean(settle <= k)), float(np.mean(settle <= k + 1))
+    frac, frac1 = float(np.mean((settle <= k) & ~bad)), float(np.mean((settle <= k + 1) & ~bad))
     claim = f"settles by k* = {k} on {100 * frac:.1f} % of {len(loops)} drawn drives"
-    return SeekYield(len(loops), seed, k, settle, frac, frac1, int(np.sum(bad)), length, claim)
+    return SeekYield(
+        len(loops), seed, k, settle, frac, frac1, int(np.sum(bad)), length, claim, over=bad
+    )
 
 
 def _check_band(settle_band: float) -> None:
