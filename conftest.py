@@ -10,6 +10,8 @@ from __future__ import annotations
 import importlib.util
 import os
 
+import pytest
+
 # one BLAS thread per process: the suite runs on pytest-xdist workers (one per core), and a
 # BLAS pool per worker on top oversubscribes the cores (the small dense products here gain
 # nothing from it).  Set before anything imports numpy; the workers inherit it.
@@ -29,6 +31,23 @@ _DOCTEST_NEEDS = {
     "servoshape.seek.solvers.conic.sdp_cvxpy": ("cvxpy", "conic"),
     "servoshape.sweep.engine.run_sweep": ("pyarrow", "sweep"),
 }
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_cmdline_main(config: pytest.Config) -> None:
+    """One pytest-xdist worker per core (a file per worker) when xdist is installed.
+
+    Not in ``addopts``: without the plugin (``pip install -e .`` and a bare
+    pytest) ``-n`` would be an unknown option; here the suite then runs in one
+    process.  An explicit ``-n N`` (``-n 0``: one process) wins.
+    """
+    if hasattr(config, "workerinput"):  # an xdist worker: it runs tests, it starts none
+        return
+    opt = config.option
+    if config.pluginmanager.hasplugin("xdist") and getattr(opt, "numprocesses", 0) is None:
+        opt.numprocesses = "auto"
+        if getattr(opt, "dist", "no") == "no":
+            opt.dist = "loadfile"
 
 
 def pytest_collection_modifyitems(config: object, items: list[object]) -> None:

@@ -23,9 +23,11 @@ pytest.importorskip("distributed")
 
 PY = sys.executable
 _MAIN = "from servoshape.cli import run; run()"  # the console script's entry point
-# a signal ends `servoshape sweep` within this many seconds (wall time from the signal to
-# the process's exit; about 0.1-0.4 s on a loaded 2-core machine, the bound is the promise)
-_EXIT_S = 1.0
+# a signal ends `servoshape sweep` within 1 s (wall time from the signal to the exit: about
+# 0.1-0.6 s at load 4 on 2 cores).  Wall time depends on the machine's load, so the test's
+# bound is 3 s: it still catches the 5-7 s of a graceful cluster close, and passes on a
+# machine busier than the one measured.
+_EXIT_S = 3.0
 
 
 def _write(path: Path, text: str) -> Path:
