@@ -1305,7 +1305,7 @@ def scenario_q(
     >>> pq.fraction_stable, pq.fraction_meeting
     (1.0, 1.0)
     """
-    from .loopshape import _PESModel
+    from .loopshape.kernel import PESModel as _PESModel
     from .qopt import _loop_parts, optimise_q
 
     goal = float(check_finite("goal_three_sigma", goal_three_sigma))

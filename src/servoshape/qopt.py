@@ -73,17 +73,8 @@ from .errors import (
     UnstableError,
     check_finite,
 )
-from .loopshape import (
-    AddOnLoop,
-    FixedZeros,
-    InverseModel,
-    _check_psd,
-    _fir_model,
-    _fixed_part,
-    _PESModel,
-    mv_bound_from_psd,
-    parse_b0,
-)
+from .loopshape import AddOnLoop, FixedZeros, InverseModel, mv_bound_from_psd, parse_b0
+from .loopshape.kernel import PESModel, check_psd, fir_model, fixed_part
 from .lti import DiscreteModel, delay_line, interconnect
 
 Array = np.ndarray
@@ -521,7 +512,7 @@ def achievable_bound(base: AddOnLoop, inverse: InverseModel, baseline_psd: Any) 
     >>> bool(abs(b - mv_bound_from_psd(psd, 2).variance) < 1e-9)
     True
     """
-    psd = _check_psd(baseline_psd)
+    psd = check_psd(baseline_psd)
     N = psd.size
     fs = 1.0 / base.plant.dt
     f = np.arange(N) * fs / N
@@ -1167,9 +1158,9 @@ def optimise_q(
         msg = "objective='worst' needs at least one plant variant (the worst is over plants)"
         raise ParameterError(msg)
     fz = b0 if isinstance(b0, FixedZeros) else parse_b0(b0, fs)
-    psd = _check_psd(baseline_psd)
+    psd = check_psd(baseline_psd)
     N = psd.size
-    pes = _PESModel(base, inverse, psd)
+    pes = PESModel(base, inverse, psd)
     nfreq = pes.f.size
     check_bytes(
         "baseline_psd", 16.0 * nfreq * (nb + 3 * len(plants) + 2) * 3, what="the design grid"
@@ -1346,8 +1337,8 @@ def optimise_q(
         return bool(nom < 1.0 and np.all(rad < 1.0))
 
     bm = _basis_model(nf_, pp, dt)
-    fir0 = _fir_model(fz.poly, dt)
-    fixed = _siso(_fixed_part(base.plant, base.controller, inverse), dt)
+    fir0 = fir_model(fz.poly, dt)
+    fixed = _siso(fixed_part(base.plant, base.controller, inverse), dt)
 
     def realise(
         y: Array,
