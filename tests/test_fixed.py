@@ -55,15 +55,20 @@ def test_c_literal(v, kind, text):
 
 def test_one_definition_in_export_and_firmware():
     """No module but _fixed defines a shift search or a C float formatter."""
-    for name in ("export.py", "firmware.py"):
-        tree = ast.parse((SRC / name).read_text(encoding="utf-8"))
-        defs = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
-        assert not defs & {"_shift_for", "_shift_for_int16", "_int_shift", "_c_float", "_c_real"}
-        imports = [
-            a.name
-            for n in ast.walk(tree)
-            if isinstance(n, ast.ImportFrom) and n.module == "_fixed"
-            for a in n.names
-        ]
-        assert "int_shift" in imports
-        assert "c_literal" in imports
+    # the firmware package (seek_table, addon, c_emit) counts as one user
+    for files in ([SRC / "export.py"], sorted((SRC / "firmware").glob("*.py"))):
+        assert files
+        imports = []
+        for path in files:
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            defs = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+            banned = {"_shift_for", "_shift_for_int16", "_int_shift", "_c_float", "_c_real"}
+            assert not defs & banned, path
+            imports += [
+                a.name
+                for n in ast.walk(tree)
+                if isinstance(n, ast.ImportFrom) and n.module == "_fixed"
+                for a in n.names
+            ]
+        assert "int_shift" in imports, files
+        assert "c_literal" in imports, files

@@ -17,13 +17,13 @@ from servoshape.plants import resolve_plant
 from servoshape.population import (
     PlantFamily,
     PopulationSeek,
-    _settle_chunk,
     discretize_many,
     scenario_epsilon,
     scenario_seek,
     settle_samples,
     simulate_batch,
 )
+from servoshape.population.verify import _settle_chunk
 from servoshape.sim import simulate
 
 
@@ -215,7 +215,7 @@ def test_population_bound_is_below_every_tuple_design() -> None:
 @pytest.mark.slow
 def test_dask_verification_matches_in_process(dask_default_ports_held: tuple[int, ...]) -> None:
     """Same verdicts on a local dask cluster, while dask's default ports are taken."""
-    from servoshape.population import _settle_chunk, _verify_dask
+    from servoshape.population.verify import _verify_dask
 
     for port in dask_default_ports_held:  # the condition holds: a second bind is refused
         with socket.socket() as s, pytest.raises(OSError, match="in use"):
