@@ -290,3 +290,56 @@ def test_json_and_header_say_the_same_table(
     assert array("minimal") == [float(m) for m in out["minimal"]]  # type: ignore[union-attr]
     M = int(re.search(r"(\d+) reference samples", text).group(1))  # type: ignore[union-attr]
     assert M == out["control_horizon"] == max(out["control_horizons"])  # type: ignore[arg-type]
+
+
+def _dlsim_settle(loop: ClosedLoop, R: np.ndarray, target: float, eps: float) -> int:
+    """Settle sample of ``R`` (then the residual reference) by scipy's dlsim, not sim.py."""
+    from scipy.signal import dlsim
+
+    m = loop.model
+    U = np.vstack([R, np.tile(loop.residual(target), (600, 1))])
+    _, y, _ = dlsim((m.A, m.B, m.C, m.D, float(m.dt)), U)
+    out = np.abs(y[:, 0] - target) > eps * (1 + 1e-9)
+    bad = np.flatnonzero(out)
+    return 0 if not bad.size else int(bad[-1]) + 1
+
+
+def test_robust_table_settles_every_variant_by_its_k_star(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """--robust: every row designed for every variant in the tightened band; each row's
+    stored reference, simulated independently on each variant, settles by k* in the band."""
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    dest = tmp_path / "robust.npz"
+    args = ["--plant", str(EXAMPLE_DRIVE), "--lengths", "2,8", "--control-horizon", "60"]
+    nominal = _json(args, capsys)
+    out = _json([*args, "--robust", "--tighten", "0.2", "--out", str(dest)], capsys)
+    rb = out["robust"]
+    assert isinstance(rb, dict)
+    assert rb["models"] == 3
+    assert_allclose(rb["design_band"], 0.8 * rb["settle_band"], rtol=1e-12)
+    ks = np.array(out["k_star"])
+    assert np.all(ks >= np.array(nominal["k_star"]))
+    loops = plant_seek_setup(str(EXAMPLE_DRIVE), robust=True).loops
+    eps = float(rb["settle_band"])
+    with np.load(dest) as z:
+        r = np.stack([z["r1"], z["r2"]], axis=2)  # the example drive: set point + feed-forward
+        for i, t in enumerate(out["lengths"]):  # type: ignore[arg-type]
+            for lp in loops:
+                assert _dlsim_settle(lp, r[i], float(t), eps) <= ks[i], (t, lp)
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (["--robust"], "--robust needs --plant"),
+        (["--tighten", "1.5"], "--tighten must be a fraction"),
+    ],
+)
+def test_robust_bad_input(
+    args: list[str], match: str, loop_model_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    base = ["--model", str(loop_model_file), "--lengths", "1", "--settle-band", "0.1"]
+    assert main(["seek-table", *base, *args]) == 2
+    assert match in capsys.readouterr().err

@@ -298,3 +298,47 @@ def test_a_certified_k_star_does_not_depend_on_the_other_lengths() -> None:
         assert tab.minimal[i], (L, tab.k_star.tolist(), tab.k_star_bound.tolist())
         got[tuple(L)] = int(tab.k_star[i])
     assert len(set(got.values())) == 1, got
+
+
+def _variant(gain: float) -> ClosedLoop:
+    """:func:`_loop` with the plant gain scaled (a drive of the same line)."""
+    A = np.array([[1.0, 1.0, 0.5], [0.0, 1.0, 1.0], [0.0, 0.0, 0.0]])
+    G = DiscreteModel(A, [[0.0], [0.0], [gain]], [[1.0, 0.0, 0.0]], [[0.0]], 1.0)
+    C = DiscreteModel([[0.0]], [[1.0]], [[-0.2]], [[0.22]], 1.0)
+    return ClosedLoop.from_plant(G, C, references="r1")
+
+
+@pytest.mark.parametrize("gains", [(1.15,), (0.9, 1.2)])
+def test_robust_table_settles_every_model_and_matches_the_robust_seek(
+    gains: tuple[float, ...],
+) -> None:
+    """models=: one reference per row settles every model by k*; k* = seek(models=...)'s."""
+    loop, others = _loop(), [_variant(g) for g in gains]
+    lengths = [1.0, 3.0, 8.0, 20.0]
+    tab = seek_table(loop, lengths, 0.1, control_horizon=30, energy=False, models=others, **OPTS)
+    nominal = seek_table(loop, lengths, 0.1, control_horizon=30, energy=False, **OPTS)
+    assert tab.models == 1 + len(gains)
+    assert np.all(tab.k_star >= nominal.k_star)  # a joint design never settles sooner
+    assert np.any(tab.k_star > nominal.k_star)  # the variants cost samples here
+    for i, t in enumerate(lengths):
+        k = int(tab.k_star[i])
+        R = np.vstack([tab.r[i], np.tile(loop.residual(t), (300, 1))])
+        for lp in (loop, *others):
+            sim = lp.simulate(R)
+            assert np.max(np.abs(sim["y"][k:, 0] - t)) <= 0.1 + 1e-6, (t, lp)
+            assert np.max(np.abs(sim["u"][:, 0])) <= 1.0 + 1e-6
+        ref = seek(
+            loop, t, 0.1, horizon=int(tab.horizons[i]),
+            control_horizon=int(tab.control_horizons[i]), objective="feasible",
+            solver="highs", models=others, **OPTS,  # type: ignore[arg-type]
+        )  # fmt: skip
+        assert ref.k_star == k, t
+        # the joint horizon-free bound (one relaxation of every model) certifies the row
+        assert tab.k_star_bound[i] <= k
+        assert tab.k_star_minimal[i] is bool(tab.k_star_bound[i] == k)
+    assert tab.minimal_for_horizon.all()
+
+
+def test_robust_table_is_dense_only() -> None:
+    with pytest.raises(ParameterError, match="several models"):
+        seek_table(_loop(), [1.0], 0.1, formulation="sparse", models=[_variant(1.1)], **OPTS)  # type: ignore[arg-type]

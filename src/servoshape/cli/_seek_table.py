@@ -163,6 +163,18 @@ def seek_table_command(
         ),
     ] = None,
     variant: Annotated[int, typer.Option("--variant", help="Plant variant.")] = 0,
+    robust: Annotated[
+        bool,
+        typer.Option(
+            "--robust",
+            help="Design every row for every plant variant at once, in the band tightened "
+            "by --tighten (the margin for drives the variants do not describe).",
+        ),
+    ] = False,
+    tighten: Annotated[
+        float,
+        typer.Option("--tighten", help="Band fraction kept as margin by --robust, [0, 1)."),
+    ] = 0.2,
     prefix: Annotated[
         str | None,
         typer.Option("--prefix", help="C identifier prefix (default: from the plant/model name)."),
@@ -195,6 +207,13 @@ def seek_table_command(
         raise ParameterError(msg)
     L = parse_lengths(p["lengths"])
     _check_out(p["out"])
+    robust = bool(p["robust"])
+    if robust and p["plant"] is None:
+        msg = "seek-table: --robust needs --plant (it designs for every variant of the plant)"
+        raise ParameterError(msg)
+    if not (isinstance(p["tighten"], float | int) and 0.0 <= p["tighten"] < 1.0):
+        msg = f"--tighten must be a fraction in [0, 1) of the settle band; got {p['tighten']!r}"
+        raise ParameterError(msg)
     limits: dict[str, Any] = {}
     others: list[Any] = []
     unit_name = p["units"]
@@ -208,7 +227,7 @@ def seek_table_command(
             r_max=p["r_max"],
             dr_max=p["dr_max"],
             settle_band=p["settle_band"],
-            robust=p["out"] is not None,
+            robust=robust or p["out"] is not None,
         )
         loop = ps.loops[0]
         others = list(ps.loops[1:])  # verify the exported table on every variant
@@ -242,21 +261,26 @@ def seek_table_command(
         "r_max": limits.get("r_max", p["r_max"]),
         "dr_max": limits.get("dr_max", p["dr_max"]),
     }
+    # --robust: one reference per row for every variant, designed in the tightened band
+    # and verified in the full one (on every variant, below)
+    eps_design = float(eps) * (1.0 - float(p["tighten"])) if robust else float(eps)
+    if robust and others:
+        opts["models"] = others
     header = p["out"] is not None and Path(p["out"]).suffix.lower() == ".h"
     check: SeekTableCheck | None = None
     failure = ""
     if header:
         try:
             ideal, check, tab = firmware_seek_table(
-                loop, L, eps, loops=others, scaling=p["scaling"], **opts
+                loop, L, eps, loops=others, scaling=p["scaling"], design_band=eps_design, **opts
             )
         except InfeasibleError as exc:  # an infeasible row or int16 too coarse
-            tab = seek_table(loop, L, eps, **opts)
+            tab = seek_table(loop, L, eps_design, **opts)
             ideal, failure = tab, str(exc)
     else:
-        tab = seek_table(loop, L, eps, **opts)
+        tab = seek_table(loop, L, eps_design, **opts)
         ideal = tab
-        if p["out"] is not None and tab.feasible_count == tab.lengths.size:
+        if (p["out"] is not None or robust) and tab.feasible_count == tab.lengths.size:
             check = verify_seek_table(tab, [loop, *others], eps, u_max=u_max_v)
     dt = float(loop.model.dt)
     feasible = ideal.feasible_count
@@ -265,12 +289,29 @@ def seek_table_command(
         i = int(np.flatnonzero(ideal.k_star == NEVER)[0])
         failure = failure or (
             f"seek-table: row {i} (length {ideal.lengths[i]:g}) does not settle within "
-            f"±{eps:g} inside the horizon M = {ideal.control_horizon}, N = "
+            f"±{eps_design:g}{' on every variant' if robust else ''} inside the horizon "
+            f"M = {ideal.control_horizon}, N = "
             f"{ideal.horizon} ({n - feasible}/{n} rows infeasible); widen --settle-band, relax "
             "the limits or pass a longer --control-horizon/--horizon"
         )
     if check is not None and header and not check.ok:
         failure = f"seek-table --out {p['out']}: {check.message}"
+    late = np.zeros(0, dtype=int)
+    if robust and check is not None and not failure:
+        # the claim: every row settles by its k* on every variant, in the full band
+        sf = np.asarray(check.settle_float)
+        kk = np.asarray((tab if header else ideal).k_star)
+        miss = (sf == NEVER) | (sf > kk[None, :])
+        late = np.flatnonzero(miss.any(axis=0))
+        if late.size:
+            i = int(late[0])
+            j = int(np.flatnonzero(miss[:, i])[0])
+            failure = (
+                f"seek-table --robust: row {i} (length {L[i]:g}) settles at "
+                f"{settle_json(sf[j, i])} on variant {j}, after its k* = {int(kk[i])} "
+                f"({late.size} row(s) late); pass a larger --tighten or a longer "
+                "--control-horizon"
+            )
     status = "ok" if not failure else ("infeasible" if feasible < n else "verification_failed")
     # the table the user gets: the exported (int16-guarded) one for a header, so the
     # JSON, the printed table and the header's arrays and metadata say the same k*, M, N
@@ -293,6 +334,20 @@ def seek_table_command(
         "lp_count": tab.lp_count,
         "out": None,
     }
+    if robust:
+        data["robust"] = {
+            "models": 1 + len(others),
+            "settle_band": float(eps),
+            "design_band": eps_design,
+            "tighten": float(p["tighten"]),
+            "claim": (
+                f"every row designed for the {1 + len(others)} variant(s) at once in "
+                f"±{eps_design:g}; verified by simulation on each in ±{float(eps):g}: "
+                f"{n - late.size}/{n} rows settle by k* on every variant"
+                if check is not None
+                else "not verified (infeasible rows)"
+            ),
+        }
     if check is not None:
         data["verification"] = check.to_dict()
         data["settle_float"] = settle_json(check.settle_float[0])
@@ -313,6 +368,9 @@ def seek_table_command(
         ):
             if value is not None:
                 meta[key] = float(value)
+        if robust:  # what the rows were designed for (the header says it beside k*)
+            meta["designed_for_models"] = 1 + len(others)
+            meta["design_band"] = eps_design
         export_seek_table(
             p["out"],
             check,

@@ -646,6 +646,7 @@ def firmware_seek_table(
     loops: Sequence[Any] = (),
     scaling: ScalingChoice = "auto",
     tolerance: int = 1,
+    design_band: float | None = None,
     **options: Any,
 ) -> tuple[Any, SeekTableCheck, Any]:
     """A seek table whose int16 form is verified: guard band, int16 scaling, simulation.
@@ -674,8 +675,14 @@ def firmware_seek_table(
         int16 scaling tried (auto: per array, then per row).
     tolerance : int
         Samples an int16 row may settle after its float row.
+    design_band : float, optional
+        The band the rows are designed for (default ``settle_band``): a
+        robust table keeps ``settle_band - design_band`` as margin for the
+        drives its models do not describe; the verification is always
+        against ``settle_band``.
     **options
-        Passed to :func:`servoshape.seek.seek_table` (limits, horizons, energy).
+        Passed to :func:`servoshape.seek.seek_table` (limits, horizons, energy,
+        ``models`` for a table designed on every variant).
 
     Returns
     -------
@@ -700,13 +707,17 @@ def firmware_seek_table(
     from ..seek import seek_table
 
     eps = float(settle_band)
-    ideal = seek_table(loop, lengths, eps, **options)
+    eb = eps if design_band is None else float(design_band)
+    if not 0.0 < eb <= eps:
+        msg = f"design_band must be in (0, settle_band = {eps:g}]; got {design_band!r}"
+        raise ParameterError(msg)
+    ideal = seek_table(loop, lengths, eb, **options)
     bad = np.flatnonzero(ideal.k_star == NEVER)
     if bad.size:
         i = int(bad[0])
         msg = (
             f"row {i} (length {ideal.lengths[i]:g}) is infeasible: no reference settles within "
-            f"+-{eps:g} inside the horizon M = {ideal.control_horizon}, N = {ideal.horizon}; "
+            f"+-{eb:g} inside the horizon M = {ideal.control_horizon}, N = {ideal.horizon}; "
             "widen the settle band, relax the limits or lengthen the horizon"
         )
         raise InfeasibleError(msg, suggestion="widen the settle band or lengthen the horizon")
@@ -735,19 +746,22 @@ def firmware_seek_table(
         ulim = _u_limit(options.get("u_max"))
         du_g = _u_rounding_effect(loop, ideal, base) if ulim is not None else 0.0
         bound = float(np.max(np.sum(2.0 ** (-base.r_shift - 1.0) * l1[None, :], axis=1)))
-        delta = min(max(delta, 1e-12 * eps), bound)
+        delta = min(max(delta, 1e-12 * eb), bound)
         for _ in range(_GUARD_STEPS):
-            if delta >= 0.5 * eps:
+            if delta >= 0.5 * eb:
                 break
             if ulim is not None and du_g > 0 and ulim[0] + du_g < 0 < ulim[1] - du_g:
                 opts["u_max"] = (ulim[0] + du_g, ulim[1] - du_g)
-            tab = seek_table(loop, lengths, eps - delta, **opts) if delta > 0 else ideal
+            # a design band inside the settle band already keeps a margin: the rounding
+            # takes its half of it first (the other half stays for the drives)
+            d = delta - 0.5 * (eps - eb)
+            tab = seek_table(loop, lengths, eb - d, **opts) if d > 0 else ideal
             bad = np.flatnonzero(tab.k_star == NEVER)
             if bad.size:
                 i = int(bad[0])
                 msg = (
                     f"row {i} (length {tab.lengths[i]:g}): infeasible with the int16 guard "
-                    f"band +-{eps - delta:g} (band {eps:g} - rounding effect {delta:.3g}); "
+                    f"band +-{eb - d:g} (band {eb:g} - rounding effect {delta:.3g}); "
                     "widen the band or lengthen the horizon"
                 )
                 raise InfeasibleError(msg)
@@ -755,13 +769,17 @@ def firmware_seek_table(
                 tab, [loop, *loops], eps, scaling=mode, tolerance=tolerance,
                 u_max=options.get("u_max"),
             )  # fmt: skip
-            late = np.flatnonzero(chk.settle_int16[0] > ideal.k_star + int(tolerance))
+            # the int16 rows settle within tolerance of the float design for the band
+            # (with a design band: of the guarded design, whose k* the header claims --
+            # the margin is the user's, the rounding's cost shows in k*)
+            ref_k = ideal.k_star if design_band is None else tab.k_star
+            late = np.flatnonzero(chk.settle_int16[0] > ref_k + int(tolerance))
             if chk.ok and late.size:
                 i = int(late[0])
                 msg = (
                     f"row {i} (length {chk.lengths[i]:g}): the int16 reference settles at "
                     f"sample {settle_json(chk.settle_int16[0, i])}, the float design at "
-                    f"{int(ideal.k_star[i])} (the guard band +-{eps - delta:.3g} for {mode} "
+                    f"{int(ideal.k_star[i])} (the guard band +-{eb - max(d, 0.0):.3g} for {mode} "
                     f"scaling costs more than {int(tolerance)} sample); widen the settle band "
                     "or bound the reference (r_max, dr_max)"
                 )

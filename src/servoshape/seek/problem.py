@@ -461,7 +461,12 @@ class _Problem:
                 state, x = self.fast.prove(lo, hi, clo, chi, self.x_bound(x_ref))
             if state == "unknown":
                 self.used_highs = True
-                state, x = self.lp.solve(lo, hi, clo, chi, cold=True)
+                # the condensed rows are dense: a cold simplex there can stall on degenerate
+                # vertices or end in a solve error (the example drive's 3-variant bound LP,
+                # 780 x 262: 3.3 s, no answer) where the interior point (then crossover,
+                # the point checked) decides in ~20 iterations; the simplex is the fallback
+                res = self.lp.solve(lo, hi, clo, chi, ladder=("ipm", "cold"))
+                state, x = res.state, res.x
         if log:
             self.trace.append((k, state))
         self.progress.tick(f"k*={k}: {state} (M={self.M}, N={self.N})")
@@ -476,7 +481,12 @@ class _Problem:
             state, x = self.fast.prove(lo, hi, clo, chi, self.x_bound(x_ref), x_ref)
             if state == "unknown":
                 self.used_highs = True
-                state, x = self.lp.solve(lo, hi, clo, chi, cold=True)
+                # the condensed rows are dense: a cold simplex there can stall on degenerate
+                # vertices or end in a solve error (the example drive's 3-variant bound LP,
+                # 780 x 262: 3.3 s, no answer) where the interior point (then crossover,
+                # the point checked) decides in ~20 iterations; the simplex is the fallback
+                res = self.lp.solve(lo, hi, clo, chi, ladder=("ipm", "cold"))
+                state, x = res.state, res.x
         self.trace.append((k, state))
         self.progress.tick(f"proving k*={k}: {state} (M={self.M}, N={self.N})")
         return state, x

@@ -41,6 +41,7 @@ __all__ = ["SeekTable", "seek_table"]
 
 import math
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -131,6 +132,9 @@ class SeekTable:
         design); -1 for the row's own design.
     bound_window : int
         Samples the bounds' relaxed problem constrains.
+    models : int
+        Loops every row was designed to settle (1: the nominal loop only;
+        more: the robust table of ``seek_table(models=...)``).
     """
 
     lengths: Array
@@ -156,6 +160,7 @@ class SeekTable:
     minimal_for_horizon: Array = field(default_factory=lambda: np.zeros(0, dtype=bool))
     scaled_from: Array = field(default_factory=lambda: np.zeros(0, dtype=int))
     bound_window: int = 0
+    models: int = 1
 
     @property
     def feasible_count(self) -> int:
@@ -557,6 +562,7 @@ def seek_table(
     margin: int = 20,
     smoothing: float = SMOOTHING,
     formulation: str = "auto",
+    models: Sequence[ClosedLoop] = (),
     **limits: Any,
 ) -> SeekTable:
     """Minimum-time seeks for every length from the reach LPs of one problem.
@@ -620,7 +626,13 @@ def seek_table(
         fixed ``control_horizon > 360`` -- when the loop and limits allow the
         sparse form (:func:`~servoshape.seek.sparse.sparse_supported`),
         else dense.  Sparse lengths carry no QP (``energy`` NaN; the
-        reference is the LP point).
+        reference is the LP point).  With ``models`` the table is dense.
+    models : sequence of ClosedLoop
+        More loops (plant variants, drawn drives) that every row must settle
+        as well: one reference per length designed for all of them at once
+        (the robust table; ``k*`` is the joint minimum, its bound the largest
+        of the models' own bounds).  Each needs the references and output
+        of ``loop``.
     **limits
         ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights``, ``y_bounds``
         as in :func:`seek`.
@@ -650,19 +662,20 @@ def seek_table(
 
     with threadpool_limits(limits=1, user_api="blas"):
         t0 = time.perf_counter()
+        others = list(models)
         tab = _seek_table(
             loop, lengths, settle_band, horizon, control_horizon, energy, solver, grow, margin,
-            smoothing, formulation, limits,
+            smoothing, formulation, limits, others,
         )  # fmt: skip
-        tab = _bounded(_monotone(tab, limits), loop, float(settle_band), limits)
+        tab = _bounded(_monotone(tab, limits), [loop, *others], float(settle_band), limits)
         if grow is None:
             grow = control_horizon is None
         if grow:
             tab = _grown(
                 tab, loop, float(settle_band), energy, solver, margin, smoothing, formulation,
-                limits,
+                limits, others,
             )  # fmt: skip
-        return replace(tab, solve_ms=(time.perf_counter() - t0) * 1e3)
+        return replace(tab, solve_ms=(time.perf_counter() - t0) * 1e3, models=1 + len(others))
 
 
 def _with_rows(
@@ -792,7 +805,7 @@ def _monotone(tab: SeekTable, limits: dict[str, Any]) -> SeekTable:
 
 def _bounded(
     tab: SeekTable,
-    loop: ClosedLoop,
+    loops: list[ClosedLoop],
     eps: float,
     limits: dict[str, Any],
     prior: Array | None = None,
@@ -803,8 +816,11 @@ def _bounded(
     of the largest feasible ``k*``; a longer window only tightens a bound),
     on the sparse reach LP with the length as a variable when it poses the
     loop (one reach per ``k*`` serves every length), else the dense
-    relaxation per length.  ``prior``: bounds proven before (kept where
-    larger; the window reported is then the larger of the two).
+    relaxation per length (with several loops, a robust table: the
+    relaxation of all of them at once, see
+    :func:`~servoshape.seek.problem._k_bound`).  ``prior``: bounds proven
+    before (kept where larger; the window reported is then the larger of the
+    two).
     """
     from .problem import _k_bound, bound_window
     from .sparse import SparseReachLP, SparseScan, sparse_supported
@@ -816,12 +832,12 @@ def _bounded(
     bound = np.zeros(n, dtype=int)
     L = tab.lengths
     plain = all(limits.get(k) is None for k in ("r_max", "dr_max", "y_bounds"))
-    if plain and sparse_supported(loop, {}) is None and n:
+    get = limits.get
+    if len(loops) == 1 and plain and sparse_supported(loops[0], {}) is None and n:
         T = float(np.max(np.abs(L))) or 1.0
         scan = SparseScan(
-            SparseReachLP(loop, W, W, T, eps, u_max=limits.get("u_max"),
-                          du_max=limits.get("du_max"))
-        )  # fmt: skip
+            SparseReachLP(loops[0], W, W, T, eps, u_max=get("u_max"), du_max=get("du_max"))
+        )
         for i in np.argsort(-np.abs(L)):
             if ks[i] == NEVER:  # no design to certify (infeasible or undecided row)
                 continue
@@ -831,15 +847,26 @@ def _bounded(
             elif k is not None and evd in ("proof", "bottom"):
                 bound[i] = int(k)
     else:
-        get = limits.get
-        for i in range(n):
+        # the relaxation of every model at once (of the nominal model beyond
+        # _BOUND_MAX_MODELS, see _k_bound); the row's k* as the hint: a minimal row
+        # costs one proof at k* - 1.  Shortest first: the bound is monotone in the
+        # length (below), so a row whose k* a shorter row's bound already reaches
+        # needs no proof of its own
+        mono = _limits_hold_zero(limits)
+        reached = {1.0: 0, -1.0: 0}  # per direction, the largest bound of a shorter row
+        for i in sorted(range(n), key=lambda j: abs(float(L[j]))):
+            sg = 1.0 if L[i] >= 0 else -1.0
             if ks[i] == NEVER:
                 continue
+            if mono and reached[sg] >= ks[i]:
+                bound[i] = reached[sg]
+                continue
             spec = _make_spec(
-                [loop], float(L[i]), eps, get("u_max"), get("du_max"), get("r_max"),
+                loops, float(L[i]), eps, get("u_max"), get("du_max"), get("r_max"),
                 get("dr_max"), get("y_bounds"), None, None, None, None, None, SMOOTHING,
             )  # fmt: skip
-            bound[i] = _k_bound([loop], spec, W).k
+            bound[i] = _k_bound(loops, spec, W, hint=int(ks[i])).k
+            reached[sg] = max(reached[sg], int(bound[i]))
     if prior is not None:
         bound = np.maximum(bound, prior)
         W = max(W, tab.bound_window)
@@ -871,6 +898,7 @@ def _grown(
     smoothing: float,
     formulation: str,
     limits: dict[str, Any],
+    others: list[ClosedLoop],
 ) -> SeekTable:
     """Rows above their horizon-free bound: one fixed-``k`` test per doubled control horizon.
 
@@ -890,7 +918,7 @@ def _grown(
 
     L = tab.lengths
     tried = tab.control_horizons.copy()  # the largest M each row was tried at
-    sparse_ok = formulation != "dense" and sparse_supported(loop, limits) is None
+    sparse_ok = not others and formulation != "dense" and sparse_supported(loop, limits) is None
     while True:
         ks, bound = tab.k_star, tab.k_star_bound
         undecided = np.array([e == "unknown" for e in tab.evidence], dtype=bool)
@@ -910,17 +938,18 @@ def _grown(
             # 0.2 s sparse); dense only for rows that keep their QP (energy, M <= 360)
             sparse = sparse_ok and (formulation == "sparse" or M2 > _DENSE_M or not energy)
             sub = _at_bound(
-                loop, L[above], bound[above], M2, eps, energy, solver, smoothing, limits, sparse
-            )
+                loop, L[above], bound[above], M2, eps, energy, solver, smoothing, limits, sparse,
+                others,
+            )  # fmt: skip
             tab = _merge(tab, above, sub)
         if never.size:  # no design yet: a full search at M2, as the first scan's
             sub = _seek_table(
                 loop, L[never], eps, None, M2, energy, solver, False, margin, smoothing,
-                formulation, limits,
+                formulation, limits, others,
             )  # fmt: skip
             tab = _merge(tab, never, sub)
             if np.any(sub.k_star != NEVER):  # new designs: their bounds
-                tab = _bounded(tab, loop, eps, limits, prior=tab.k_star_bound)
+                tab = _bounded(tab, [loop, *others], eps, limits, prior=tab.k_star_bound)
         tab = _meets(_monotone(tab, limits))
     return tab
 
@@ -936,6 +965,7 @@ def _at_bound(
     smoothing: float,
     limits: dict[str, Any],
     sparse: bool,
+    others: list[ClosedLoop],
 ) -> SeekTable:
     """Rows for ``lengths`` designed at their own fixed ``k`` with control horizon ``M``.
 
@@ -965,7 +995,7 @@ def _at_bound(
             if status == "feasible":
                 kk[i], rs[i] = int(ks[i]), r
     else:
-        pb = _unit_problem(loop, eps, limits, smoothing, M, None)
+        pb = _unit_problem(loop, eps, limits, smoothing, M, None, others)
         N = pb.N
         builds = 1
         T = float(np.max(np.abs(lengths))) or 1.0
@@ -1029,6 +1059,7 @@ def _seek_table(
     smoothing: float,
     formulation: str,
     limits: dict[str, Any],
+    others: list[ClosedLoop],
 ) -> SeekTable:
     t0 = time.perf_counter()
     solver = _check_solver(solver)
@@ -1072,7 +1103,7 @@ def _seek_table(
     check_reach(loop, L, settle_band, get("u_max"), cap)
 
     def build(m: int) -> _Problem:
-        return _unit_problem(loop, settle_band, limits, smoothing, m, tail)
+        return _unit_problem(loop, settle_band, limits, smoothing, m, tail, others)
 
     T = float(np.max(np.abs(L))) if np.any(L != 0) else 1.0
     taus = [float(t) for t in np.unique(L / T)]
@@ -1086,7 +1117,7 @@ def _seek_table(
         raise ParameterError(msg)
     from .sparse import sparse_lengths, sparse_supported
 
-    why = sparse_supported(loop, limits)
+    why = "several models (a robust table is dense)" if others else sparse_supported(loop, limits)
     if formulation == "sparse" and why is not None:
         msg = f"formulation='sparse' cannot pose this table ({why}); use 'dense' or 'auto'"
         raise ParameterError(msg)
@@ -1245,16 +1276,18 @@ def _unit_problem(
     smoothing: float,
     M: int,
     tail: int | None,
+    others: Sequence[ClosedLoop] = (),
 ) -> _Problem:
     """The dense problem of a unit target at control horizon ``M`` (``N = M + tail``)."""
     get = limits.get
+    loops = [loop, *others]
     spec = _make_spec(
-        [loop], 1.0, settle_band, get("u_max"), get("du_max"), get("r_max"),
+        loops, 1.0, settle_band, get("u_max"), get("du_max"), get("r_max"),
         get("dr_max"), get("y_bounds"), None, get("weights"), None, None, None,
         smoothing,
     )  # fmt: skip
-    n = M + tail if tail is not None else _default_N([loop], M, M)
-    return _Problem([loop], spec, n, M)
+    n = M + tail if tail is not None else _default_N(loops, M, M)
+    return _Problem(loops, spec, n, M)
 
 
 def _sparse_cover(

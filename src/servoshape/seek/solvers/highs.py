@@ -159,9 +159,13 @@ def _csc(G: Any) -> tuple[Array, Array, Array]:
 
 #: Simplex iterations per attempt when the caller gives no ``work_limit``:
 #: ``max(WORK_MIN, WORK_PER_ROW x (rows + columns))`` -- a cold solve of these
-#: LPs takes about one pivot per row, a warm one far fewer.
-WORK_MIN = 20_000
-WORK_PER_ROW = 10
+#: LPs takes about one pivot per row, a warm one far fewer; a simplex run past
+#: four per row is stalling (dense relaxed bound LPs cycle on degenerate vertices:
+#: the example drive's 3-variant bound, 780 x 262, ran 20000 dual iterations in
+#: 3.8 s where the interior point decides it in 16), and the ladder's next step
+#: decides it sooner.
+WORK_MIN = 4_000
+WORK_PER_ROW = 4
 #: Interior-point iterations of an ``"ipm"`` attempt, at most (HiGHS's IPM converges
 #: in ~20-100; the attempt's ``work_limit`` caps it too).
 IPM_ITERATIONS = 1000
@@ -511,6 +515,8 @@ class HighsLP:
         steps = list(ladder)
         if cold and steps and steps[0] == "warm":
             steps[0] = "cold"
+            if len(steps) > 1 and steps[1] == "cold":  # the same deterministic run twice
+                del steps[1]
         start_basis = None
         iters = 0
         statuses: list[SolverStatus] = []
