@@ -343,3 +343,63 @@ def test_robust_bad_input(
     base = ["--model", str(loop_model_file), "--lengths", "1", "--settle-band", "0.1"]
     assert main(["seek-table", *base, *args]) == 2
     assert match in capsys.readouterr().err
+
+
+def _line_file(tmp_path: Path, sigma: float) -> Path:
+    """The example drive with an [uncertainty] gain scatter of ``sigma`` (relative)."""
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    text = EXAMPLE_DRIVE.read_text(encoding="utf-8")
+    path = tmp_path / "line.toml"
+    entry = f'{{distribution = "normal", sigma = {sigma!r}, relative = true}}'
+    path.write_text(f"{text}\n[uncertainty]\ngain = {entry}\n")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("design", "rc"),
+    [
+        # no scenarios, no margin, no other variant: a nominal table, verified only -- it misses
+        (["--scenarios", "0", "--tighten", "0", "--rounds", "1"], 2),
+        # the scenario design holds the yield on the fresh drives
+        (["--scenarios", "4"], 0),
+    ],
+)
+def test_uncertainty_table_is_verified_on_fresh_drawn_drives(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], design: list[str], rc: int
+) -> None:
+    """--uncertainty: rows designed for the variants + drawn scenario drives, then every row
+    played on fresh drives by the one settle rule; below --yield: exit 2, no file."""
+    path = _line_file(tmp_path, 0.02)
+    dest = tmp_path / "line.npz"
+    argv = ["seek-table", "--plant", str(path), "--lengths", "2,8", "--control-horizon", "60"]
+    got = main([*argv, "--uncertainty", "--drawn-drives", "40", "--seed", "5", *design,
+                "--out", str(dest), "--json"])  # fmt: skip
+    data = json.loads(capsys.readouterr().out)
+    assert got == rc
+    dd = data["drawn_drives"]
+    assert dd["n_drives"] == 40
+    assert dd["rows_verified"] == [0, 1]
+    assert (dd["by_k_star_plus_1"] >= dd["required_yield"]) == (rc == 0)
+    assert data["scenario_design"]["claim"].startswith(dd["claim"])
+    assert dest.exists() == (rc == 0)
+    if rc == 0:
+        assert data["robust"]["models"] == 3 + data["scenario_design"]["scenarios"]
+
+
+def test_table_yield_counts_rows_times_drives() -> None:
+    """table_yield: the rows of a table played on loops, by the one settle rule."""
+    from servoshape.drive_yield import table_yield
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    loops = plant_seek_setup(str(EXAMPLE_DRIVE), robust=True).loops
+    tab = seek_table(loops[0], [2.0, 8.0, 20.0], 0.005, control_horizon=60, energy=False,
+                     u_max=1.0)  # fmt: skip
+    ty = table_yield(loops[:1], tab, 0.005, u_max=1.0)
+    assert ty.by_k_star_plus_1 == 1.0  # the design loop itself
+    assert ty.settle.shape == (3, 1)
+    assert np.all(ty.settle[:, 0] <= tab.k_star)
+    few = table_yield(loops, tab, 0.005, u_max=1.0, max_rows=2)
+    assert few.rows.tolist() == [0, 2]  # the shortest and the longest
+    with pytest.raises(ParameterError, match="max_rows"):
+        table_yield(loops, tab, 0.005, max_rows=1)

@@ -15,18 +15,24 @@ X % of drives".
 that settles every *scenario* drive (drawn with its own seed) within a
 tightened band, then verified on fresh drives the design never saw; a round
 that misses the yield adds the drives that failed to the scenarios and is
-verified again on new fresh drives.  ``servoshape seek --uncertainty`` runs it.
+verified again on new fresh drives.  ``servoshape seek --uncertainty`` runs it;
+:func:`line_table` is the same for a whole seek table (``servoshape
+seek-table --uncertainty``), verified row by row by :func:`table_yield`.
 """
 
 from __future__ import annotations
 
 __all__ = [
     "LineSeek",
+    "LineTable",
     "SeekYield",
+    "TableYield",
     "drawn_loops",
     "line_seek",
+    "line_table",
     "play_on_loops",
     "seek_yield",
+    "table_yield",
 ]
 
 from dataclasses import dataclass, field
@@ -466,3 +472,316 @@ def _simulate_batch(
     Y = simulate_many([lp.model for lp in loops], U)
     ny, nu = loops[0].n_y, loops[0].n_u
     return Y[:, :, :ny], Y[:, :, ny : ny + nu]
+
+
+@dataclass(frozen=True)
+class TableYield:
+    """How a seek table does on drawn drives: its rows played on every drive.
+
+    Attributes
+    ----------
+    n_drives : int
+        Number of drawn drives.
+    seed : int or None
+        The draw's seed.
+    rows : ndarray of int, shape (R,)
+        Table rows played (every row of a short table, else ``max_rows``
+        spread over the lengths, the shortest and the longest included).
+    k_star : ndarray of int, shape (R,)
+        The rows' claimed settle samples.
+    settle : ndarray of int, shape (R, n_drives)
+        Settle sample of each row on each drive (:data:`~servoshape.metrics.NEVER`: never).
+    over : ndarray of bool, shape (R, n_drives)
+        The plant input left ``+-u_max`` (a miss: the amplifier would clip).
+    by_k_star_plus_1 : float
+        Fraction of rows x drives settled by ``k* + 1`` inside the limit.
+    worst_row : int
+        The row (table index) with the smallest such fraction.
+    worst_row_yield : float
+        That fraction.
+    claim : str
+        ``"rows settle by k*+1 on X % of R rows x N drawn drives"``.
+    """
+
+    n_drives: int
+    seed: int | None
+    rows: Array = field(repr=False)
+    k_star: Array = field(repr=False)
+    settle: Array = field(repr=False)
+    over: Array = field(repr=False)
+    by_k_star_plus_1: float
+    worst_row: int
+    worst_row_yield: float
+    claim: str
+
+    def misses(self) -> Array:
+        """bool (R, n_drives): the row did not settle by ``k* + 1`` on the drive, or clipped."""
+        miss: Array = (self.settle > self.k_star[:, None] + 1) | self.over
+        return miss
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "n_drives": self.n_drives,
+            "seed": self.seed,
+            "rows_verified": self.rows.tolist(),
+            "by_k_star_plus_1": self.by_k_star_plus_1,
+            "worst_row": self.worst_row,
+            "worst_row_yield": self.worst_row_yield,
+            "u_violations": int(np.sum(self.over)),
+            "claim": self.claim,
+        }
+
+
+def table_yield(
+    loops: list[ClosedLoop],
+    table: Any,
+    settle_band: float,
+    *,
+    u_max: float | None = None,
+    max_rows: int = 64,
+    seed: int | None = None,
+) -> TableYield:
+    """Play the rows of a seek table on drawn drives (:func:`drawn_loops`) and count.
+
+    Each row's reference (``M`` samples, then each loop's residual) is
+    simulated on every loop for ``max(2000, 10 M)`` samples; the row settles
+    on a drive by the one settle rule in the full ``settle_band``.
+
+    Parameters
+    ----------
+    loops : list of ClosedLoop
+        The drawn drives' seek loops.
+    table : SeekTable
+        A table whose rows are all feasible.
+    settle_band : float
+        Settle half-band (output units, > 0).
+    u_max : float, optional
+        Plant-input limit checked on every drive.
+    max_rows : int
+        Rows played at most (>= 2).
+    seed : int, optional
+        The draw's seed (reported).
+
+    Returns
+    -------
+    TableYield
+    """
+    from .metrics import NEVER
+
+    _check_band(settle_band)
+    if not (isinstance(max_rows, int) and max_rows >= 2):
+        msg = f"max_rows must be an integer >= 2; got {max_rows!r}"
+        raise ParameterError(msg)
+    ks = np.asarray(table.k_star)
+    if np.any(ks == NEVER):
+        msg = "table: every row must be feasible before it is played on drawn drives"
+        raise ParameterError(msg)
+    order = np.argsort(np.abs(np.asarray(table.lengths, dtype=float)), kind="stable")
+    if order.size > max_rows:
+        pick = np.unique(np.rint(np.linspace(0, order.size - 1, max_rows)).astype(int))
+        order = order[pick]
+    rows = np.sort(order)
+    settle = np.empty((rows.size, len(loops)), dtype=np.int64)
+    over = np.zeros((rows.size, len(loops)), dtype=bool)
+    for j, i in enumerate(rows):
+        R = np.asarray(table.r[i], dtype=float)
+        R = R.reshape(R.shape[0], -1)
+        n = max(2000, 10 * R.shape[0])
+        settle[j], over[j] = play_on_loops(
+            loops, R, float(table.lengths[i]), settle_band, n, u_max=u_max
+        )
+    ok = (settle <= ks[rows][:, None] + 1) & ~over
+    per_row = ok.mean(axis=1)
+    w = int(np.argmin(per_row))
+    frac = float(ok.mean())
+    claim = (
+        f"rows settle by k*+1 on {100 * frac:.1f} % of {rows.size} rows x {len(loops)} drawn "
+        f"drives (worst row: length {float(table.lengths[rows[w]]):g}, "
+        f"{100 * float(per_row[w]):.1f} %)"
+    )
+    return TableYield(
+        len(loops), seed, rows, ks[rows], settle, over, frac, int(rows[w]),
+        float(per_row[w]), claim,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class LineTable:
+    """A seek table designed on scenario drives and verified on fresh ones.
+
+    Attributes
+    ----------
+    table : SeekTable
+        The design (``models``: the variants and the scenario drives).
+    verified : TableYield
+        The last round's verification, on drives no round designed on.
+    models : list of ClosedLoop
+        The loops the rows were designed for beyond the nominal one (variants,
+        then scenario drives): a firmware export designs with these.
+    scenarios : int
+        Scenario drives of the final design.
+    design_band : float
+        The tightened half-band the rows settle in (output units).
+    rounds : int
+        Design rounds run.
+    history : tuple of (int, float)
+        Per round: scenario count and the fresh drives' fraction settled by ``k* + 1``.
+    claim : str
+        What the verification supports, with the drives it was verified on.
+    """
+
+    table: Any
+    verified: TableYield
+    models: list[ClosedLoop] = field(repr=False)
+    scenarios: int
+    design_band: float
+    rounds: int
+    history: tuple[tuple[int, float], ...]
+    claim: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "scenarios": self.scenarios,
+            "design_band": self.design_band,
+            "rounds": self.rounds,
+            "history": [{"scenarios": k, "by_k_star_plus_1": f} for k, f in self.history],
+            "claim": self.claim,
+        }
+
+
+def line_table(
+    plant: str | Plant,
+    lengths: Any,
+    settle_band: float,
+    *,
+    scenarios: int = 8,
+    tighten: float = 0.2,
+    n_verify: int = 1000,
+    seed: int = 0,
+    required_yield: float = 0.99,
+    max_rounds: int = 2,
+    max_rows: int = 64,
+    setup: Any = None,
+    **table_options: Any,
+) -> LineTable:
+    """One seek table for a drive line: rows designed on scenario drives, verified on fresh ones.
+
+    :func:`line_seek` for a whole table: every row is designed for the
+    plant's variants and ``scenarios`` drawn drives at once
+    (:func:`~servoshape.seek.seek_table` with ``models``) in the band
+    ``(1 - tighten) * settle_band``, then played on ``n_verify`` fresh drives
+    (:func:`table_yield`, the full band).  Below ``required_yield`` (rows x
+    drives by ``k* + 1``) the 8 drives that missed on most rows join the
+    scenarios and the table is designed again, at most ``max_rounds``
+    rounds.  The scenario count is empirical; the claim is the verification's.
+
+    Parameters
+    ----------
+    plant : str or Plant
+        A plant (file) with an ``[uncertainty]`` set.
+    lengths : array_like, shape (L,)
+        Seek lengths (output units).
+    settle_band : float
+        Settle half-band (output units, > 0).
+    scenarios, tighten, n_verify, seed, required_yield, max_rounds
+        As in :func:`line_seek`.
+    max_rows : int
+        Rows played on the fresh drives at most (see :func:`table_yield`).
+    setup : PlantSeek, optional
+        The seek set-up (default ``plant_seek_setup(plant, robust=True)``).
+    **table_options
+        Options of :func:`~servoshape.seek.seek_table` (``u_max``, horizons, ``energy``).
+
+    Returns
+    -------
+    LineTable
+
+    Raises
+    ------
+    ParameterError
+        A parameter out of range, a plant without an uncertainty set, or a
+        row no reference settles on every scenario drive.
+
+    Examples
+    --------
+    >>> import dataclasses
+    >>> from servoshape.plants.files import EXAMPLE_DRIVE, load_plant_file
+    >>> from servoshape.plants.uncertainty import Scatter, UncertaintySet
+    >>> line = dataclasses.replace(
+    ...     load_plant_file(EXAMPLE_DRIVE),
+    ...     uncertainty=UncertaintySet(gain=Scatter("normal", 0.01, relative=True)))
+    >>> lt = line_table(line, [2.0, 8.0], 0.05, scenarios=2, n_verify=50, u_max=1.0,
+    ...                 control_horizon=60, energy=False)
+    >>> lt.verified.n_drives, lt.verified.by_k_star_plus_1 >= 0.99
+    (50, True)
+    """
+    from .metrics import NEVER
+    from .seek import plant_seek_setup, seek_table
+
+    p = resolve_plant(plant)
+    _check_band(settle_band)
+    checks = (
+        ("scenarios", scenarios, isinstance(scenarios, int) and 0 <= scenarios <= 10_000,
+         "an integer in 0..10000"),
+        ("tighten", tighten, 0.0 <= tighten < 1.0, "a fraction in [0, 1)"),
+        ("n_verify", n_verify, isinstance(n_verify, int) and 1 <= n_verify <= 100_000,
+         "an integer in 1..100000"),
+        ("required_yield", required_yield, 0.0 < required_yield <= 1.0, "a fraction in (0, 1]"),
+        ("max_rounds", max_rounds, isinstance(max_rounds, int) and 1 <= max_rounds <= 20,
+         "an integer in 1..20"),
+    )  # fmt: skip
+    for name, val, ok, rule in checks:
+        if not ok:
+            msg = f"{name} must be {rule}; got {val!r}"
+            raise ParameterError(msg)
+    if setup is None:
+        setup = plant_seek_setup(p, robust=True)
+    refs = p.seek_defaults.references
+    band = float(settle_band) * (1.0 - float(tighten))
+    u_lim = table_options.get("u_max", setup.options.get("u_max"))
+    loop, variants = setup.loops[0], list(setup.loops[1:])
+    pool = drawn_loops(p, scenarios, seed + 1, references=refs) if scenarios else []
+    history: list[tuple[int, float]] = []
+    tab: Any = None
+    verified: TableYield | None = None
+    for rnd in range(max_rounds):
+        new = seek_table(loop, lengths, band, models=variants + pool, **table_options)
+        bad = np.flatnonzero(new.k_star == NEVER)
+        if bad.size and verified is not None:
+            # the added drives make a row infeasible: the last verified round stands (it
+            # missed the yield; the caller says so)
+            pool = pool[: history[-1][0]]
+            break
+        tab = new
+        if bad.size:
+            msg = (
+                f"scenario table: row {int(bad[0])} (length {float(tab.lengths[bad[0]]):g}) "
+                f"does not settle the {len(pool)} scenario drives and {len(setup.loops)} "
+                f"variant(s) within the tightened band {band:g}; pass a smaller tighten, a "
+                "wider settle band, a longer control horizon or a narrower uncertainty set"
+            )
+            raise ParameterError(msg)
+        fresh_seed = seed + 1000 * rnd
+        fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
+        verified = table_yield(
+            fresh, tab, float(settle_band), u_max=u_lim, max_rows=max_rows, seed=fresh_seed
+        )
+        history.append((len(pool), verified.by_k_star_plus_1))
+        if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
+            break
+        # the drives that missed on most rows become scenarios (a cutting-plane step)
+        count = verified.misses().sum(axis=0)
+        worst = np.argsort(-count, kind="stable")[:_ADD_PER_ROUND]
+        pool = pool + [fresh[i] for i in worst if count[i] > 0]
+    assert verified is not None
+    claim = (
+        f"{verified.claim} (fresh drives, seed {verified.seed}; designed on "
+        f"{history[-1][0]} scenario drives + {len(setup.loops)} variant(s) in the band "
+        f"±{band:g}, {len(history)} round(s))"
+    )
+    return LineTable(
+        tab, verified, variants + pool, history[-1][0], band, len(history), tuple(history),
+        claim,
+    )  # fmt: skip

@@ -65,6 +65,7 @@ __all__ = [
     "ResultFailed",
     "Terminated",
     "check_band_below_distance",
+    "check_line_options",
     "check_seed",
     "echo_err",
     "emit",
@@ -420,3 +421,36 @@ def resolve_config(
         if source is None or getattr(source, "name", "") in ("DEFAULT", "DEFAULT_MAP"):
             params[key] = getattr(validated, key)
     return params
+
+
+def check_line_options(p: dict[str, Any], command: str) -> None:
+    """Validate the drive-line options of ``--uncertainty`` (``seek``, ``seek-table``).
+
+    Raises
+    ------
+    ParameterError
+        Naming the option, the rule and the value received.
+    """
+    if p["plant"] is None:
+        msg = (
+            f"{command}: --uncertainty needs --plant FILE (a plant file with an [uncertainty] set)"
+        )
+        raise ParameterError(msg)
+    rules = (
+        ("--drawn-drives", p["drawn_drives"],
+         isinstance(p["drawn_drives"], int) and 1 <= p["drawn_drives"] <= 100_000,
+         "an integer in 1..100000"),
+        ("--seed", p["seed"], isinstance(p["seed"], int) and 0 <= p["seed"] < 2**32,
+         "an integer in 0..2^32-1"),
+        ("--yield", p["required_yield"], 0.0 < p["required_yield"] <= 1.0, "a fraction in (0, 1]"),
+        ("--scenarios", p["scenarios"],
+         isinstance(p["scenarios"], int) and 0 <= p["scenarios"] <= 10_000,
+         "an integer in 0..10000"),
+        ("--rounds", p["rounds"], isinstance(p["rounds"], int) and 1 <= p["rounds"] <= 20,
+         "an integer in 1..20"),
+        ("--tighten", p["tighten"], 0.0 <= p["tighten"] < 1.0, "a fraction in [0, 1) of the band"),
+    )  # fmt: skip
+    for name, val, ok, rule in rules:
+        if not ok:
+            msg = f"{name} must be {rule}; got {val!r}"
+            raise ParameterError(msg)

@@ -12,7 +12,7 @@ import typer
 from .._io import atomic_open, read_text, write_json
 from ..errors import ConfigError, ParameterError
 from ..seek.solvers import SolverName
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, check_line_options, emit, resolve_config
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..seek import SeekResult
@@ -167,27 +167,7 @@ def seek_command(
         msg = "seek: pass --min-time (minimum settle time) or --k-star K (fixed settle sample)"
         raise ParameterError(msg)
     if p["uncertainty"]:
-        if p["plant"] is None:
-            msg = "seek: --uncertainty needs --plant FILE (a plant file with an [uncertainty] set)"
-            raise ParameterError(msg)
-        if not (isinstance(p["drawn_drives"], int) and 1 <= p["drawn_drives"] <= 100_000):
-            msg = f"--drawn-drives must be an integer in 1..100000; got {p['drawn_drives']!r}"
-            raise ParameterError(msg)
-        if not (0 <= p["seed"] < 2**32):
-            msg = f"--seed must be an integer in 0..2^32-1; got {p['seed']!r}"
-            raise ParameterError(msg)
-        if not (0.0 < p["required_yield"] <= 1.0):
-            msg = f"--yield must be a fraction in (0, 1]; got {p['required_yield']!r}"
-            raise ParameterError(msg)
-        if not (isinstance(p["scenarios"], int) and 0 <= p["scenarios"] <= 10_000):
-            msg = f"--scenarios must be an integer in 0..10000; got {p['scenarios']!r}"
-            raise ParameterError(msg)
-        if not (isinstance(p["rounds"], int) and 1 <= p["rounds"] <= 20):
-            msg = f"--rounds must be an integer in 1..20; got {p['rounds']!r}"
-            raise ParameterError(msg)
-        if not (0.0 <= p["tighten"] < 1.0):
-            msg = f"--tighten must be a fraction in [0, 1) of the band; got {p['tighten']!r}"
-            raise ParameterError(msg)
+        check_line_options(p, "seek")
     w = p["weights"] or None
     run_kw: dict[str, Any] = {
         "k_star": p["k_star"],

@@ -14,7 +14,7 @@ from ..errors import InfeasibleError, ParameterError
 from ..export import c_identifier
 from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, verify_seek_table
 from ..metrics import NEVER, settle_json
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, check_line_options, emit, resolve_config
 from ._seek import _loop_from_model
 
 __all__ = ["parse_lengths", "register"]
@@ -173,8 +173,34 @@ def seek_table_command(
     ] = False,
     tighten: Annotated[
         float,
-        typer.Option("--tighten", help="Band fraction kept as margin by --robust, [0, 1)."),
+        typer.Option(
+            "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
+        ),
     ] = 0.2,
+    uncertainty: Annotated[
+        bool,
+        typer.Option(
+            "--uncertainty",
+            help="Design every row for the variants and --scenarios drives drawn from the plant "
+            "file's [uncertainty] set (tightened band), verify on --drawn-drives fresh ones.",
+        ),
+    ] = False,
+    scenarios: Annotated[
+        int, typer.Option("--scenarios", help="Scenario drives of the --uncertainty design.")
+    ] = 8,
+    rounds: Annotated[
+        int, typer.Option("--rounds", help="Scenario design rounds of --uncertainty.")
+    ] = 2,
+    drawn_drives: Annotated[
+        int, typer.Option("--drawn-drives", help="Fresh drives --uncertainty verifies on.")
+    ] = 1000,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    required_yield: Annotated[
+        float,
+        typer.Option(
+            "--yield", help="Fraction of rows x drawn drives that must settle by k* + 1 (0..1]."
+        ),
+    ] = 0.99,
     prefix: Annotated[
         str | None,
         typer.Option("--prefix", help="C identifier prefix (default: from the plant/model name)."),
@@ -207,7 +233,10 @@ def seek_table_command(
         raise ParameterError(msg)
     L = parse_lengths(p["lengths"])
     _check_out(p["out"])
-    robust = bool(p["robust"])
+    line = bool(p["uncertainty"])
+    if line:
+        check_line_options(p, "seek-table")
+    robust = bool(p["robust"]) or line
     if robust and p["plant"] is None:
         msg = "seek-table: --robust needs --plant (it designs for every variant of the plant)"
         raise ParameterError(msg)
@@ -264,8 +293,21 @@ def seek_table_command(
     # --robust: one reference per row for every variant, designed in the tightened band
     # and verified in the full one (on every variant, below)
     eps_design = float(eps) * (1.0 - float(p["tighten"])) if robust else float(eps)
-    if robust and others:
-        opts["models"] = others
+    lt: Any = None
+    if line:  # the scenario design: rows for the variants and drawn drives at once
+        from ..drive_yield import line_table
+        from ..plants import resolve_plant
+
+        lt = line_table(
+            resolve_plant(p["plant"]), L, float(eps), scenarios=p["scenarios"],
+            tighten=float(p["tighten"]), n_verify=p["drawn_drives"], seed=p["seed"],
+            required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps, **opts,
+        )  # fmt: skip
+        others_design = list(lt.models)
+    else:
+        others_design = others
+    if robust and others_design:
+        opts["models"] = others_design
     header = p["out"] is not None and Path(p["out"]).suffix.lower() == ".h"
     check: SeekTableCheck | None = None
     failure = ""
@@ -275,10 +317,10 @@ def seek_table_command(
                 loop, L, eps, loops=others, scaling=p["scaling"], design_band=eps_design, **opts
             )
         except InfeasibleError as exc:  # an infeasible row or int16 too coarse
-            tab = seek_table(loop, L, eps_design, **opts)
+            tab = lt.table if lt is not None else seek_table(loop, L, eps_design, **opts)
             ideal, failure = tab, str(exc)
     else:
-        tab = seek_table(loop, L, eps_design, **opts)
+        tab = lt.table if lt is not None else seek_table(loop, L, eps_design, **opts)
         ideal = tab
         if (p["out"] is not None or robust) and tab.feasible_count == tab.lengths.size:
             check = verify_seek_table(tab, [loop, *others], eps, u_max=u_max_v)
@@ -312,6 +354,24 @@ def seek_table_command(
                 f"({late.size} row(s) late); pass a larger --tighten or a longer "
                 "--control-horizon"
             )
+    drawn: Any = None
+    if lt is not None and not failure:
+        # the claim answers the user's question: do the rows hold on the drive line? (the
+        # exported rows of a header are the guarded redesign: played on the same fresh drives)
+        drawn = lt.verified
+        if header and tab is not lt.table:
+            from ..drive_yield import drawn_loops, table_yield
+            from ..plants import resolve_plant
+
+            fresh = drawn_loops(resolve_plant(p["plant"]), p["drawn_drives"], drawn.seed)
+            drawn = table_yield(fresh, tab, float(eps), u_max=u_max_v, seed=drawn.seed)
+        if drawn.by_k_star_plus_1 < p["required_yield"]:
+            failure = (
+                f"seek-table --uncertainty: {drawn.claim}, below --yield "
+                f"{p['required_yield']:g} after {lt.rounds} scenario round(s); pass more "
+                "--scenarios or --rounds, a larger --tighten, a wider --settle-band, or fit a "
+                "plant file whose uncertainty set is narrower"
+            )
     status = "ok" if not failure else ("infeasible" if feasible < n else "verification_failed")
     # the table the user gets: the exported (int16-guarded) one for a header, so the
     # JSON, the printed table and the header's arrays and metadata say the same k*, M, N
@@ -336,18 +396,23 @@ def seek_table_command(
     }
     if robust:
         data["robust"] = {
-            "models": 1 + len(others),
+            "models": 1 + len(others_design),
             "settle_band": float(eps),
             "design_band": eps_design,
             "tighten": float(p["tighten"]),
             "claim": (
-                f"every row designed for the {1 + len(others)} variant(s) at once in "
+                f"every row designed for {1 + len(others_design)} model(s) at once in "
                 f"±{eps_design:g}; verified by simulation on each in ±{float(eps):g}: "
-                f"{n - late.size}/{n} rows settle by k* on every variant"
+                f"{n - late.size}/{n} rows settle by k* on each of the {1 + len(others)} "
+                "variant(s)"
                 if check is not None
                 else "not verified (infeasible rows)"
             ),
         }
+    if drawn is not None:
+        data["drawn_drives"] = drawn.to_dict()
+        data["drawn_drives"]["required_yield"] = p["required_yield"]
+        data["scenario_design"] = lt.to_dict()
     if check is not None:
         data["verification"] = check.to_dict()
         data["settle_float"] = settle_json(check.settle_float[0])
@@ -369,7 +434,7 @@ def seek_table_command(
             if value is not None:
                 meta[key] = float(value)
         if robust:  # what the rows were designed for (the header says it beside k*)
-            meta["designed_for_models"] = 1 + len(others)
+            meta["designed_for_models"] = 1 + len(others_design)
             meta["design_band"] = eps_design
         export_seek_table(
             p["out"],
