@@ -32,6 +32,7 @@ __all__ = [
     "line_table",
     "play_on_loops",
     "seek_yield",
+    "seek_yield_on",
     "table_yield",
 ]
 
@@ -169,7 +170,7 @@ def seek_yield(
     _check_band(settle_band)
     loops = drawn_loops(p, n, seed, references=references)
     limit = p.seek_defaults.u_max if u_max is None else u_max
-    return _verify(loops, result, target, settle_band, seed, limit)
+    return seek_yield_on(loops, result, target, settle_band, seed=seed, u_max=limit)
 
 
 @dataclass(frozen=True)
@@ -336,7 +337,9 @@ def line_seek(
             raise ParameterError(msg)
         fresh_seed = seed + 1000 * rnd
         fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
-        verified = _verify(fresh, res, target, float(settle_band), fresh_seed, u_lim)
+        verified = seek_yield_on(
+            fresh, res, target, float(settle_band), seed=fresh_seed, u_max=u_lim
+        )
         history.append((len(pool), verified.by_k_star_plus_1))
         if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
             break
@@ -354,15 +357,20 @@ def line_seek(
     return LineSeek(res, verified, history[-1][0], band, len(history), tuple(history), claim)
 
 
-def _verify(
+def seek_yield_on(
     loops: list[ClosedLoop],
     res: Any,
     target: float,
     band: float,
-    seed: int | None,
-    u_max: float | None,
+    *,
+    seed: int | None = None,
+    u_max: float | None = None,
 ) -> SeekYield:
-    """:func:`seek_yield` on loops already drawn."""
+    """:func:`seek_yield` on loops already built (drawn drives, or a plant's variants).
+
+    ``res`` is a feasible :class:`~servoshape.seek.SeekResult`; ``band`` the
+    full settle half-band it is counted in; ``seed`` is only reported.
+    """
     R = np.asarray(res.r, dtype=float)
     R = R.reshape(R.shape[0], -1)
     length = int(max(getattr(res, "verify_samples", 0) or 0, 10 * R.shape[0], 2000))

@@ -11,6 +11,7 @@ import typer
 
 from .._io import atomic_open, read_text, write_json
 from ..errors import ConfigError, ParameterError
+from ..metrics import settle_json
 from ..seek.solvers import SolverName
 from ._common import ConfigOpt, JsonOpt, check_line_options, emit, resolve_config
 
@@ -137,7 +138,9 @@ def seek_command(
     ] = 4,
     tighten: Annotated[
         float,
-        typer.Option("--tighten", help="Band fraction kept as margin by --uncertainty, [0, 1)."),
+        typer.Option(
+            "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
+        ),
     ] = 0.2,
     drawn_drives: Annotated[
         int, typer.Option("--drawn-drives", help="Drives drawn for --uncertainty (>= 1).")
@@ -178,6 +181,7 @@ def seek_command(
     }
     setup: dict[str, Any] | None = None
     drawn: Any = None
+    variants: Any = None
     sc: Any = None
     if p["plant"] is not None:
         ps = plant_seek_setup(
@@ -203,6 +207,20 @@ def seek_command(
                 **run_kw,
             )  # fmt: skip
             res, drawn = sc.result, sc.verified
+        elif p["robust"] and len(ps.loops) > 1:
+            # every variant at once, in the tightened band: the margin for the drive that
+            # is not exactly any variant; then played on each variant in the full band
+            if not (0.0 <= p["tighten"] < 1.0):
+                msg = f"--tighten must be a fraction in [0, 1) of the band; got {p['tighten']!r}"
+                raise ParameterError(msg)
+            eps0 = float(ps.settle_band) if ps.settle_band is not None else float("nan")
+            res = ps.run(p["target"], eps0 * (1.0 - p["tighten"]), **run_kw)
+            if res.feasible and res.k_star is not None:
+                from ..drive_yield import seek_yield_on
+
+                variants = seek_yield_on(
+                    list(ps.loops), res, float(p["target"]), eps0, u_max=ps.options.get("u_max")
+                )
         else:
             res = ps.run(p["target"], **run_kw)
         setup = ps.to_dict()
@@ -248,6 +266,28 @@ def seek_command(
                 f"after {sc.rounds} scenario round(s), below --yield {p['required_yield']:g}; "
                 "pass more --scenarios, a larger --tighten, a wider --settle-band, or fit a "
                 "plant file whose uncertainty set is narrower"
+            )
+            data["status"] = "verification_failed"
+    if variants is not None:
+        late = np.flatnonzero((variants.settle > variants.k_star) | variants.over)
+        data["robust"] = {
+            "models": variants.n_drives,
+            "settle_band": float(eps),
+            "design_band": float(eps) * (1.0 - p["tighten"]),
+            "tighten": float(p["tighten"]),
+            "settle": settle_json(variants.settle),
+            "claim": (
+                f"designed for the {variants.n_drives} variant(s) at once in "
+                f"±{float(eps) * (1.0 - p['tighten']):g}; settles by k* = {variants.k_star} "
+                f"in ±{float(eps):g} on {variants.n_drives - late.size} of them"
+            ),
+        }
+        if late.size:
+            j = int(late[0])
+            failure = (
+                f"seek --robust: variant {j} settles at {settle_json(int(variants.settle[j]))}"
+                f"{' (over u_max)' if variants.over[j] else ''}, after k* = {variants.k_star}; "
+                "pass a larger --tighten or longer horizons"
             )
             data["status"] = "verification_failed"
     ok = bool(res.feasible) and data["status"] != "verification_failed"
