@@ -257,3 +257,23 @@ def test_seek_uncertainty_needs_a_plant_file(
     argv = ["seek", "--model", str(loop_model_file), "--target", "1", "--settle-band", "0.01"]
     assert main([*argv, "--min-time", "--uncertainty"]) == 2
     assert "--uncertainty needs --plant" in capsys.readouterr().err
+
+
+def test_seek_robust_keeps_a_margin_and_plays_every_variant(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """--robust: designed in the tightened band, each variant settles by k* in the full one."""
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    argv = ["seek", "--plant", str(EXAMPLE_DRIVE), "--target", "10", "--min-time", "--json"]
+    assert main([*argv, "--robust"]) == 0
+    tight = json.loads(capsys.readouterr().out)
+    assert main([*argv, "--robust", "--tighten", "0"]) == 0
+    edge = json.loads(capsys.readouterr().out)
+    rb = tight["robust"]
+    assert rb["models"] == 3
+    assert rb["design_band"] == pytest.approx(0.8 * rb["settle_band"], rel=1e-12)
+    assert max(rb["settle"]) <= tight["k_star"]
+    assert edge["k_star"] <= tight["k_star"]  # the margin costs samples, never gains them
+    assert main([*argv, "--robust", "--tighten", "1.0"]) == 2
+    assert "--tighten must be a fraction" in capsys.readouterr().err
