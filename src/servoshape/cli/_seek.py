@@ -182,6 +182,7 @@ def seek_command(
     setup: dict[str, Any] | None = None
     drawn: Any = None
     variants: Any = None
+    band0 = float("nan")  # --robust: the full band the variants are played in
     sc: Any = None
     if p["plant"] is not None:
         ps = plant_seek_setup(
@@ -221,6 +222,7 @@ def seek_command(
                 variants = seek_yield_on(
                     list(ps.loops), res, float(p["target"]), eps0, u_max=ps.options.get("u_max")
                 )
+                band0 = eps0
         else:
             res = ps.run(p["target"], **run_kw)
         setup = ps.to_dict()
@@ -272,14 +274,14 @@ def seek_command(
         late = np.flatnonzero((variants.settle > variants.k_star) | variants.over)
         data["robust"] = {
             "models": variants.n_drives,
-            "settle_band": float(eps),
-            "design_band": float(eps) * (1.0 - p["tighten"]),
+            "settle_band": band0,
+            "design_band": band0 * (1.0 - p["tighten"]),
             "tighten": float(p["tighten"]),
             "settle": settle_json(variants.settle),
             "claim": (
                 f"designed for the {variants.n_drives} variant(s) at once in "
-                f"±{float(eps) * (1.0 - p['tighten']):g}; settles by k* = {variants.k_star} "
-                f"in ±{float(eps):g} on {variants.n_drives - late.size} of them"
+                f"±{band0 * (1.0 - p['tighten']):g}; settles by k* = {variants.k_star} "
+                f"in ±{band0:g} on {variants.n_drives - late.size} of them"
             ),
         }
         if late.size:
