@@ -24,12 +24,13 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import dataclasses
 import errno
 import json
 import math
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
@@ -46,6 +47,7 @@ __all__ = [
     "atomic_open",
     "atomic_write_bytes",
     "atomic_write_text",
+    "dataclass_to_dict",
     "os_error_message",
     "output_set",
     "read_text",
@@ -518,6 +520,74 @@ def to_jsonable(obj: Any) -> Any:
     if isinstance(obj, Path):
         return str(obj)
     return obj
+
+
+def _plain(obj: Any) -> Any:
+    """:func:`to_jsonable`, plus nested records summarised by their own ``to_dict()``."""
+    if not isinstance(obj, type) and callable(getattr(obj, "to_dict", None)):
+        return _plain(obj.to_dict())
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple | frozenset | set):
+        items = sorted(obj, key=str) if isinstance(obj, frozenset | set) else obj
+        return [_plain(v) for v in items]
+    if isinstance(obj, str):
+        return str(obj)  # a StrEnum as its value
+    return to_jsonable(obj)
+
+
+def dataclass_to_dict(
+    obj: Any,
+    *,
+    skip: tuple[str, ...] = (),
+    convert: Mapping[str, Callable[[Any], Any]] | None = None,
+) -> dict[str, Any]:
+    """A result dataclass as plain JSON types: one key per field, in field order.
+
+    The one ``to_dict`` of the result records: arrays become (nested) lists,
+    numpy scalars Python numbers, non-finite floats ``None``, paths strings, a
+    ``StrEnum`` its value, sets sorted lists; a field (or an element of a
+    field's dict, list or tuple) with a ``to_dict()`` of its own (a
+    ``DiscreteModel``, a ``QDesign``, a ``Plant``) is summarised by it.
+
+    Parameters
+    ----------
+    obj : dataclass instance
+        The record.
+    skip : tuple of str, optional
+        Fields left out (callables, caches, ...): the caller names them in
+        its docstring.
+    convert : mapping of str to callable, optional
+        Per field, a function applied to its value first; settle-sample
+        fields pass :func:`servoshape.metrics.settle_json` here (``NEVER`` is
+        ``null`` in JSON).
+
+    Returns
+    -------
+    dict
+        ``{field name: JSON value}``; ``json.dumps(..., allow_nan=False)``
+        accepts it.
+
+    Examples
+    --------
+    >>> @dataclasses.dataclass(frozen=True)
+    ... class R:
+    ...     x: np.ndarray
+    ...     cost: float
+    ...     cache: dict
+    >>> dataclass_to_dict(R(np.arange(2), np.nan, {}), skip=("cache",))
+    {'x': [0, 1], 'cost': None}
+    """
+    conv = convert or {}
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(obj):
+        if f.name in skip:
+            continue
+        value = getattr(obj, f.name)
+        if f.name in conv:
+            value = conv[f.name](value)
+        out[f.name] = _plain(value)
+    return out
 
 
 def write_json(path: str | os.PathLike[str], data: Any, *, indent: int = 2) -> Path:

@@ -40,7 +40,7 @@ import os
 import re
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 
 from .errors import BudgetError
 
@@ -75,6 +75,10 @@ class Budgets:
     memory: int = 4 * _GIB
     samples: int = 2**27
     tasks: int = 200_000
+
+    def to_dict(self) -> dict[str, int]:
+        """JSON-ready record ``{"memory", "samples", "tasks"}`` (``budget`` sits below ``_io``)."""
+        return asdict(self)
 
 
 _OVERRIDE: list[Budgets] = []

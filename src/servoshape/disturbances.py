@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from ._io import dataclass_to_dict
 from .errors import ParameterError, check_positive
 from .lti import ContinuousModel, DiscreteModel, c2d
 from .plants.nss import NSS_FLUTTER, NSS_RRO_HARMONICS
@@ -114,6 +115,10 @@ class NSSDisturbances:
             self.status,
             self.diagnostics,
         )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def _rng(seed: int | None, source: str) -> np.random.Generator:

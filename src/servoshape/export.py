@@ -41,7 +41,7 @@ from typing import Any, Literal
 import numpy as np
 
 from ._fixed import c_literal, int_shift
-from ._io import atomic_open, atomic_write_text, to_jsonable
+from ._io import atomic_open, atomic_write_text, dataclass_to_dict, to_jsonable
 from .errors import ParameterError
 
 Array = np.ndarray
@@ -92,6 +92,10 @@ class ExportResult:
     row_shifts: dict[str, tuple[int, ...]] = field(default_factory=dict)
     identifiers: dict[str, str] = field(default_factory=dict)
     status: str = "ok"
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def c_identifier(name: str, prefix: str = "") -> str:

@@ -75,6 +75,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 
+from ._io import dataclass_to_dict
 from .budget import check_samples
 from .errors import ConfigError, ParameterError, check_positive
 from .lti import ContinuousModel, Mode, modal_sum
@@ -172,6 +173,13 @@ class FRF:
             raise ParameterError(msg)
         object.__setattr__(self, "freq", f)
         object.__setattr__(self, "response", h)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``response`` as ``{"re", "im"}`` per point.
+        """
+        return dataclass_to_dict(self)
 
 
 def _decode(raw: bytes, label: str) -> str:

@@ -111,6 +111,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from ._io import dataclass_to_dict
 from .errors import DimensionError, ParameterError, UnstableError, check_finite, check_positive
 from .lti import DiscreteModel
 
@@ -228,6 +229,13 @@ class IdentResult:
     def plot_step(self, *, path: str | Path | None = None) -> Any:
         """Step data against the model's response; see :func:`plot_step_fit`."""
         return plot_step_fit(self, path=path)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``model`` by its ``to_dict()``.
+        """
+        return dataclass_to_dict(self)
 
 
 def fit_percent(y: Any, yhat: Any) -> Array:

@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from ._io import dataclass_to_dict
 from .errors import DimensionError, ParameterError, ServoshapeWarning, check_finite, check_positive
 
 Array = np.ndarray
@@ -147,6 +148,10 @@ class Mode:
             self.freq * freq, self.zeta * zeta, self.residue * residue, self.residue_s * residue
         )
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
+
 
 @dataclass(frozen=True)
 class ContinuousModel:
@@ -249,6 +254,13 @@ class ContinuousModel:
                 stacklevel=2,
             )
         return control.ss(self.A, self.B, self.C, self.D)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``modes`` as ``Mode.to_dict()``.
+        """
+        return dataclass_to_dict(self)
 
 
 @dataclass(frozen=True)

@@ -74,6 +74,7 @@ from typing import Any, Final
 import numpy as np
 from scipy import signal
 
+from ._io import dataclass_to_dict
 from .errors import DimensionError, ParameterError, check_finite, check_positive
 
 Array = np.ndarray
@@ -424,6 +425,10 @@ class PESMetrics:
     revolutions: int
     status: str = "ok"
     diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def pes_metrics(

@@ -27,6 +27,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy import signal
 
+from .._io import dataclass_to_dict
 from ..budget import check_bytes
 from ..errors import DimensionError, ParameterError, ServoshapeWarning, check_finite
 from ..lti import DiscreteModel, delay_line, interconnect
@@ -97,6 +98,13 @@ class InverseModel:
     def freqresp(self, freq: Any) -> Array:
         """Frequency response of ``z^-m P^-1`` at ``freq`` (Hz), shape (nf,)."""
         return np.asarray(self.model.freqresp(freq)[:, 0, 0])
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``model`` by its ``to_dict()``, complex zeros as ``{"re", "im"}``.
+        """
+        return dataclass_to_dict(self)
 
 
 def _siso_zpk(model: DiscreteModel) -> tuple[Array, Array, float, int]:
@@ -397,6 +405,13 @@ class AddOnLoop:
                 out["s_db_at_bands"] = (20 * np.log10(Sb)).tolist()
                 out["attenuation_db_at_bands"] = (20 * np.log10(Sb / So)).tolist()
         return out
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        The models, ``q`` and ``inverse`` by their ``to_dict()``.
+        """
+        return dataclass_to_dict(self)
 
 
 def assemble_loop(

@@ -53,6 +53,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.signal import lfilter
 
+from .._io import dataclass_to_dict
 from ..budget import check_bytes, check_samples
 from ..errors import DimensionError, ParameterError
 from ..lti import ContinuousModel, DiscreteModel, c2d, delay_line, lift, rate_ratio
@@ -297,6 +298,10 @@ class AtsumiDisturbances:
     dt: float
     w_rv: Array
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
+
 
 def _noise(stream: int, n: int, seed: int | None = None) -> Array:
     """``rand - 0.5`` of MATLAB's ``rng(stream, 'twister')`` (numpy's legacy MT19937).
@@ -459,6 +464,10 @@ class AtsumiEvaluation:
             "status": self.status,
             "cases": rows,
         }
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def _discrete_parts(vcm: ContinuousModel, pzt: ContinuousModel, dt: float) -> DiscreteModel:

@@ -18,6 +18,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..errors import DimensionError, ParameterError
 from ..lti import DiscreteModel, as_discrete, well_posed
 
@@ -410,3 +411,10 @@ class ClosedLoop:
     def to_control(self) -> Any:
         """Return the closed loop as a python-control ``StateSpace``."""
         return self.model.to_control()
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``model`` by its ``to_dict()``, the cache left out.
+        """
+        return dataclass_to_dict(self, skip=("_cache",))

@@ -43,11 +43,12 @@ __all__ = [
 
 import functools
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from scipy import signal
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, lift, modal_sum
 from ..plants._base import Plant, get_plant
@@ -245,6 +246,13 @@ class BaselineLoop:
         from ..loopshape import analyse_baseline  # upward, for the deprecated method only
 
         return analyse_baseline(self, q)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        Every model by its ``to_dict()``.
+        """
+        return dataclass_to_dict(self)
 
 
 def baseline_loop(plant: str | Plant = "nss-v1") -> BaselineLoop:

@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..disturbances import nss_disturbances
 from ..errors import DimensionError, ParameterError, UnstableError, check_finite
 from ..lti import ContinuousModel, DiscreteModel, c2d, lift, rate_ratio
@@ -180,6 +181,10 @@ class ClosedLoopResult:
     dt: float
     status: str = "ok"
     diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def closed_loop_cases(
@@ -372,6 +377,10 @@ class TrackFollowingResult:
             "seed": self.seed,
             "cases": rows,
         }
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def evaluate_track_following(

@@ -12,6 +12,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy import signal
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError, check_finite
 from .kernel import check_delay
 
@@ -47,6 +48,10 @@ class MVBound:
     def three_sigma(self) -> float:
         """``3 sqrt(variance)``."""
         return 3.0 * math.sqrt(self.variance)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def mv_bound_from_signal(x: Any, delay: int, *, order: int = 64) -> MVBound:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..budget import check_bytes
 from ..errors import ParameterError, check_finite
 
@@ -37,6 +38,10 @@ class Diophantine:
     bprime: Array
     cond: float
     residual: float
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def solve_diophantine(

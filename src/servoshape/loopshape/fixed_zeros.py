@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError
 from .polynomials import _band_factors, _polyval_zinv, _prod, _zinv
 
@@ -57,6 +58,10 @@ class FixedZeros:
         for fac in self.factors:
             out = out * _polyval_zinv(fac, zi)
         return np.asarray(out)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 _TERM = re.compile(r"([+-]?)\s*(\d*\.?\d*(?:[eE][+-]?\d+)?)\s*\*?\s*(z\^-(\d+)|z\^\{-(\d+)\})?")

@@ -8,6 +8,8 @@ checks a loop on plant variants (closed-loop poles and ``|Delta T| < 1``).
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = [
     "AddOnLoop",
     "InverseModel",
@@ -22,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..errors import DimensionError
 from ..loops.addon import AddOnLoop, InverseModel, assemble_loop, stable_inverse
 from ..lti import DiscreteModel
@@ -59,6 +62,10 @@ class RobustCheck:
     def all_small_gain(self) -> bool:
         """True if ``|Delta T| < 1`` at every frequency for every case."""
         return bool(np.all(self.max_delta_t < 1.0))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def robust_stability(

@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 from scipy import signal
 
+from .._io import dataclass_to_dict
 from ..errors import DimensionError, InfeasibleError, ParameterError, check_finite
 from ..loops.addon import AddOnLoop, InverseModel
 from ..lti import DiscreteModel
@@ -112,6 +113,10 @@ class RobustFamily:
     def size(self) -> int:
         """Number of candidates."""
         return len(self.candidates())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def _fmt(x: float) -> str:

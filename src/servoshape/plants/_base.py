@@ -7,6 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Literal
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, c2d
 
@@ -361,6 +362,15 @@ class Plant:
     def cases(self) -> list[tuple[int, float]]:
         """All evaluation cases as ``(variant, loop_gain)`` pairs, gain loop inner."""
         return [(v, g) for v in range(self.n_variants) for g in self.loop_gains]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        Variants, controller, filter, seek set-up, uncertainty and models in ``extras`` by their
+        ``to_dict()``; functions in ``extras`` (``zhou2005``'s ``scaled_model``) are left out.
+        """
+        extras = {k: v for k, v in self.extras.items() if hasattr(v, "to_dict") or not callable(v)}
+        return dataclass_to_dict(self, convert={"extras": lambda _: extras})
 
 
 _REGISTRY: dict[str, Callable[[], Plant]] = {}

@@ -28,6 +28,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError
 from ..lti import Mode
 
@@ -102,6 +103,13 @@ class ModeScatter:
     zeta: Scatter | None = None
     residue: Scatter | None = None
     residue_s: Scatter | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``None`` for a fixed parameter.
+        """
+        return dataclass_to_dict(self)
 
 
 _KEYS = ("freq", "zeta", "residue", "residue_s")

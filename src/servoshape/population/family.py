@@ -6,9 +6,11 @@ import dataclasses
 import itertools
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..budget import check_count
 from ..errors import ParameterError, check_finite
 from ..lti import ContinuousModel, modal_sum
@@ -146,6 +148,13 @@ class PlantFamily:
         return dataclasses.replace(
             self.plant, variants=(self.plant.nominal, *models), variant_labels=labels
         )
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``plant`` by its ``to_dict()``.
+        """
+        return dataclass_to_dict(self)
 
 
 def _freqresp(model: ContinuousModel, f: Array) -> Array:

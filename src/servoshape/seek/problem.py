@@ -33,6 +33,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..budget import check_bytes
 from ..errors import DimensionError, InfeasibleError, ParameterError, ServoshapeWarning
 from ..loops.closed import ClosedLoop
@@ -1427,6 +1428,10 @@ class HorizonBound:
     k: int
     window: int
     formulation: str
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def bound_window(k: int) -> int:

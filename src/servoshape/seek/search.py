@@ -16,6 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, Literal
 
+from .._io import dataclass_to_dict
+
 Test = Callable[[int], tuple[str, Any]]
 
 
@@ -40,6 +42,13 @@ class Smallest:
     x: Any
     proven: bool
     tests: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``x`` converted as far as it is arrays and numbers.
+        """
+        return dataclass_to_dict(self)
 
 
 def smallest_feasible(

@@ -43,9 +43,11 @@ from typing import Any
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..budget import check_bytes, check_samples
 from ..errors import ParameterError
 from ..loops.closed import ClosedLoop
+from ..metrics import settle_json
 from .solvers import SolverStatus
 from .solvers.highs import HighsLP
 
@@ -551,6 +553,13 @@ class SparseSeek:
     lp_count: int
     iterations: int = 0
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``k_star`` ``null`` when nothing settles.
+        """
+        return dataclass_to_dict(self, convert={"k_star": settle_json})
+
 
 class SparseScan:
     """Reaches of one :class:`SparseReachLP`, cached per ``k*``; ``k*`` per length."""
@@ -802,6 +811,13 @@ class SparseRow:
     evidence: str
     horizon: int
     control_horizon: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``k_star`` ``null`` when nothing settles.
+        """
+        return dataclass_to_dict(self, convert={"k_star": settle_json})
 
 
 _BLOCK_RATIO = 2.0  # lengths of one sparse block span at most this factor

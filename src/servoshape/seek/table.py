@@ -47,9 +47,10 @@ from typing import Any
 
 import numpy as np
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError
 from ..loops.closed import ClosedLoop
-from ..metrics import NEVER
+from ..metrics import NEVER, settle_json
 from .problem import _MAX_M, SMOOTHING, _check_solver, _default_N, _make_spec, _Problem
 from .solvers import SolverName, SolverStatus
 from .solvers.highs import HighsLP, LPResult, Step
@@ -166,6 +167,14 @@ class SeekTable:
     def feasible_count(self) -> int:
         """Number of lengths with a feasible reference."""
         return int(np.sum(self.k_star != NEVER))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``k_star`` through :func:`~servoshape.metrics.settle_json` (``NEVER`` is ``null``);
+        NaN (``energy``, ``reach``) is ``null``.
+        """
+        return dataclass_to_dict(self, convert={"k_star": settle_json})
 
 
 # ---------------------------------------------------------------------- the reach LP

@@ -30,6 +30,7 @@ from typing import Any
 
 import pydantic
 
+from .._io import dataclass_to_dict
 from ..errors import ParameterError, SolverError
 
 Scalar = float | int | bool | str
@@ -83,6 +84,10 @@ class TaskContext:
     task_id: str
     seed: int
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
+
 
 @dataclass(frozen=True)
 class TaskKind:
@@ -120,6 +125,13 @@ class TaskKind:
     def param_names(self) -> tuple[str, ...]:
         """The parameter names of this kind."""
         return tuple(self.params.model_fields)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        The task function and the parameter model (``func``, ``params``) left out.
+        """
+        return dataclass_to_dict(self, skip=("func", "params"))
 
 
 _KINDS: dict[str, TaskKind] = {}
@@ -221,6 +233,10 @@ class Task:
     kind: str
     params: dict[str, Any]
     seed: int
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def canonical(obj: Any) -> str:

@@ -62,7 +62,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from .._io import atomic_open, write_json
+from .._io import atomic_open, dataclass_to_dict, write_json
 from ..errors import ConfigError, ParameterError
 from .config import SweepConfig, fingerprint_differences, fingerprint_digest
 from .registry import missing_extra
@@ -429,6 +429,13 @@ class StorePlan:
     repair_manifest: bool = False
     created: bool = False
     notes: tuple[str, ...] = field(default=())
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        Paths as strings, ``done`` sorted.
+        """
+        return dataclass_to_dict(self)
 
 
 def check_store_path(path: Path) -> bool:

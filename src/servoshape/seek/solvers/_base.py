@@ -8,6 +8,8 @@ through an explicit table; a code that is not in the table is
 
 from __future__ import annotations
 
+from typing import Any
+
 __all__ = [
     "BIG",
     "BackEnd",
@@ -24,6 +26,7 @@ from enum import StrEnum
 
 import numpy as np
 
+from ..._io import dataclass_to_dict
 from ...errors import SolverError
 
 Array = np.ndarray
@@ -101,6 +104,13 @@ class QPResult:
         """``status`` is optimal and a point is present."""
         return self.status.ok and self.x is not None
 
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``status`` as its string.
+        """
+        return dataclass_to_dict(self)
+
 
 @dataclass(frozen=True)
 class BackEnd:
@@ -161,6 +171,10 @@ class BackEnd:
                 f"which are not installed; install them with: {how}, or choose another solver"
             )
             raise SolverError(msg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
+        return dataclass_to_dict(self)
 
 
 def finite_rows(G: Array, lo: Array, hi: Array) -> tuple[Array, Array, Array]:

@@ -46,6 +46,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from ..._io import dataclass_to_dict
 from ...errors import ParameterError
 from . import _interrupt
 from ._base import BIG, QPResult, SolverStatus, finite_rows, map_status
@@ -225,6 +226,13 @@ class LPResult:
     def __iter__(self) -> Iterator[Any]:
         """``state, x = lp.solve(...)``: the tuple form of earlier releases."""
         return iter((self.state, self.x))
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
+
+        ``status`` as its string.
+        """
+        return dataclass_to_dict(self)
 
 
 @dataclass
