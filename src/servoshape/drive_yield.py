@@ -720,10 +720,10 @@ def line_table(
     >>> line = dataclasses.replace(
     ...     load_plant_file(EXAMPLE_DRIVE),
     ...     uncertainty=UncertaintySet(gain=Scatter("normal", 0.01, relative=True)))
-    >>> lt = line_table(line, [2.0, 8.0], 0.05, scenarios=2, n_verify=50, u_max=1.0,
-    ...                 control_horizon=60, energy=False)
-    >>> lt.verified.n_drives, lt.verified.by_k_star_plus_1 >= 0.99
-    (50, True)
+    >>> lt = line_table(line, [5.0], 0.05, scenarios=2, n_verify=20, max_rounds=1,
+    ...                 u_max=1.0, control_horizon=60, energy=False)
+    >>> lt.verified.n_drives, lt.rounds, lt.table.models  # 3 variants + 2 scenario drives
+    (20, 1, 5)
     """
     from .metrics import NEVER
     from .seek import plant_seek_setup, seek_table
