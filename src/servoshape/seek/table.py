@@ -639,9 +639,9 @@ def seek_table(
     models : sequence of ClosedLoop
         More loops (plant variants, drawn drives) that every row must settle
         as well: one reference per length designed for all of them at once
-        (the robust table; ``k*`` is the joint minimum, its bound the largest
-        of the models' own bounds).  Each needs the references and output
-        of ``loop``.
+        (the robust table; ``k*`` is the joint minimum and its horizon-free
+        bound the relaxation of all models at once -- of the nominal model
+        alone beyond six).  Each needs the references and output of ``loop``.
     **limits
         ``u_max``, ``du_max``, ``r_max``, ``dr_max``, ``weights``, ``y_bounds``
         as in :func:`seek`.
