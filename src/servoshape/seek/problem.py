@@ -462,12 +462,7 @@ class _Problem:
                 state, x = self.fast.prove(lo, hi, clo, chi, self.x_bound(x_ref))
             if state == "unknown":
                 self.used_highs = True
-                # the condensed rows are dense: a cold simplex there can stall on degenerate
-                # vertices or end in a solve error (the example drive's 3-variant bound LP,
-                # 780 x 262: 3.3 s, no answer) where the interior point (then crossover,
-                # the point checked) decides in ~20 iterations; the simplex is the fallback
-                res = self.lp.solve(lo, hi, clo, chi, ladder=("ipm", "cold"))
-                state, x = res.state, res.x
+                state, x = self._highs(lo, hi, clo, chi)
         if log:
             self.trace.append((k, state))
         self.progress.tick(f"k*={k}: {state} (M={self.M}, N={self.N})")
@@ -482,15 +477,21 @@ class _Problem:
             state, x = self.fast.prove(lo, hi, clo, chi, self.x_bound(x_ref), x_ref)
             if state == "unknown":
                 self.used_highs = True
-                # the condensed rows are dense: a cold simplex there can stall on degenerate
-                # vertices or end in a solve error (the example drive's 3-variant bound LP,
-                # 780 x 262: 3.3 s, no answer) where the interior point (then crossover,
-                # the point checked) decides in ~20 iterations; the simplex is the fallback
-                res = self.lp.solve(lo, hi, clo, chi, ladder=("ipm", "cold"))
-                state, x = res.state, res.x
+                state, x = self._highs(lo, hi, clo, chi)
         self.trace.append((k, state))
         self.progress.tick(f"proving k*={k}: {state} (M={self.M}, N={self.N})")
         return state, x
+
+    def _highs(self, lo: Array, hi: Array, clo: Array, chi: Array) -> tuple[str, Array | None]:
+        """HiGHS's answer where DAQP's phase 1 had none: interior point first, then simplex.
+
+        The condensed rows are dense: a cold simplex there can stall on degenerate
+        vertices or end in a solve error (the example drive's 3-variant bound LP,
+        780 x 262: 3.3 s, no answer) where the interior point (then crossover, the
+        point checked) decides in ~20 iterations.
+        """
+        res = self.lp.solve(lo, hi, clo, chi, ladder=("ipm", "cold"))
+        return res.state, res.x
 
     @property
     def prove_first(self) -> bool:
