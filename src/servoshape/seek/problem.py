@@ -54,6 +54,7 @@ from .solvers import (
     qp_daqp,
     solve_qp,
 )
+from .solvers.highs import Step
 
 Array = np.ndarray
 SOLVERS = SOLVER_NAMES  # kept for importers: the names of seek(solver=...)
@@ -62,6 +63,9 @@ _DEFAULT_M = 60
 SMOOTHING = 0.1
 Objective = Literal["energy", "feasible"]
 _MAX_M = 1000
+# a proof's LP with more rows per column than this is "tall": the cold simplex first (see
+# _Problem._highs), else the interior point first
+_TALL_ROWS_PER_COLUMN = 10
 # up to this window (samples) the horizon-free bound first tries one dense proof at the
 # design's k* - 1 (boettcher2012, 10 tracks: 6 ms, where the sparse scan takes 150 ms)
 _DENSE_BOUND_MAX_WINDOW = 600
@@ -485,12 +489,18 @@ class _Problem:
     def _highs(self, lo: Array, hi: Array, clo: Array, chi: Array) -> tuple[str, Array | None]:
         """HiGHS's answer where DAQP's phase 1 had none: interior point first, then simplex.
 
-        The condensed rows are dense: a cold simplex there can stall on degenerate
-        vertices or end in a solve error (the example drive's 3-variant bound LP,
-        780 x 262: 3.3 s, no answer) where the interior point (then crossover, the
-        point checked) decides in ~20 iterations.
+        The condensed rows are dense.  On a squat LP a cold simplex can stall on
+        degenerate vertices or end in a solve error (the example drive's 3-variant
+        bound LP, 780 x 262: 3.3 s, no answer) where the interior point (then
+        crossover, the point checked) decides in ~20 iterations; on a tall one
+        (many rows per column) each interior-point iteration costs rows x columns^2
+        and the cold dual simplex is faster (zhou2005's 2e4-track seek, 11340 x
+        454: 6.5 s interior point, the whole comparison 72 s -> 44 s simplex first).
         """
-        res = self.lp.solve(lo, hi, clo, chi, ladder=("ipm", "cold"))
+        G = self.stack.G
+        tall = G.shape[0] > _TALL_ROWS_PER_COLUMN * max(G.shape[1], 1)
+        ladder: tuple[Step, ...] = ("cold", "ipm") if tall else ("ipm", "cold")
+        res = self.lp.solve(lo, hi, clo, chi, ladder=ladder)
         return res.state, res.x
 
     @property
