@@ -50,6 +50,8 @@ from .sim import simulate_many
 Array = np.ndarray
 # failing drives added to the scenarios per round of line_seek (the worst first)
 _ADD_PER_ROUND = 8
+# memory of one batch of drives played at once (play_on_loops)
+_CHUNK_BYTES = 256e6
 
 
 @dataclass(frozen=True)
@@ -296,20 +298,7 @@ def line_seek(
 
     p = resolve_plant(plant)
     _check_band(settle_band)
-    checks = (
-        ("scenarios", scenarios, isinstance(scenarios, int) and 0 <= scenarios <= 10_000,
-         "an integer in 0..10000"),
-        ("tighten", tighten, 0.0 <= tighten < 1.0, "a fraction in [0, 1)"),
-        ("n_verify", n_verify, isinstance(n_verify, int) and 1 <= n_verify <= 100_000,
-         "an integer in 1..100000"),
-        ("required_yield", required_yield, 0.0 < required_yield <= 1.0, "a fraction in (0, 1]"),
-        ("max_rounds", max_rounds, isinstance(max_rounds, int) and 1 <= max_rounds <= 20,
-         "an integer in 1..20"),
-    )  # fmt: skip
-    for name, val, ok, rule in checks:
-        if not ok:
-            msg = f"{name} must be {rule}; got {val!r}"
-            raise ParameterError(msg)
+    _check_line(scenarios, tighten, n_verify, required_yield, max_rounds)
     if setup is None:
         setup = plant_seek_setup(p, robust=robust)
     refs = p.seek_defaults.references
@@ -383,6 +372,26 @@ def seek_yield_on(
     )
 
 
+def _check_line(
+    scenarios: Any, tighten: Any, n_verify: Any, required_yield: Any, max_rounds: Any
+) -> None:
+    """The parameters of a drive-line design (:func:`line_seek`, :func:`line_table`)."""
+    checks = (
+        ("scenarios", scenarios, isinstance(scenarios, int) and 0 <= scenarios <= 10_000,
+         "an integer in 0..10000"),
+        ("tighten", tighten, 0.0 <= tighten < 1.0, "a fraction in [0, 1)"),
+        ("n_verify", n_verify, isinstance(n_verify, int) and 1 <= n_verify <= 100_000,
+         "an integer in 1..100000"),
+        ("required_yield", required_yield, 0.0 < required_yield <= 1.0, "a fraction in (0, 1]"),
+        ("max_rounds", max_rounds, isinstance(max_rounds, int) and 1 <= max_rounds <= 20,
+         "an integer in 1..20"),
+    )  # fmt: skip
+    for name, val, ok, rule in checks:
+        if not ok:
+            msg = f"{name} must be {rule}; got {val!r}"
+            raise ParameterError(msg)
+
+
 def _check_band(settle_band: float) -> None:
     if not (np.isfinite(settle_band) and settle_band > 0):
         msg = f"settle_band: must be finite and > 0 (output units), got {settle_band!r}"
@@ -454,12 +463,18 @@ def play_on_loops(
     groups: dict[int, list[int]] = {}
     for i, lp in enumerate(loops):
         groups.setdefault(lp.n_states, []).append(i)
-    for idx in groups.values():
-        y, u = _simulate_batch([loops[i] for i in idx], R, target, length)
-        settle[idx] = settle_indices(y[:, :, 0], target, settle_band, axis=-1)
-        if u_max is not None:
-            over = ~np.isfinite(u) | (np.abs(u) > u_max * (1 + 1e-6))
-            bad[idx] = over.reshape(len(idx), -1).any(axis=1)
+    # drives in chunks: the batch holds (drives, samples, signals), so memory stays bounded
+    # whatever --drawn-drives asks for
+    per_drive = 8.0 * length * (R.shape[1] + 2 * max((lp.n_states for lp in loops), default=0) + 4)
+    chunk = max(1, int(_CHUNK_BYTES // per_drive))
+    for group in groups.values():
+        for c in range(0, len(group), chunk):
+            idx = group[c : c + chunk]
+            y, u = _simulate_batch([loops[i] for i in idx], R, target, length)
+            settle[idx] = settle_indices(y[:, :, 0], target, settle_band, axis=-1)
+            if u_max is not None:
+                over = ~np.isfinite(u) | (np.abs(u) > u_max * (1 + 1e-6))
+                bad[idx] = over.reshape(len(idx), -1).any(axis=1)
     return settle, bad
 
 
@@ -730,20 +745,7 @@ def line_table(
 
     p = resolve_plant(plant)
     _check_band(settle_band)
-    checks = (
-        ("scenarios", scenarios, isinstance(scenarios, int) and 0 <= scenarios <= 10_000,
-         "an integer in 0..10000"),
-        ("tighten", tighten, 0.0 <= tighten < 1.0, "a fraction in [0, 1)"),
-        ("n_verify", n_verify, isinstance(n_verify, int) and 1 <= n_verify <= 100_000,
-         "an integer in 1..100000"),
-        ("required_yield", required_yield, 0.0 < required_yield <= 1.0, "a fraction in (0, 1]"),
-        ("max_rounds", max_rounds, isinstance(max_rounds, int) and 1 <= max_rounds <= 20,
-         "an integer in 1..20"),
-    )  # fmt: skip
-    for name, val, ok, rule in checks:
-        if not ok:
-            msg = f"{name} must be {rule}; got {val!r}"
-            raise ParameterError(msg)
+    _check_line(scenarios, tighten, n_verify, required_yield, max_rounds)
     if setup is None:
         setup = plant_seek_setup(p, robust=True)
     refs = p.seek_defaults.references
