@@ -119,3 +119,22 @@ def write_plant_frf() -> object:
         return path
 
     return write
+
+
+@pytest.fixture
+def line_file(tmp_path: Path) -> object:
+    """A writer of the example drive with an ``[uncertainty]`` gain scatter (relative sigma).
+
+    ``line_file(sigma) -> Path`` (``tmp_path / "line.toml"``).
+    """
+
+    def write(sigma: float) -> Path:
+        from servoshape.plants.files import EXAMPLE_DRIVE
+
+        text = EXAMPLE_DRIVE.read_text(encoding="utf-8")
+        path = tmp_path / "line.toml"
+        entry = f'{{distribution = "normal", sigma = {sigma!r}, relative = true}}'
+        path.write_text(f"{text}\n[uncertainty]\ngain = {entry}\n")
+        return path
+
+    return write

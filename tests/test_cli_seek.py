@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -206,17 +207,6 @@ def test_seek_csv_holds_the_designed_references(
     np.testing.assert_allclose(y, rows[:, 3], rtol=0, atol=1e-9)
 
 
-def _line_file(tmp_path: Path, sigma: float) -> Path:
-    """The example drive with an [uncertainty] gain scatter of ``sigma`` (relative)."""
-    from servoshape.plants.files import EXAMPLE_DRIVE
-
-    text = EXAMPLE_DRIVE.read_text(encoding="utf-8")
-    path = tmp_path / "line.toml"
-    entry = f'{{distribution = "normal", sigma = {sigma!r}, relative = true}}'
-    path.write_text(f"{text}\n[uncertainty]\ngain = {entry}\n")
-    return path
-
-
 @pytest.mark.parametrize(
     ("sigma", "design", "rc", "status"),
     [
@@ -228,7 +218,7 @@ def _line_file(tmp_path: Path, sigma: float) -> Path:
     ],
 )
 def test_seek_uncertainty_verifies_on_drawn_drives(
-    tmp_path: Path,
+    line_file: Any,
     capsys: pytest.CaptureFixture[str],
     sigma: float,
     design: list[str],
@@ -237,7 +227,7 @@ def test_seek_uncertainty_verifies_on_drawn_drives(
 ) -> None:
     """A set too narrow to matter holds on every drawn drive; a 20 % gain scatter defeats a
     nominal design; a 5 % one is met by the scenario design."""
-    path = _line_file(tmp_path, sigma)
+    path = line_file(sigma)
     argv = ["seek", "--plant", str(path), "--target", "10", "--min-time", "--json"]
     got = main([*argv, "--uncertainty", "--drawn-drives", "30", "--seed", "3", *design])
     data = json.loads(capsys.readouterr().out)

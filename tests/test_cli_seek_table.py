@@ -6,6 +6,7 @@ import json
 import shutil
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -345,17 +346,6 @@ def test_robust_bad_input(
     assert match in capsys.readouterr().err
 
 
-def _line_file(tmp_path: Path, sigma: float) -> Path:
-    """The example drive with an [uncertainty] gain scatter of ``sigma`` (relative)."""
-    from servoshape.plants.files import EXAMPLE_DRIVE
-
-    text = EXAMPLE_DRIVE.read_text(encoding="utf-8")
-    path = tmp_path / "line.toml"
-    entry = f'{{distribution = "normal", sigma = {sigma!r}, relative = true}}'
-    path.write_text(f"{text}\n[uncertainty]\ngain = {entry}\n")
-    return path
-
-
 @pytest.mark.parametrize(
     ("design", "rc"),
     [
@@ -366,11 +356,15 @@ def _line_file(tmp_path: Path, sigma: float) -> Path:
     ],
 )
 def test_uncertainty_table_is_verified_on_fresh_drawn_drives(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], design: list[str], rc: int
+    tmp_path: Path,
+    line_file: Any,
+    capsys: pytest.CaptureFixture[str],
+    design: list[str],
+    rc: int,
 ) -> None:
     """--uncertainty: rows designed for the variants + drawn scenario drives, then every row
     played on fresh drives by the one settle rule; below --yield: exit 2, no file."""
-    path = _line_file(tmp_path, 0.02)
+    path = line_file(0.02)
     dest = tmp_path / "line.npz"
     argv = ["seek-table", "--plant", str(path), "--lengths", "2,8", "--control-horizon", "60"]
     got = main([*argv, "--uncertainty", "--drawn-drives", "40", "--seed", "5", *design,
