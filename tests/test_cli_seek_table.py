@@ -397,3 +397,21 @@ def test_table_yield_counts_rows_times_drives() -> None:
     assert few.rows.tolist() == [0, 2]  # the shortest and the longest
     with pytest.raises(ParameterError, match="max_rows"):
         table_yield(loops, tab, 0.005, max_rows=1)
+
+
+def test_a_nominal_table_says_where_it_does_not_hold(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Designed for variant 0 only: rows late on another variant give a warning (JSON and
+    stderr) naming --robust; the robust table of the same rows has none."""
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    args = ["--plant", str(EXAMPLE_DRIVE), "--lengths", "2,8,20", "--control-horizon", "60"]
+    assert main(["seek-table", *args, "--out", str(tmp_path / "n.npz"), "--json"]) == 0
+    captured = capsys.readouterr()
+    nominal = json.loads(captured.out)
+    assert len(nominal["warnings"]) == 1
+    assert "--robust" in nominal["warnings"][0]
+    assert captured.err.startswith("warning: ")
+    robust = _json([*args, "--robust"], capsys)
+    assert robust["warnings"] == []

@@ -14,7 +14,7 @@ from ..errors import InfeasibleError, ParameterError
 from ..export import c_identifier
 from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, verify_seek_table
 from ..metrics import NEVER, settle_json
-from ._common import ConfigOpt, JsonOpt, check_line_options, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, check_line_options, echo_err, emit, resolve_config
 from ._seek import _loop_from_model
 
 __all__ = ["parse_lengths", "register"]
@@ -339,13 +339,21 @@ def seek_table_command(
     if check is not None and header and not check.ok:
         failure = f"seek-table --out {p['out']}: {check.message}"
     late = np.zeros(0, dtype=int)
-    if robust and check is not None and not failure:
+    warnings: list[str] = []
+    if check is not None and not failure:
         # the claim: every row settles by its k* on every variant, in the full band
         sf = np.asarray(check.settle_float)
         kk = np.asarray((tab if header else ideal).k_star)
         miss = (sf == NEVER) | (sf > kk[None, :])
         late = np.flatnonzero(miss.any(axis=0))
-        if late.size:
+        if late.size and not robust:  # designed for variant 0 only: say where it does not hold
+            j = int(np.flatnonzero(miss.any(axis=1))[0])
+            warnings.append(
+                f"{late.size}/{n} rows settle after their k* on plant variant(s) other than "
+                f"the design's (first: variant {j}); the table holds on its model only -- pass "
+                "--robust (every variant, a band margin) or --uncertainty"
+            )
+        if late.size and robust:
             i = int(late[0])
             j = int(np.flatnonzero(miss[:, i])[0])
             failure = (
@@ -418,6 +426,7 @@ def seek_table_command(
         data["settle_float"] = settle_json(check.settle_float[0])
         data["settle_int16"] = settle_json(check.settle_int16[0]) if header else None
         data["prefix"] = prefix
+    data["warnings"] = warnings
     if failure:
         data["error"] = failure
     if p["out"] is not None and not failure and check is not None:
@@ -482,6 +491,8 @@ def seek_table_command(
             + (f"; int16 scaling: {check.scaling}" if check is not None and header else "")
         )
 
+    for w in warnings:
+        echo_err(f"warning: {w}")
     emit(data, bool(p["json_out"]), human)
     if failure:  # exit 2 with --json too; nothing was written
         raise InfeasibleError(failure, suggestion="widen --settle-band or lengthen the horizon")
