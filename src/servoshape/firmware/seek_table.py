@@ -772,7 +772,7 @@ def firmware_seek_table(
             # the int16 rows settle within tolerance of the float design for the band
             # (with a design band: of the guarded design, whose k* the header claims --
             # the margin is the user's, the rounding's cost shows in k*)
-            ref_k = ideal.k_star if design_band is None else tab.k_star
+            ref_k = ideal.k_star if eb == eps else tab.k_star
             late = np.flatnonzero(chk.settle_int16[0] > ref_k + int(tolerance))
             if chk.ok and late.size:
                 i = int(late[0])
