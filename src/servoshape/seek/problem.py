@@ -27,7 +27,7 @@ import dataclasses
 import math
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -692,10 +692,10 @@ def _tail(lp: ClosedLoop, xM: Array, r_s: Array, L: int) -> Array:
     """Outputs ``(y_G, u_G, du_G)`` for ``L`` samples from state ``xM`` with ``r = r_s``.
 
     Uses the augmented autonomous system ``z = (x, r_s)`` in blocks: rows
-    ``C_a A_a^j`` for one block by recurrence, then a jump by ``A_a^B``.
+    ``C_a A_a^j`` for one block (cached on the loop, :func:`_tail_rows`), then a
+    jump by ``A_a^B``.
     """
     m = lp.model
-    n, nr = m.n_states, m.n_inputs
     z = np.concatenate([xM, r_s])
     if L <= 0:
         return np.zeros((0, m.n_outputs))
@@ -711,15 +711,13 @@ def _tail(lp: ClosedLoop, xM: Array, r_s: Array, L: int) -> Array:
         P = _powers(lam, L)
         Y = np.real((P * c0[None, :]) @ CV.T) + (m.C @ xeq + Dm @ r_s)[None, :]
         return np.asarray(Y)
-    Aa = np.block([[m.A, m.B], [np.zeros((nr, n)), np.eye(nr)]])
-    Ca = np.hstack([m.C, m.D])
     Bk = min(L, 500)
-    rows = np.empty((Bk, Ca.shape[0], n + nr))
-    X = np.eye(n + nr)
-    for j in range(Bk):
-        rows[j] = Ca @ X
-        X = Aa @ X
-    jump = X
+    key = f"tail_rows:{Bk}"
+    cached = lp._cache.get(key)
+    if cached is None:  # the loop's own rows: every verification of this loop reuses them
+        cached = _tail_rows(m, Bk)
+        lp._cache[key] = cached
+    rows, jump = cached
     out = []
     done = 0
     while done < L:
@@ -727,6 +725,28 @@ def _tail(lp: ClosedLoop, xM: Array, r_s: Array, L: int) -> Array:
         z = jump @ z
         done += Bk
     return np.vstack(out)[:L]
+
+
+def _tail_rows(m: DiscreteModel, Bk: int) -> tuple[Array, Array]:
+    """Rows ``C_a A_a^j`` (``j < Bk``) of the system ``z = (x, r_s)`` and the jump ``A_a^Bk``.
+
+    Built by doubling (``rows[j + h] = rows[j] A_a^h``): ``log2(Bk)`` products
+    instead of ``Bk`` small ones (500 Python steps cost ~2 ms per verification).
+    """
+    n, nr = m.n_states, m.n_inputs
+    Aa = np.block([[m.A, m.B], [np.zeros((nr, n)), np.eye(nr)]])
+    Ca = np.hstack([m.C, m.D])
+    rows = np.empty((Bk, Ca.shape[0], n + nr))
+    rows[0] = Ca
+    P = Aa  # A_a^h, h = the rows filled so far
+    h = 1
+    while h < Bk:
+        e = min(2 * h, Bk)
+        rows[h:e] = rows[: e - h] @ P
+        P = P @ P
+        h *= 2
+    jump = np.linalg.matrix_power(Aa, Bk)
+    return rows, jump
 
 
 def _powers(lam: Array, L: int, block: int = 128) -> Array:
@@ -971,6 +991,7 @@ def _search(
     grow: bool = False,
     lo_guess: int | None = None,
     prove: bool = True,
+    known: tuple[int, Array] | None = None,
 ) -> tuple[int | None, Array | None, bool]:
     """Minimum ``k*`` in ``(lo, hi]``: fast DAQP claims, then a proof at ``k* - 1``.
 
@@ -983,7 +1004,9 @@ def _search(
     search but never decide minimality.  Should the proof find ``k* - 1``
     feasible after all (a wrong claim), the search continues below it.
     ``grow=True``: return ``None`` as soon as ``hi`` is not claimed feasible (the
-    caller lengthens the control horizon).  ``"highs"``/``"cvxpy"``: Table I
+    caller lengthens the control horizon).  ``known=(k, x)``: ``k`` in ``(lo, hi]``
+    already shown feasible by the checked point ``x`` (a proof's answer): it is
+    the top of the search, never claimed again.  ``"highs"``/``"cvxpy"``: Table I
     with proven LPs (:func:`_bisect`).
 
     Returns ``(k_min, x, minimal)`` as :func:`_bisect`; ``unknown`` is never
@@ -992,8 +1015,11 @@ def _search(
     if solver in ("highs", "cvxpy"):
         return _bisect(pb, lo, hi, solver)
     lo0 = lo
+    top_k = hi if known is None else int(known[0])
 
     def top() -> tuple[Array | None, bool]:
+        if known is not None:
+            return known[1], True
         state, x = pb.claim(hi)
         if state == "feasible":
             return x, True
@@ -1003,23 +1029,24 @@ def _search(
         return x, state == "feasible"
 
     gallop = False
-    if hint is None or hint >= hi:
+    if hint is None or hint >= top_k:
         x, ok = top()
         if not ok:
             return None, None, False
-        best, best_x = hi, x
+        best, best_x = top_k, x
         if lo_guess is not None and lo < lo_guess < hi:
             lo = lo_guess
     else:
         h = max(int(hint), lo + 1)
-        state, x = pb.claim(h)
+        above = None if known is None else known[1]  # the nearest point above warm-starts
+        state, x = pb.claim(h, above)
         if state == "feasible":
             best, best_x, gallop = h, x, True
         else:
             lo, step, found = h, 1, None
-            while found is None and lo + step < hi:
+            while found is None and lo + step < top_k:
                 k = lo + step
-                state, x = pb.claim(k)
+                state, x = pb.claim(k, above)
                 if state == "feasible":
                     found = (k, x)
                 else:
@@ -1028,7 +1055,7 @@ def _search(
                 x, ok = top()
                 if not ok:
                     return None, None, False
-                found = (hi, x)
+                found = (top_k, x)
             best, best_x = found
     while True:
         # gallop down from best (near a hint), then bisect (lo, best)
@@ -1043,7 +1070,7 @@ def _search(
                     return best, best_x, False
                 best, best_x, step = k, x, 2 * step
                 continue
-            state, x = pb.claim(k)
+            state, x = pb.claim(k, best_x)
             if state == "feasible":
                 best, best_x, step = k, x, 2 * step
             else:
@@ -1053,7 +1080,7 @@ def _search(
             mid = (best + lo) // 2
             if mid == best - 1 and pb.prove_first and prove:
                 break  # proven just below
-            state, x = pb.claim(mid)
+            state, x = pb.claim(mid, best_x)  # warm: DAQP's active set from the point above
             if state == "feasible":
                 best, best_x = mid, x
             else:
@@ -1398,7 +1425,9 @@ def seek(
                     raise_infeasible, bar, t0, prove=prove_minimal)  # fmt: skip
         if k_star is not None or not res.feasible or res.k_star is None:
             return res
-        bound = _k_bound(loops, spec, bound_window(res.k_star), bar, hint=res.k_star)
+        bound = _k_bound(
+            loops, spec, bound_window(res.k_star), bar, hint=res.k_star, design=res.reference
+        )
         M = res.control_horizon
         own = len(loops) <= _BOUND_MAX_MODELS  # the bound is this problem's, not the nominal's
         while grow and own and res.k_star > bound.k and M < max_M:
@@ -1498,24 +1527,33 @@ def _k_bound(
     window: int,
     bar: Progress | None = None,
     hint: int | None = None,
+    design: Callable[[int], Array] | None = None,
 ) -> HorizonBound:
     """:func:`k_star_bound` on a built spec: dense on short windows, else the sparse reach LP.
 
     ``hint``: a ``k`` known feasible (a design's ``k*``); the dense search
     starts there, so a minimal design costs one proof at ``hint - 1``.
+    ``design``: that design's reference (``n -> (n, n_r)``, e.g.
+    :meth:`SeekResult.reference`), a point of the relaxation at ``hint`` that
+    warm-starts the proof (a start only: the proof checks its own answer).
     """
     W = max(int(window), 1)
     if len(loops) > _BOUND_MAX_MODELS:
         # many models (a scenario design): the nominal model's bound -- a reference that
         # settles every model settles the nominal, so it holds, weaker but at 1/len cost
-        b = _k_bound(loops[:1], dataclasses.replace(spec, x0=spec.x0[:1]), W, bar, hint)
+        b = _k_bound(loops[:1], dataclasses.replace(spec, x0=spec.x0[:1]), W, bar, hint, design)
         return HorizonBound(b.k, b.window, f"{b.formulation}, nominal model")
     pb: _Problem | None = None
+    known: tuple[int, Array] | None = None
     if hint is not None and 0 < hint < W <= _DENSE_BOUND_MAX_WINDOW:
         # a minimal design's bound is one dense proof at hint - 1
         pb = _Problem(loops, spec, W, W, bar, relaxed=True)
-        if pb.prove(int(hint) - 1)[0] == "infeasible":
+        x_d = None if design is None else np.asarray(design(W), dtype=float).reshape(-1)
+        state, x_h = pb.prove(int(hint) - 1, x_d if x_d is not None and x_d.size == pb.nv else None)
+        if state == "infeasible":
             return HorizonBound(int(hint), W, "dense")
+        if state == "feasible" and x_h is not None:
+            known = (int(hint) - 1, x_h)  # the search below starts from this checked point
     if W > _DENSE_BOUND_SEARCH_WINDOW and _sparse_bound_ok(loops, spec):
         from .sparse import SparseReachLP, SparseScan
 
@@ -1529,9 +1567,42 @@ def _k_bound(
             return HorizonBound(int(k), W, "sparse")
     if pb is None:
         pb = _Problem(loops, spec, W, W, bar, relaxed=True)
-    _search(pb, -1, W - 1, "daqp", None if hint is None or hint >= W - 1 else int(hint))
+    start = None if hint is None or hint >= W - 1 else int(hint)
+    if known is not None:
+        # below a feasible hint - 1 the bound is usually far lower (boettcher2012, 10
+        # tracks: 10 under k* = 24); the reach of u_max, a necessary condition, is
+        # where the search starts (a guess: only the proofs decide)
+        start = _reach_guess(loops[0], spec, W)
+    _search(pb, -1, W - 1, "daqp", start, known=known)
     proven = [k for k, state in pb.trace if state == "infeasible"]
     return HorizonBound(max(proven) + 1 if proven else 0, W, "dense")
+
+
+def _reach_guess(loop: ClosedLoop, spec: _Spec, W: int) -> int | None:
+    """First ``k < W`` at which the plant can reach the band from rest with ``|u| <= u_max``.
+
+    ``|y(k)| <= u_max sum_{j<k} |h(j)|`` (:func:`~servoshape.seek.precheck.reach_bound`)
+    must reach ``|t| - eps`` for ``y(k)`` to be in the band, so no ``k`` below
+    this settles: a lower end for the bound's search.  ``None`` without the
+    plant (:meth:`ClosedLoop.from_plant` keeps it), ``u_max``, one output or
+    ``x0 = 0``.
+    """
+    from .precheck import _u_bound
+
+    G = loop._cache.get("plant")
+    ub = None if spec.u is None else _u_bound(spec.u, loop.n_u)
+    if not isinstance(G, DiscreteModel) or ub is None or spec.target.size != 1:
+        return None
+    if spec.x0[0] is not None or G.n_outputs < 1:
+        return None
+    H = loop._cache.get(f"plant_markov:{W}")
+    if H is None:
+        H = G.markov(W + 1)[:, 0, :]  # D, CB, CAB, ... of the first output
+        loop._cache[f"plant_markov:{W}"] = H
+    reach = np.cumsum(np.abs(H) @ ub)  # reach[k] = max |y(k)|
+    need = abs(float(spec.target[0])) - float(spec.eps[0])
+    k = int(np.searchsorted(reach, need))
+    return k if 0 < k < W else None
 
 
 def k_star_bound(

@@ -280,18 +280,58 @@ class DaqpFeasibility:
             return ("infeasible", None) if np.any(_crossed(blo, bhi, 1e-9)) else ("unknown", None)
         Gr, lor, hir = self._rows(lo, hi)
         if x_start is not None and x_start.shape == (nv,) and Gr.shape[0] > 3 * nv:
-            # rows nearest to active at the neighbour's point first: a subset
-            # without a solution already proves the whole system infeasible
-            g0 = Gr @ x_start
-            slack = np.minimum(hir - g0, g0 - lor)
-            sub = np.argsort(slack)[: 2 * nv]
-            state, _ = self._phase1(Gr[sub], lor[sub], hir[sub], blo, bhi, x_start, x_bound)
+            state, xx = self._subsets(Gr, lor, hir, blo, bhi, x_start, x_bound)
             if state == "infeasible":
                 return state, None
+            if state == "feasible" and xx is not None and self.check(xx, lo, hi, clo, chi):
+                return state, xx
         state, xx = self._phase1(Gr, lor, hir, blo, bhi, x_start, x_bound)
         if state == "feasible" and xx is not None and not self.check(xx, lo, hi, clo, chi):
             return "unknown", None
         return state, xx
+
+    #: rounds of :meth:`_subsets` before the phase-1 LP on every row
+    SUBSET_ROUNDS = 4
+
+    def _subsets(
+        self,
+        Gr: Array,
+        lor: Array,
+        hir: Array,
+        blo: Array,
+        bhi: Array,
+        x_start: Array,
+        x_bound: float,
+    ) -> tuple[str, Array | None]:
+        """Phase 1 on growing row subsets (cutting planes); ``"unknown"``: undecided.
+
+        The ``2 nv`` rows nearest to active at the neighbour's point first; a
+        subset without a solution already proves the whole system infeasible
+        (its certificate is checked as the full one's).  A subset's point that
+        violates other rows brings the ``nv`` most violated in, warm-started
+        from it.  The LP on every row costs rows x iterations (boettcher2012,
+        10 tracks, k* - 1: 752 one-sided rows, 375 iterations, 4 ms); two
+        subsets of ~180 rows decide it in 2 ms.
+        """
+        nv = self.n_cols
+        g = Gr @ x_start
+        inside = np.zeros(Gr.shape[0], dtype=bool)
+        inside[np.argsort(np.minimum(hir - g, g - lor))[: 2 * nv]] = True
+        x = x_start
+        for _ in range(self.SUBSET_ROUNDS):
+            sub = np.flatnonzero(inside)
+            state, xs = self._phase1(Gr[sub], lor[sub], hir[sub], blo, bhi, x, x_bound)
+            if state != "feasible" or xs is None:
+                return state, None
+            g = Gr @ xs
+            viol = np.maximum(g - hir, lor - g)
+            viol[inside] = -np.inf
+            bad = np.flatnonzero(viol > self.TOL)
+            if bad.size == 0:
+                return "feasible", xs  # every row met (the caller checks it again)
+            inside[bad[np.argsort(-viol[bad])[:nv]]] = True
+            x = xs
+        return "unknown", None
 
     def _phase1(
         self,
