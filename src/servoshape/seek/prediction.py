@@ -131,14 +131,13 @@ def toeplitz(H: Array, N: int, M: int) -> Array:
     >>> toeplitz(np.array([1.0, 2.0, 3.0])[:, None, None], 3, 2)[0].tolist()
     [[1.0, 0.0], [2.0, 1.0], [3.0, 2.0]]
     """
-    H = np.asarray(H)[:N]
+    H = np.asarray(H, dtype=float)[:N]
     _, ny, nr = H.shape
-    k = np.arange(N)[:, None]
-    i = np.arange(M)[None, :]
-    lag = k - i
-    Hpad = np.concatenate([H, np.zeros((1, ny, nr))], axis=0)
-    T = Hpad[np.where(lag >= 0, lag, H.shape[0])]  # (N, M, ny, nr)
-    return np.ascontiguousarray(T.transpose(2, 0, 1, 3).reshape(ny, N, M * nr))
+    # windows of the zero-padded sequence: W[k, s, j, m] = Hp[k + m] = H[k + m - (M - 1)],
+    # so column i = M - 1 - m holds H[k - i] (zero above the diagonal); one copy, no gather
+    Hp = np.concatenate([np.zeros((M - 1, ny, nr)), H, np.zeros((N - H.shape[0], ny, nr))])
+    W = np.lib.stride_tricks.sliding_window_view(Hp, M, axis=0)[..., ::-1]  # (N, ny, nr, M)
+    return np.ascontiguousarray(W.transpose(1, 0, 3, 2)).reshape(ny, N, M * nr)
 
 
 def prediction(

@@ -780,6 +780,16 @@ def _marginal_left_basis(A: Array, tol: float = 1e-7) -> Array | None:
     return np.asarray(Z[:, :k])
 
 
+def _loop_marginal_basis(lp: ClosedLoop, m: DiscreteModel) -> Array | None:
+    """:func:`_marginal_left_basis` of ``m.A``, cached on the loop when ``m`` is its model."""
+    if m is not lp.model:
+        return _marginal_left_basis(m.A)
+    if "marginal_left" not in lp._cache:  # a Schur form per problem cost 0.3 ms
+        lp._cache["marginal_left"] = _marginal_left_basis(m.A)
+    W = lp._cache["marginal_left"]
+    return None if W is None else np.asarray(W)
+
+
 def _terminal_rows(
     m: DiscreteModel, W: Array, N: int, M: int, r_s: Array, x0: Array | None
 ) -> tuple[Array, Array]:
@@ -877,7 +887,7 @@ def _build_stack(pb: _Problem) -> ConstraintStack:
             s = ny + 2 * nu + oi
             add(pred.Psi[s], pred.q[s], lim[0], lim[1], names.index(gname), False, mi, s)
     for mi, (_lp, mdl) in enumerate(zip(pb.loops, pb.models)):
-        W = None if pb.relaxed else _marginal_left_basis(mdl.A)
+        W = None if pb.relaxed else _loop_marginal_basis(_lp, mdl)
         if W is None:
             continue
         if "terminal" not in names:
