@@ -19,7 +19,20 @@ def test_report_on_a_plant_file(
     out = tmp_path / "rep"
     frf = write_plant_frf(tmp_path / "frf.csv", str(EXAMPLE_DRIVE))
     argv = ["report", "--plant", str(EXAMPLE_DRIVE), "--out", str(out), "--quick", "--json"]
-    rc = main([*argv, "--frf", str(frf), "--table-lengths", "2", "--band", "300"])
+    rc = main(
+        [
+            *argv,
+            "--frf",
+            str(frf),
+            "--table-lengths",
+            "2",
+            "--band",
+            "300",
+            "--robust",
+            "--distance",
+            "0.5",
+        ]
+    )
     data = json.loads(capsys.readouterr().out)
     assert rc == 0
     assert (out / "report.html").is_file()
@@ -36,6 +49,10 @@ def test_report_on_a_plant_file(
     assert data["headline"] == study["headline"]
     assert study["fit"]["worst"]["rms_db"] < 1e-9  # the FRF is the plant's own response
     assert len(study["seek_table"]["rows"]) == 2
+    # --robust: every row designed for the 3 variants with a margin, and it holds on each
+    t = data["headline"]["seek_table"]
+    assert (t["design"], t["rows"], t["rows_holding_on_every_variant"]) == ("robust", 2, 2)
+    assert study["seek_table"]["designed_for_models"] == 3
     assert study["loopshape"]["bands_hz"] == [300.0]
     assert all("scope" in c for c in data["claims"])
     page = (out / "report.html").read_text()
@@ -46,3 +63,24 @@ def test_report_on_a_plant_file(
 def test_report_needs_plant_and_out(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["report", "--plant", str(EXAMPLE_DRIVE)]) == 2
     assert "--out" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--tighten", "1.5"], "--tighten must be a fraction in [0, 1)"),
+        (["--uncertainty"], "declares no [uncertainty] set"),
+        (["--drawn-drives", "-3"], "--drawn-drives must be an integer in 0..100000"),
+        (["--seed", "-1"], "--seed must be an integer"),
+    ],
+)
+def test_report_robust_options_checked(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], match: str
+) -> None:
+    """Bad --robust/--uncertainty options: one line, exit 2, nothing written, before any solve."""
+    out = tmp_path / "rep"
+    assert main(["report", "--plant", str(EXAMPLE_DRIVE), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err
+    assert "\n" not in err
+    assert not out.exists()

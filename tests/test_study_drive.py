@@ -123,3 +123,34 @@ def test_table_rows_on_drawn_drives() -> None:
     no_set = _table_section(p, eps, 1000 * eps, 1, drives=5)
     assert no_set["drawn"]["drives"] == 0
     assert "[uncertainty]" in no_set["drawn"]["reason"]
+
+
+def test_robust_and_line_table_rows_hold_on_every_variant(line_file: Any) -> None:
+    """design="robust" / "uncertainty": rows for every variant in 0.8 eps, settled by k* in eps.
+
+    Without scenario drives the line design's first round is the robust
+    design, verified on fresh drawn drives; its yield is the mean of its rows'.
+    """
+    p = resolve_plant(str(line_file(0.01)))
+    eps = float(p.seek_defaults.settle_band)
+    nom = _table_section(p, eps, 20 * eps, 2)
+    rob = _table_section(p, eps, 20 * eps, 2, design="robust", tighten=0.2)
+    assert (rob["status"], rob["design"], rob["designed_for_models"]) == ("ok", "robust", 3)
+    assert_allclose(rob["design_band"], 0.8 * eps, rtol=1e-12)
+    for r_nom, r_rob in zip(nom["rows"], rob["rows"], strict=True):
+        # more models and a narrower band can only delay the settle sample
+        assert r_rob["k_star"] >= r_nom["k_star"]
+        assert r_rob["worst_settle_samples"] <= r_rob["k_star"]
+        assert r_rob["holds_on_every_variant"]
+    line = _table_section(p, eps, 20 * eps, 2, drives=20, seed=5, design="uncertainty", scenarios=0)
+    # the line design starts from the robust one; a round below the yield adds the fresh
+    # drives that missed as scenarios, which can only delay a row
+    sd = line["drawn"]["scenario_design"]
+    if sd["rounds"] == 1:
+        assert line["k_star"] == rob["k_star"]
+    assert all(a >= b for a, b in zip(line["k_star"], rob["k_star"], strict=True))
+    d = line["drawn"]
+    assert (d["drives"], d["seed"] is not None) == (20, True)
+    assert d["scenario_design"]["history"][0]["scenarios"] == 0
+    per_row = [r["drawn_by_k_star_plus_1"] for r in line["rows"]]
+    assert_allclose(d["fraction"], np.mean(per_row), rtol=1e-12)

@@ -406,25 +406,52 @@ def test_loopshape_kind_config_errors(grid: Any, options: Any, match: str) -> No
         _cfg("loopshape", grid=grid, options=options)
 
 
+def _loop_of(plant: Any, i: int) -> Any:
+    """Variant ``i``'s seek loop, built directly (no sweep code)."""
+    from servoshape.seek import ClosedLoop
+
+    G = plant.discrete(i, dt=plant.dt)
+    if plant.controller is None:
+        return ClosedLoop.from_plant(G)
+    return ClosedLoop.from_plant(G, plant.controller, references="r1")
+
+
+def _settle_on(loops: list[Any], res: Any, target: float, band: float) -> np.ndarray:
+    """Settle sample of ``res``'s reference on each loop (scipy's dlsim): r(0..M-1), then r_s."""
+    from scipy import signal
+
+    from servoshape.metrics import settle_indices
+
+    R = np.asarray(res.r, dtype=float).reshape(res.r.shape[0], -1)
+    n = max(2000, 10 * R.shape[0])
+    out = []
+    for lp in loops:
+        U = np.tile(lp.residual(target), (n, 1))
+        U[: R.shape[0]] = R
+        m = lp.model
+        _, y, _ = signal.dlsim((m.A, m.B, m.C[:1], m.D[:1], m.dt), U)
+        out.append(int(settle_indices(y[:, 0], target, band)))
+    return np.asarray(out)
+
+
 def _direct_seek(p: dict[str, Any]) -> Any:
     """The seek of a task computed with servoshape.seek directly (no sweep code)."""
     from servoshape.plants import get_plant
-    from servoshape.seek import ClosedLoop, seek
+    from servoshape.seek import seek
 
     plant = get_plant(p["plant"])
 
     def loop(i: int) -> Any:
-        G = plant.discrete(i, dt=plant.dt)
-        if plant.controller is None:
-            return ClosedLoop.from_plant(G)
-        return ClosedLoop.from_plant(G, plant.controller, references="r1")
+        return _loop_of(plant, i)
 
     v = p.get("variant", 0)
     models = [loop(i) for i in range(plant.n_variants) if i != v] if p.get("robust") else None
+    # robust: designed in the band tightened by the task's tighten (default 0.2)
+    band = p["settle_band"] * (1.0 - p.get("tighten", 0.2) if p.get("robust") else 1.0)
     return seek(
         loop(v),
         p["distance"],
-        p["settle_band"],
+        band,
         u_max=p.get("u_max", plant.limits.get("u_max")),
         du_max=p.get("du_max"),
         k_star=p.get("k_star"),
@@ -495,8 +522,50 @@ def test_seek_kind_matches_library(params: dict[str, Any]) -> None:
         assert r["k_star_minimal"] == (ref.k_star == ref.k_star_bound)
     if params.get("robust"):
         assert r["n_models"] > 1
+        # verified on every variant in the full band, independently of the task's code
+        assert (r["verified_on"], r["verified_drives"]) == ("variants", r["n_models"])
+        assert_allclose(r["design_band"], 0.8 * params["settle_band"], rtol=1e-12)
+        from servoshape.plants import get_plant
+
+        plant = get_plant(params["plant"])
+        ref_loops = [_loop_of(plant, i) for i in range(plant.n_variants)]
+        st = _settle_on(ref_loops, ref, params["distance"], params["settle_band"])
+        assert_allclose(r["verified_by_k_star"], np.mean(st <= ref.k_star), rtol=0, atol=0)
+    else:
+        assert (r["verified_on"], r["verified_drives"]) == ("model", 1)
+        assert np.isnan(r["verified_by_k_star"])
     # u_max defaulted to the plant's limit
     assert r["peak_u"] <= (3000.0 if params["plant"] == "boettcher2012" else 1.0) * (1 + 1e-9)
+
+
+def test_seek_kind_uncertainty_is_the_line_design(line_file: Any) -> None:
+    """uncertainty = true: drive_yield.line_seek's design, verified on the fresh drawn drives."""
+    from servoshape.drive_yield import line_seek
+
+    path = str(line_file(0.01))
+    opts = {"scenarios": 2, "drawn_drives": 40, "rounds": 1, "seed": 3}
+    r = run_task("seek", {"plant": path, "distance": 2.0, "settle_band": 0.05,
+                          "uncertainty": True, "control_horizon": 60, **opts})  # fmt: skip
+    ref = line_seek(path, 2.0, 0.05, scenarios=2, n_verify=40, max_rounds=1, seed=3,
+                    control_horizon=60, progress=False)  # fmt: skip
+    assert (r["verified_on"], r["verified_drives"]) == ("drawn drives", 40)
+    assert r["k_star_used"] == ref.result.k_star
+    assert_allclose(r["design_band"], 0.04, rtol=1e-12)
+    assert_allclose(r["verified_by_k_star_plus_1"], ref.verified.by_k_star_plus_1, rtol=0)
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"uncertainty": True}, r"uncertainty = true needs a plant with an \[uncertainty\] set"),
+        ({"tighten": 1.0}, r"tighten"),
+        ({"uncertainty": True, "k_star": 30}, r"drop k_star"),
+    ],
+)
+def test_seek_kind_robust_options_checked(options: dict[str, Any], match: str) -> None:
+    base = {"plant": "boettcher2012", "distance": 3.0, "settle_band": 0.1}
+    with pytest.raises((pydantic.ValidationError, ConfigError), match=match):
+        run_task("seek", {**base, **options})
 
 
 def test_infeasible_seek_is_a_stored_result(tmp_path: Path) -> None:

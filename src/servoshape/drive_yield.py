@@ -18,6 +18,11 @@ that misses the yield adds the drives that failed to the scenarios and is
 verified again on new fresh drives.  ``servoshape seek --uncertainty`` runs it;
 :func:`line_table` is the same for a whole seek table (``servoshape
 seek-table --uncertainty``), verified row by row by :func:`table_yield`.
+
+:func:`seek_with_margin` and :func:`table_with_margin` are the designs for a
+plant's *variants*: one reference (or one table) for every variant at once in
+a tightened band, then played on each variant in the full band -- what
+``--robust`` means in ``seek``, the sweep and ``report``.
 """
 
 from __future__ import annotations
@@ -25,14 +30,18 @@ from __future__ import annotations
 __all__ = [
     "LineSeek",
     "LineTable",
+    "MarginSeek",
+    "MarginTable",
     "SeekYield",
     "TableYield",
     "drawn_loops",
     "line_seek",
     "line_table",
     "play_on_loops",
+    "seek_with_margin",
     "seek_yield",
     "seek_yield_on",
+    "table_with_margin",
     "table_yield",
 ]
 
@@ -795,3 +804,253 @@ def line_table(
         tab, verified, variants + pool, history[-1][0], band, len(history), tuple(history),
         claim,
     )  # fmt: skip
+
+
+def _check_tighten(tighten: Any) -> None:
+    if not (isinstance(tighten, float | int) and 0.0 <= tighten < 1.0):
+        msg = (
+            f"tighten must be a fraction in [0, 1) of the settle band; got {tighten!r}; pass "
+            "e.g. 0.2 (the design keeps 20 % of the band as margin)"
+        )
+        raise ParameterError(msg)
+
+
+def _band_of(setup: Any, settle_band: float | None) -> float:
+    eps = setup.settle_band if settle_band is None else settle_band
+    if eps is None:
+        msg = (
+            f"settle_band: plant {setup.plant!r} has no default settle band; pass "
+            "settle_band (output units, > 0)"
+        )
+        raise ParameterError(msg)
+    _check_band(float(eps))
+    return float(eps)
+
+
+@dataclass(frozen=True)
+class MarginSeek:
+    """A seek designed for every plant variant with a band margin, verified on each.
+
+    Attributes
+    ----------
+    result : SeekResult
+        The design: one reference for every variant at once, settling in
+        ``design_band``.
+    variants : SeekYield or None
+        The design played on every variant (in order) in the full
+        ``settle_band``; ``None`` when the design is infeasible.
+    settle_band, design_band : float
+        The band the claim is made in and the tightened band designed in
+        (output units).
+    tighten : float
+        ``1 - design_band / settle_band``.
+    late : ndarray of int
+        Variants that settle after ``k*`` or leave ``+-u_max``.
+    claim : str
+        What the verification supports, with the variants it ran on.
+    """
+
+    result: Any
+    variants: SeekYield | None
+    settle_band: float
+    design_band: float
+    tighten: float
+    late: Array = field(repr=False)
+    claim: str
+
+    @property
+    def ok(self) -> bool:
+        """Feasible, and every variant settled by ``k*`` inside the limit."""
+        return bool(self.result.feasible and self.variants is not None and self.late.size == 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary (the ``robust`` block of ``servoshape seek --robust``)."""
+        v = self.variants
+        return {
+            "models": None if v is None else v.n_drives,
+            "settle_band": self.settle_band,
+            "design_band": self.design_band,
+            "tighten": self.tighten,
+            "settle": None if v is None else settle_json(v.settle),
+            "late_variants": self.late.tolist(),
+            "claim": self.claim,
+        }
+
+
+def seek_with_margin(
+    setup: Any,
+    target: float,
+    *,
+    settle_band: float | None = None,
+    tighten: float = 0.2,
+    **run_options: Any,
+) -> MarginSeek:
+    """One seek reference for every variant of a set-up, with a margin, verified on each.
+
+    The reference is designed for all of ``setup.loops`` at once in the band
+    ``(1 - tighten) * settle_band`` -- the margin for a drive that is not
+    exactly any variant -- and then simulated on each variant in the full
+    band (:func:`seek_yield_on`); ``late`` names the variants that settle
+    after ``k*``.  ``servoshape seek --robust`` and the sweep's ``seek`` task
+    with ``robust = true`` run it.
+
+    Parameters
+    ----------
+    setup : PlantSeek
+        :func:`~servoshape.seek.plant_seek_setup` with ``robust=True``.
+    target : float
+        Seek length (output units).
+    settle_band : float, optional
+        Full settle half-band (default: the set-up's).
+    tighten : float
+        Band fraction kept as margin, in [0, 1).
+    **run_options
+        Options of :meth:`PlantSeek.run <servoshape.seek.PlantSeek.run>` (``k_star``,
+        ``solver``, ``smoothing``, ...).
+
+    Returns
+    -------
+    MarginSeek
+
+    Examples
+    --------
+    >>> from servoshape.plants.files import EXAMPLE_DRIVE
+    >>> from servoshape.seek import plant_seek_setup
+    >>> ps = plant_seek_setup(str(EXAMPLE_DRIVE), robust=True)
+    >>> rs = seek_with_margin(ps, 10.0, progress=False)
+    >>> rs.ok, rs.variants.n_drives, rs.design_band == 0.8 * rs.settle_band
+    (True, 3, True)
+    """
+    _check_tighten(tighten)
+    eps = _band_of(setup, settle_band)
+    band = eps * (1.0 - float(tighten))
+    res = setup.run(target, band, **run_options)
+    if not (res.feasible and res.k_star is not None):
+        claim = f"infeasible in the design band ±{band:g}: {res.diagnosis or res.status}"
+        return MarginSeek(res, None, eps, band, float(tighten), np.zeros(0, dtype=int), claim)
+    u_max = run_options.get("u_max", setup.options.get("u_max"))
+    v = seek_yield_on(list(setup.loops), res, float(target), eps, u_max=u_max)
+    late = np.flatnonzero((v.settle > v.k_star) | v.over)
+    claim = (
+        f"designed for the {v.n_drives} variant(s) at once in ±{band:g}; settles by "
+        f"k* = {v.k_star} in ±{eps:g} on {v.n_drives - late.size} of them"
+    )
+    return MarginSeek(res, v, eps, band, float(tighten), late, claim)
+
+
+@dataclass(frozen=True)
+class MarginTable:
+    """A seek table designed for every plant variant with a band margin, verified on each.
+
+    Attributes
+    ----------
+    table : SeekTable
+        The design (every row for every variant at once, in ``design_band``).
+    variants : TableYield or None
+        Every row played on every variant in the full ``settle_band``
+        (``None`` when a row is infeasible).
+    settle_band, design_band, tighten : float
+        As in :class:`MarginSeek`.
+    late : ndarray of int
+        Rows that settle after their ``k*`` (or leave ``+-u_max``) on some variant.
+    claim : str
+        What the verification supports.
+    """
+
+    table: Any
+    variants: TableYield | None
+    settle_band: float
+    design_band: float
+    tighten: float
+    late: Array = field(repr=False)
+    claim: str
+
+    @property
+    def ok(self) -> bool:
+        """Every row feasible and settled by its ``k*`` on every variant."""
+        return bool(self.variants is not None and self.late.size == 0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready summary."""
+        return {
+            "models": None if self.variants is None else self.variants.n_drives,
+            "settle_band": self.settle_band,
+            "design_band": self.design_band,
+            "tighten": self.tighten,
+            "late_rows": self.late.tolist(),
+            "claim": self.claim,
+        }
+
+
+def table_with_margin(
+    setup: Any,
+    lengths: Any,
+    *,
+    settle_band: float | None = None,
+    tighten: float = 0.2,
+    **table_options: Any,
+) -> MarginTable:
+    """A seek table for every variant of a set-up, with a margin, verified row by row on each.
+
+    :func:`seek_with_margin` for a whole table: :func:`~servoshape.seek.seek_table`
+    with ``models`` = the other variants, in the band ``(1 - tighten) *
+    settle_band``, then every row simulated on every variant in the full band
+    (:func:`table_yield` over all rows).
+
+    Parameters
+    ----------
+    setup : PlantSeek
+        :func:`~servoshape.seek.plant_seek_setup` with ``robust=True``.
+    lengths : array_like, shape (L,)
+        Seek lengths (output units).
+    settle_band : float, optional
+        Full settle half-band (default: the set-up's).
+    tighten : float
+        Band fraction kept as margin, in [0, 1).
+    **table_options
+        Options of :func:`~servoshape.seek.seek_table` (default: the set-up's
+        limits ``u_max``, ``du_max``, ``r_max``, ``dr_max``).
+
+    Returns
+    -------
+    MarginTable
+
+    Examples
+    --------
+    >>> from servoshape.plants.files import EXAMPLE_DRIVE
+    >>> from servoshape.seek import plant_seek_setup
+    >>> ps = plant_seek_setup(str(EXAMPLE_DRIVE), robust=True)
+    >>> rt = table_with_margin(ps, [2.0, 5.0], control_horizon=60, energy=False)
+    >>> rt.ok, rt.table.models, rt.variants.settle.shape
+    (True, 3, (2, 3))
+    """
+    from .metrics import NEVER
+    from .seek import seek_table
+
+    _check_tighten(tighten)
+    eps = _band_of(setup, settle_band)
+    band = eps * (1.0 - float(tighten))
+    opts = {
+        k: setup.options[k] for k in ("u_max", "du_max", "r_max", "dr_max") if k in setup.options
+    }
+    opts.update(table_options)
+    others = list(setup.loops[1:])
+    tab = seek_table(setup.loops[0], lengths, band, models=others, **opts)
+    bad = np.flatnonzero(tab.k_star == NEVER)
+    if bad.size:
+        i = int(bad[0])
+        claim = (
+            f"row {i} (length {float(tab.lengths[i]):g}) does not settle every variant within "
+            f"the design band ±{band:g} ({bad.size} row(s) infeasible)"
+        )
+        return MarginTable(tab, None, eps, band, float(tighten), bad, claim)
+    v = table_yield(
+        list(setup.loops), tab, eps, u_max=opts.get("u_max"), max_rows=max(2, tab.lengths.size)
+    )
+    late = np.flatnonzero(((v.settle > v.k_star[:, None]) | v.over).any(axis=1))
+    n = tab.lengths.size
+    claim = (
+        f"every row designed for the {len(setup.loops)} variant(s) at once in ±{band:g}; "
+        f"{n - late.size}/{n} rows settle by k* in ±{eps:g} on every variant"
+    )
+    return MarginTable(tab, v, eps, band, float(tighten), late, claim)

@@ -423,6 +423,23 @@ def resolve_config(
     return params
 
 
+def check_tighten(tighten: Any) -> None:
+    """Validate ``--tighten`` (the band fraction kept as margin by ``--robust``/``--uncertainty``).
+
+    Raises
+    ------
+    ParameterError
+        Naming the option, the rule and the value received.
+    """
+    ok = isinstance(tighten, float | int) and not isinstance(tighten, bool)
+    if not (ok and 0.0 <= tighten < 1.0):
+        msg = (
+            f"--tighten must be a fraction in [0, 1) of the settle band; got {tighten!r}; "
+            "e.g. --tighten 0.2 keeps a fifth of the band as margin"
+        )
+        raise ParameterError(msg)
+
+
 def check_line_options(p: dict[str, Any], command: str) -> None:
     """Validate the drive-line options of ``--uncertainty`` (``seek``, ``seek-table``).
 
@@ -448,8 +465,8 @@ def check_line_options(p: dict[str, Any], command: str) -> None:
          "an integer in 0..10000"),
         ("--rounds", p["rounds"], isinstance(p["rounds"], int) and 1 <= p["rounds"] <= 20,
          "an integer in 1..20"),
-        ("--tighten", p["tighten"], 0.0 <= p["tighten"] < 1.0, "a fraction in [0, 1) of the band"),
     )  # fmt: skip
+    check_tighten(p["tighten"])
     for name, val, ok, rule in rules:
         if not ok:
             msg = f"{name} must be {rule}; got {val!r}"

@@ -9,7 +9,14 @@ import typer
 
 from .._io import unstaged, write_json
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, check_band_below_distance, emit, resolve_config
+from ._common import (
+    ConfigOpt,
+    JsonOpt,
+    check_band_below_distance,
+    check_tighten,
+    emit,
+    resolve_config,
+)
 
 
 def report_cmd(
@@ -44,6 +51,37 @@ def report_cmd(
         int | None,
         typer.Option("--table-lengths", help="Seek-table rows, log-spaced (default 8, 4 quick)."),
     ] = None,
+    robust: Annotated[
+        bool,
+        typer.Option(
+            "--robust",
+            help="Design the seek table for every variant at once, in the band tightened by "
+            "--tighten (as seek-table --robust).",
+        ),
+    ] = False,
+    uncertainty: Annotated[
+        bool,
+        typer.Option(
+            "--uncertainty",
+            help="Design the seek table for the drive line (variants + scenario drives from "
+            "the file's [uncertainty] set), verified on --drawn-drives fresh ones.",
+        ),
+    ] = False,
+    tighten: Annotated[
+        float,
+        typer.Option(
+            "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
+        ),
+    ] = 0.2,
+    drawn_drives: Annotated[
+        int | None,
+        typer.Option(
+            "--drawn-drives",
+            help="Drives drawn from the [uncertainty] set to play the table on "
+            "(default 1000, 100 with --quick; 0: none).",
+        ),
+    ] = None,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
     quick: Annotated[bool, typer.Option("--quick", help="Fewer variants and filters.")] = False,
     json_out: JsonOpt = False,
     config: ConfigOpt = None,
@@ -62,7 +100,25 @@ def report_cmd(
     if root.exists() and not root.is_dir():
         msg = f"--out must be a directory; got the file {str(root)!r}; pass a directory"
         raise ParameterError(msg)
+    check_tighten(p["tighten"])
+    n_drawn = p["drawn_drives"]
+    if n_drawn is not None and not (isinstance(n_drawn, int) and 0 <= n_drawn <= 100_000):
+        msg = f"--drawn-drives must be an integer in 0..100000; got {n_drawn!r}"
+        raise ParameterError(msg)
+    if not (isinstance(p["seed"], int) and 0 <= p["seed"] < 2**32):
+        msg = f"--seed must be an integer in 0..2^32-1; got {p['seed']!r}"
+        raise ParameterError(msg)
+    design = "uncertainty" if p["uncertainty"] else ("robust" if p["robust"] else "nominal")
     drive = resolve_plant(str(p["plant"]))
+    if design == "uncertainty" and drive.uncertainty is None:
+        msg = (
+            f"report --uncertainty: plant {drive.name!r} declares no [uncertainty] set; fit "
+            "the plant with servoshape plant fit (it writes one) or pass --robust instead"
+        )
+        raise ParameterError(msg)
+    if design == "uncertainty" and n_drawn == 0:
+        msg = "report --uncertainty verifies on fresh drives: --drawn-drives must be >= 1; got 0"
+        raise ParameterError(msg)
     if p["distance"] is not None:
         band = p["settle_band"]
         check_band_below_distance(
@@ -79,6 +135,10 @@ def report_cmd(
             frf=list(p["frf"] or ()),
             bands=list(p["band"] or ()) or None,
             table_lengths=p["table_lengths"],
+            drawn_drives=n_drawn,
+            table_design=design,
+            tighten=float(p["tighten"]),
+            seed=int(p["seed"]),
             quick=bool(p["quick"]),
         )
         page = build_report(
@@ -111,6 +171,17 @@ def report_cmd(
             f"{h['worst_settle_ms']} ms worst over {h['scope']} (nominal "
             f"{h['nominal_settle_ms']} ms); wrote {page}"
         )
+        t = h.get("seek_table")
+        if t is not None:
+            held = (
+                f"{t['rows_holding_on_every_variant']}/{t['rows']} rows settle by k*+1 on "
+                "every variant"
+            )
+            if t["drawn_yield"] is not None:
+                held += (
+                    f", {100 * t['drawn_yield']:.1f} % of rows x {t['drawn_drives']} drawn drives"
+                )
+            con.print(escape(f"seek table ({t['designed_for']}): {held}"))
         for c in summary["claims"]:
             mark = {True: "ok", False: "FAILS"}.get(c.get("ok"), "-")
             line = f"  [{mark}] {c['claim']}: {c['ours']} (scope: {c.get('scope', '-')})"

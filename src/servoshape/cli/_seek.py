@@ -13,7 +13,7 @@ from .._io import atomic_open, read_text, write_json
 from ..errors import ConfigError, ParameterError
 from ..metrics import settle_json
 from ..seek.solvers import SolverName
-from ._common import ConfigOpt, JsonOpt, check_line_options, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, check_line_options, check_tighten, emit, resolve_config
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..seek import SeekResult
@@ -171,6 +171,8 @@ def seek_command(
         raise ParameterError(msg)
     if p["uncertainty"]:
         check_line_options(p, "seek")
+    if p["robust"]:
+        check_tighten(p["tighten"])
     w = p["weights"] or None
     run_kw: dict[str, Any] = {
         "k_star": p["k_star"],
@@ -181,8 +183,7 @@ def seek_command(
     }
     setup: dict[str, Any] | None = None
     drawn: Any = None
-    variants: Any = None
-    band0 = float("nan")  # --robust: the full band the variants are played in
+    rob: Any = None  # --robust: the design and its verification on every variant
     sc: Any = None
     if p["plant"] is not None:
         ps = plant_seek_setup(
@@ -211,18 +212,10 @@ def seek_command(
         elif p["robust"] and len(ps.loops) > 1:
             # every variant at once, in the tightened band: the margin for the drive that
             # is not exactly any variant; then played on each variant in the full band
-            if not (0.0 <= p["tighten"] < 1.0):
-                msg = f"--tighten must be a fraction in [0, 1) of the band; got {p['tighten']!r}"
-                raise ParameterError(msg)
-            eps0 = float(ps.settle_band) if ps.settle_band is not None else float("nan")
-            res = ps.run(p["target"], eps0 * (1.0 - p["tighten"]), **run_kw)
-            if res.feasible and res.k_star is not None:
-                from ..drive_yield import seek_yield_on
+            from ..drive_yield import seek_with_margin
 
-                variants = seek_yield_on(
-                    list(ps.loops), res, float(p["target"]), eps0, u_max=ps.options.get("u_max")
-                )
-                band0 = eps0
+            rob = seek_with_margin(ps, p["target"], tighten=p["tighten"], **run_kw)
+            res = rob.result
         else:
             res = ps.run(p["target"], **run_kw)
         setup = ps.to_dict()
@@ -270,25 +263,13 @@ def seek_command(
                 "plant file whose uncertainty set is narrower"
             )
             data["status"] = "verification_failed"
-    if variants is not None:
-        late = np.flatnonzero((variants.settle > variants.k_star) | variants.over)
-        data["robust"] = {
-            "models": variants.n_drives,
-            "settle_band": band0,
-            "design_band": band0 * (1.0 - p["tighten"]),
-            "tighten": float(p["tighten"]),
-            "settle": settle_json(variants.settle),
-            "claim": (
-                f"designed for the {variants.n_drives} variant(s) at once in "
-                f"±{band0 * (1.0 - p['tighten']):g}; settles by k* = {variants.k_star} "
-                f"in ±{band0:g} on {variants.n_drives - late.size} of them"
-            ),
-        }
-        if late.size:
-            j = int(late[0])
+    if rob is not None and rob.variants is not None:
+        data["robust"] = rob.to_dict()
+        if rob.late.size:
+            v, j = rob.variants, int(rob.late[0])
             failure = (
-                f"seek --robust: variant {j} settles at {settle_json(int(variants.settle[j]))}"
-                f"{' (over u_max)' if variants.over[j] else ''}, after k* = {variants.k_star}; "
+                f"seek --robust: variant {j} settles at {settle_json(int(v.settle[j]))}"
+                f"{' (over u_max)' if v.over[j] else ''}, after k* = {v.k_star}; "
                 "pass a larger --tighten or longer horizons"
             )
             data["status"] = "verification_failed"

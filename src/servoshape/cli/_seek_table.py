@@ -14,7 +14,15 @@ from ..errors import InfeasibleError, ParameterError
 from ..export import c_identifier
 from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, verify_seek_table
 from ..metrics import NEVER, settle_json
-from ._common import ConfigOpt, JsonOpt, check_line_options, echo_err, emit, resolve_config
+from ._common import (
+    ConfigOpt,
+    JsonOpt,
+    check_line_options,
+    check_tighten,
+    echo_err,
+    emit,
+    resolve_config,
+)
 from ._seek import _loop_from_model
 
 __all__ = ["parse_lengths", "register"]
@@ -240,9 +248,7 @@ def seek_table_command(
     if robust and p["plant"] is None:
         msg = "seek-table: --robust needs --plant (it designs for every variant of the plant)"
         raise ParameterError(msg)
-    if not (isinstance(p["tighten"], float | int) and 0.0 <= p["tighten"] < 1.0):
-        msg = f"--tighten must be a fraction in [0, 1) of the settle band; got {p['tighten']!r}"
-        raise ParameterError(msg)
+    check_tighten(p["tighten"])
     limits: dict[str, Any] = {}
     others: list[Any] = []
     unit_name = p["units"]

@@ -128,32 +128,62 @@ def _loop_margins(p: Plant, *, n_freq: int = 400) -> tuple[dict[str, Any], list[
     return out, curves
 
 
+TABLE_DESIGNS = ("nominal", "robust", "uncertainty")
+
+
 def _table_section(
-    p: Plant, eps: float, dist: float, n: int, *, drives: int = 0, seed: int = 0
+    p: Plant,
+    eps: float,
+    dist: float,
+    n: int,
+    *,
+    drives: int = 0,
+    seed: int = 0,
+    design: str = "nominal",
+    tighten: float = 0.2,
+    scenarios: int = 8,
 ) -> dict[str, Any]:
     """A seek table on ``n`` log-spaced lengths up to ``dist``, simulated on every variant.
 
-    The rows are designed on the nominal loop (as ``servoshape seek-table``
-    does) and each row's settle time is measured on every variant's loop with
-    the one settle rule; a row that never settles in the record is ``None``.
-    With ``drives > 0`` and an uncertainty set in the plant, every row is also
-    played on that many drives drawn from it (the same drives for every row).
+    ``design`` says what the rows are designed for, as ``servoshape
+    seek-table`` does: ``"nominal"`` the nominal loop, ``"robust"`` every
+    variant at once in the band ``(1 - tighten) eps`` (``--robust``),
+    ``"uncertainty"`` the variants and scenario drives drawn from the plant's
+    uncertainty set, verified on ``drives`` fresh ones
+    (:func:`servoshape.drive_yield.line_table`, ``--uncertainty``).  Each
+    row's settle time is measured on every variant's loop with the one
+    settle rule in the full band ``eps``; a row that never settles in the
+    record is ``None``.  With ``drives > 0`` and an uncertainty set in the
+    plant, every row is also played on that many drawn drives (the fresh
+    drives of the line design for ``"uncertainty"``).
     """
+    from ..drive_yield import line_table
     from ..firmware import verify_seek_table
     from ..seek import plant_seek_setup, seek_table
 
+    if design not in TABLE_DESIGNS:
+        msg = f"design must be one of {', '.join(TABLE_DESIGNS)}; got {design!r}"
+        raise ParameterError(msg)
     ps = plant_seek_setup(p, settle_band=eps, robust=True)
     o = ps.options
+    limits: dict[str, Any] = {k: o.get(k) for k in ("u_max", "du_max", "r_max", "dr_max")}
     lengths = np.unique(np.round(np.geomspace(min(10.0 * eps, dist), dist, n), 12))
-    tab = seek_table(
-        ps.loops[0],
-        lengths,
-        eps,
-        u_max=o.get("u_max"),
-        du_max=o.get("du_max"),
-        r_max=o.get("r_max"),
-        dr_max=o.get("dr_max"),
-    )
+    band = float(eps) if design == "nominal" else float(eps) * (1.0 - float(tighten))
+    line: Any = None
+    infeasible_reason = ""
+    if design == "uncertainty":
+        try:
+            line = line_table(
+                p, lengths, float(eps), scenarios=scenarios, tighten=float(tighten),
+                n_verify=max(int(drives), 1), seed=seed, setup=ps, **limits,
+            )  # fmt: skip
+            tab = line.table
+        except ParameterError as exc:  # a row no reference settles on every scenario drive
+            infeasible_reason = str(exc)
+            tab = seek_table(ps.loops[0], lengths, band, models=list(ps.loops[1:]), **limits)
+    else:
+        models = list(ps.loops[1:]) if design == "robust" else []
+        tab = seek_table(ps.loops[0], lengths, band, models=models, **limits)
     rows: list[dict[str, Any]] = []
     out: dict[str, Any] = {
         "lengths": lengths.tolist(),
@@ -163,10 +193,17 @@ def _table_section(
         "horizon": int(tab.horizon),
         "dt": float(ps.dt),
         "variants": [p.variant_labels[v] for v in ps.variants],
+        "design": design,
+        "design_band": band,
+        "designed_for_models": int(tab.models),
         "rows": rows,
     }
-    if tab.feasible_count < lengths.size:
+    if tab.feasible_count < lengths.size or infeasible_reason:
         out["status"] = "infeasible"
+        out["reason"] = infeasible_reason or (
+            f"a row does not settle{' every variant' if design != 'nominal' else ''} within "
+            f"±{band:g} inside the horizon M = {tab.control_horizon}"
+        )
         for L, k in zip(lengths, tab.k_star, strict=True):
             rows.append({"length": float(L), "k_star": settle_json(int(k))})
         return out
@@ -191,7 +228,21 @@ def _table_section(
     out["worst_settle_samples"] = [None if math.isnan(w) else int(w) for w in worst]
     out["rows_holding_on_every_variant"] = sum(r["holds_on_every_variant"] for r in rows)
     out["status"] = "ok"
-    if drives > 0 and p.uncertainty is not None:
+    if line is not None:
+        # the line design's own verification: fresh drives no design round saw
+        ver = line.verified
+        pos = {int(i): j for j, i in enumerate(ver.rows)}
+        ok = (ver.settle <= ver.k_star[:, None] + 1) & ~ver.over
+        for i, row in enumerate(rows):
+            if i in pos:
+                row["drawn_by_k_star_plus_1"] = float(np.mean(ok[pos[i]]))
+        out["drawn"] = {
+            "drives": ver.n_drives,
+            "seed": ver.seed,
+            "fraction": ver.by_k_star_plus_1,
+            "scenario_design": line.to_dict(),
+        }
+    elif drives > 0 and p.uncertainty is not None:
         from ..drive_yield import drawn_loops, play_on_loops
 
         loops = drawn_loops(p, drives, seed)
@@ -252,6 +303,22 @@ def _loopshape_section(p: Plant, bands: Sequence[float] | None, crossover: float
     return {"status": "failed", "reason": last}
 
 
+def _table_headline(table: dict[str, Any], designed_for: str) -> dict[str, Any]:
+    """What the seek table holds on: every variant, and the drawn drives when there are any."""
+    rows = table["rows"]
+    drawn = table.get("drawn", {})
+    ok = table["status"] == "ok"
+    return {
+        "design": table["design"],
+        "designed_for": designed_for,
+        "status": table["status"],
+        "rows": len(rows),
+        "rows_holding_on_every_variant": table.get("rows_holding_on_every_variant") if ok else 0,
+        "drawn_drives": int(drawn.get("drives", 0)),
+        "drawn_yield": drawn.get("fraction") if ok and drawn.get("drives") else None,
+    }
+
+
 def run_drive(
     plant: str | Plant,
     out: str | Path,
@@ -262,6 +329,9 @@ def run_drive(
     bands: Sequence[float] | None = None,
     table_lengths: int | None = None,
     drawn_drives: int | None = None,
+    table_design: str = "nominal",
+    tighten: float = 0.2,
+    seed: int = 0,
     quick: bool = False,
 ) -> dict[str, Any]:
     """Write the drive study of ``plant`` into ``out`` and return its summary.
@@ -287,6 +357,15 @@ def run_drive(
     drawn_drives : int, optional
         Drives drawn from the plant's uncertainty set to play every table row
         on (default 1000, 100 quick; 0 skips it).
+    table_design : {"nominal", "robust", "uncertainty"}
+        What the seek table's rows are designed for: the nominal loop, every
+        variant with the band margin ``tighten`` (``report --robust``), or the
+        drive line (``report --uncertainty``: variants + scenario drives,
+        verified on ``drawn_drives`` fresh ones; needs an ``[uncertainty]`` set).
+    tighten : float
+        Band fraction kept as margin by the robust and line designs, in [0, 1).
+    seed : int
+        Seed of the drawn drives.
     quick : bool
         Fewer variants, filter families and table rows (smoke tests).
 
@@ -316,6 +395,21 @@ def run_drive(
     n_drawn = (100 if quick else 1000) if drawn_drives is None else int(drawn_drives)
     if n_rows < 1:
         msg = f"table_lengths must be an integer >= 1; got {table_lengths!r}"
+        raise ParameterError(msg)
+    if table_design not in TABLE_DESIGNS:
+        msg = f"table_design must be one of {', '.join(TABLE_DESIGNS)}; got {table_design!r}"
+        raise ParameterError(msg)
+    if not (isinstance(tighten, float | int) and 0.0 <= tighten < 1.0):
+        msg = f"tighten must be a fraction in [0, 1) of the settle band; got {tighten!r}"
+        raise ParameterError(msg)
+    if table_design == "uncertainty" and p.uncertainty is None:
+        msg = (
+            f"the line design needs an [uncertainty] set; plant {p.name!r} declares none "
+            "(servoshape plant fit writes one); drop --uncertainty or use --robust"
+        )
+        raise ParameterError(msg)
+    if table_design == "uncertainty" and n_drawn < 1:
+        msg = f"drawn_drives must be >= 1 for the line design; got {n_drawn}"
         raise ParameterError(msg)
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
@@ -438,7 +532,16 @@ def run_drive(
                 "ok": bool(loop["all_stable"]),
             }
         )
-        table = _table_section(p, float(eps), dist, n_rows, drives=n_drawn)
+        table = _table_section(
+            p, float(eps), dist, n_rows, drives=n_drawn, seed=seed, design=table_design,
+            tighten=tighten,
+        )  # fmt: skip
+        designed_for = {
+            "nominal": "the nominal loop",
+            "robust": f"every variant, band ±{table['design_band']:g}",
+            "uncertainty": f"variants + scenario drives, band ±{table['design_band']:g}",
+        }[table_design]
+        summary["headline"]["seek_table"] = _table_headline(table, designed_for)
         summary["seek_table"] = table
         if table["status"] == "ok":
             save_figure(
@@ -454,8 +557,8 @@ def run_drive(
             figures.append(
                 {
                     "file": "seek_table.png",
-                    "caption": "seek table: designed k* (nominal) and the worst settle over the "
-                    "variants",
+                    "caption": f"seek table: designed k* ({designed_for}) and the worst settle "
+                    "over the variants",
                 }
             )
             drawn = table.get("drawn", {})
@@ -476,7 +579,7 @@ def run_drive(
                 {
                     "claim": "seek-table rows settling by k* + 1 on every variant",
                     "paper": "-",
-                    "ours": f"{n_ok}/{n_all} rows (designed on the nominal loop)",
+                    "ours": f"{n_ok}/{n_all} rows (designed for {designed_for})",
                     "plant": p.name,
                     "scope": scope_v,
                     "ok": bool(n_ok == n_all),

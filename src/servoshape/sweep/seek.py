@@ -64,10 +64,17 @@ class SeekParams(Params):
     to the plant's seek set-up (``Plant.seek_defaults``; ``boettcher2012``:
     ``N = 300``, ``M = 100``), else :func:`~servoshape.seek.seek`'s automatic
     choice.  ``smoothing`` is the reference-smoothness weight of
-    :func:`~servoshape.seek.seek`.  ``robust = true`` constrains every plant
-    variant with one reference (``variant`` is the nominal model whose
-    response is reported).  Times are samples of the controller period
-    ``plant.dt``.
+    :func:`~servoshape.seek.seek`.  ``robust = true`` designs one reference
+    for every plant variant in the band tightened by ``tighten`` and plays it
+    on each variant in the full band (:func:`servoshape.drive_yield.seek_with_margin`,
+    as ``servoshape seek --robust``; ``variant`` is the nominal model whose
+    response is reported).  ``uncertainty = true`` is the drive-line design
+    of ``servoshape seek --uncertainty``
+    (:func:`servoshape.drive_yield.line_seek`: ``scenarios`` drawn drives,
+    verified on ``drawn_drives`` fresh ones, ``rounds`` rounds towards
+    ``required_yield``, draws from ``seed``).  The ``verified_*`` outputs
+    say what the design was verified on.  Times are samples of the
+    controller period ``plant.dt``.
     """
 
     plant: str = "boettcher2012"
@@ -80,6 +87,13 @@ class SeekParams(Params):
     horizon: int | None = pydantic.Field(default=None, ge=1)
     control_horizon: int | None = pydantic.Field(default=None, ge=1)
     robust: bool = False
+    tighten: float = pydantic.Field(default=0.2, ge=0, lt=1)
+    uncertainty: bool = False
+    scenarios: int = pydantic.Field(default=8, ge=0, le=10_000)
+    drawn_drives: int = pydantic.Field(default=1000, ge=1, le=100_000)
+    rounds: int = pydantic.Field(default=4, ge=1, le=20)
+    required_yield: float = pydantic.Field(default=0.99, gt=0, le=1)
+    seed: int = pydantic.Field(default=0, ge=0, lt=2**32)
     solver: SolverName = "auto"
     smoothing: float = pydantic.Field(default=0.1, ge=0)
 
@@ -90,7 +104,17 @@ class SeekParams(Params):
             raise ValueError(f"distance must be finite (tracks); got {self.distance}")
         from ..plants import resolve_plant
 
-        if self.u_max is None and resolve_plant(self.plant).seek_defaults.u_max is None:
+        if self.uncertainty and self.k_star is not None:
+            msg = "uncertainty = true designs the minimum time; drop k_star"
+            raise ValueError(msg)
+        plant = resolve_plant(self.plant)
+        if self.uncertainty and plant.uncertainty is None:
+            msg = (
+                f"uncertainty = true needs a plant with an [uncertainty] set; plant "
+                f"{self.plant!r} declares none (servoshape plant fit writes one)"
+            )
+            raise ValueError(msg)
+        if plant.seek_defaults.u_max is None and self.u_max is None:
             msg = (
                 f"u_max is required: plant {self.plant!r} has no u_max in its seek set-up; "
                 "set u_max (plant input units) in [options]"
@@ -134,8 +158,15 @@ def _int_or(v: int | None, missing: int = NEVER) -> int:
         "n_models",
         "r_hf",
         "overshoot",
+        "design_band",
+        "verified_on",
+        "verified_drives",
+        "verified_by_k_star",
+        "verified_by_k_star_plus_1",
     ],
-    version=2,  # 2: NEVER (was -1) for a missing k* / settle sample
+    # 2: NEVER (was -1) for a missing k* / settle sample; 3: robust keeps a band margin
+    # (tighten) and is verified on every variant, uncertainty = the drive-line design
+    version=3,
     description="closed-/open-loop seek reference by LP bisection + QP (servoshape.seek)",
 )
 def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
@@ -150,16 +181,52 @@ def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
     setup = _setup(
         p.plant,
         p.variant,
-        p.robust,
+        p.robust or p.uncertainty,
         p.u_max,
         p.du_max,
         p.settle_band,
         p.horizon,
         p.control_horizon,
     )
-    res = setup.run(
-        p.distance, k_star=p.k_star, solver=p.solver, smoothing=p.smoothing, progress=False
-    )
+    run_kw: dict[str, Any] = {
+        "k_star": p.k_star,
+        "solver": p.solver,
+        "smoothing": p.smoothing,
+        "progress": False,
+    }
+    # what the design was verified on: nothing beyond its model, every variant, drawn drives
+    ver: dict[str, Any] = {
+        "design_band": float(p.settle_band),
+        "verified_on": "model",
+        "verified_drives": 1,
+        "verified_by_k_star": math.nan,
+        "verified_by_k_star_plus_1": math.nan,
+    }
+    vy: Any = None
+    if p.uncertainty:
+        from ..drive_yield import line_seek
+
+        line = line_seek(
+            p.plant, p.distance, p.settle_band, scenarios=p.scenarios, tighten=p.tighten,
+            n_verify=p.drawn_drives, seed=p.seed, required_yield=p.required_yield,
+            max_rounds=p.rounds, setup=setup, **run_kw,
+        )  # fmt: skip
+        res, vy = line.result, line.verified
+        ver.update(design_band=p.settle_band * (1.0 - p.tighten), verified_on="drawn drives")
+    elif p.robust and len(setup.loops) > 1:
+        from ..drive_yield import seek_with_margin
+
+        rob = seek_with_margin(setup, p.distance, tighten=p.tighten, **run_kw)
+        res, vy = rob.result, rob.variants
+        ver.update(design_band=rob.design_band, verified_on="variants")
+    else:
+        res = setup.run(p.distance, **run_kw)
+    if vy is not None:
+        ver.update(
+            verified_drives=vy.n_drives,
+            verified_by_k_star=vy.by_k_star,
+            verified_by_k_star_plus_1=vy.by_k_star_plus_1,
+        )
     models = setup.loops[1:]
     settle = _int_or(res.settle_samples)
     u_all = res.model_u if res.model_u.size else res.u
@@ -181,4 +248,5 @@ def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
         "n_models": 1 + len(models),
         "r_hf": float(res.r_hf) if res.r_hf is not None else math.nan,
         "overshoot": float(res.overshoot) if res.overshoot is not None else math.nan,
+        **ver,
     }
