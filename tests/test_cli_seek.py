@@ -267,3 +267,26 @@ def test_seek_robust_keeps_a_margin_and_plays_every_variant(
     assert edge["k_star"] <= tight["k_star"]  # the margin costs samples, never gains them
     assert main([*argv, "--robust", "--tighten", "1.0"]) == 2
     assert "--tighten must be a fraction" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    ("extra", "match"),
+    [
+        (["--drawn-drives", "0"], "--drawn-drives must be an integer in 1..100000; got 0"),
+        (["--yield", "1.5"], "--yield must be a fraction in (0, 1]; got 1.5"),
+        (["--rounds", "0"], "--rounds must be an integer in 1..20; got 0"),
+        (["--workers", "0"], "--workers must be an integer in 1..256"),
+        (["--scheduler", " "], "--scheduler must be a dask scheduler address"),
+        (["--tighten", "-0.1"], "--tighten must be a fraction in [0, 1)"),
+    ],
+)
+def test_uncertainty_options_checked_before_any_solve(
+    extra: list[str], match: str, line_file: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Bad drive-line options of seek / seek-table: one line naming the option, exit 2."""
+    path = str(line_file(0.01))
+    for cmd in (["seek", "--target", "2", "--min-time"], ["seek-table", "--lengths", "1,2"]):
+        assert main([cmd[0], "--plant", path, *cmd[1:], "--uncertainty", *extra]) == 2
+        err = capsys.readouterr().err.strip()
+        assert match in err
+        assert "\n" not in err

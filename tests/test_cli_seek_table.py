@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from numpy.testing import assert_allclose
+from numpy.testing import assert_allclose, assert_array_equal
 
 from servoshape.cli import main
 from servoshape.cli._seek_table import parse_lengths
@@ -397,6 +397,12 @@ def test_table_yield_counts_rows_times_drives() -> None:
     assert few.rows.tolist() == [0, 2]  # the shortest and the longest
     with pytest.raises(ParameterError, match="max_rows"):
         table_yield(loops, tab, 0.005, max_rows=1)
+    # on a local dask cluster of 2 workers (loops in chunks): the same count, drive by drive
+    on_dask = table_yield(loops, tab, 0.005, u_max=1.0, max_rows=2, workers=2)
+    assert_array_equal(on_dask.settle, few.settle)
+    assert_array_equal(on_dask.over, few.over)
+    with pytest.raises(ParameterError, match=r"workers must be an integer in 1\.\.256"):
+        table_yield(loops, tab, 0.005, workers=0)
 
 
 def test_a_nominal_table_says_where_it_does_not_hold(

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from ._blas import one_blas_thread
 from .errors import ParameterError
 from .metrics import settle_indices, settle_json
 from .plants import Plant, resolve_plant
@@ -130,6 +131,8 @@ def seek_yield(
     seed: int | None = 0,
     references: str | None = None,
     u_max: float | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> SeekYield:
     """Play a seek design on ``n`` drives drawn from the plant's uncertainty set.
 
@@ -181,7 +184,10 @@ def seek_yield(
     _check_band(settle_band)
     loops = drawn_loops(p, n, seed, references=references)
     limit = p.seek_defaults.u_max if u_max is None else u_max
-    return seek_yield_on(loops, result, target, settle_band, seed=seed, u_max=limit)
+    return seek_yield_on(
+        loops, result, target, settle_band, seed=seed, u_max=limit, workers=workers,
+        scheduler=scheduler,
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -238,6 +244,8 @@ def line_seek(
     max_rounds: int = 4,
     robust: bool = True,
     setup: Any = None,
+    workers: int = 1,
+    scheduler: str | None = None,
     **seek_options: Any,
 ) -> LineSeek:
     """One seek reference for a drive line: scenario design, then verification on fresh drives.
@@ -278,6 +286,8 @@ def line_seek(
     setup : PlantSeek, optional
         The seek set-up to design with (default: ``plant_seek_setup(plant,
         robust=robust)``; the CLI passes its own, with the user's limits).
+    workers, scheduler
+        Where the fresh drives are played (:func:`play_on_loops`).
     **seek_options
         Limits and options of :meth:`PlantSeek.run` (``u_max``, ``k_star``,
         ``smoothing``, ...).
@@ -336,8 +346,9 @@ def line_seek(
         fresh_seed = seed + 1000 * rnd
         fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
         verified = seek_yield_on(
-            fresh, res, target, float(settle_band), seed=fresh_seed, u_max=u_lim
-        )
+            fresh, res, target, float(settle_band), seed=fresh_seed, u_max=u_lim,
+            workers=workers, scheduler=scheduler,
+        )  # fmt: skip
         history.append((len(pool), verified.by_k_star_plus_1))
         if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
             break
@@ -363,16 +374,21 @@ def seek_yield_on(
     *,
     seed: int | None = None,
     u_max: float | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> SeekYield:
     """:func:`seek_yield` on loops already built (drawn drives, or a plant's variants).
 
     ``res`` is a feasible :class:`~servoshape.seek.SeekResult`; ``band`` the
-    full settle half-band it is counted in; ``seed`` is only reported.
+    full settle half-band it is counted in; ``seed`` is only reported;
+    ``workers`` / ``scheduler`` as in :func:`play_on_loops`.
     """
     R = np.asarray(res.r, dtype=float)
     R = R.reshape(R.shape[0], -1)
     length = int(max(getattr(res, "verify_samples", 0) or 0, 10 * R.shape[0], 2000))
-    settle, bad = play_on_loops(loops, R, target, band, length, u_max=u_max)
+    settle, bad = play_on_loops(
+        loops, R, target, band, length, u_max=u_max, workers=workers, scheduler=scheduler
+    )
     k = int(res.k_star)
     frac, frac1 = float(np.mean((settle <= k) & ~bad)), float(np.mean((settle <= k + 1) & ~bad))
     claim = f"settles by k* = {k} on {100 * frac:.1f} % of {len(loops)} drawn drives"
@@ -424,13 +440,14 @@ def drawn_loops(
 
     drives = plant.draw(n, seed)
     refs = references or plant.seek_defaults.references
-    if plant.controller is not None:
-        # what plant_seek_setup builds for a closed loop, without its per-call overhead
-        return [
-            ClosedLoop.from_plant(d.loop_plant(0), plant.controller, references=refs)
-            for d in drives
-        ]
-    return [plant_seek_setup(d, references=references).loops[0] for d in drives]
+    with one_blas_thread():  # two small expm per drive (see servoshape._blas)
+        if plant.controller is not None:
+            # what plant_seek_setup builds for a closed loop, without its per-call overhead
+            return [
+                ClosedLoop.from_plant(d.loop_plant(0), plant.controller, references=refs)
+                for d in drives
+            ]
+        return [plant_seek_setup(d, references=references).loops[0] for d in drives]
 
 
 def play_on_loops(
@@ -441,6 +458,8 @@ def play_on_loops(
     length: int,
     *,
     u_max: float | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> tuple[Array, Array]:
     """Settle sample of each loop for the references ``R`` (then ``r_s``), and its limit check.
 
@@ -457,6 +476,10 @@ def play_on_loops(
         Samples simulated.
     u_max : float, optional
         Plant-input limit.
+    workers : int
+        Dask worker processes of a local cluster (1: in this process).
+    scheduler : str, optional
+        A dask scheduler's address (instead of a local cluster).
 
     Returns
     -------
@@ -467,6 +490,18 @@ def play_on_loops(
         The plant input left ``+-u_max`` (or was not finite).
     """
     _check_band(settle_band)
+    _check_workers(workers, scheduler)
+    if workers > 1 or scheduler is not None:
+        from ._dask import dask_map
+
+        parts = dask_map(
+            _play_chunk, loops, workers, scheduler, R=np.asarray(R, dtype=float),
+            target=float(target), settle_band=float(settle_band), length=int(length),
+            u_max=u_max,
+        )  # fmt: skip
+        if not parts:
+            return np.empty(0, dtype=np.int64), np.zeros(0, dtype=bool)
+        return np.concatenate([a for a, _ in parts]), np.concatenate([b for _, b in parts])
     settle = np.empty(len(loops), dtype=np.int64)
     bad = np.zeros(len(loops), dtype=bool)
     groups: dict[int, list[int]] = {}
@@ -476,15 +511,47 @@ def play_on_loops(
     # whatever --drawn-drives asks for
     per_drive = 8.0 * length * (R.shape[1] + 2 * max((lp.n_states for lp in loops), default=0) + 4)
     chunk = max(1, int(_CHUNK_BYTES // per_drive))
-    for group in groups.values():
-        for c in range(0, len(group), chunk):
-            idx = group[c : c + chunk]
-            y, u = _simulate_batch([loops[i] for i in idx], R, target, length)
-            settle[idx] = settle_indices(y[:, :, 0], target, settle_band, axis=-1)
-            if u_max is not None:
-                over = ~np.isfinite(u) | (np.abs(u) > u_max * (1 + 1e-6))
-                bad[idx] = over.reshape(len(idx), -1).any(axis=1)
+    with one_blas_thread():
+        for group in groups.values():
+            for c in range(0, len(group), chunk):
+                idx = group[c : c + chunk]
+                y, u = _simulate_batch([loops[i] for i in idx], R, target, length)
+                settle[idx] = settle_indices(y[:, :, 0], target, settle_band, axis=-1)
+                if u_max is not None:
+                    over = ~np.isfinite(u) | (np.abs(u) > u_max * (1 + 1e-6))
+                    bad[idx] = over.reshape(len(idx), -1).any(axis=1)
     return settle, bad
+
+
+def _play_rows(
+    loops: list[ClosedLoop],
+    plays: list[tuple[Array, float]],
+    settle_band: float,
+    u_max: float | None,
+) -> tuple[Array, Array]:
+    """Settle (rows, loops) and limit check of each ``(R, length)`` played on every loop."""
+    settle = np.empty((len(plays), len(loops)), dtype=np.int64)
+    over = np.zeros((len(plays), len(loops)), dtype=bool)
+    for j, (R, length) in enumerate(plays):
+        n = max(2000, 10 * R.shape[0])
+        settle[j], over[j] = play_on_loops(loops, R, length, settle_band, n, u_max=u_max)
+    return settle, over
+
+
+def _play_chunk(loops: list[ClosedLoop], **kw: Any) -> tuple[Array, Array]:
+    """:func:`play_on_loops` of one chunk, in a dask worker."""
+    return play_on_loops(loops, **kw)
+
+
+def _check_workers(workers: Any, scheduler: Any) -> None:
+    if not (isinstance(workers, int) and not isinstance(workers, bool) and 1 <= workers <= 256):
+        msg = f"workers must be an integer in 1..256 (dask processes); got {workers!r}"
+        raise ParameterError(msg)
+    if scheduler is not None and not (isinstance(scheduler, str) and scheduler.strip()):
+        msg = (
+            f"scheduler must be a dask scheduler address such as tcp://host:8786; got {scheduler!r}"
+        )
+        raise ParameterError(msg)
 
 
 def _simulate_batch(
@@ -573,6 +640,8 @@ def table_yield(
     u_max: float | None = None,
     max_rows: int = 64,
     seed: int | None = None,
+    workers: int = 1,
+    scheduler: str | None = None,
 ) -> TableYield:
     """Play the rows of a seek table on drawn drives (:func:`drawn_loops`) and count.
 
@@ -594,6 +663,8 @@ def table_yield(
         Rows played at most (>= 2).
     seed : int, optional
         The draw's seed (reported).
+    workers, scheduler
+        As in :func:`play_on_loops` (one cluster for every row).
 
     Returns
     -------
@@ -614,15 +685,20 @@ def table_yield(
         pick = np.unique(np.rint(np.linspace(0, order.size - 1, max_rows)).astype(int))
         order = order[pick]
     rows = np.sort(order)
-    settle = np.empty((rows.size, len(loops)), dtype=np.int64)
-    over = np.zeros((rows.size, len(loops)), dtype=bool)
-    for j, i in enumerate(rows):
-        R = np.asarray(table.r[i], dtype=float)
-        R = R.reshape(R.shape[0], -1)
-        n = max(2000, 10 * R.shape[0])
-        settle[j], over[j] = play_on_loops(
-            loops, R, float(table.lengths[i]), settle_band, n, u_max=u_max
-        )
+    refs = [np.asarray(table.r[i], dtype=float) for i in rows]
+    plays = [(R.reshape(R.shape[0], -1), float(table.lengths[i])) for R, i in zip(refs, rows)]
+    _check_workers(workers, scheduler)
+    if workers > 1 or scheduler is not None:
+        from ._dask import dask_map
+
+        parts = dask_map(
+            _play_rows, loops, workers, scheduler, plays=plays, settle_band=float(settle_band),
+            u_max=u_max,
+        )  # fmt: skip
+        settle = np.concatenate([a for a, _ in parts], axis=1)
+        over = np.concatenate([b for _, b in parts], axis=1)
+    else:
+        settle, over = _play_rows(loops, plays, float(settle_band), u_max)
     ok = (settle <= ks[rows][:, None] + 1) & ~over
     per_row = ok.mean(axis=1)
     w = int(np.argmin(per_row))
@@ -696,6 +772,8 @@ def line_table(
     max_rounds: int = 2,
     max_rows: int = 64,
     setup: Any = None,
+    workers: int = 1,
+    scheduler: str | None = None,
     **table_options: Any,
 ) -> LineTable:
     """One seek table for a drive line: rows designed on scenario drives, verified on fresh ones.
@@ -723,6 +801,8 @@ def line_table(
         Rows played on the fresh drives at most (see :func:`table_yield`).
     setup : PlantSeek, optional
         The seek set-up (default ``plant_seek_setup(plant, robust=True)``).
+    workers, scheduler
+        Where the fresh drives are played (:func:`table_yield`).
     **table_options
         Options of :func:`~servoshape.seek.seek_table` (``u_max``, horizons, ``energy``).
 
@@ -785,8 +865,9 @@ def line_table(
         fresh_seed = seed + 1000 * rnd
         fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
         verified = table_yield(
-            fresh, tab, float(settle_band), u_max=u_lim, max_rows=max_rows, seed=fresh_seed
-        )
+            fresh, tab, float(settle_band), u_max=u_lim, max_rows=max_rows, seed=fresh_seed,
+            workers=workers, scheduler=scheduler,
+        )  # fmt: skip
         history.append((len(pool), verified.by_k_star_plus_1))
         if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
             break

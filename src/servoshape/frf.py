@@ -75,6 +75,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.optimize as so
 
+from ._blas import one_blas_thread
 from ._io import dataclass_to_dict
 from .budget import check_samples
 from .errors import ConfigError, ParameterError, check_positive
@@ -1698,9 +1699,7 @@ def fit_frf(
     out: list[FRFVariantFit] = []
     diag: dict[str, Any] = {"variants": []}
     # small dense problems: one BLAS thread is fastest, and immune to a loaded machine
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         fits = [
             _fit_one(
                 frf,

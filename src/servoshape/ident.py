@@ -111,6 +111,7 @@ from typing import Any
 import numpy as np
 import scipy.linalg as sla
 
+from ._blas import one_blas_thread
 from ._io import dataclass_to_dict
 from .errors import DimensionError, ParameterError, UnstableError, check_finite, check_positive
 from .lti import DiscreteModel
@@ -776,10 +777,8 @@ def identify_step(
         msg = f"max_order must be in 1..{cap - 1} for this data; got {max_order}"
         raise ParameterError(msg)
 
-    from threadpoolctl import threadpool_limits
-
     # small dense problems: one BLAS thread is faster than many beside other work
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         return _identify(
             Y,
             Ys,

@@ -208,6 +208,17 @@ def check_band_below_distance(band: Any, distance: Any, *, source: str = "--sett
 
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+# the drawn-drive verifications on dask (population, seek/seek-table --uncertainty)
+WorkersOpt = Annotated[
+    int,
+    typer.Option(
+        "--workers", help="Local dask worker processes for the drawn-drive verification (1: none)."
+    ),
+]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option("--scheduler", help="dask scheduler address (instead of a local cluster)."),
+]
 ConfigOpt = Annotated[
     Path | None,
     typer.Option(
@@ -465,6 +476,12 @@ def check_line_options(p: dict[str, Any], command: str) -> None:
          "an integer in 0..10000"),
         ("--rounds", p["rounds"], isinstance(p["rounds"], int) and 1 <= p["rounds"] <= 20,
          "an integer in 1..20"),
+        ("--workers", p.get("workers", 1),
+         isinstance(p.get("workers", 1), int) and 1 <= p.get("workers", 1) <= 256,
+         "an integer in 1..256 (dask worker processes; 1: in this process)"),
+        ("--scheduler", p.get("scheduler"),
+         p.get("scheduler") is None or bool(str(p.get("scheduler")).strip()),
+         "a dask scheduler address such as tcp://host:8786"),
     )  # fmt: skip
     check_tighten(p["tighten"])
     for name, val, ok, rule in rules:

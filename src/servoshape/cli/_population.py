@@ -10,6 +10,8 @@ from ..errors import ParameterError
 from ._common import (
     ConfigOpt,
     JsonOpt,
+    SchedulerOpt,
+    WorkersOpt,
     check_band_below_distance,
     check_seed,
     emit,
@@ -82,13 +84,8 @@ def population_cmd(
         ),
     ] = 0,
     seed: Annotated[int, typer.Option("--seed", help="Design draws; fresh ones use seed + 1.")] = 0,
-    workers: Annotated[
-        int, typer.Option("--workers", help="Local dask worker processes for the verification.")
-    ] = 2,
-    scheduler: Annotated[
-        str | None,
-        typer.Option("--scheduler", help="dask scheduler address (instead of a local cluster)."),
-    ] = None,
+    workers: WorkersOpt = 2,
+    scheduler: SchedulerOpt = None,
     config: ConfigOpt = None,
     json_out: JsonOpt = False,
 ) -> None:

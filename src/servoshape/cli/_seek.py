@@ -13,7 +13,16 @@ from .._io import atomic_open, read_text, write_json
 from ..errors import ConfigError, ParameterError
 from ..metrics import settle_json
 from ..seek.solvers import SolverName
-from ._common import ConfigOpt, JsonOpt, check_line_options, check_tighten, emit, resolve_config
+from ._common import (
+    ConfigOpt,
+    JsonOpt,
+    SchedulerOpt,
+    WorkersOpt,
+    check_line_options,
+    check_tighten,
+    emit,
+    resolve_config,
+)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..seek import SeekResult
@@ -146,6 +155,8 @@ def seek_command(
         int, typer.Option("--drawn-drives", help="Drives drawn for --uncertainty (>= 1).")
     ] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    workers: WorkersOpt = 1,
+    scheduler: SchedulerOpt = None,
     required_yield: Annotated[
         float,
         typer.Option("--yield", help="Fraction of drawn drives that must settle by k* + 1 (0..1]."),
@@ -206,6 +217,7 @@ def seek_command(
                 p["plant"], p["target"], float(eps0), scenarios=p["scenarios"],
                 tighten=p["tighten"], n_verify=p["drawn_drives"], seed=p["seed"],
                 required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps,
+                workers=p["workers"], scheduler=p["scheduler"],
                 **run_kw,
             )  # fmt: skip
             res, drawn = sc.result, sc.verified

@@ -17,6 +17,8 @@ from ..metrics import NEVER, settle_json
 from ._common import (
     ConfigOpt,
     JsonOpt,
+    SchedulerOpt,
+    WorkersOpt,
     check_line_options,
     check_tighten,
     echo_err,
@@ -203,6 +205,8 @@ def seek_table_command(
         int, typer.Option("--drawn-drives", help="Fresh drives --uncertainty verifies on.")
     ] = 1000,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    workers: WorkersOpt = 1,
+    scheduler: SchedulerOpt = None,
     required_yield: Annotated[
         float,
         typer.Option(
@@ -307,7 +311,8 @@ def seek_table_command(
         lt = line_table(
             resolve_plant(p["plant"]), L, float(eps), scenarios=p["scenarios"],
             tighten=float(p["tighten"]), n_verify=p["drawn_drives"], seed=p["seed"],
-            required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps, **opts,
+            required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps,
+            workers=p["workers"], scheduler=p["scheduler"], **opts,
         )  # fmt: skip
         others_design = list(lt.models)
     else:
@@ -378,7 +383,10 @@ def seek_table_command(
             from ..plants import resolve_plant
 
             fresh = drawn_loops(resolve_plant(p["plant"]), p["drawn_drives"], drawn.seed)
-            drawn = table_yield(fresh, tab, float(eps), u_max=u_max_v, seed=drawn.seed)
+            drawn = table_yield(
+                fresh, tab, float(eps), u_max=u_max_v, seed=drawn.seed, workers=p["workers"],
+                scheduler=p["scheduler"],
+            )  # fmt: skip
         if drawn.by_k_star_plus_1 < p["required_yield"]:
             failure = (
                 f"seek-table --uncertainty: {drawn.claim}, below --yield "

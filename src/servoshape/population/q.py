@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
+from .._dask import dask_map
 from ..budget import check_count
 from ..errors import ParameterError, check_finite
-from .verify import _dask_map
 
 Array = np.ndarray
 
@@ -167,7 +167,7 @@ def scenario_q(
     if n_w <= 1 and scheduler is None:
         rows = _q_chunk(fresh, oq, pes.f, phi_d)
     else:
-        parts = _dask_map(_q_chunk, fresh, n_w, scheduler, oq=oq, f=pes.f, phi_d=phi_d)
+        parts = dask_map(_q_chunk, fresh, n_w, scheduler, oq=oq, f=pes.f, phi_d=phi_d)
         rows = [r for part in parts for r in part]
     rad = np.array([r[0] for r in rows])
     s3 = np.array([r[1] for r in rows])

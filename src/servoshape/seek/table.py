@@ -47,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from .._blas import one_blas_thread
 from .._io import dataclass_to_dict
 from ..errors import ParameterError
 from ..loops.closed import ClosedLoop
@@ -665,11 +666,8 @@ def seek_table(
     >>> tab.k_star.tolist(), tab.k_star_minimal
     ([2, 4, 6, 11], (True, True, True, True))
     """
-    # the products here are small and dense: a BLAS thread pool on a shared 2-core
-    # machine doubled the wall time (20 s vs 10 s for 1..1000 tracks)
-    from threadpoolctl import threadpool_limits
-
-    with threadpool_limits(limits=1, user_api="blas"):
+    # the products here are small and dense (see servoshape._blas)
+    with one_blas_thread():
         t0 = time.perf_counter()
         others = list(models)
         tab = _seek_table(
