@@ -219,11 +219,34 @@ def _commit(files: OutputSet) -> int:
     return 0
 
 
+# (app, its registered commands and groups) -> its click command; see _command
+_COMMAND: dict[str, tuple[Any, int, int, Any]] = {}
+
+
+def _command() -> Any:
+    """The click command of :data:`app`, built once per process.
+
+    ``app(...)`` (typer's ``__call__``) rebuilds it from the type hints of
+    every command on each call: about 50 ms, most of an in-process
+    :func:`main` that stops at a bad option (the test suite makes hundreds of
+    such calls).  The click command is reusable (click makes a new context
+    per call); it is rebuilt when ``app`` is another object or has gained a
+    command.  Typer's ``__call__`` adds nothing else here: with
+    ``pretty_exceptions_enable=False`` its exception hook is Python's own.
+    """
+    key = (app, len(app.registered_commands), len(app.registered_groups))
+    hit = _COMMAND.get("app")
+    if hit is None or hit[:3] != key:
+        hit = (*key, typer.main.get_command(app))
+        _COMMAND["app"] = hit
+    return hit[3]
+
+
 def _run(argv: list[str] | None) -> int:
     result: Any = None
     _START[0] = ERR_LINES[0]
     try:
-        result = app(args=argv, standalone_mode=False)
+        result = _command()(args=argv, standalone_mode=False)
     except ResultFailed as exc:
         echo_err(f"error: {exc}")
         return exc.code
