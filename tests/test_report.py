@@ -98,10 +98,12 @@ def make_studies(root: Path) -> dict[str, list[Path]]:
     return pngs
 
 
-@pytest.fixture
-def report(tmp_path: Path) -> tuple[Path, str, dict[str, list[Path]]]:
-    pngs = make_studies(tmp_path)
-    path = build_report(tmp_path, command="servoshape reproduce all --out <dir>")
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str, dict[str, list[Path]]]:
+    # one report for the module (the tests only read it): building it draws the PNGs
+    root = tmp_path_factory.mktemp("report")
+    pngs = make_studies(root)
+    path = build_report(root, command="servoshape reproduce all --out <dir>")
     return path, path.read_text(encoding="utf-8"), pngs
 
 
@@ -164,13 +166,13 @@ def test_html_is_well_formed(report):
     assert parsed.stack == []
 
 
-def test_every_figure_is_embedded_once_and_outside_files_are_not(report, tmp_path):
-    _, page, pngs = report
+def test_every_figure_is_embedded_once_and_outside_files_are_not(report):
+    path, page, pngs = report
     all_pngs = [p for ps in pngs.values() for p in ps]
     assert page.count("<img ") == len(all_pngs) == 5
     for png in all_pngs:
         assert base64.b64encode(png.read_bytes()).decode() in page, png.name
-    outside = base64.b64encode((tmp_path / "outside.png").read_bytes()).decode()
+    outside = base64.b64encode((path.parent / "outside.png").read_bytes()).decode()
     assert outside not in page
     assert "lies outside the study directory" in page
     assert "figure file missing.png not found" in page
