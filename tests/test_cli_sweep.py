@@ -281,12 +281,14 @@ def test_ctrl_c_on_a_local_cluster_prints_one_line(
     tmp_path: Path, sig: int, capsys: pytest.CaptureFixture[str], dask_default_ports_held: object
 ) -> None:
     # tasks of 1 s: the signal arrives while both workers are inside a task, which is
-    # not waited for (the workers are killed; a resume runs it again)
-    res, cfg, store, waited = _interrupt_run(tmp_path, sig, 2, 10, 1.0)
+    # not waited for (the workers are killed; a resume runs it again).  Six tasks: the
+    # signal comes at the second stored part, seconds before the last could be stored,
+    # and the serial resume sleeps through at most four (ten took about 8 s more)
+    res, cfg, store, waited = _interrupt_run(tmp_path, sig, 2, 6, 1.0)
     stored = _check_interrupted(res, sig, store)  # no worker tracebacks
-    assert stored < 10
+    assert stored < 6
     assert waited <= _EXIT_S, f"{waited:.2f} s from the signal to the exit"
-    _resume_redoes_nothing(tmp_path, cfg, store, 10, capsys)
+    _resume_redoes_nothing(tmp_path, cfg, store, 6, capsys)
 
 
 def test_cli_sweep_json_and_resume_rule(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -460,7 +462,7 @@ def _kill_group(proc: subprocess.Popen[bytes]) -> None:
 
 
 def test_sigkill_then_resume_loses_and_redoes_nothing(tmp_path: Path) -> None:
-    n = 12
+    n = 8  # the kill comes at the third stored part of 8 (0.4 s each on two workers)
     cfg = _sleep_config(tmp_path, n, 0.4)
     store = tmp_path / "sleepy.sweep"
     log = (tmp_path / "run1.log").open("wb")
@@ -569,8 +571,10 @@ def test_ctrl_c_cancels_the_backlog_and_the_message_counts_what_is_stored(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     # short tasks: the workers finish far ahead of the parts being stored, so a Ctrl-C
-    # that stored the whole backlog would end with every task stored (and much later)
-    n = 1000
+    # that stored the whole backlog would end with every task stored (and much later:
+    # seconds for 400 parts; the signal comes at the fifth).  The serial resume stores
+    # the rest (1000 tasks took about 6 s more)
+    n = 400
     cfg = _write(
         tmp_path / "sleepy.toml",
         f'[sweep]\nname = "sleepy"\nkind = "sleep"\nstore = "sleepy.sweep"\n'
