@@ -208,6 +208,22 @@ def check_band_below_distance(band: Any, distance: Any, *, source: str = "--sett
 
 
 JsonOpt = Annotated[bool, typer.Option("--json", help="Print machine-readable JSON.")]
+
+
+def plant_option(help: str = "Built-in plant name or plant file (.toml/.json).") -> Any:
+    """The one ``--plant`` option (a command may say what it does with the plant)."""
+    return typer.Option("--plant", help=help)
+
+
+PlantOpt = Annotated[str | None, plant_option()]
+# the margin of the robust and drive-line designs (seek, seek-table, report)
+TightenOpt = Annotated[
+    float,
+    typer.Option(
+        "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
+    ),
+]
+DrawSeedOpt = Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")]
 # the drawn-drive verifications on dask (population, seek/seek-table --uncertainty)
 WorkersOpt = Annotated[
     int,

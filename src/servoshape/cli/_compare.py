@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, emit, plant_option, resolve_config
 
 __all__ = ["register"]
 
@@ -26,9 +26,7 @@ def compare_cmd(
     ctx: typer.Context,
     plant: Annotated[
         str | None,
-        typer.Option(
-            "--plant", help="zhou2005, nss-v2-seek, boettcher2012 or a plant file (.toml)."
-        ),
+        plant_option(help="zhou2005, nss-v2-seek, boettcher2012 or a plant file (.toml)."),
     ] = None,
     distance: Annotated[
         float | None, typer.Option("--distance", help="Seek length (tracks).")

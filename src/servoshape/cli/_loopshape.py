@@ -12,7 +12,7 @@ import typer
 from ..errors import ParameterError, ServoshapeError, check_positive
 from ..export import export_arrays
 from ..loopshape import LoopshapeAnalysis, QDesign, analyse_baseline, design_q
-from ._common import ConfigOpt, JsonOpt, echo_err, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, echo_err, emit, plant_option, resolve_config
 
 __all__ = ["margin_warnings", "register"]
 
@@ -133,9 +133,7 @@ def loopshape(
     gain: Annotated[float, typer.Option("--gain", help="Gain k in (0, 1].")] = 1.0,
     plant: Annotated[
         str | None,
-        typer.Option(
-            "--plant", help="Analyse margins, S, T and stability on this plant's baseline loop."
-        ),
+        plant_option(help="Analyse margins, S, T and stability on this plant's baseline loop."),
     ] = None,
     plot: Annotated[
         Path | None, typer.Option("--plot", help="Directory for the Q and S PNGs.")

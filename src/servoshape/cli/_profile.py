@@ -20,7 +20,7 @@ from ..errors import ParameterError, check_positive
 from ..export import export_arrays
 from ..profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, parse_shaper_spec
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import ConfigOpt, JsonOpt, emit, plant_option, resolve_config
 
 __all__ = ["register"]
 
@@ -74,8 +74,7 @@ def profile_cmd(
     config: ConfigOpt = None,
     plant: Annotated[
         str | None,
-        typer.Option(
-            "--plant",
+        plant_option(
             help="Built-in plant or plant file: limits, gain and dt from its seek set-up; "
             "the profile is then simulated on every variant.",
         ),
@@ -301,7 +300,7 @@ def shaper_cmd(
     ] = None,
     plant: Annotated[
         str | None,
-        typer.Option("--plant", help="Built-in plant or plant file: dt = its plant-input period."),
+        plant_option(help="Built-in plant or plant file: dt = its plant-input period."),
     ] = None,
     config: ConfigOpt = None,
     json_out: JsonOpt = False,

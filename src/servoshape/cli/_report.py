@@ -11,7 +11,10 @@ from .._io import unstaged, write_json
 from ..errors import ParameterError
 from ._common import (
     ConfigOpt,
+    DrawSeedOpt,
     JsonOpt,
+    PlantOpt,
+    TightenOpt,
     check_band_below_distance,
     check_tighten,
     emit,
@@ -21,9 +24,7 @@ from ._common import (
 
 def report_cmd(
     ctx: typer.Context,
-    plant: Annotated[
-        str | None, typer.Option("--plant", help="Plant file (.toml/.json) or built-in name.")
-    ] = None,
+    plant: PlantOpt = None,
     out: Annotated[Path | None, typer.Option("--out", help="Directory for the report.")] = None,
     distance: Annotated[
         float | None,
@@ -67,12 +68,7 @@ def report_cmd(
             "the file's [uncertainty] set), verified on --drawn-drives fresh ones.",
         ),
     ] = False,
-    tighten: Annotated[
-        float,
-        typer.Option(
-            "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
-        ),
-    ] = 0.2,
+    tighten: TightenOpt = 0.2,
     drawn_drives: Annotated[
         int | None,
         typer.Option(
@@ -81,7 +77,7 @@ def report_cmd(
             "(default 1000, 100 with --quick; 0: none).",
         ),
     ] = None,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    seed: DrawSeedOpt = 0,
     quick: Annotated[bool, typer.Option("--quick", help="Fewer variants and filters.")] = False,
     json_out: JsonOpt = False,
     config: ConfigOpt = None,

@@ -15,8 +15,11 @@ from ..metrics import settle_json
 from ..seek.solvers import SolverName
 from ._common import (
     ConfigOpt,
+    DrawSeedOpt,
     JsonOpt,
+    PlantOpt,
     SchedulerOpt,
+    TightenOpt,
     WorkersOpt,
     check_line_options,
     check_tighten,
@@ -96,9 +99,7 @@ def seek_command(
             "--settle-band", help="Settle half-width eps (output units; default: the plant's)."
         ),
     ] = None,
-    plant: Annotated[
-        str | None, typer.Option("--plant", help="Built-in plant name or plant file (.toml).")
-    ] = None,
+    plant: PlantOpt = None,
     model: Annotated[
         Path | None, typer.Option("--model", help="Closed-loop model JSON (r -> y, u).")
     ] = None,
@@ -145,16 +146,11 @@ def seek_command(
             "--rounds", help="Scenario design rounds of --uncertainty (1: design and verify once)."
         ),
     ] = 4,
-    tighten: Annotated[
-        float,
-        typer.Option(
-            "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
-        ),
-    ] = 0.2,
+    tighten: TightenOpt = 0.2,
     drawn_drives: Annotated[
         int, typer.Option("--drawn-drives", help="Drives drawn for --uncertainty (>= 1).")
     ] = 1000,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    seed: DrawSeedOpt = 0,
     workers: WorkersOpt = 1,
     scheduler: SchedulerOpt = None,
     required_yield: Annotated[

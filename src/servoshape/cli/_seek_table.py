@@ -16,8 +16,11 @@ from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, v
 from ..metrics import NEVER, settle_json
 from ._common import (
     ConfigOpt,
+    DrawSeedOpt,
     JsonOpt,
+    PlantOpt,
     SchedulerOpt,
+    TightenOpt,
     WorkersOpt,
     check_line_options,
     check_tighten,
@@ -140,9 +143,7 @@ def seek_table_command(
             "--settle-band", help="Settle half-width eps (output units; default: the plant's)."
         ),
     ] = None,
-    plant: Annotated[
-        str | None, typer.Option("--plant", help="Built-in plant name or plant file (.toml).")
-    ] = None,
+    plant: PlantOpt = None,
     model: Annotated[
         Path | None, typer.Option("--model", help="Closed-loop model JSON (r -> y, u).")
     ] = None,
@@ -181,12 +182,7 @@ def seek_table_command(
             "by --tighten (the margin for drives the variants do not describe).",
         ),
     ] = False,
-    tighten: Annotated[
-        float,
-        typer.Option(
-            "--tighten", help="Band fraction kept as margin by --robust/--uncertainty, [0, 1)."
-        ),
-    ] = 0.2,
+    tighten: TightenOpt = 0.2,
     uncertainty: Annotated[
         bool,
         typer.Option(
@@ -204,7 +200,7 @@ def seek_table_command(
     drawn_drives: Annotated[
         int, typer.Option("--drawn-drives", help="Fresh drives --uncertainty verifies on.")
     ] = 1000,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the drawn drives.")] = 0,
+    seed: DrawSeedOpt = 0,
     workers: WorkersOpt = 1,
     scheduler: SchedulerOpt = None,
     required_yield: Annotated[
