@@ -16,6 +16,7 @@ from ._common import (
     PlantOpt,
     TightenOpt,
     check_band_below_distance,
+    check_seed,
     check_tighten,
     emit,
     resolve_config,
@@ -101,9 +102,7 @@ def report_cmd(
     if n_drawn is not None and not (isinstance(n_drawn, int) and 0 <= n_drawn <= 100_000):
         msg = f"--drawn-drives must be an integer in 0..100000; got {n_drawn!r}"
         raise ParameterError(msg)
-    if not (isinstance(p["seed"], int) and 0 <= p["seed"] < 2**32):
-        msg = f"--seed must be an integer in 0..2^32-1; got {p['seed']!r}"
-        raise ParameterError(msg)
+    p["seed"] = check_seed("--seed", p["seed"])
     design = "uncertainty" if p["uncertainty"] else ("robust" if p["robust"] else "nominal")
     drive = resolve_plant(str(p["plant"]))
     if design == "uncertainty" and drive.uncertainty is None:
