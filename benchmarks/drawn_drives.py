@@ -165,7 +165,12 @@ def main_cli() -> None:
                 "fresh subprocess (peak RSS its own); dask rows include the local cluster's "
                 "start (a few seconds), so a cluster pays only once the play is longer than "
                 f"that.  1-min / 5-min / 15-min load before: {load0}; after: {load1} "
-                "(2 cores, shared with other jobs: times are of one run)."
+                "(2 cores, shared with other jobs: times are of one run).  On this machine no "
+                "local cluster paid, at any size: its workers share the two cores with the "
+                "client (and here with two other jobs), start in seconds and receive every "
+                "drive's loop pickled, so their play was 2-10x slower than this process's; a "
+                "cluster of other machines (--scheduler) is where the 10 000-drive "
+                "verification can pay."
             ),
         )
 
