@@ -342,3 +342,69 @@ def test_robust_table_settles_every_model_and_matches_the_robust_seek(
 def test_robust_table_is_dense_only() -> None:
     with pytest.raises(ParameterError, match="several models"):
         seek_table(_loop(), [1.0], 0.1, formulation="sparse", models=[_variant(1.1)], **OPTS)  # type: ignore[arg-type]
+
+
+@settings(max_examples=12, deadline=None)
+@given(
+    g1=st.floats(0.7, 0.95),
+    g2=st.floats(1.05, 1.4),
+    u_max=st.floats(0.5, 3.0),
+    eps=st.floats(0.02, 0.5),
+    t=st.floats(0.5, 40.0),
+)
+def test_constraint_generation_gives_the_full_lps_reach(
+    g1: float, g2: float, u_max: float, eps: float, t: float
+) -> None:
+    """The reach LP on a working set of rows (added while violated) is the full LP's.
+
+    Same status and ``tau`` at every ``k`` and sense; the dual of the working rows
+    (zero on the others) is a certificate of the full LP, checked on every row.
+    """
+    loops = [_loop(), _variant(g1), _variant(g2)]
+    args = (1.0, eps, u_max, None, None, None, None, None, None, None, None, None)
+    pb = _Problem(loops, _make_spec(loops, *args), 80, 30)
+    full = _ReachLP(pb, t, -64.0, 64.0, 1e6 * t, generate=False)
+    cg = _ReachLP(pb, t, -64.0, 64.0, 1e6 * t, generate=True)
+    assert not full.generate
+    assert cg.generate
+    assert cg.lp.n_rows < full.lp.n_rows  # the seed is a subset
+    for k in (29, 20, 12, 6, 3, 1):
+        for sense in (1.0, -1.0):
+            s_full, tau_full, _x, _d = full.extreme(k, sense)
+            s_cg, tau_cg, x, dual = cg.extreme(k, sense)
+            assert s_cg == s_full, (k, sense)
+            if s_cg != "optimal":
+                continue
+            assert abs(tau_cg - tau_full) <= 1e-7 * max(1.0, abs(tau_full)), (k, sense)
+            assert x is not None
+            lo, hi = cg.bounds(k)
+            g = cg.A @ np.append(x, tau_cg)
+            assert np.all(g >= lo - 1e-7)  # every row holds
+            assert np.all(g <= hi + 1e-7)
+            if dual is not None:
+                # an exact bound on the LP optimum (the point meets the rows to 1e-9)
+                bound, scale = cg.certify(dual, refine=True), max(1.0, abs(tau_cg))
+                assert sense * tau_cg - 1e-9 * scale <= bound <= sense * tau_cg + 1e-6 * scale
+    assert cg.rounds > 0  # rows were generated, not all of them
+    assert cg.lp.n_rows < full.lp.n_rows
+
+
+def test_robust_table_with_and_without_constraint_generation(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """seek_table(models=...): the same k*, minimal flags and evidence from the full LPs."""
+    import servoshape.seek.table as table_mod
+
+    loop, others = _loop(), [_variant(0.9), _variant(1.2)]
+    lengths = [1.0, 3.0, 8.0, 20.0, 45.0]
+
+    def run() -> object:
+        return seek_table(loop, lengths, 0.1, energy=False, models=others, **OPTS)
+
+    cg = run()
+    monkeypatch.setattr(table_mod, "_CG_MIN_ROWS", 10**9)
+    full = run()
+    np.testing.assert_array_equal(cg.k_star, full.k_star)  # type: ignore[attr-defined]
+    np.testing.assert_array_equal(cg.minimal, full.minimal)  # type: ignore[attr-defined]
+    assert cg.evidence == full.evidence  # type: ignore[attr-defined]
+    assert cg.k_star_minimal == full.k_star_minimal  # type: ignore[attr-defined]

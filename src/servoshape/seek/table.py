@@ -30,6 +30,9 @@ interior point run is the last resort (each attempt limited to a number of
 simplex iterations -- a deterministic work limit -- by the one LP layer,
 :class:`~servoshape.seek.solvers.highs.HighsLP`; a stop at the limit is
 "unknown", never infeasible).
+With several models (a robust table) the reach LPs are solved by exact
+constraint generation on a working set of their rows (:class:`_ReachLP`);
+the answers and certificates are those of the full LP.
 Rows after the control horizon depend on ``r`` only through the state
 ``x(M)``: they are posed on ``z = x(M)`` (``n`` columns instead of ``M``) with
 the equality ``Gamma r = z``, which cuts the non-zeros about three-fold.
@@ -65,6 +68,16 @@ _DENSE_M = 360  # formulation="auto": the dense reach LPs up to this control hor
 _WORK_MIN = 4000  # simplex iterations per reach-LP attempt, at least (see _ReachLP)
 _WORK_PER_ROW = 1  # ... and per row and column of the LP
 _MAX_UNKNOWN = 3  # failed reach LPs in a row before a table walk stops looking lower
+# constraint generation (robust tables): the reach LP of several models solved on a
+# working set of its rows, rows added while the point violates them (see _ReachLP)
+_CG_MIN_ROWS = 400  # rows of the full LP, at least
+_CG_STRIDE = 16  # seed: every 16th sample of every row kind, model and signal
+_CG_ADD = 32  # rows added per round and model, at most (the peaks of the violation)
+_CG_TOL = 1e-9  # violation of a row (unit-scaled) that adds it
+_CG_SCALE = 0  # HiGHS's simplex_scale_strategy (the rows are unit-scaled already)
+_CG_AGE = 3  # solves a working row stays idle (basic, off its bounds) before it is dropped
+_CG_PRUNE_ROUNDS = 16  # rounds of one solve that may drop rows (then the set only grows)
+_CG_WORK = 4  # a solve's rounds together: at most 4 ladders' worth of simplex iterations
 # the size budget of a table's growth towards the horizon-free bounds (control horizon)
 _TABLE_MAX_M = 2000
 
@@ -212,9 +225,30 @@ class _ReachLP:
     Dense form (for checks and certificates): ``A [r; tau]`` within
     ``[lo, hi]`` of the active rows.  Row kinds: 0 fixed, 1 settle (active for
     ``k >= k*``), 2 targeting (active for ``k < k*``).
+
+    ``generate`` (default: several models and at least ``_CG_MIN_ROWS`` rows):
+    exact constraint generation.  HiGHS holds a working set of the rows (a
+    seed of every ``_CG_STRIDE``-th sample, then the rows the points violated);
+    each optimum is checked against every row in numpy and the most violated
+    rows (the peaks along ``k`` of each model's signals) are added until none
+    is violated -- then it is the full LP's optimum.  An infeasible working
+    set proves the full LP infeasible (fewer rows); its duals, zero on the
+    other rows, are duals of the full LP, and :meth:`certify` checks them
+    against every row.  Rows idle (basic, off their bounds) for ``_CG_AGE``
+    solves are dropped, keeping the basis.  On the example drive (3 variants,
+    1921 x 214) the working set holds ~300 rows and the pivots halve.
     """
 
-    def __init__(self, pb: _Problem, T: float, tau_lo: float, tau_hi: float, x_bound: float):
+    def __init__(
+        self,
+        pb: _Problem,
+        T: float,
+        tau_lo: float,
+        tau_hi: float,
+        x_bound: float,
+        *,
+        generate: bool | None = None,
+    ):
         st = pb.stack
         self.nv = pb.nv
         self.tau_lo, self.tau_hi, self.x_bound = tau_lo, tau_hi, x_bound
@@ -293,6 +327,13 @@ class _ReachLP:
         self.src = np.concatenate(srcs)
         on = self.src >= 0
         srow = np.where(on, self.src, 0)
+        self._grp = np.where(on, st.row_model[srow], -1)  # model of each row (-1: none)
+        # rows by (model, kind, signal, k): consecutive samples of one signal side by side
+        sig = np.where(on, st.row_sig[srow], -3)
+        self._order = np.lexsort((self.k, sig, self.kind, self._grp))
+        key = np.stack([self._grp, self.kind, sig], axis=1)[self._order]
+        ko = self.k[self._order]
+        self._chain = np.all(key[1:] == key[:-1], axis=1) & (ko[1:] == ko[:-1] + 1)
         # rows after the control horizon on model outputs: posed on x(M) in HiGHS
         self.tail = on & (st.k[srow] >= pb.M) & (st.row_sig[srow] >= 0) & (st.row_model[srow] == 0)
         self.col_lo = np.append(st.col_lo, tau_lo)
@@ -303,6 +344,10 @@ class _ReachLP:
         self.n_certs = 0
         self.iterations = 0
         self.work_limit: int | None = None  # simplex iterations per attempt (see _build_highs)
+        self.rounds = 0  # constraint-generation rounds that added rows
+        if generate is None:
+            generate = len(pb.models) > 1 and self.n_rows >= _CG_MIN_ROWS
+        self.generate = bool(generate)
         self._build_highs(pb)
 
     # -- HiGHS model
@@ -362,22 +407,110 @@ class _ReachLP:
         ncol = nv + n_z + 1
         cl = np.concatenate([self.col_lo[:nv], np.full(n_z, -np.inf), [self.tau_lo]])
         cu = np.concatenate([self.col_hi[:nv], np.full(n_z, np.inf), [self.tau_hi]])
-        self.lp = HighsLP(
-            Afull,
-            lo=np.concatenate([np.full(self.n_rows, -np.inf), np.zeros(n_z)]),
-            hi=np.concatenate([np.full(self.n_rows, np.inf), np.zeros(n_z)]),
-            clo=cl,
-            chi=cu,
-            check=False,
-        )
+        free = np.full(self.n_rows, np.inf)
+        if self.generate:
+            # constraint generation: HiGHS holds the equality rows, then a working set of
+            # rows (self._work, in HiGHS's order); rows are added as a point violates them
+            Afull = sp.csr_matrix(Afull)
+            self._top = Afull[: self.n_rows]
+            seed = self._seed()
+            self._work = seed
+            self._off = n_z
+            G = sp.vstack([Afull[self.n_rows :], self._top[seed]])
+            lo0 = np.concatenate([np.zeros(n_z), -free[seed]])
+            hi0 = np.concatenate([np.zeros(n_z), free[seed]])
+        else:
+            self._work = np.arange(self.n_rows)
+            self._off = 0
+            G = Afull
+            lo0 = np.concatenate([-free, np.zeros(n_z)])
+            hi0 = np.concatenate([free, np.zeros(n_z)])
+        self._in_work = np.zeros(self.n_rows, dtype=bool)
+        self._in_work[self._work] = True
+        self._seeded = np.zeros(self.n_rows, dtype=bool)
+        self._seeded[self._work] = True
+        self._age = np.zeros(self.n_rows, dtype=np.int64)  # solves a working row stayed idle
+        # the rows are unit-scaled already; HiGHS's own scaling tripled the pivots of the
+        # robust reach LPs (example drive, 3 variants, k* = 26 .. 5: 72706 vs 23061)
+        opts = {"simplex_scale_strategy": _CG_SCALE} if self.generate else None
+        self.lp = HighsLP(G, lo=lo0, hi=hi0, clo=cl, chi=cu, check=False, options=opts)
         self.ncol = ncol
         # a warm reach LP takes tens to hundreds of pivots; a stalled dual simplex is cut
         # after about one pivot per row and column and the other strategy takes over
-        self.work_limit = max(_WORK_MIN, _WORK_PER_ROW * (self.lp.n_rows + ncol))
+        # (the full LP's size: the same limit with or without constraint generation)
+        self.work_limit = max(_WORK_MIN, _WORK_PER_ROW * (self.n_rows + n_z + ncol))
         self._first = 0
         self._cost = np.zeros(ncol)
         self._lo_cur = np.full(self.n_rows, -np.inf)
         self._hi_cur = np.full(self.n_rows, np.inf)
+
+    def _seed(self) -> Array:
+        """First working rows of constraint generation: every row of the nominal model
+        and the rows without a model, and every ``_CG_STRIDE``-th sample of the others."""
+        keep = (self._grp < 0) | (self.k % _CG_STRIDE == 0)
+        return np.flatnonzero(keep)
+
+    def _lp_bounds(self, lo: Array, hi: Array) -> tuple[Array, Array]:
+        """HiGHS's row bounds (working rows and equality rows) from the full rows' ``lo, hi``."""
+        z = np.zeros(self.n_z)
+        w = self._work
+        if self._off:
+            return np.concatenate([z, lo[w]]), np.concatenate([z, hi[w]])
+        return np.concatenate([lo[w], z]), np.concatenate([hi[w], z])
+
+    def _add_rows(self, rows: Array) -> None:
+        """Append full rows ``rows`` to the working set (bounds of the current ``k*``)."""
+        self.lp.add_rows(self._top[rows].toarray(), self._lo_cur[rows], self._hi_cur[rows])
+        self._work = np.concatenate([self._work, rows])
+        self._in_work[rows] = True
+        self.rounds += 1
+
+    def _limit(self) -> int:
+        assert self.work_limit is not None
+        return self.work_limit
+
+    def _prune(self, z: Array) -> None:
+        """Drop working rows (not the seed) idle for ``_CG_AGE`` solves: basic in HiGHS's
+        basis and off their bounds at ``z``; the basis stays valid (the next solve is warm)."""
+        w = self._work
+        basic = self.lp.basic_rows()[self._off : self._off + w.size]
+        g = self.A[w] @ z
+        slack = np.minimum(g - self._lo_cur[w], self._hi_cur[w] - g)
+        idle = basic & (slack > 1e-7)
+        self._age[w] = np.where(idle, self._age[w] + 1, 0)
+        drop = idle & (self._age[w] >= _CG_AGE) & ~self._seeded[w]
+        if not np.any(drop):
+            return
+        self.lp.delete_rows(self._off + np.flatnonzero(drop))
+        self._in_work[w[drop]] = False
+        self._age[w[drop]] = 0
+        self._work = w[~drop]
+
+    def _violated(self, z: Array) -> Array:
+        """Rows outside the working set that ``z = (r, tau)`` violates, the worst first:
+        per model (and for the rows without one) the ``_CG_ADD`` most violated."""
+        g = self.A @ z
+        v = np.maximum(self._lo_cur - g, g - self._hi_cur)
+        v[self._in_work] = 0.0
+        bad = v > _CG_TOL
+        if np.count_nonzero(bad) <= _CG_ADD:
+            b = np.flatnonzero(bad)
+            return b[np.argsort(-v[b], kind="stable")]
+        # neighbouring samples of one signal violate together: the peaks of each run
+        # (local maxima along k within a model's signal) go first, spread over the horizon
+        vs = v[self._order]
+        same = self._chain  # row order[i] and order[i + 1]: one signal, consecutive k
+        left = np.concatenate([[True], ~same | (vs[1:] >= vs[:-1])])
+        right = np.concatenate([~same | (vs[:-1] >= vs[1:]), [True]])
+        peak = np.zeros(self.n_rows, dtype=bool)
+        peak[self._order] = left & right
+        cand = np.flatnonzero(bad & peak)
+        grp = self._grp[cand]
+        out = []
+        for gi in np.unique(grp):
+            b = cand[grp == gi]
+            out.append(b[np.argsort(-v[b], kind="stable")[:_CG_ADD]])
+        return np.concatenate(out)
 
     # -- bounds of k*
     def bounds(self, k: int) -> tuple[Array, Array]:
@@ -390,9 +523,7 @@ class _ReachLP:
         if k == self.cur_k:
             return
         lo, hi = self.bounds(k)
-        self.lp.set_row_bounds(
-            np.concatenate([lo, np.zeros(self.n_z)]), np.concatenate([hi, np.zeros(self.n_z)])
-        )
+        self.lp.set_row_bounds(*self._lp_bounds(lo, hi))
         self._lo_cur, self._hi_cur = lo, hi
         self.cur_k = k
 
@@ -413,16 +544,39 @@ class _ReachLP:
         self.set_k(k)
         self._cost[-1] = -sense
         self.lp.set_cost(self._cost)
-        res = self._run()
-        if res.status is SolverStatus.INFEASIBLE:
-            return "infeasible", math.nan, None, None
-        if res.status is not SolverStatus.OPTIMAL or res.x is None or res.row_dual is None:
-            return "unknown", math.nan, None, None
-        col = res.x
-        x, tau = col[: self.nv], float(col[-1])
+        rounds, spent = 0, 0
+        while True:
+            res = self._run()
+            spent += res.iterations
+            # infeasible working rows: the full LP (more rows) is infeasible too
+            if res.status is SolverStatus.INFEASIBLE:
+                return "infeasible", math.nan, None, None
+            if res.status is not SolverStatus.OPTIMAL or res.x is None or res.row_dual is None:
+                return "unknown", math.nan, None, None
+            col = res.x
+            x, tau = col[: self.nv], float(col[-1])
+            if not self.generate:
+                break
+            # the optimum of the working rows is the full LP's once it meets every row
+            z = np.append(x, tau)
+            bad = self._violated(z)
+            if not bad.size:
+                break
+            if spent >= _CG_WORK * 3 * self._limit():  # a deterministic work limit
+                return "unknown", math.nan, None, None
+            rounds += 1
+            if rounds <= _CG_PRUNE_ROUNDS:  # then the working set only grows: it ends
+                self._prune(z)
+            self._add_rows(bad)
+        # the working rows' duals, zero on the others: a dual of the full LP, and the
+        # certificates are checked on every row (certify)
+        ydual = np.zeros(self.n_rows)
+        w = self._off
+        ydual[self._work] = np.asarray(res.row_dual)[w : w + self._work.size]
+        if self.generate:
+            self._prune(np.append(x, tau))
         if sense * tau >= (self.tau_hi if sense > 0 else -self.tau_lo) - 1e-12:
             return "optimal", tau, x, None  # at the cap: nothing to certify
-        ydual = np.array(res.row_dual)[: self.n_rows]
         return "optimal", tau, x, _Dual(ydual, self._lo_cur, self._hi_cur, sense, np.append(x, tau))
 
     # simplex strategies: dual is fast while k* only tightens rows, but on this loop it

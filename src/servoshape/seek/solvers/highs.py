@@ -469,6 +469,37 @@ class HighsLP:
         self.n_rows += r
         self._rows = np.arange(self.n_rows, dtype=np.int32)
 
+    def delete_rows(self, rows: Array) -> None:
+        """Drop rows ``rows`` (indices into the current rows).
+
+        Rows whose slack is basic can go without touching the rest of the basis:
+        the next solve starts from it (HiGHS keeps a basis valid when the rows it
+        deletes are basic).
+        """
+        import scipy.sparse as sp
+
+        rows = np.unique(np.asarray(rows, dtype=np.int64))
+        if not rows.size:
+            return
+        if rows[0] < 0 or rows[-1] >= self.n_rows:
+            msg = f"delete_rows: row indices must be in [0, {self.n_rows}); got {rows[[0, -1]]}"
+            raise ParameterError(msg)
+        self.h.deleteRows(int(rows.size), rows.astype(np.int32))
+        keep = np.ones(self.n_rows, dtype=bool)
+        keep[rows] = False
+        parts = [sp.csr_matrix(self.G)] + [sp.csr_matrix(A) for A in self._extra]
+        self.G = sp.csr_matrix(sp.vstack(parts, format="csr")[np.flatnonzero(keep)])
+        self._extra = []
+        self.lo, self.hi = self.lo[keep], self.hi[keep]
+        self.n_rows = int(keep.sum())
+        self._rows = np.arange(self.n_rows, dtype=np.int32)
+
+    def basic_rows(self) -> Array:
+        """Boolean mask of the rows whose slack is basic in HiGHS's current basis."""
+        st = self.h.getBasis().row_status
+        basic = self._hs.HighsBasisStatus.kBasic
+        return np.array([s == basic for s in st], dtype=bool)
+
     def basis(self) -> Any:
         """HiGHS's current basis (for :meth:`set_basis`)."""
         return self.h.getBasis()
