@@ -206,6 +206,27 @@ def test_a_work_limit_stop_is_unknown_never_infeasible(ladder: tuple[str, ...]) 
         lp.solve(work_limit=0)
 
 
+def test_deleting_basic_rows_keeps_the_basis_and_the_optimum() -> None:
+    """Rows whose slack is basic go without a pivot; the checks follow the rows left."""
+    from servoshape.seek.solvers.highs import HighsLP
+
+    G, c, lo, hi, clo = _random_lp(seed=3)
+    lp = HighsLP(G, cost=c, check=True)
+    a = lp.solve(lo, hi, clo, -clo)
+    lp.add_rows(np.ones((1, G.shape[1])), np.full(1, -1e6), np.full(1, 1e6))  # slack, basic
+    basic = lp.basic_rows()
+    assert basic.shape == (G.shape[0] + 1,)
+    drop = np.flatnonzero(basic)
+    lp.delete_rows(drop)
+    assert lp.n_rows == G.shape[0] + 1 - drop.size
+    b = lp.solve()
+    assert b.status is SolverStatus.OPTIMAL
+    assert b.iterations == 0  # the basis survived
+    assert_allclose(b.x, a.x, rtol=0, atol=1e-9)
+    with pytest.raises(ParameterError, match="delete_rows: row indices"):
+        lp.delete_rows(np.array([lp.n_rows]))
+
+
 def test_the_lp_layer_is_deterministic_and_keeps_edits() -> None:
     """Same LP, same edits: same point and the same iteration count; duals on request."""
     from servoshape.seek.solvers.highs import HighsLP
