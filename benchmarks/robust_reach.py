@@ -136,7 +136,12 @@ def main() -> None:
                 "HiGHS (`generate=False`), same run.  HiGHS runs / simplex iterations are "
                 "deterministic (`servoshape.seek.solvers.highs.WORK`, the bound LPs "
                 "included; a constraint-generation round is a run); seconds depend on the "
-                "shared machine's load (1-min load average before-after)."
+                "shared machine's load (1-min load average before-after).  The seconds "
+                "fall more than the pivots: a pivot of the working set (~250-500 rows) "
+                "costs a fraction of one of the full LP (1921 rows for 3 models, 3180 for "
+                "5), and HiGHS's own scaling, off on these unit-scaled rows, tripled the "
+                "pivots (the working-set walk from k* = 26 down to 5: 72706 with it, "
+                "23061 without)."
             ),
             columns=(
                 "table",
