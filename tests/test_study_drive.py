@@ -14,7 +14,13 @@ from numpy.testing import assert_allclose
 from servoshape.errors import ParameterError
 from servoshape.plants import resolve_plant
 from servoshape.plants.files import EXAMPLE_DRIVE
-from servoshape.studies.drive import _fit_section, _loop_margins, _table_section, run_drive
+from servoshape.studies.drive import (
+    _fit_section,
+    _loop_margins,
+    _table_headline,
+    _table_section,
+    run_drive,
+)
 
 
 @pytest.mark.parametrize(
@@ -154,3 +160,24 @@ def test_robust_and_line_table_rows_hold_on_every_variant(line_file: Any) -> Non
     assert d["scenario_design"]["history"][0]["scenarios"] == 0
     per_row = [r["drawn_by_k_star_plus_1"] for r in line["rows"]]
     assert_allclose(d["fraction"], np.mean(per_row), rtol=1e-12)
+
+
+def test_a_line_design_no_row_can_meet_is_reported_not_raised(
+    line_file: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """line_table refusing (a row no reference settles) gives an infeasible section + reason."""
+    import servoshape.drive_yield as dy
+    from servoshape.errors import ParameterError
+
+    def refuse(*_a: Any, **_k: Any) -> Any:
+        raise ParameterError("scenario table: row 1 does not settle the scenario drives")
+
+    monkeypatch.setattr(dy, "line_table", refuse)
+    p = resolve_plant(str(line_file(0.01)))
+    eps = float(p.seek_defaults.settle_band)
+    tab = _table_section(p, eps, 20 * eps, 2, drives=5, design="uncertainty")
+    assert (tab["status"], tab["design"]) == ("infeasible", "uncertainty")
+    assert "does not settle the scenario drives" in tab["reason"]
+    assert [r["k_star"] for r in tab["rows"]] == [None, None]
+    head = _table_headline(tab, "the line")
+    assert (head["rows_holding_on_every_variant"], head["drawn_yield"]) == (0, None)

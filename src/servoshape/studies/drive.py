@@ -170,7 +170,6 @@ def _table_section(
     lengths = np.unique(np.round(np.geomspace(min(10.0 * eps, dist), dist, n), 12))
     band = float(eps) if design == "nominal" else float(eps) * (1.0 - float(tighten))
     line: Any = None
-    infeasible_reason = ""
     if design == "uncertainty":
         try:
             line = line_table(
@@ -179,8 +178,16 @@ def _table_section(
             )  # fmt: skip
             tab = line.table
         except ParameterError as exc:  # a row no reference settles on every scenario drive
-            infeasible_reason = str(exc)
-            tab = seek_table(ps.loops[0], lengths, band, models=list(ps.loops[1:]), **limits)
+            return {
+                "lengths": lengths.tolist(),
+                "dt": float(ps.dt),
+                "variants": [p.variant_labels[v] for v in ps.variants],
+                "design": design,
+                "design_band": band,
+                "rows": [{"length": float(L), "k_star": None} for L in lengths],
+                "status": "infeasible",
+                "reason": str(exc),
+            }
     elif design == "robust":
         # the design of seek --robust / the sweep's robust seeks, for every row
         margin = table_with_margin(
@@ -203,9 +210,9 @@ def _table_section(
         "designed_for_models": int(tab.models),
         "rows": rows,
     }
-    if tab.feasible_count < lengths.size or infeasible_reason:
+    if tab.feasible_count < lengths.size:
         out["status"] = "infeasible"
-        out["reason"] = infeasible_reason or (
+        out["reason"] = (
             f"a row does not settle{' every variant' if design != 'nominal' else ''} within "
             f"±{band:g} inside the horizon M = {tab.control_horizon}"
         )
