@@ -554,6 +554,23 @@ def test_seek_kind_uncertainty_is_the_line_design(line_file: Any) -> None:
     assert_allclose(r["verified_by_k_star_plus_1"], ref.verified.by_k_star_plus_1, rtol=0)
 
 
+def test_seek_kind_uncertainty_without_a_design_is_a_result(
+    line_file: Any, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """line_seek refusing (no reference settles the scenario drives): an infeasible row."""
+    import servoshape.drive_yield as dy
+
+    def refuse(*_a: Any, **_k: Any) -> Any:
+        raise ParameterError("scenario design: no reference settles the 8 scenario drives")
+
+    monkeypatch.setattr(dy, "line_seek", refuse)
+    r = run_task("seek", {"plant": str(line_file(0.01)), "distance": 2.0, "settle_band": 0.05,
+                          "uncertainty": True})  # fmt: skip
+    assert (r["feasible"], r["seek_status"], r["verified_drives"]) == (False, "infeasible", 0)
+    assert "no reference settles" in r["blocking"]
+    assert r["k_star_used"] == NEVER
+
+
 @pytest.mark.parametrize(
     ("options", "match"),
     [

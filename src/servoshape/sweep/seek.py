@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pydantic
 
+from ..errors import ParameterError
 from ..metrics import NEVER
 from ..seek.solvers import SolverName
 from ._plant import check_plant
@@ -133,6 +134,33 @@ class SeekParams(Params):
         return self
 
 
+def _no_design(p: SeekParams, setup: Any, reason: str, ver: dict[str, Any]) -> dict[str, Any]:
+    """The row of a task whose design does not exist (the drive-line design refused)."""
+    return {
+        "feasible": False,
+        "k_star_used": NEVER,
+        "k_star_minimal": False,
+        "settle_samples": NEVER,
+        "settle_ms": math.nan,
+        "worst_settle_samples": NEVER,
+        "energy": math.nan,
+        "peak_u": math.nan,
+        "solve_ms": math.nan,
+        "solver_used": "",
+        "seek_status": "infeasible",
+        "blocking": reason,
+        "horizon_used": NEVER,
+        "control_horizon_used": NEVER,
+        "n_models": len(setup.loops) + p.scenarios,
+        "r_hf": math.nan,
+        "overshoot": math.nan,
+        **ver,
+        "design_band": p.settle_band * (1.0 - p.tighten),
+        "verified_on": "drawn drives",
+        "verified_drives": 0,
+    }
+
+
 def _int_or(v: int | None, missing: int = NEVER) -> int:
     return missing if v is None else int(v)
 
@@ -206,11 +234,16 @@ def _seek_task(p: SeekParams, ctx: TaskContext) -> dict[str, Any]:
     if p.uncertainty:
         from ..drive_yield import line_seek
 
-        line = line_seek(
-            p.plant, p.distance, p.settle_band, scenarios=p.scenarios, tighten=p.tighten,
-            n_verify=p.drawn_drives, seed=p.seed, required_yield=p.required_yield,
-            max_rounds=p.rounds, setup=setup, **run_kw,
-        )  # fmt: skip
+        try:
+            line = line_seek(
+                p.plant, p.distance, p.settle_band, scenarios=p.scenarios, tighten=p.tighten,
+                n_verify=p.drawn_drives, seed=p.seed, required_yield=p.required_yield,
+                max_rounds=p.rounds, setup=setup, **run_kw,
+            )  # fmt: skip
+        except ParameterError as exc:
+            # the options were validated above: what is left is "no reference settles the
+            # scenario drives" -- an infeasible design, stored as a result, not a failure
+            return _no_design(p, setup, str(exc), ver)
         res, vy = line.result, line.verified
         ver.update(design_band=p.settle_band * (1.0 - p.tighten), verified_on="drawn drives")
     elif p.robust and len(setup.loops) > 1:
