@@ -397,12 +397,23 @@ def test_table_yield_counts_rows_times_drives() -> None:
     assert few.rows.tolist() == [0, 2]  # the shortest and the longest
     with pytest.raises(ParameterError, match="max_rows"):
         table_yield(loops, tab, 0.005, max_rows=1)
-    # on a local dask cluster of 2 workers (loops in chunks): the same count, drive by drive
-    on_dask = table_yield(loops, tab, 0.005, u_max=1.0, max_rows=2, workers=2)
-    assert_array_equal(on_dask.settle, few.settle)
-    assert_array_equal(on_dask.over, few.over)
     with pytest.raises(ParameterError, match=r"workers must be an integer in 1\.\.256"):
         table_yield(loops, tab, 0.005, workers=0)
+
+
+def test_table_yield_on_dask_is_the_same_count() -> None:
+    """On a local dask cluster of 2 workers (loops in chunks): the same settle, drive by drive."""
+    pytest.importorskip("dask.distributed")
+    from servoshape.drive_yield import table_yield
+    from servoshape.plants.files import EXAMPLE_DRIVE
+
+    loops = plant_seek_setup(str(EXAMPLE_DRIVE), robust=True).loops
+    tab = seek_table(loops[0], [2.0, 20.0], 0.005, control_horizon=60, energy=False,
+                     u_max=1.0)  # fmt: skip
+    here = table_yield(loops, tab, 0.005, u_max=1.0)
+    on_dask = table_yield(loops, tab, 0.005, u_max=1.0, workers=2)
+    assert_array_equal(on_dask.settle, here.settle)
+    assert_array_equal(on_dask.over, here.over)
 
 
 def test_a_nominal_table_says_where_it_does_not_hold(

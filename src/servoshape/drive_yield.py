@@ -19,10 +19,11 @@ verified again on new fresh drives.  ``servoshape seek --uncertainty`` runs it;
 :func:`line_table` is the same for a whole seek table (``servoshape
 seek-table --uncertainty``), verified row by row by :func:`table_yield`.
 
-:func:`seek_with_margin` and :func:`table_with_margin` are the designs for a
-plant's *variants*: one reference (or one table) for every variant at once in
-a tightened band, then played on each variant in the full band -- what
-``--robust`` means in ``seek``, the sweep and ``report``.
+:func:`seek_with_margin` is the design for a plant's *variants*: one
+reference for every variant at once in a tightened band, then played on each
+variant in the full band -- what ``--robust`` means in ``seek`` and the sweep
+(a robust table is :func:`~servoshape.seek.seek_table` with ``models``,
+verified by :func:`~servoshape.firmware.verify_seek_table`).
 """
 
 from __future__ import annotations
@@ -31,7 +32,6 @@ __all__ = [
     "LineSeek",
     "LineTable",
     "MarginSeek",
-    "MarginTable",
     "SeekYield",
     "TableYield",
     "drawn_loops",
@@ -41,7 +41,6 @@ __all__ = [
     "seek_with_margin",
     "seek_yield",
     "seek_yield_on",
-    "table_with_margin",
     "table_yield",
 ]
 
@@ -190,6 +189,17 @@ def seek_yield(
     )  # fmt: skip
 
 
+def _rounds_dict(line: Any) -> dict[str, Any]:
+    """The scenario rounds of a line design (:class:`LineSeek`, :class:`LineTable`)."""
+    return {
+        "scenarios": line.scenarios,
+        "design_band": line.design_band,
+        "rounds": line.rounds,
+        "history": [{"scenarios": k, "by_k_star_plus_1": f} for k, f in line.history],
+        "claim": line.claim,
+    }
+
+
 @dataclass(frozen=True)
 class LineSeek:
     """A seek designed on scenario drives and verified on fresh ones.
@@ -222,13 +232,7 @@ class LineSeek:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
-        return {
-            "scenarios": self.scenarios,
-            "design_band": self.design_band,
-            "rounds": self.rounds,
-            "history": [{"scenarios": k, "by_k_star_plus_1": f} for k, f in self.history],
-            "claim": self.claim,
-        }
+        return _rounds_dict(self)
 
 
 def line_seek(
@@ -750,13 +754,7 @@ class LineTable:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready summary."""
-        return {
-            "scenarios": self.scenarios,
-            "design_band": self.design_band,
-            "rounds": self.rounds,
-            "history": [{"scenarios": k, "by_k_star_plus_1": f} for k, f in self.history],
-            "claim": self.claim,
-        }
+        return _rounds_dict(self)
 
 
 def line_table(
@@ -1017,121 +1015,3 @@ def seek_with_margin(
         f"k* = {v.k_star} in ±{eps:g} on {v.n_drives - late.size} of them"
     )
     return MarginSeek(res, v, eps, band, float(tighten), late, claim)
-
-
-@dataclass(frozen=True)
-class MarginTable:
-    """A seek table designed for every plant variant with a band margin, verified on each.
-
-    Attributes
-    ----------
-    table : SeekTable
-        The design (every row for every variant at once, in ``design_band``).
-    variants : TableYield or None
-        Every row played on every variant in the full ``settle_band``
-        (``None`` when a row is infeasible).
-    settle_band, design_band, tighten : float
-        As in :class:`MarginSeek`.
-    late : ndarray of int
-        Rows that settle after their ``k*`` (or leave ``+-u_max``) on some variant.
-    claim : str
-        What the verification supports.
-    """
-
-    table: Any
-    variants: TableYield | None
-    settle_band: float
-    design_band: float
-    tighten: float
-    late: Array = field(repr=False)
-    claim: str
-
-    @property
-    def ok(self) -> bool:
-        """Every row feasible and settled by its ``k*`` on every variant."""
-        return bool(self.variants is not None and self.late.size == 0)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary."""
-        return {
-            "models": None if self.variants is None else self.variants.n_drives,
-            "settle_band": self.settle_band,
-            "design_band": self.design_band,
-            "tighten": self.tighten,
-            "late_rows": self.late.tolist(),
-            "claim": self.claim,
-        }
-
-
-def table_with_margin(
-    setup: Any,
-    lengths: Any,
-    *,
-    settle_band: float | None = None,
-    tighten: float = 0.2,
-    **table_options: Any,
-) -> MarginTable:
-    """A seek table for every variant of a set-up, with a margin, verified row by row on each.
-
-    :func:`seek_with_margin` for a whole table: :func:`~servoshape.seek.seek_table`
-    with ``models`` = the other variants, in the band ``(1 - tighten) *
-    settle_band``, then every row simulated on every variant in the full band
-    (:func:`table_yield` over all rows).
-
-    Parameters
-    ----------
-    setup : PlantSeek
-        :func:`~servoshape.seek.plant_seek_setup` with ``robust=True``.
-    lengths : array_like, shape (L,)
-        Seek lengths (output units).
-    settle_band : float, optional
-        Full settle half-band (default: the set-up's).
-    tighten : float
-        Band fraction kept as margin, in [0, 1).
-    **table_options
-        Options of :func:`~servoshape.seek.seek_table` (default: the set-up's
-        limits ``u_max``, ``du_max``, ``r_max``, ``dr_max``).
-
-    Returns
-    -------
-    MarginTable
-
-    Examples
-    --------
-    >>> from servoshape.plants.files import EXAMPLE_DRIVE
-    >>> from servoshape.seek import plant_seek_setup
-    >>> ps = plant_seek_setup(str(EXAMPLE_DRIVE), robust=True)
-    >>> rt = table_with_margin(ps, [2.0, 5.0], control_horizon=60, energy=False)
-    >>> rt.ok, rt.table.models, rt.variants.settle.shape
-    (True, 3, (2, 3))
-    """
-    from .metrics import NEVER
-    from .seek import seek_table
-
-    _check_tighten(tighten)
-    eps = _band_of(setup, settle_band)
-    band = eps * (1.0 - float(tighten))
-    opts = {
-        k: setup.options[k] for k in ("u_max", "du_max", "r_max", "dr_max") if k in setup.options
-    }
-    opts.update(table_options)
-    others = list(setup.loops[1:])
-    tab = seek_table(setup.loops[0], lengths, band, models=others, **opts)
-    bad = np.flatnonzero(tab.k_star == NEVER)
-    if bad.size:
-        i = int(bad[0])
-        claim = (
-            f"row {i} (length {float(tab.lengths[i]):g}) does not settle every variant within "
-            f"the design band ±{band:g} ({bad.size} row(s) infeasible)"
-        )
-        return MarginTable(tab, None, eps, band, float(tighten), bad, claim)
-    v = table_yield(
-        list(setup.loops), tab, eps, u_max=opts.get("u_max"), max_rows=max(2, tab.lengths.size)
-    )
-    late = np.flatnonzero(((v.settle > v.k_star[:, None]) | v.over).any(axis=1))
-    n = tab.lengths.size
-    claim = (
-        f"every row designed for the {len(setup.loops)} variant(s) at once in ±{band:g}; "
-        f"{n - late.size}/{n} rows settle by k* in ±{eps:g} on every variant"
-    )
-    return MarginTable(tab, v, eps, band, float(tighten), late, claim)

@@ -157,7 +157,7 @@ def _table_section(
     plant, every row is also played on that many drawn drives (the fresh
     drives of the line design for ``"uncertainty"``).
     """
-    from ..drive_yield import line_table, table_with_margin
+    from ..drive_yield import line_table
     from ..firmware import verify_seek_table
     from ..seek import plant_seek_setup, seek_table
 
@@ -188,14 +188,9 @@ def _table_section(
                 "status": "infeasible",
                 "reason": str(exc),
             }
-    elif design == "robust":
-        # the design of seek --robust / the sweep's robust seeks, for every row
-        margin = table_with_margin(
-            ps, lengths, settle_band=float(eps), tighten=float(tighten), **limits
-        )
-        tab = margin.table
-    else:
-        tab = seek_table(ps.loops[0], lengths, band, **limits)
+    else:  # seek-table's design: --robust is every variant at once, in the tightened band
+        models = list(ps.loops[1:]) if design == "robust" else []
+        tab = seek_table(ps.loops[0], lengths, band, models=models, **limits)
     rows: list[dict[str, Any]] = []
     out: dict[str, Any] = {
         "lengths": lengths.tolist(),
