@@ -6,6 +6,7 @@ import dataclasses
 import json
 import math
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -395,6 +396,47 @@ def test_line_seek_holds_on_fresh_drives_where_the_nominal_design_fails() -> Non
     assert np.all(settle <= res.k_star)
     assert sc.history[0][0] == 8
     assert sc.claim.startswith(f"settles by k* = {res.k_star} on ")
+
+
+@pytest.mark.parametrize(
+    ("yields", "refuse_round", "rounds", "pools"),
+    [
+        ([0.5, 0.8, 0.995], None, 3, [0, 8, 16]),  # grows 8 worst per round, stops at the yield
+        ([0.5, 0.6], None, 2, [0, 8]),  # max_rounds=2 stops, the last round stands
+        ([0.5, 0.6, 0.7], 1, 1, [0]),  # round 1 refused: round 0's design, its pool
+        ([1.0], None, 1, [0]),  # the first round meets it
+    ],
+)
+def test_scenario_rounds_cutting_plane(
+    yields: list[float], refuse_round: int | None, rounds: int, pools: list[int]
+) -> None:
+    """The rounds kernel of line_seek / line_table: fresh seeds per round, the worst
+    drives added, a refused round keeps the last verified design and its pool."""
+    from servoshape.drive_yield import _scenario_rounds
+
+    line = _drive_line(0.02)
+    seen: list[tuple[int, int]] = []
+
+    def design(pool: list[Any], rnd: int) -> Any:
+        return None if rnd == refuse_round else ("design", rnd, len(pool))
+
+    def verify(fresh: list[Any], d: Any, fresh_seed: int) -> Any:
+        seen.append((len(fresh), fresh_seed))
+        return SimpleNamespace(by_k_star_plus_1=yields[d[1]], fresh=fresh)
+
+    def worst(v: Any) -> np.ndarray:
+        return np.arange(len(v.fresh))[::-1]  # the last drives are the "worst"
+
+    best, verified, pool, history = _scenario_rounds(
+        line, [], design, verify, worst, n_verify=10, seed=7, max_rounds=len(yields),
+        required_yield=0.99,
+    )  # fmt: skip
+    assert len(history) == rounds
+    assert [k for k, _ in history] == pools[:rounds]
+    assert best == ("design", rounds - 1, pools[rounds - 1])
+    assert verified.by_k_star_plus_1 == yields[rounds - 1]
+    assert len(pool) == pools[rounds - 1]
+    assert [s for _, s in seen] == [7 + 1000 * r for r in range(len(seen))]
 
 
 @pytest.mark.parametrize(

@@ -328,10 +328,8 @@ def line_seek(
     band = float(settle_band) * (1.0 - float(tighten))
     u_lim = setup.options.get("u_max")
     pool = drawn_loops(p, scenarios, seed + 1, references=refs) if scenarios else []
-    history: list[tuple[int, float]] = []
-    res: Any = None
-    verified: SeekYield | None = None
-    for rnd in range(max_rounds):
+
+    def design(pool: list[ClosedLoop], _rnd: int) -> Any:
         kw = dict(setup.seek_kwargs())
         kw["models"] = list(kw.get("models") or []) + pool
         kw.update(seek_options)
@@ -347,27 +345,84 @@ def line_seek(
                 "or a narrower uncertainty set"
             )
             raise ParameterError(msg)
-        fresh_seed = seed + 1000 * rnd
-        fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
-        verified = seek_yield_on(
+        return res
+
+    def verify(fresh: list[ClosedLoop], res: Any, fresh_seed: int) -> SeekYield:
+        return seek_yield_on(
             fresh, res, target, float(settle_band), seed=fresh_seed, u_max=u_lim,
             workers=workers, scheduler=scheduler,
         )  # fmt: skip
-        history.append((len(pool), verified.by_k_star_plus_1))
+
+    def worst(verified: SeekYield) -> Array:
+        # the worst drives this design failed on, latest-settling first
+        miss = np.flatnonzero((verified.settle > verified.k_star + 1) | verified.over)
+        out: Array = miss[np.argsort(-verified.settle[miss], kind="stable")]
+        return out
+
+    res, verified, pool, history = _scenario_rounds(
+        p, pool, design, verify, worst, n_verify=n_verify, seed=seed, max_rounds=max_rounds,
+        required_yield=required_yield,
+    )  # fmt: skip
+    claim = _line_claim(verified, history, len(setup.loops), band)
+    return LineSeek(res, verified, history[-1][0], band, len(history), tuple(history), claim)
+
+
+def _scenario_rounds(
+    plant: Plant,
+    pool: list[ClosedLoop],
+    design: Any,
+    verify: Any,
+    worst: Any,
+    *,
+    n_verify: int,
+    seed: int,
+    max_rounds: int,
+    required_yield: float,
+) -> tuple[Any, Any, list[ClosedLoop], list[tuple[int, float]]]:
+    """The cutting-plane rounds of a line design (:func:`line_seek`, :func:`line_table`).
+
+    Round ``r`` designs on ``pool`` (``design(pool, r)``; ``None``: the added
+    drives made the design infeasible, the last verified round stands), plays
+    it on ``n_verify`` fresh drives drawn with ``seed + 1000 r`` (``verify``),
+    and below ``required_yield`` (by ``k* + 1``) adds the first
+    :data:`_ADD_PER_ROUND` drives of ``worst(verified)`` to the pool.
+
+    Returns
+    -------
+    design, verified, pool, history
+        The last verified design and its verification, the pool it was designed
+        on, and per round ``(scenario count, fraction by k* + 1)``.
+    """
+    refs = plant.seek_defaults.references
+    history: list[tuple[int, float]] = []
+    best: Any = None
+    verified: Any = None
+    for rnd in range(max_rounds):
+        got = design(pool, rnd)
+        if got is None:
+            pool = pool[: history[-1][0]]
+            break
+        best = got
+        fresh_seed = seed + 1000 * rnd
+        fresh = drawn_loops(plant, n_verify, fresh_seed, references=refs)
+        verified = verify(fresh, best, fresh_seed)
+        history.append((len(pool), float(verified.by_k_star_plus_1)))
         if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
             break
-        # the worst drives this design failed on become scenarios (a cutting-plane step:
-        # few but active rows, so the robust LP stays small)
-        miss = np.flatnonzero((verified.settle > verified.k_star + 1) | verified.over)
-        worst = miss[np.argsort(-verified.settle[miss], kind="stable")][:_ADD_PER_ROUND]
-        pool = pool + [fresh[i] for i in worst]
-    assert verified is not None
-    claim = (
+        # a cutting-plane step: few but active drives, so the robust LP stays small
+        pool = pool + [fresh[int(i)] for i in worst(verified)[:_ADD_PER_ROUND]]
+    return best, verified, pool, history
+
+
+def _line_claim(
+    verified: Any, history: list[tuple[int, float]], n_variants: int, band: float
+) -> str:
+    """The claim of a line design: the verification's, with what it was designed on."""
+    return (
         f"{verified.claim} (fresh drives, seed {verified.seed}; designed on "
-        f"{history[-1][0]} scenario drives + {len(setup.loops)} variant(s) in the band "
+        f"{history[-1][0]} scenario drives + {n_variants} variant(s) in the band "
         f"±{band:g}, {len(history)} round(s))"
     )
-    return LineSeek(res, verified, history[-1][0], band, len(history), tuple(history), claim)
 
 
 def seek_yield_on(
@@ -840,18 +895,14 @@ def line_table(
     u_lim = table_options.get("u_max", setup.options.get("u_max"))
     loop, variants = setup.loops[0], list(setup.loops[1:])
     pool = drawn_loops(p, scenarios, seed + 1, references=refs) if scenarios else []
-    history: list[tuple[int, float]] = []
-    tab: Any = None
-    verified: TableYield | None = None
-    for rnd in range(max_rounds):
-        new = seek_table(loop, lengths, band, models=variants + pool, **table_options)
-        bad = np.flatnonzero(new.k_star == NEVER)
-        if bad.size and verified is not None:
+
+    def design(pool: list[ClosedLoop], rnd: int) -> Any:
+        tab = seek_table(loop, lengths, band, models=variants + pool, **table_options)
+        bad = np.flatnonzero(tab.k_star == NEVER)
+        if bad.size and rnd:
             # the added drives make a row infeasible: the last verified round stands (it
             # missed the yield; the caller says so)
-            pool = pool[: history[-1][0]]
-            break
-        tab = new
+            return None
         if bad.size:
             msg = (
                 f"scenario table: row {int(bad[0])} (length {float(tab.lengths[bad[0]]):g}) "
@@ -860,25 +911,26 @@ def line_table(
                 "wider settle band, a longer control horizon or a narrower uncertainty set"
             )
             raise ParameterError(msg)
-        fresh_seed = seed + 1000 * rnd
-        fresh = drawn_loops(p, n_verify, fresh_seed, references=refs)
-        verified = table_yield(
+        return tab
+
+    def verify(fresh: list[ClosedLoop], tab: Any, fresh_seed: int) -> TableYield:
+        return table_yield(
             fresh, tab, float(settle_band), u_max=u_lim, max_rows=max_rows, seed=fresh_seed,
             workers=workers, scheduler=scheduler,
         )  # fmt: skip
-        history.append((len(pool), verified.by_k_star_plus_1))
-        if verified.by_k_star_plus_1 >= required_yield or rnd == max_rounds - 1:
-            break
-        # the drives that missed on most rows become scenarios (a cutting-plane step)
+
+    def worst(verified: TableYield) -> Array:
+        # the drives that missed on most rows first
         count = verified.misses().sum(axis=0)
-        worst = np.argsort(-count, kind="stable")[:_ADD_PER_ROUND]
-        pool = pool + [fresh[i] for i in worst if count[i] > 0]
-    assert verified is not None
-    claim = (
-        f"{verified.claim} (fresh drives, seed {verified.seed}; designed on "
-        f"{history[-1][0]} scenario drives + {len(setup.loops)} variant(s) in the band "
-        f"±{band:g}, {len(history)} round(s))"
-    )
+        order: Array = np.argsort(-count, kind="stable")
+        out: Array = order[count[order] > 0]
+        return out
+
+    tab, verified, pool, history = _scenario_rounds(
+        p, pool, design, verify, worst, n_verify=n_verify, seed=seed, max_rounds=max_rounds,
+        required_yield=required_yield,
+    )  # fmt: skip
+    claim = _line_claim(verified, history, len(setup.loops), band)
     return LineTable(
         tab, verified, variants + pool, history[-1][0], band, len(history), tuple(history),
         claim,
