@@ -138,3 +138,23 @@ def line_file(tmp_path: Path) -> object:
         return path
 
     return write
+
+
+@pytest.fixture
+def compare_row_keys() -> frozenset[str]:
+    """Keys of one ``compare`` row (``compare --json``, the reports' ``summary.json``).
+
+    Written once here, independently of the code's constant: a change is a change of
+    public behaviour (a key a user's script reads).
+    """
+    return frozenset(
+        {
+            "method",
+            "settle_ms",
+            "ratio_to_bound",
+            "residual_pp",
+            "peak_input",
+            "energy",
+            "worst_settle_ms_over_variants",
+        }
+    )

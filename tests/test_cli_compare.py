@@ -9,26 +9,17 @@ import pytest
 
 from servoshape.cli import main
 
-KEYS = {
-    "method",
-    "settle_ms",
-    "ratio_to_bound",
-    "residual_pp",
-    "peak_input",
-    "energy",
-    "worst_settle_ms_over_variants",
-}
 BASE = ["compare", "--plant", "nss-v2-seek", "--distance", "10", "--no-variants", "--quick"]
 
 
-def test_json(capsys: pytest.CaptureFixture[str]) -> None:
+def test_json(capsys: pytest.CaptureFixture[str], compare_row_keys: frozenset[str]) -> None:
     rc = main([*BASE, "--json"])
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
     assert set(data) == {"plant", "distance", "settle_band", "bound_settle_ms", "rows", "files"}
     assert data["files"] == []
     assert data["bound_settle_ms"] > 0
-    assert all(set(r) == KEYS for r in data["rows"])
+    assert all(set(r) == compare_row_keys for r in data["rows"])
     assert all(r["worst_settle_ms_over_variants"] is None for r in data["rows"])
     assert all(r["ratio_to_bound"] >= 1.0 - 1e-9 for r in data["rows"])
 

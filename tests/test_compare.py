@@ -13,16 +13,6 @@ from numpy.testing import assert_allclose
 
 from servoshape.studies.compare import CompareResult, compare
 
-KEYS = {
-    "method",
-    "settle_ms",
-    "ratio_to_bound",
-    "residual_pp",
-    "peak_input",
-    "energy",
-    "worst_settle_ms_over_variants",
-}
-
 
 @pytest.fixture(scope="module")
 def zhou() -> CompareResult:
@@ -38,11 +28,13 @@ def quick_results(zhou: CompareResult) -> dict[str, CompareResult]:
     }
 
 
-def test_json_keys(quick_results: dict[str, CompareResult]) -> None:
+def test_json_keys(
+    quick_results: dict[str, CompareResult], compare_row_keys: frozenset[str]
+) -> None:
     for res in quick_results.values():
         d = res.to_dict()
         assert set(d) == {"bound_settle_ms", "rows"}
-        assert all(set(r) == KEYS for r in d["rows"])
+        assert all(set(r) == compare_row_keys for r in d["rows"])
         json.dumps(d)  # plain JSON types
         assert_allclose(d["bound_settle_ms"], res.bound_settle_samples * res.dt * 1e3, rtol=1e-12)
 

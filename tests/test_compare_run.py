@@ -18,16 +18,6 @@ from numpy.testing import assert_allclose
 from servoshape.errors import ParameterError
 from servoshape.studies.compare import compare, run
 
-KEYS = {
-    "method",
-    "settle_ms",
-    "ratio_to_bound",
-    "residual_pp",
-    "peak_input",
-    "energy",
-    "worst_settle_ms_over_variants",
-}
-
 
 def test_no_variants_nominal_only() -> None:
     res = compare("nss-v2-seek", 10.0, variants=False, quick=True, settle_band=0.2)
@@ -46,12 +36,12 @@ def test_errors() -> None:
         compare("zhou2005", 10.0, settle_band=0.0)
 
 
-def test_run_quick(tmp_path: Path) -> None:
+def test_run_quick(tmp_path: Path, compare_row_keys: frozenset[str]) -> None:
     summary = run(tmp_path, quick=True)
     assert set(summary["plants"]) == {"zhou2005", "nss-v2-seek", "boettcher2012"}
     for name, plant in summary["plants"].items():
         assert plant["bound_settle_ms"] > 0
-        assert all(set(KEYS) <= set(r) for r in plant["rows"])
+        assert all(compare_row_keys <= set(r) for r in plant["rows"])
         stem = f"compare_{name.replace('-', '_')}"
         assert (tmp_path / f"{stem}.csv").read_text().startswith("bound_settle_ms")
         assert (tmp_path / f"{stem}.png").read_bytes()[:4] == b"\x89PNG"
