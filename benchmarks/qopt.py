@@ -49,7 +49,7 @@ def setup() -> dict[str, Any]:
     p = ch._plant()
     fs = 1.0 / p.dt
     rng = np.random.default_rng(ch._SEED)
-    n = p.extras.get("sectors", 220) * 1000
+    n = p.track_following.sectors * 1000
     discard = 2000
     dist = p.extras.get("disturbances", {})
     sig = {

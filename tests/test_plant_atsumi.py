@@ -169,10 +169,11 @@ def test_port_normalisation_reproduces_the_port_to_its_digits() -> None:
     p = get_plant("atsumi2022")
     gains = dict(zip(range(1, 10), PORT_PZT_DC, strict=True))
     pv = []
-    for c, P in zip(p.extras["case_numbers"], p.extras["pzt_variants"], strict=True):
+    for c, P in zip(p.extras["case_numbers"], p.dual_stage.variants, strict=True):
         f = gains[c] / at.CASES[c][1]
         pv.append(ContinuousModel(P.A, P.B, P.C * f, P.D))
-    q = dataclasses.replace(p, extras={**p.extras, "pzt_variants": tuple(pv)})
+    assert p.dual_stage is not None
+    q = dataclasses.replace(p, dual_stage=dataclasses.replace(p.dual_stage, variants=tuple(pv)))
     r = al.evaluate_atsumi(q, cases=[1, 8])
     want = [PORT_SIGMA3[0], PORT_SIGMA3[7]]
     assert_allclose(r.sigma3, want, atol=1e-4)  # 5e-5 printing + 5e-5 rounding of gains

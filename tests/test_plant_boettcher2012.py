@@ -29,7 +29,7 @@ def test_registry_record() -> None:
     assert p.limits["u_max"] == 3000.0
     assert p.units == {"input": "DAC", "output": "track"}
     assert p.extras["calibration"]["dac_gain"] == DAC_GAIN
-    assert p.extras["sectors"] * p.extras["rpm"] / 60 == pytest.approx(21600.0)
+    assert p.track_following.sectors * p.extras["rpm"] / 60 == pytest.approx(21600.0)
     assert p.controller is not None
 
 

@@ -115,7 +115,7 @@ def test_atsumi_sampling_and_layout() -> None:
     assert p.variant_labels[3] == "case 4 (LT, PZT gain +5%)"
     assert p.variant_labels[8] == "case 9 (HT, PZT gain -5%)"
     assert all(v.delay == 0.0 for v in p.variants)
-    assert len(p.extras["pzt_variants"]) == 9
+    assert len(p.dual_stage.variants) == 9
     assert p.limits["pzt_stroke"] == 50e-9
     assert p.units["output"] == "m"
     assert_allclose(p.extras["track_pitch"], 5.2697e-8, rtol=0)
@@ -156,7 +156,7 @@ def test_atsumi_case_models(
     pzt = [(f * fp, k, z * zp) for f, k, z in at.PZT_MODES]
     raw_dc = sum(k / (2 * np.pi * f) ** 2 for f, k, _ in pzt)
     want = _modal_eval(FREQS, gp / abs(raw_dc), pzt)
-    model = p.extras["pzt_variants"][idx]
+    model = p.dual_stage.variants[idx]
     assert_allclose(model.freqresp(FREQS)[:, 0, 0], want, rtol=1e-9)
     assert_allclose(model.freqresp([0.0])[0, 0, 0].real, gp, rtol=1e-12)
 
@@ -209,9 +209,9 @@ def test_atsumi_controllers_shapes() -> None:
     p = get_plant("atsumi2022")
     c = {
         "cd_vcm": p.controller,
-        "cd_pzt": p.extras["pzt_controller"],
+        "cd_pzt": p.dual_stage.controller,
         "fm_vcm": p.input_filter,
-        "fm_pzt": p.extras["pzt_input_filter"],
+        "fm_pzt": p.dual_stage.input_filter,
     }
     want = {"cd_vcm": (9, p.dt), "cd_pzt": (5, p.dt), "fm_vcm": (24, p.input_dt)}
     want["fm_pzt"] = (10, p.input_dt)
@@ -238,8 +238,8 @@ def _dual_loop(p: Plant, idx: int, pzt_scale: float = 1.0) -> DiscreteModel:
 
     assert p.input_filter is not None
     gv = slow(p.variants[idx], p.input_filter)
-    gp = slow(p.extras["pzt_variants"][idx], p.extras["pzt_input_filter"])
-    kv, kp = _ctrl(p, "C1"), p.extras["pzt_controller"].scale_output(pzt_scale)
+    gp = slow(p.dual_stage.variants[idx], p.dual_stage.input_filter)
+    kv, kp = _ctrl(p, "C1"), p.dual_stage.controller.scale_output(pzt_scale)
     K = DiscreteModel(
         sla.block_diag(kv.A, kp.A),
         np.vstack([kv.B, kp.B]),
@@ -430,3 +430,48 @@ def test_plant_list_order_does_not_depend_on_import_order() -> None:
     assert out.strip() == str(
         ["nss-v1", "nss-v2-seek", "atsumi2022", "diskdemo", "zhou2005", "boettcher2012"]
     )
+
+
+@pytest.mark.parametrize(
+    ("name", "key", "field"),
+    [
+        ("atsumi2022", "pzt_variants", ("dual_stage", "variants")),
+        ("atsumi2022", "pzt_controller", ("dual_stage", "controller")),
+        ("nss-v1", "sectors", ("track_following", "sectors")),
+        ("boettcher2012", "sectors", ("track_following", "sectors")),
+        ("nss-v1", "discard_s", ("track_following", "discard_s")),
+        ("zhou2005", "scaled_model", ("scaled_model",)),
+    ],
+)
+def test_moved_extras_keys_still_read_with_a_deprecation_warning(
+    name: str, key: str, field: tuple[str, ...]
+) -> None:
+    """Keys that became typed fields read through ``extras`` for one release, warned."""
+    p = get_plant(name)
+    want = p
+    for f in field:
+        want = getattr(want, f)
+    with pytest.warns(DeprecationWarning, match=rf"extras\['{key}'\] is deprecated; read Plant\."):
+        got = p.extras[key]
+    assert got is want
+    with pytest.warns(DeprecationWarning, match=key):
+        assert p.extras.get(key) is want
+    with pytest.warns(DeprecationWarning, match=key):
+        assert key in p.extras
+    assert key not in p.to_dict()["extras"]
+
+
+def test_typed_sub_records() -> None:
+    """Single-stage plants have no second path; track following is always described."""
+    from servoshape.plants import TrackFollowing
+
+    assert get_plant("nss-v1").dual_stage is None
+    assert get_plant("atsumi2022").dual_stage is not None
+    assert get_plant("boettcher2012").track_following == TrackFollowing(sectors=180)
+    with pytest.raises(ParameterError, match="sectors must be a whole number >= 1; got 0"):
+        TrackFollowing(sectors=0)
+    with pytest.raises(ParameterError, match="discard_s must be a finite time >= 0"):
+        TrackFollowing(discard_s=-1.0)
+    d = get_plant("atsumi2022").to_dict()
+    assert len(d["dual_stage"]["variants"]) == 9
+    assert d["track_following"] == {"sectors": 420, "discard_s": 0.1}

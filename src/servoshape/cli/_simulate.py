@@ -22,8 +22,8 @@ def min_revolutions(plant: Any) -> int:
     The same rule as :func:`servoshape.metrics.pes_metrics` (``k0 = ceil(discard /
     dt)`` samples dropped, then ``2 * sectors`` needed).
     """
-    sectors = int(plant.extras.get("sectors", 220))
-    discard = float(plant.extras.get("discard_s", 0.01))
+    sectors = plant.track_following.sectors
+    discard = plant.track_following.discard_s
     k0 = math.ceil(discard / float(plant.dt) - 1e-9) if discard > 0 else 0
     return max(3, math.ceil((k0 + 2 * sectors) / sectors))
 
@@ -78,14 +78,14 @@ def simulate_cmd(
             "choose a track-following plant such as nss-v1"
         )
         raise ParameterError(msg)
-    if "pzt_controller" in p.extras:  # dual-stage (atsumi2022): both paths closed
+    if p.dual_stage is not None:  # dual-stage (atsumi2022): both paths closed
         _simulate_dual(p, bool(params["json_out"]) if "json_out" in params else json_out)
         return
     revs = int(params["revolutions"])
-    sectors = int(p.extras.get("sectors", 220))
+    sectors = p.track_following.sectors
     least = min_revolutions(p)
     if revs < least:
-        discard = float(p.extras.get("discard_s", 0.01))
+        discard = p.track_following.discard_s
         msg = (
             f"--revolutions must be >= {least} for {p.name} (the PES metrics need 2 full "
             f"revolutions of {sectors} sectors after the first {discard * 1e3:g} ms are "

@@ -684,13 +684,16 @@ def evaluate_atsumi(
 
     p = get_plant("atsumi2022") if plant is None else plant
     ctrl = atsumi_controllers()
+    stage2 = p.dual_stage
     ctl = {
         "cd_vcm": cd_vcm if cd_vcm is not None else p.controller or ctrl["cd_vcm"],
-        "cd_pzt": cd_pzt if cd_pzt is not None else p.extras.get("pzt_controller", ctrl["cd_pzt"]),
+        "cd_pzt": cd_pzt
+        if cd_pzt is not None
+        else (stage2.controller if stage2 is not None else ctrl["cd_pzt"]),
         "fm_vcm": fm_vcm if fm_vcm is not None else p.input_filter or ctrl["fm_vcm"],
         "fm_pzt": fm_pzt
         if fm_pzt is not None
-        else p.extras.get("pzt_input_filter", ctrl["fm_pzt"]),
+        else (stage2.input_filter if stage2 is not None else None) or ctrl["fm_pzt"],
     }
     numbers = tuple(int(c) for c in (range(1, 10) if cases is None else cases))
     order = tuple(p.extras.get("case_numbers", CASE_ORDER))
@@ -712,7 +715,7 @@ def evaluate_atsumi(
         msg = f"the multirate factor Ts/fm.dt = {r} must divide {FINE} (the fine grid Ts/{FINE})"
         raise ParameterError(msg)
     variants_v = p.variants
-    variants_p = p.extras.get("pzt_variants")
+    variants_p = stage2.variants if stage2 is not None else None
     stable = np.zeros(len(numbers), dtype=bool)
     radius = np.zeros(len(numbers))
     loops: list[_Lifted] = []

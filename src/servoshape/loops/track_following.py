@@ -425,7 +425,7 @@ def evaluate_track_following(
     if n_rev < 3:
         msg = f"revolutions must be an integer >= 3; got {revolutions}"
         raise ParameterError(msg)
-    sectors = int(plant.extras.get("sectors", 220))
+    sectors = plant.track_following.sectors
     n = n_rev * sectors
     dist = nss_disturbances(n, seed=seed, dt=plant.dt, multirate=plant.multirate, sectors=sectors)
     if sources:
@@ -438,7 +438,7 @@ def evaluate_track_following(
         controller=controller,
         input_filter=input_filter,
     )
-    discard = float(plant.extras.get("discard_s", 0.01))
+    discard = plant.track_following.discard_s
     ms = [pes_metrics(row, dt=plant.dt, sectors=sectors, discard=discard) for row in res.pes]
     return TrackFollowingResult(
         cases=res.cases,

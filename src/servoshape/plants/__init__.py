@@ -9,9 +9,11 @@ from __future__ import annotations
 import importlib
 
 from ._base import (
+    DualStage,
     Plant,
     References,
     SeekDefaults,
+    TrackFollowing,
     get_plant,
     list_plants,
     register_plant,
@@ -19,9 +21,11 @@ from ._base import (
 )
 
 __all__ = [
+    "DualStage",
     "Plant",
     "References",
     "SeekDefaults",
+    "TrackFollowing",
     "get_plant",
     "list_plants",
     "register_plant",

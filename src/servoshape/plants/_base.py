@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 from typing import TYPE_CHECKING, Any, Literal
@@ -15,9 +16,11 @@ if TYPE_CHECKING:
     from .uncertainty import UncertaintySet
 
 __all__ = [
+    "DualStage",
     "Plant",
     "References",
     "SeekDefaults",
+    "TrackFollowing",
     "get_plant",
     "list_plants",
     "register_plant",
@@ -99,6 +102,113 @@ class SeekDefaults:
 
 
 @dataclass(frozen=True)
+class DualStage:
+    """The second actuator path of a dual-stage plant (``atsumi2022``'s PZT).
+
+    Parameters
+    ----------
+    variants : tuple of ContinuousModel
+        The second path's model per plant variant (same order as
+        :attr:`Plant.variants`), input delay included.
+    controller : DiscreteModel
+        Its feedback controller at the plant's ``dt`` (error in, command out).
+    input_filter : DiscreteModel or None
+        Filter at ``input_dt`` between that controller and the actuator.
+    """
+
+    variants: tuple[ContinuousModel, ...]
+    controller: DiscreteModel
+    input_filter: DiscreteModel | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record (models by their ``to_dict()``)."""
+        return dataclass_to_dict(self)
+
+
+@dataclass(frozen=True)
+class TrackFollowing:
+    """How a plant's track following is evaluated (the PES metrics of ``simulate``).
+
+    Parameters
+    ----------
+    sectors : int
+        Servo sectors (PES samples) per disk revolution (>= 1).
+    discard_s : float
+        Start-up transient left out of the PES metrics, s (>= 0).
+
+    Examples
+    --------
+    >>> TrackFollowing().sectors
+    220
+    """
+
+    sectors: int = 220
+    discard_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if isinstance(self.sectors, bool) or not isinstance(self.sectors, int) or self.sectors < 1:
+            msg = f"track_following sectors must be a whole number >= 1; got {self.sectors!r}"
+            raise ParameterError(msg)
+        d = self.discard_s
+        if isinstance(d, bool) or not isinstance(d, int | float) or not (0.0 <= d < math.inf):
+            msg = f"track_following discard_s must be a finite time >= 0 (s); got {d!r}"
+            raise ParameterError(msg)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready record."""
+        return dataclass_to_dict(self)
+
+
+# extras keys that became typed fields: key -> (field path, getter); read through
+# Plant.extras for one release with a DeprecationWarning
+_MOVED_EXTRAS: dict[str, tuple[str, Callable[[Plant], Any]]] = {
+    "pzt_variants": ("Plant.dual_stage.variants", lambda p: p.dual_stage and p.dual_stage.variants),
+    "pzt_controller": (
+        "Plant.dual_stage.controller",
+        lambda p: p.dual_stage and p.dual_stage.controller,
+    ),
+    "pzt_input_filter": (
+        "Plant.dual_stage.input_filter",
+        lambda p: p.dual_stage and p.dual_stage.input_filter,
+    ),
+    "sectors": ("Plant.track_following.sectors", lambda p: p.track_following.sectors),
+    "discard_s": ("Plant.track_following.discard_s", lambda p: p.track_following.discard_s),
+    "scaled_model": ("Plant.scaled_model", lambda p: p.scaled_model),
+}
+
+
+class _Extras(dict[str, Any]):
+    """``Plant.extras``: a plain dict whose moved keys still read, with a DeprecationWarning."""
+
+    def __init__(self, data: dict[str, Any], moved: dict[str, tuple[str, Any]]) -> None:
+        super().__init__(data)
+        self._moved = moved
+
+    def _warn(self, key: str) -> Any:
+        new, value = self._moved[key]
+        warnings.warn(
+            f"Plant.extras[{key!r}] is deprecated; read {new}", DeprecationWarning, stacklevel=3
+        )
+        return value
+
+    def __getitem__(self, key: str) -> Any:
+        if key in self._moved and not dict.__contains__(self, key):
+            return self._warn(key)
+        return super().__getitem__(key)
+
+    def get(self, key: str, default: Any = None) -> Any:
+        if key in self._moved and not dict.__contains__(self, key):
+            return self._warn(key)
+        return super().get(key, default)
+
+    def __contains__(self, key: object) -> bool:
+        if isinstance(key, str) and key in self._moved and not dict.__contains__(self, key):
+            self._warn(key)
+            return True
+        return super().__contains__(key)
+
+
+@dataclass(frozen=True)
 class Plant:
     """A benchmark plant: nominal model, variants, sampling, limits, baseline controller.
 
@@ -131,13 +241,22 @@ class Plant:
     input_filter : DiscreteModel or None
         Filter at ``input_dt`` between controller and plant (e.g. notches).
     extras : dict
-        Anything else a study needs (disturbance parameters, track pitch).
+        Data a study reads (disturbance parameters, track pitch); what code
+        branches on is a typed field below.
     seek : SeekDefaults
         The plant's seek set-up (limits, settle band, horizons, references);
         by default the ``u_max`` / ``v_max`` / ``du_max`` of ``limits``.
     uncertainty : UncertaintySet or None
         The line's scatter around the nominal modal table (a plant file's
         ``[uncertainty]``); :meth:`draw` gives drives from it.
+    dual_stage : DualStage or None
+        The second actuator path of a dual-stage plant (``None``: single stage).
+    track_following : TrackFollowing
+        Sectors per revolution and the transient the PES metrics leave out.
+    scaled_model : callable or None
+        ``scaled_model(freq_scales, zeta_scales, gain_scale) -> ContinuousModel``
+        (one factor per flexible mode) for a plant that is not a modal sum
+        (``zhou2005``'s product form): drive populations rebuild it from them.
 
     Examples
     --------
@@ -161,8 +280,17 @@ class Plant:
     extras: dict[str, Any] = field(default_factory=dict)
     seek: SeekDefaults | None = None
     uncertainty: UncertaintySet | None = None
+    dual_stage: DualStage | None = None
+    track_following: TrackFollowing = field(default_factory=TrackFollowing)
+    scaled_model: Callable[..., ContinuousModel] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
+        moved = {
+            k: (new, get(self))
+            for k, (new, get) in _MOVED_EXTRAS.items()
+            if not dict.__contains__(self.extras, k) and get(self) is not None
+        }
+        object.__setattr__(self, "extras", _Extras(dict(self.extras), moved))
         if self.seek is None:
             lim = self.limits
             object.__setattr__(
@@ -367,10 +495,10 @@ class Plant:
         """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`).
 
         Variants, controller, filter, seek set-up, uncertainty and models in ``extras`` by their
-        ``to_dict()``; functions in ``extras`` (``zhou2005``'s ``scaled_model``) are left out.
+        ``to_dict()``; functions (``scaled_model``, ``zhou2005``'s) are left out.
         """
         extras = {k: v for k, v in self.extras.items() if hasattr(v, "to_dict") or not callable(v)}
-        return dataclass_to_dict(self, convert={"extras": lambda _: extras})
+        return dataclass_to_dict(self, skip=("scaled_model",), convert={"extras": lambda _: extras})
 
 
 _REGISTRY: dict[str, Callable[[], Plant]] = {}

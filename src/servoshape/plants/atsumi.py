@@ -22,7 +22,7 @@ controller's (dimensionless) command.
 
 * ``variants`` -- the VCM path ``P_cv(s) = Kp_vcm sum kappa_i/(s^2 + 2 zeta_i
   w_i s + w_i^2)``, ``Kp_vcm = 3.7976e7``, 16 modes, rigid body first.
-* ``extras["pzt_variants"]`` -- the PZT path, 8 modes, DC gain normalised to 1
+* ``dual_stage.variants`` -- the PZT path, 8 modes, DC gain normalised to 1
   for each temperature, then multiplied by 1, 1.05 or 0.95.
 * Nine cases (temperature x PZT gain): LT = VCM w x1.04, zeta x0.8 and PZT
   w x1.06, zeta x0.8; RT nominal; HT = VCM w x0.96, zeta x1.2 and PZT w x0.94,
@@ -33,7 +33,7 @@ controller's (dimensionless) command.
 * Baseline ("Dual: VCM + Micro.") controllers, 4 significant digits as listed
   in the Python port: ``controller`` = C_d,vcm (9 states, at Ts, error in
   metres in), ``input_filter`` = F_m,vcm (24 states, at Ts/2);
-  ``extras["pzt_controller"]`` = C_d,pzt (5 states), ``extras["pzt_input_filter"]``
+  ``dual_stage.controller`` = C_d,pzt (5 states), ``dual_stage.input_filter``
   = F_m,pzt (10 states).  Both paths see the same error ``e = -y + d_RRO``;
   head position ``y_c = y_vcm + y_pzt + d_p``.  Their sample periods are the
   exact ``Ts`` and ``Ts/2`` (the port writes 1.9841e-05 and 9.9206e-06).
@@ -98,7 +98,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum, series
-from ._base import Plant, register_plant
+from ._base import DualStage, Plant, TrackFollowing, register_plant
 
 N_SECTORS = 420
 RPM = 7200.0
@@ -529,11 +529,14 @@ def _atsumi2022() -> Plant:
         limits={"pzt_stroke": PZT_STROKE},
         controller=ctrl["cd_vcm"],
         input_filter=ctrl["fm_vcm"],
+        track_following=TrackFollowing(sectors=N_SECTORS, discard_s=0.1),
+        dual_stage=DualStage(
+            variants=tuple(atsumi_pzt(c) for c in CASE_ORDER),
+            controller=ctrl["cd_pzt"],
+            input_filter=ctrl["fm_pzt"],
+        ),
         extras={
             "case_numbers": CASE_ORDER,
-            "pzt_variants": tuple(atsumi_pzt(c) for c in CASE_ORDER),
-            "pzt_controller": ctrl["cd_pzt"],
-            "pzt_input_filter": ctrl["fm_pzt"],
             "track_pitch": TRACK_PITCH,
             "rv_model": atsumi_rv_model(),
             "rv_params": dict(RV_PARAMS),

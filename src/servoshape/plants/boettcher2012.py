@@ -85,7 +85,7 @@ import numpy as np
 
 from ..errors import ParameterError
 from ..lti import ContinuousModel, DiscreteModel, Mode, c2d, modal_sum
-from ._base import Plant, SeekDefaults, register_plant
+from ._base import Plant, SeekDefaults, TrackFollowing, register_plant
 from ._tables import NSS_V2_MODES, V2_DFN_ROWS, V2_DGAIN_ROWS, V2_DZETA_ROWS, V2_PERT_IDX
 
 SECTORS = 180
@@ -275,10 +275,10 @@ def _boettcher2012() -> Plant:
             control_horizon=SEEK_CONTROL_HORIZON,
             references="r1",
         ),
+        track_following=TrackFollowing(sectors=SECTORS),
         extras={
             "dac_gain": DAC_GAIN,
             "delay_samples": DELAY_SAMPLES,
-            "sectors": SECTORS,
             "rpm": RPM,
             "pid": {
                 "crossover_hz": PID_CROSSOVER,

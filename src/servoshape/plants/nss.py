@@ -39,7 +39,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..lti import ContinuousModel, DiscreteModel, Mode, modal_sum
-from ._base import Plant, SeekDefaults, register_plant
+from ._base import Plant, SeekDefaults, TrackFollowing, register_plant
 from ._tables import (
     KP_V1,
     KP_V2,
@@ -233,9 +233,8 @@ def _nss_v1() -> Plant:
             "kp": KP_V1,
             "delay": TD,
             "disturbances": _DISTURBANCES,
-            "discard_s": 0.01,
-            "sectors": 220,
         },
+        track_following=TrackFollowing(sectors=220, discard_s=0.01),
     )
 
 

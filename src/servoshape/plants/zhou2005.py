@@ -110,8 +110,8 @@ def _zhou2005() -> Plant:
         extras={
             "mode_omegas": [w for w, _ in R_MODES],
             "mode_zetas": [z for _, z in R_MODES],
-            # rebuild hook for drive populations: per-mode factors -> model (R(s) is a
-            # product of sections, not a modal sum)
-            "scaled_model": _scaled,
         },
+        # rebuild hook for drive populations: per-mode factors -> model (R(s) is a
+        # product of sections, not a modal sum)
+        scaled_model=_scaled,
     )

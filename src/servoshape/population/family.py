@@ -27,7 +27,7 @@ class PlantFamily:
     ----------
     plant : Plant
         The nominal drive (its variant 0); a modal-sum plant, or one with an
-        ``extras["scaled_model"]`` hook (``zhou2005``'s product form).
+        :attr:`~servoshape.plants.Plant.scaled_model` hook (``zhou2005``'s product form).
     freq_spread : float
         Each flexible mode's frequency is scaled by ``U(1 - s, 1 + s)``.
     zeta_spread : float
@@ -65,7 +65,7 @@ class PlantFamily:
 
     def _builder(self) -> Callable[[Array, Array, float], ContinuousModel]:
         nom = self.plant.nominal
-        hook = self.plant.extras.get("scaled_model")
+        hook = self.plant.scaled_model
         flex = self._flex()
         if callable(hook):
 
@@ -85,7 +85,7 @@ class PlantFamily:
         if not np.allclose(_freqresp(probe, f), _freqresp(nom, f), rtol=1e-6):
             msg = (
                 f"plant {self.plant.name!r}: its modal table does not reproduce its model; "
-                "give the plant an extras['scaled_model'] hook"
+                "give the plant a scaled_model hook (Plant.scaled_model)"
             )
             raise ParameterError(msg)
 
