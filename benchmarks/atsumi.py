@@ -61,7 +61,7 @@ def run(repeats: int, port_json: str | None, with_q: bool) -> dict[str, Any]:
         measured = True
     c = int(port["case"])
     port9 = 9.0 * float(port["seconds"])
-    dev = np.abs(res.sigma3 - np.array(PORT_SIGMA3))
+    dev = np.abs(res.three_sigma - np.array(PORT_SIGMA3))
     out: dict[str, Any] = {
         "ours_s": ours,
         "times_s": times,
@@ -69,9 +69,9 @@ def run(repeats: int, port_json: str | None, with_q: bool) -> dict[str, Any]:
         "port_measured_here": measured,
         "port_nine_cases_s": port9,
         "speedup": port9 / ours,
-        "sigma3_pct": res.sigma3.tolist(),
+        "sigma3_pct": res.three_sigma.tolist(),
         "pzt_stroke_nm": (res.pzt_stroke * 1e9).tolist(),
-        "worst_pct": res.worst_sigma3,
+        "worst_pct": res.worst_three_sigma,
         "max_dev_vs_port_pct": float(dev.max()),
         "port_case": c,
         "port_case_sigma3_pct": float(port["sigma3_pct"]),

@@ -143,26 +143,35 @@ def run_cli(argv: list[str]) -> tuple[int, dict[str, Any], float]:
     return rc, json.loads(buf.getvalue() or "{}"), time.perf_counter() - t0
 
 
+def build_line(work: Path) -> tuple[float, list[tuple[float, float, float]]]:
+    """Measure drives A and B as FRFs, ``plant fit`` them into ``work/line.toml`` with a
+    controller and a seek set-up; returns drive B's (gain, modes)."""
+    gb, mb = drive_b()
+    write_frf(work / "a.csv", GAIN, MODES_A, 1)
+    write_frf(work / "b.csv", gb, mb, 2)
+    line = work / "line.toml"
+    rc, fit, _ = run_cli(["plant", "fit", str(work / "a.csv"), str(work / "b.csv"), "--dt",
+                          str(DT), "--out", str(line), "--units-in", "A", "--units-out",
+                          "track"])  # fmt: skip
+    if rc != 0:
+        raise SystemExit(f"plant fit failed: {fit}")
+    with open(line, "a") as fh:
+        fh.write(
+            "\n[controller]\n"
+            f"continuous = {{num = {LEAD_NUM!r}, den = {LEAD_DEN!r}}}\n"
+            'method = "tustin"\n\n[seek]\n'
+            f'u_max = {U_MAX}\nsettle_band = {BAND}\nreferences = "r1"\n'
+        )
+    return gb, mb
+
+
 def measure(quick: bool) -> list[dict[str, Any]]:
     lengths = "1,3,10,30,100" if quick else "1,2,3,5,8,12,20,30,50,80,120,200"
     work = Path(tempfile.mkdtemp(prefix="robust_table_"))
     cwd = os.getcwd()
     os.chdir(work)
     try:
-        gb, mb = drive_b()
-        write_frf(work / "a.csv", GAIN, MODES_A, 1)
-        write_frf(work / "b.csv", gb, mb, 2)
-        rc, fit, _ = run_cli(["plant", "fit", "a.csv", "b.csv", "--dt", str(DT), "--out",
-                              "line.toml", "--units-in", "A", "--units-out", "track"])  # fmt: skip
-        if rc != 0:
-            raise SystemExit(f"plant fit failed: {fit}")
-        with open("line.toml", "a") as fh:
-            fh.write(
-                "\n[controller]\n"
-                f"continuous = {{num = {LEAD_NUM!r}, den = {LEAD_DEN!r}}}\n"
-                'method = "tustin"\n\n[seek]\n'
-                f'u_max = {U_MAX}\nsettle_band = {BAND}\nreferences = "r1"\n'
-            )
+        gb, mb = build_line(work)
         truth = {"A": true_plant(GAIN, MODES_A), "B": true_plant(gb, mb)}
         rows = []
         for label, extra in (

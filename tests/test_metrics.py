@@ -70,9 +70,9 @@ def test_pes_metrics_hand_computed():
     assert_allclose(m.rpe_pp, 1.0, rtol=1e-12)
     # per-sector var (ddof=1): sector0 [1,3,2] -> 1; sector1 [0,0,3] -> 3
     assert_allclose(m.nrpe_sigma**2, [1.0, 3.0], rtol=1e-12)
-    assert_allclose(m.nrpe_3sigma, 3.0 * np.sqrt(2.0), rtol=1e-12)
+    assert_allclose(m.nrpe_three_sigma, 3.0 * np.sqrt(2.0), rtol=1e-12)
     assert_allclose(m.tpe_pp, 3.0, rtol=1e-12)
-    assert_allclose(m.pes_3sigma, 3.0 * np.std(pes * 100, ddof=1), rtol=1e-12)
+    assert_allclose(m.pes_three_sigma, 3.0 * np.std(pes * 100, ddof=1), rtol=1e-12)
 
 
 def test_pes_metrics_discard_and_partial_revolution():
@@ -83,7 +83,7 @@ def test_pes_metrics_discard_and_partial_revolution():
     assert m.revolutions == 3
     # kept samples 10..24 -> revolutions [10..14], [15..19], [20..24]
     assert_allclose(m.rpe, [15, 16, 17, 18, 19], rtol=1e-12)
-    assert_allclose(m.nrpe_3sigma, 15.0, rtol=1e-12)  # std of (10,15,20) = 5
+    assert_allclose(m.nrpe_three_sigma, 15.0, rtol=1e-12)  # std of (10,15,20) = 5
 
 
 def test_pes_metrics_too_short():

@@ -156,9 +156,9 @@ def test_notch_series():
 def test_nominal_validation(v1):
     """NSS anchor: NRPE 3 sigma ~ 8.2 %TP, RPE p-p ~ 11.4 %TP (own noise, 200 revolutions)."""
     r = evaluate_track_following(v1, revolutions=200, cases=[(0, 1.0)])
-    assert_allclose(r.nrpe_3sigma[0], 8.17, rtol=0.05)
+    assert_allclose(r.nrpe_three_sigma[0], 8.17, rtol=0.05)
     assert_allclose(r.rpe_pp[0], 11.4, rtol=0.1)
-    assert_allclose(r.pes_3sigma[0], 10.28, rtol=0.05)
+    assert_allclose(r.pes_three_sigma[0], 10.28, rtol=0.05)
 
 
 @pytest.mark.parametrize(
@@ -168,16 +168,16 @@ def test_nominal_validation(v1):
 def test_single_sources(v1, source, nrpe, pes3):
     others = {k: 0.0 for k in ("sensor", "flutter", "force", "rro") if k != source}
     r = evaluate_track_following(v1, revolutions=100, cases=[(0, 1.0)], sources=others)
-    assert_allclose(r.nrpe_3sigma[0], nrpe, rtol=0.1, atol=0.01)
-    assert_allclose(r.pes_3sigma[0], pes3, rtol=0.1)
+    assert_allclose(r.nrpe_three_sigma[0], nrpe, rtol=0.1, atol=0.01)
+    assert_allclose(r.pes_three_sigma[0], pes3, rtol=0.1)
 
 
 def test_all_cases_in_bands(v1):
     r = evaluate_track_following(v1, revolutions=60, seed=11)
     assert len(r.cases) == 30
     assert bool(np.all(r.stable))
-    assert np.all((r.nrpe_3sigma > 7.0) & (r.nrpe_3sigma < 10.0)), r.nrpe_3sigma
+    assert np.all((r.nrpe_three_sigma > 7.0) & (r.nrpe_three_sigma < 10.0)), r.nrpe_three_sigma
     assert np.all((r.rpe_pp > 10.0) & (r.rpe_pp < 14.0)), r.rpe_pp
     s = r.summary()
-    assert_allclose(s["mean"]["nrpe_3sigma_pct"], 8.39, rtol=0.05)
-    assert_allclose(s["worst"]["nrpe_3sigma_pct"], 9.44, rtol=0.06)
+    assert_allclose(s["mean"]["nrpe_three_sigma_pct"], 8.39, rtol=0.05)
+    assert_allclose(s["worst"]["nrpe_three_sigma_pct"], 9.44, rtol=0.06)

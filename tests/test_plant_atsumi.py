@@ -119,7 +119,7 @@ def test_lifted_modal_run_matches_the_direct_recursion() -> None:
     r = al.evaluate_atsumi(cases=[3], t_sim=0.006, t_discard=0.001)
     s3, stroke = _reference_run(3, 0.006, 0.001)
     assert r.diagnostics["n_window"] == round(0.005 / (at.TS / 20))
-    assert_allclose(r.sigma3[0], s3, rtol=1e-9)
+    assert_allclose(r.three_sigma[0], s3, rtol=1e-9)
     assert_allclose(r.pzt_stroke[0], stroke, rtol=1e-9)
 
 
@@ -129,8 +129,8 @@ def test_unstable_controller_is_reported_not_simulated() -> None:
     r = al.evaluate_atsumi(cases=[2], cd_pzt=bad, t_sim=0.004, t_discard=0.001)
     assert not r.stable[0]
     assert r.status == "unstable"
-    assert math.isnan(r.sigma3[0])
-    assert r.worst_sigma3 == math.inf
+    assert math.isnan(r.three_sigma[0])
+    assert r.worst_three_sigma == math.inf
     assert r.summary()["all_stable"] is False
 
 
@@ -153,13 +153,13 @@ def test_benchmark_figures_pinned(full: al.AtsumiEvaluation) -> None:
     # the 1e-4 %TP printed digits.
     assert full.cases == tuple(range(1, 10))
     assert bool(np.all(full.stable))
-    assert_allclose(full.sigma3, OURS_SIGMA3, atol=6e-5)
+    assert_allclose(full.three_sigma, OURS_SIGMA3, atol=6e-5)
     assert_allclose(full.pzt_stroke * 1e9, OURS_STROKE_NM, atol=6e-5)
     # Against the port: the only modelling difference is its PZT DC normalisation
     # (off by <= 1.7e-4 relative), which moves 3 sigma by <= 0.0013 %TP here.
-    assert_allclose(full.sigma3, PORT_SIGMA3, atol=0.002)
+    assert_allclose(full.three_sigma, PORT_SIGMA3, atol=0.002)
     assert full.summary()["worst"]["case"] == 9
-    assert abs(full.worst_sigma3 - 14.5424) < 0.01  # the manual's worst case, ~14.5 %TP
+    assert abs(full.worst_three_sigma - 14.5424) < 0.01  # the manual's worst case, ~14.5 %TP
     assert full.summary()["pzt_within_limit"] is True  # < 50 nm
 
 
@@ -176,7 +176,7 @@ def test_port_normalisation_reproduces_the_port_to_its_digits() -> None:
     q = dataclasses.replace(p, dual_stage=dataclasses.replace(p.dual_stage, variants=tuple(pv)))
     r = al.evaluate_atsumi(q, cases=[1, 8])
     want = [PORT_SIGMA3[0], PORT_SIGMA3[7]]
-    assert_allclose(r.sigma3, want, atol=1e-4)  # 5e-5 printing + 5e-5 rounding of gains
+    assert_allclose(r.three_sigma, want, atol=1e-4)  # 5e-5 printing + 5e-5 rounding of gains
 
 
 @pytest.mark.slow
@@ -199,7 +199,7 @@ def test_cli_simulate_atsumi_json(
     assert data["plant"] == "atsumi2022"
     assert data["all_stable"] is True
     assert [row["case"] for row in data["cases"]] == list(range(1, 10))
-    got = [row["sigma3_pct"] for row in data["cases"]]
+    got = [row["three_sigma_pct"] for row in data["cases"]]
     assert_allclose(got, OURS_SIGMA3, atol=6e-5)
 
 
@@ -243,14 +243,14 @@ def test_q_study_quick(tmp_path: Path) -> None:
     assert s["q_filter"]["all_stable"] is True
     assert s["q_filter"]["pzt_within_limit"] is True
     # the fan peaks dominate above the servo bandwidth: the add-on must lower the worst case
-    assert s["q_filter"]["sigma3_pct"] < 0.9 * s["baseline"]["sigma3_pct"]
+    assert s["q_filter"]["three_sigma_pct"] < 0.9 * s["baseline"]["three_sigma_pct"]
     assert (tmp_path / "candidates.csv").read_text().startswith("alpha_5850,")
     assert len((tmp_path / "cases.csv").read_text().splitlines()) == 10
     # the optimised Q (servoshape.qopt on the VCM-closed PZT path) beside the grid design
     o = s["optimised_q"]
     assert o["all_stable"] is True
     assert o["pzt_within_limit"] is True
-    assert o["sigma3_pct"] < 0.9 * s["baseline"]["sigma3_pct"]
+    assert o["three_sigma_pct"] < 0.9 * s["baseline"]["three_sigma_pct"]
     assert len((tmp_path / "cases.csv").read_text().splitlines()[0].split(",")) == 7
 
 

@@ -135,7 +135,7 @@ def _atsumi_eval(tmp: Path) -> Any:
 
     return AtsumiEvaluation(
         cases=(1, 2),
-        sigma3=np.array([1.0, np.inf]),
+        three_sigma=np.array([1.0, np.inf]),
         pzt_stroke=np.array([0.1, _NAN]),
         stable=np.array([True, False]),
         max_pole_radius=np.array([0.9, 1.1]),
@@ -181,9 +181,9 @@ def _tf_result(tmp: Path) -> Any:
     a = np.array([_NAN])
     return TrackFollowingResult(
         cases=((0, 1.0),),
-        nrpe_3sigma=a,
+        nrpe_three_sigma=a,
         rpe_pp=a,
-        pes_3sigma=a,
+        pes_three_sigma=a,
         stable=np.array([False]),
         revolutions=1,
         seed=None,
@@ -434,7 +434,8 @@ def test_to_dict_is_plain_json(name: str, tmp_path: Path) -> None:
     d = obj.to_dict()
     text = json.dumps(d, allow_nan=False)
     assert json.loads(text) == d  # only plain JSON types inside
-    skipped = {"ClosedLoop": {"_cache"}, "TaskKind": {"func", "params"}}.get(name, set())
+    skipped = {"ClosedLoop": {"_cache"}, "TaskKind": {"func", "params"}, "Plant": {"scaled_model"}}
+    skipped = skipped.get(name, set())
     assert set(d) == {f.name for f in dataclasses.fields(obj)} - skipped
 
 

@@ -314,17 +314,17 @@ def test_cli_simulate_json(capsys):
     assert rc == 0
     data = json.loads(capsys.readouterr().out)
     assert len(data["cases"]) == 30
-    assert {"nrpe_3sigma_pct", "rpe_pp_pct", "pes_3sigma_pct"} <= set(data)
+    assert {"nrpe_three_sigma_pct", "rpe_pp_pct", "pes_three_sigma_pct"} <= set(data)
     assert {
         "variant",
         "loop_gain",
-        "nrpe_3sigma_pct",
+        "nrpe_three_sigma_pct",
         "rpe_pp_pct",
-        "pes_3sigma_pct",
+        "pes_three_sigma_pct",
         "stable",
     } == set(data["cases"][0])
     assert all(c["stable"] for c in data["cases"])
-    assert 6.0 < data["nrpe_3sigma_pct"] < 11.0
+    assert 6.0 < data["nrpe_three_sigma_pct"] < 11.0
 
 
 def test_cli_simulate_errors(capsys):

@@ -186,3 +186,63 @@ def test_checker_flags_settle_and_3sigma_code(snippet: str, n_hits: int, what: s
 )
 def test_checker_leaves_unrelated_code_alone(snippet: str) -> None:
     assert find_settle_logic(snippet) == []
+
+
+# one name per result field: 3 sigma is ``three_sigma`` (JSON ``..._three_sigma_pct``);
+# ``sigma3`` is only the function that computes it, and the deprecated aliases of renamed
+# fields (``_moved.renamed``)
+_OLD_3SIGMA = ("sigma3", "3sigma", "sigma_3")
+
+
+def _three_sigma_names(tree: ast.AST) -> list[str]:
+    """Field names, attribute targets, keyword names and string keys spelling 3 sigma otherwise."""
+    skip = {
+        id(sub)
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Call) and _name(node.func) == "renamed"
+        for sub in ast.walk(node)
+    }  # the deprecated aliases name the old field on purpose
+    found = []
+    for node in ast.walk(tree):
+        if id(node) in skip:
+            continue
+        names: list[str] = []
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            names.append(node.target.id)  # a dataclass field
+        elif isinstance(node, ast.keyword) and node.arg:
+            names.append(node.arg)
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            if node.value.isidentifier():  # a JSON key, not prose
+                names.append(node.value)
+        elif isinstance(node, ast.Assign):
+            if isinstance(node.value, ast.Call) and _name(node.value.func) == "renamed":
+                continue  # the deprecated alias itself
+            names += [t.id for t in node.targets if isinstance(t, ast.Name)]
+        # module constants (BASELINE_3SIGMA_PCT) are not result fields
+        found += [n for n in names if any(o in n for o in _OLD_3SIGMA) and not n.isupper()]
+    return found
+
+
+def test_one_name_for_three_sigma_fields() -> None:
+    bad = []
+    for path in sorted(SRC.rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        # the function's own name and its exports are not result fields
+        names = [n for n in _three_sigma_names(tree) if n != "sigma3"]
+        bad += [f"{path.relative_to(SRC)}: {n}" for n in names]
+    assert not bad, "spell 3 sigma fields three_sigma (one name per field):\n" + "\n".join(bad)
+
+
+@pytest.mark.parametrize(
+    ("snippet", "n_hits"),
+    [
+        ("x: float = 0.0\nnrpe_3sigma: float = 0.0", 1),
+        ("d = {'sigma3_pct': 1.0}", 1),
+        ("f(worst_sigma3=2)", 1),
+        ("sigma3 = renamed('sigma3', 'three_sigma')", 0),
+        ("d = {'three_sigma_pct': 1.0}\nthree_sigma: float = 1.0", 0),
+        ("msg = 'the sigma3 of the PES'", 0),  # prose, not a key
+    ],
+)
+def test_three_sigma_name_checker(snippet: str, n_hits: int) -> None:
+    assert len(_three_sigma_names(ast.parse(snippet))) == n_hits

@@ -9,7 +9,7 @@ no import edge to the layer contract (``.importlinter``).
 
 from __future__ import annotations
 
-__all__ = ["forward"]
+__all__ = ["forward", "renamed"]
 
 import importlib
 import warnings
@@ -47,3 +47,33 @@ def forward(old: str, new: str) -> Callable[[str], Any]:
         return getattr(target, name)
 
     return __getattr__
+
+
+def renamed(old: str, new: str) -> Any:
+    """A read-only property ``old`` that returns attribute ``new`` with a DeprecationWarning.
+
+    For a result field that was renamed (one name per concept): the old
+    attribute keeps working for one release.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> class R:
+    ...     three_sigma = 1.5
+    ...     sigma3 = renamed("sigma3", "three_sigma")
+    >>> with warnings.catch_warnings(record=True) as w:
+    ...     warnings.simplefilter("always")
+    ...     value = R().sigma3
+    >>> value, str(w[0].message)
+    (1.5, 'sigma3 was renamed three_sigma; the old name goes in the next release')
+    """
+
+    def get(self: Any) -> Any:
+        warnings.warn(
+            f"{old} was renamed {new}; the old name goes in the next release",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        return getattr(self, new)
+
+    return property(get, doc=f"Deprecated: :attr:`{new}`.")

@@ -75,6 +75,7 @@ import numpy as np
 from scipy import signal
 
 from ._io import dataclass_to_dict
+from ._moved import renamed
 from .errors import DimensionError, ParameterError, check_finite, check_positive
 
 Array = np.ndarray
@@ -404,7 +405,7 @@ class PESMetrics:
 
     Attributes
     ----------
-    nrpe_3sigma, rpe_pp, pes_3sigma, tpe_pp : float
+    nrpe_three_sigma, rpe_pp, pes_three_sigma, tpe_pp : float
         NRPE 3 sigma, RPE peak-to-peak, PES 3 sigma, total PE peak-to-peak.
     rpe : ndarray, shape (sectors,)
         Repeatable position error per sector.
@@ -416,15 +417,18 @@ class PESMetrics:
     diagnostics : dict
     """
 
-    nrpe_3sigma: float
+    nrpe_three_sigma: float
     rpe_pp: float
-    pes_3sigma: float
+    pes_three_sigma: float
     tpe_pp: float
     rpe: Array
     nrpe_sigma: Array
     revolutions: int
     status: str = "ok"
     diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    nrpe_3sigma = renamed("nrpe_3sigma", "nrpe_three_sigma")
+    pes_3sigma = renamed("pes_3sigma", "pes_three_sigma")
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready record, one key per field (:func:`~servoshape._io.dataclass_to_dict`)."""
@@ -463,7 +467,7 @@ def pes_metrics(
     >>> rng = np.random.default_rng(0)
     >>> rev = np.sin(2 * np.pi * np.arange(220) / 220) * 0.05
     >>> m = pes_metrics(np.tile(rev, 20) + 0.01 * rng.standard_normal(4400), discard=0.0)
-    >>> round(m.rpe_pp, 1), round(m.nrpe_3sigma, 1)
+    >>> round(m.rpe_pp, 1), round(m.nrpe_three_sigma, 1)
     (10.7, 3.0)
     """
     v = _vector("pes", pes)
@@ -483,9 +487,9 @@ def pes_metrics(
     nrpe_sig = rev.std(axis=0, ddof=1)
     nrpe_3s = 3.0 * math.sqrt(float(np.mean(nrpe_sig**2)))
     return PESMetrics(
-        nrpe_3sigma=nrpe_3s,
+        nrpe_three_sigma=nrpe_3s,
         rpe_pp=float(rpe.max() - rpe.min()),
-        pes_3sigma=sigma3(x),
+        pes_three_sigma=sigma3(x),
         tpe_pp=float(x.max() - x.min()),
         rpe=rpe,
         nrpe_sigma=nrpe_sig,

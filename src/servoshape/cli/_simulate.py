@@ -107,17 +107,19 @@ def simulate_cmd(
             t.add_row(
                 str(row["variant"]),
                 f"{row['loop_gain']:g}",
-                f"{row['nrpe_3sigma_pct']:.2f}",
+                f"{row['nrpe_three_sigma_pct']:.2f}",
                 f"{row['rpe_pp_pct']:.2f}",
-                f"{row['pes_3sigma_pct']:.2f}",
+                f"{row['pes_three_sigma_pct']:.2f}",
                 "yes" if row["stable"] else "NO",
             )
         c = Console()
         c.print(t)
+        nom, mean, worst = data, data["mean"], data["worst"]
+        key = "nrpe_three_sigma_pct"
         c.print(
-            f"nominal NRPE 3σ {data['nrpe_3sigma_pct']:.2f}, RPE p-p {data['rpe_pp_pct']:.2f}; "
-            f"mean {data['mean']['nrpe_3sigma_pct']:.2f} / {data['mean']['rpe_pp_pct']:.2f}; "
-            f"worst {data['worst']['nrpe_3sigma_pct']:.2f} / {data['worst']['rpe_pp_pct']:.2f}"
+            f"nominal NRPE 3σ {nom[key]:.2f}, RPE p-p {nom['rpe_pp_pct']:.2f}; "
+            f"mean {mean[key]:.2f} / {mean['rpe_pp_pct']:.2f}; "
+            f"worst {worst[key]:.2f} / {worst['rpe_pp_pct']:.2f}"
         )
 
     bad = [
@@ -149,7 +151,7 @@ def _simulate_dual(p: Any, json_out: bool) -> None:
         for row in data["cases"]:
             t.add_row(
                 str(row["case"]),
-                f"{row['sigma3_pct']:.4f}",
+                f"{row['three_sigma_pct']:.4f}",
                 f"{row['pzt_stroke_nm']:.3f}",
                 "yes" if row["stable"] else "NO",
             )
@@ -158,7 +160,7 @@ def _simulate_dual(p: Any, json_out: bool) -> None:
         w = data["worst"]
         if data["all_stable"]:
             c.print(
-                f"worst case {w['case']}: 3σ {w['sigma3_pct']:.4f} %TP; max PZT stroke "
+                f"worst case {w['case']}: 3σ {w['three_sigma_pct']:.4f} %TP; max PZT stroke "
                 f"{w['pzt_stroke_nm']:.3f} nm (limit {data['pzt_limit_nm']:g} nm)"
             )
         else:

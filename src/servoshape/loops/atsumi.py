@@ -54,6 +54,7 @@ import scipy.linalg as sla
 from scipy.signal import lfilter
 
 from .._io import dataclass_to_dict
+from .._moved import renamed
 from ..budget import check_bytes, check_samples
 from ..errors import DimensionError, ParameterError
 from ..lti import ContinuousModel, DiscreteModel, c2d, delay_line, lift, rate_ratio
@@ -406,7 +407,7 @@ class AtsumiEvaluation:
     ----------
     cases : tuple of int
         Benchmark case numbers (1..9).
-    sigma3 : ndarray, shape (n_cases,)
+    three_sigma : ndarray, shape (n_cases,)
         3 sigma of the continuous head position ``y_c`` in % of track (NaN if unstable).
     pzt_stroke : ndarray, shape (n_cases,)
         ``max |y_cp|`` in m (NaN if unstable); the limit is 50 nm.
@@ -421,7 +422,7 @@ class AtsumiEvaluation:
     """
 
     cases: tuple[int, ...]
-    sigma3: Array
+    three_sigma: Array
     pzt_stroke: Array
     stable: Array
     max_pole_radius: Array
@@ -430,10 +431,13 @@ class AtsumiEvaluation:
     status: str = "ok"
     diagnostics: dict[str, Any] = field(default_factory=dict)
 
+    sigma3 = renamed("sigma3", "three_sigma")
+    worst_sigma3 = renamed("worst_sigma3", "worst_three_sigma")
+
     @property
-    def worst_sigma3(self) -> float:
+    def worst_three_sigma(self) -> float:
         """Worst 3 sigma over the cases (%TP; inf if a case is unstable)."""
-        return float(np.max(self.sigma3)) if bool(np.all(self.stable)) else math.inf
+        return float(np.max(self.three_sigma)) if bool(np.all(self.stable)) else math.inf
 
     def summary(self) -> dict[str, Any]:
         """Per-case rows and the worst case, as plain JSON types (stroke in nm)."""
@@ -441,7 +445,7 @@ class AtsumiEvaluation:
         rows = [
             {
                 "case": c,
-                "sigma3_pct": float(self.sigma3[i]),
+                "three_sigma_pct": float(self.three_sigma[i]),
                 "pzt_stroke_nm": float(self.pzt_stroke[i] * 1e9),
                 "stable": bool(self.stable[i]),
                 "max_pole_radius": float(self.max_pole_radius[i]),
@@ -449,11 +453,11 @@ class AtsumiEvaluation:
             for i, c in enumerate(self.cases)
         ]
         ok = bool(np.all(self.stable))
-        i = int(np.argmax(self.sigma3)) if ok else -1
+        i = int(np.argmax(self.three_sigma)) if ok else -1
         return {
             "worst": {
                 "case": self.cases[i] if ok else None,
-                "sigma3_pct": self.worst_sigma3 if ok else None,
+                "three_sigma_pct": self.worst_three_sigma if ok else None,
                 "pzt_stroke_nm": float(np.max(self.pzt_stroke) * 1e9) if ok else None,
             },
             "all_stable": ok,
@@ -677,7 +681,7 @@ def evaluate_atsumi(
     Examples
     --------
     >>> r = evaluate_atsumi(cases=[2], t_sim=0.06, t_discard=0.01)
-    >>> 8.0 < float(r.sigma3[0]) < 20.0, bool(r.stable[0])
+    >>> 8.0 < float(r.three_sigma[0]) < 20.0, bool(r.stable[0])
     (True, True)
     """
     from ..plants import get_plant
@@ -740,7 +744,7 @@ def evaluate_atsumi(
         stroke[idx] = mx
     return AtsumiEvaluation(
         cases=numbers,
-        sigma3=sig,
+        three_sigma=sig,
         pzt_stroke=stroke,
         stable=stable,
         max_pole_radius=radius,

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from .._io import dataclass_to_dict
+from .._moved import renamed
 from ..disturbances import nss_disturbances
 from ..errors import DimensionError, ParameterError, UnstableError, check_finite
 from ..lti import ContinuousModel, DiscreteModel, c2d, lift, rate_ratio
@@ -329,7 +330,7 @@ class TrackFollowingResult:
     ----------
     cases : tuple of (int, float)
         ``(variant, loop_gain)`` per row.
-    nrpe_3sigma, rpe_pp, pes_3sigma : ndarray, shape (n_cases,)
+    nrpe_three_sigma, rpe_pp, pes_three_sigma : ndarray, shape (n_cases,)
     stable : ndarray of bool, shape (n_cases,)
     revolutions : int
     seed : int or None
@@ -339,14 +340,17 @@ class TrackFollowingResult:
     """
 
     cases: tuple[tuple[int, float], ...]
-    nrpe_3sigma: Array
+    nrpe_three_sigma: Array
     rpe_pp: Array
-    pes_3sigma: Array
+    pes_three_sigma: Array
     stable: Array
     revolutions: int
     seed: int | None
     status: str = "ok"
     diagnostics: dict[str, Any] = field(default_factory=dict)
+
+    nrpe_3sigma = renamed("nrpe_3sigma", "nrpe_three_sigma")
+    pes_3sigma = renamed("pes_3sigma", "pes_three_sigma")
 
     def summary(self) -> dict[str, Any]:
         """Nominal figures, 30-case mean/worst and one row per case (plain JSON types)."""
@@ -354,23 +358,23 @@ class TrackFollowingResult:
             {
                 "variant": v,
                 "loop_gain": g,
-                "nrpe_3sigma_pct": float(self.nrpe_3sigma[i]),
+                "nrpe_three_sigma_pct": float(self.nrpe_three_sigma[i]),
                 "rpe_pp_pct": float(self.rpe_pp[i]),
-                "pes_3sigma_pct": float(self.pes_3sigma[i]),
+                "pes_three_sigma_pct": float(self.pes_three_sigma[i]),
                 "stable": bool(self.stable[i]),
             }
             for i, (v, g) in enumerate(self.cases)
         ]
         return {
-            "nrpe_3sigma_pct": float(self.nrpe_3sigma[0]),
+            "nrpe_three_sigma_pct": float(self.nrpe_three_sigma[0]),
             "rpe_pp_pct": float(self.rpe_pp[0]),
-            "pes_3sigma_pct": float(self.pes_3sigma[0]),
+            "pes_three_sigma_pct": float(self.pes_three_sigma[0]),
             "mean": {
-                "nrpe_3sigma_pct": float(np.mean(self.nrpe_3sigma)),
+                "nrpe_three_sigma_pct": float(np.mean(self.nrpe_three_sigma)),
                 "rpe_pp_pct": float(np.mean(self.rpe_pp)),
             },
             "worst": {
-                "nrpe_3sigma_pct": float(np.max(self.nrpe_3sigma)),
+                "nrpe_three_sigma_pct": float(np.max(self.nrpe_three_sigma)),
                 "rpe_pp_pct": float(np.max(self.rpe_pp)),
             },
             "revolutions": self.revolutions,
@@ -418,7 +422,7 @@ def evaluate_track_following(
     --------
     >>> from servoshape.plants import get_plant
     >>> r = evaluate_track_following(get_plant("nss-v1"), revolutions=20, cases=[(0, 1.0)])
-    >>> 6.0 < float(r.nrpe_3sigma[0]) < 11.0
+    >>> 6.0 < float(r.nrpe_three_sigma[0]) < 11.0
     True
     """
     n_rev = int(revolutions)
@@ -442,9 +446,9 @@ def evaluate_track_following(
     ms = [pes_metrics(row, dt=plant.dt, sectors=sectors, discard=discard) for row in res.pes]
     return TrackFollowingResult(
         cases=res.cases,
-        nrpe_3sigma=np.array([m.nrpe_3sigma for m in ms]),
+        nrpe_three_sigma=np.array([m.nrpe_three_sigma for m in ms]),
         rpe_pp=np.array([m.rpe_pp for m in ms]),
-        pes_3sigma=np.array([m.pes_3sigma for m in ms]),
+        pes_three_sigma=np.array([m.pes_three_sigma for m in ms]),
         stable=res.stable,
         revolutions=n_rev,
         seed=seed,

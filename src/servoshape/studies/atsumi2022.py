@@ -213,8 +213,8 @@ def _case_rows(before: Any, after: Any) -> list[dict[str, Any]]:
     return [
         {
             "case": c,
-            "sigma3_before_pct": float(before.sigma3[i]),
-            "sigma3_after_pct": float(after.sigma3[i]),
+            "three_sigma_before_pct": float(before.three_sigma[i]),
+            "three_sigma_after_pct": float(after.three_sigma[i]),
             "pzt_before_nm": float(before.pzt_stroke[i] * 1e9),
             "pzt_after_nm": float(after.pzt_stroke[i] * 1e9),
         }
@@ -258,7 +258,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             ev = evaluate_atsumi(
                 p, cd_pzt=row["controller"], t_sim=t_sel, t_discard=0.05, seed=SELECT_SEED
             )
-            row["select_worst_pct"] = ev.worst_sigma3
+            row["select_worst_pct"] = ev.worst_three_sigma
             row["select_pzt_nm"] = float(np.max(ev.pzt_stroke) * 1e9)
     ok = [r for r in cands if r["stable"] and r["select_pzt_nm"] < limit * 1e9]
     best = min(ok, key=lambda r: r["select_worst_pct"])
@@ -285,8 +285,8 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
                 ]
             )
     rows = _case_rows(base, after)
-    for row, s3, st in zip(rows, opt.sigma3, opt.pzt_stroke, strict=True):
-        row["sigma3_optimised_pct"] = float(s3)
+    for row, s3, st in zip(rows, opt.three_sigma, opt.pzt_stroke, strict=True):
+        row["three_sigma_optimised_pct"] = float(s3)
         row["pzt_optimised_nm"] = float(st * 1e9)
     with atomic_open(out / "cases.csv", "w") as fh:
         w = csv.writer(fh, lineterminator="\n")
@@ -295,7 +295,7 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             w.writerow([f"{v:.4f}" if isinstance(v, float) else v for v in row.values()])
     wb = best["q"].attenuation_db()
     b_sum, a_sum = base.summary(), after.summary()
-    red = 100.0 * (1.0 - after.worst_sigma3 / base.worst_sigma3)
+    red = 100.0 * (1.0 - after.worst_three_sigma / base.worst_three_sigma)
     return {
         "plant": p.name,
         "quick": quick,
@@ -308,9 +308,9 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
         | {
             "all_stable": o_sum["all_stable"],
             "pzt_within_limit": o_sum["pzt_within_limit"],
-            "reduction_pct": 100.0 * (1.0 - opt.worst_sigma3 / base.worst_sigma3),
-            "predicted_case2_sigma3_pct": oq.predicted_three_sigma,
-            "baseline_case2_sigma3_pct": 3.0 * math.sqrt(oq.baseline_variance),
+            "reduction_pct": 100.0 * (1.0 - opt.worst_three_sigma / base.worst_three_sigma),
+            "predicted_case2_three_sigma_pct": oq.predicted_three_sigma,
+            "baseline_case2_three_sigma_pct": 3.0 * math.sqrt(oq.baseline_variance),
             "n_fir": oq.n_fir,
             "pole_pairs": len(oq.poles),
             "delta": oq.delta,
@@ -343,21 +343,21 @@ def run(out: Path, *, quick: bool = False) -> dict[str, Any]:
             {
                 "claim": "atsumi2022 worst-case 3σ(y_c), example controllers",
                 "paper": "≈ 14.5 %TP (manual); port 14.5424",
-                "ours": f"{base.worst_sigma3:.4f} %TP",
+                "ours": f"{base.worst_three_sigma:.4f} %TP",
                 "plant": p.name,
             },
             {
                 "claim": "… with the Q add-on on the PZT path (5850/6660 Hz)",
                 "paper": "—",
-                "ours": f"{after.worst_sigma3:.4f} %TP ({red:.1f} % lower), "
+                "ours": f"{after.worst_three_sigma:.4f} %TP ({red:.1f} % lower), "
                 f"PZT {a_sum['worst']['pzt_stroke_nm']:.1f} nm",
                 "plant": p.name,
             },
             {
                 "claim": "… with the optimised Q (Youla basis, certificate on all 9 cases)",
                 "paper": "—",
-                "ours": f"{opt.worst_sigma3:.4f} %TP "
-                f"({100.0 * (1.0 - opt.worst_sigma3 / base.worst_sigma3):.1f} % lower), "
+                "ours": f"{opt.worst_three_sigma:.4f} %TP "
+                f"({100.0 * (1.0 - opt.worst_three_sigma / base.worst_three_sigma):.1f} % lower), "
                 f"PZT {o_sum['worst']['pzt_stroke_nm']:.1f} nm",
                 "plant": p.name,
             },
