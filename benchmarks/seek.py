@@ -146,7 +146,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--timeout", type=float, default=300.0, help="seconds per run (growth)")
     ap.add_argument("--growth-json", default=None, help="render saved growth rows (JSON lines)")
     ap.add_argument("--log-lengths", type=int, default=41, help="log-spaced lengths 1e3..1e5")
+    ap.add_argument(
+        "--single-seek",
+        type=float,
+        default=None,
+        help="only one sparse seek of this length (its own RESULTS.md section; e.g. 1e6)",
+    )
     a = ap.parse_args(argv)
+    if a.single_seek is not None:
+        return single_main(a.single_seek, a.timeout)
     if a.sparse_growth:
         return sparse_main(a.timeout, a.growth_json, a.log_lengths)
     loop, u_max, which = get_loop()
@@ -362,6 +370,39 @@ def _ratio(ours: dict[str, Any], anchor: dict[str, Any]) -> str:
     if "s" in ours and "timeout" in anchor:
         return f"> {anchor['timeout'] / ours['s']:.1f}x"
     return "-"
+
+
+def single_main(length: float, timeout: float) -> int:
+    """One sparse seek of ``length`` tracks (horizon policy) in a fresh process, its own row.
+
+    The growth table's last row (issue 19.5): measured, or stopped at ``timeout``
+    and said so; the load average is printed beside it.
+    """
+    from _results import update_section
+
+    load0 = os.getloadavg()[0]
+    one = _child(["sparse", str(float(length)), "0", "0"], timeout)
+    load1 = os.getloadavg()[0]
+    row = [
+        f"single seek {length:g} tracks, horizon policy (M grown from 100), certified, no QP",
+        f"N={one.get('N', '?')}, M={one.get('M', '?')}",
+        _cell(one),
+        "the 1e5-track seek of the growth table above (10.0 s quiet, 32.1 s at load 3-4)",
+        "-",
+        "-",
+        f"minimal {one.get('minimal')}, {one.get('lps', '?')} LPs" if "k" in one else "-",
+    ]
+    update_section(
+        f"seek-single-{length:g}",
+        f"Seek cost growth: one {length:g}-track seek (boettcher2012)",
+        [row],
+        f"python benchmarks/seek.py --single-seek {length:g} --timeout {timeout:g}",
+        notes=(
+            f"Load average {load0:.1f} at the start and {load1:.1f} at the end (2 cores).  "
+            "A stopped cell is a timeout, not a result."
+        ),
+    )
+    return 0
 
 
 def sparse_main(timeout: float, saved: str | None = None, n_log: int = 41) -> int:
