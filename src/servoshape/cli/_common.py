@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import codecs
 import contextlib
+import functools
 import json
 import math
 import sys
@@ -44,7 +45,7 @@ import tomllib
 import typing
 from collections.abc import Callable
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
 import pydantic
 import typer
@@ -60,8 +61,11 @@ __all__ = [
     "EXIT_INTERRUPTED",
     "EXIT_OK",
     "EXIT_TERMINATED",
+    "GENERIC_PARAMS",
+    "CommandArgs",
     "ConfigOpt",
     "JsonOpt",
+    "LineOptions",
     "ResultFailed",
     "Terminated",
     "check_band_below_distance",
@@ -383,29 +387,32 @@ def _strip(tp: Any) -> Any:
     return tp
 
 
-def resolve_config(
-    ctx: typer.Context,
-    config: Path | None,
-    func: Callable[..., Any],
-    *,
-    skip: tuple[str, ...] = ("config", "json_out", "ctx"),
-) -> dict[str, Any]:
-    """Merge a TOML config file into the command's parameters.
+class CommandArgs(pydantic.BaseModel):
+    """Base of every command's argument model (frozen; unknown fields are errors)."""
 
-    Keys are option names (``a-max`` or ``a_max``).  The file is validated
-    with a pydantic model built from ``func``'s annotations (unknown keys and
-    wrong types are errors naming the key and the file).  Options given on
-    the command line win over the file.
+    model_config = pydantic.ConfigDict(frozen=True, extra="forbid")
 
-    Returns
-    -------
-    dict
-        Parameter name -> value, every parameter of the command.
-    """
-    params = dict(ctx.params)
-    if config is None:
-        return params
-    path = Path(config)
+
+ArgsT = TypeVar("ArgsT", bound=pydantic.BaseModel)
+
+# the parameters every command has and no --config file sets (handled by the command itself)
+GENERIC_PARAMS = ("config", "json_out", "ctx")
+
+
+@functools.cache
+def _file_model(args: type[pydantic.BaseModel]) -> type[pydantic.BaseModel]:
+    """The model a ``--config`` file is validated with: every field of ``args``, optional."""
+    fields: dict[str, Any] = {}
+    for name, info in args.model_fields.items():
+        ann: Any = info.annotation
+        fields[name] = (ann | None, None)
+    return pydantic.create_model(
+        f"{args.__name__}File", __config__=pydantic.ConfigDict(extra="forbid"), **fields
+    )
+
+
+def _read_config(ctx: typer.Context, path: Path) -> dict[str, Any]:
+    """The options of a ``--config`` file (its ``[command]`` table if it has one), ``_`` keys."""
     if not path.exists():
         msg = f"--config: file {str(path)!r} does not exist; pass a TOML file"
         raise ConfigError(msg)
@@ -419,6 +426,109 @@ def resolve_config(
     name = ctx.info_name or ""
     if name in raw and isinstance(raw[name], dict):
         raw = raw[name]
+    return {k.replace("-", "_"): v for k, v in raw.items()}
+
+
+def _config_error(path: Path, exc: pydantic.ValidationError, valid: list[str]) -> ConfigError:
+    """The one-line error for a bad key of a ``--config`` file (key, file, valid keys)."""
+    err = exc.errors()[0]
+    key = ".".join(str(p) for p in err["loc"]) or "?"
+    msg = (
+        f"--config {path}: key {key!r}: {err['msg']} (got {err.get('input')!r}); "
+        f"valid keys: {valid}"
+    )
+    return ConfigError(msg)
+
+
+def _from_file(ctx: typer.Context, key: str) -> bool:
+    """True when option ``key`` was not given on the command line (a file may set it)."""
+    source = ctx.get_parameter_source(key)
+    # ParameterSource comes from click or typer's vendored copy: compare by name
+    return source is None or getattr(source, "name", "") in ("DEFAULT", "DEFAULT_MAP")
+
+
+@typing.overload
+def resolve_config(
+    ctx: typer.Context,
+    config: Path | None,
+    func: type[ArgsT],
+    *,
+    skip: tuple[str, ...] = GENERIC_PARAMS,
+) -> ArgsT: ...
+
+
+@typing.overload
+def resolve_config(
+    ctx: typer.Context,
+    config: Path | None,
+    func: Callable[..., None] | Callable[..., int],
+    *,
+    skip: tuple[str, ...] = GENERIC_PARAMS,
+) -> dict[str, Any]: ...
+
+
+def resolve_config(
+    ctx: typer.Context,
+    config: Path | None,
+    func: Any,
+    *,
+    skip: tuple[str, ...] = GENERIC_PARAMS,
+) -> Any:
+    """Merge a TOML config file into the command's parameters: the command's argument model.
+
+    Keys are option names (``a-max`` or ``a_max``), optionally in a table
+    named after the command (``[profile]``).  The file is validated against
+    the fields of ``func`` (unknown keys and wrong types are errors naming
+    the key, the file and the valid keys).  Options given on the command
+    line win over the file.
+
+    Parameters
+    ----------
+    ctx : typer.Context
+        The command's context (its parameters and where each came from).
+    config : Path or None
+        The ``--config`` file.
+    func : type of pydantic.BaseModel
+        The command's argument model (``SeekArgs``): one field per parameter
+        of the command but ``ctx``, ``config`` and ``json_out``.
+    skip : tuple of str, optional
+        The command's parameters that are not fields of the model.
+
+    Returns
+    -------
+    pydantic.BaseModel
+        An instance of ``func``: the flags, the file's values where no flag was given.
+    """
+    if not (isinstance(func, type) and issubclass(func, pydantic.BaseModel)):
+        return _resolve_dict(ctx, config, func, skip=skip)
+    params = {k: v for k, v in ctx.params.items() if k not in skip}
+    if config is not None:
+        path = Path(config)
+        data = _read_config(ctx, path)
+        try:
+            validated = _file_model(func)(**data)
+        except pydantic.ValidationError as exc:
+            raise _config_error(path, exc, sorted(func.model_fields)) from exc
+        for key in data:
+            if _from_file(ctx, key):
+                params[key] = getattr(validated, key)
+    return func.model_validate(params)
+
+
+def _resolve_dict(
+    ctx: typer.Context,
+    config: Path | None,
+    func: Callable[..., Any],
+    *,
+    skip: tuple[str, ...] = GENERIC_PARAMS,
+) -> dict[str, Any]:
+    """The parameters as a dict, the file validated against ``func``'s annotations (old form)."""
+    params = dict(ctx.params)
+    if config is None:
+        return params
+    path = Path(config)
+    data = _read_config(ctx, path)
+    name = ctx.info_name or ""
     hints = typing.get_type_hints(func, include_extras=True)
     fields: dict[str, Any] = {}
     for pname, tp in hints.items():
@@ -431,21 +541,12 @@ def resolve_config(
     model = pydantic.create_model(
         f"{name or 'command'}_config", __config__=pydantic.ConfigDict(extra="forbid"), **fields
     )
-    data = {k.replace("-", "_"): v for k, v in raw.items()}
     try:
         validated = model(**data)
     except pydantic.ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(p) for p in err["loc"]) or "?"
-        msg = (
-            f"--config {path}: key {key!r}: {err['msg']} (got {err.get('input')!r}); "
-            f"valid keys: {sorted(fields)}"
-        )
-        raise ConfigError(msg) from exc
+        raise _config_error(path, exc, sorted(fields)) from exc
     for key in data:
-        source = ctx.get_parameter_source(key)
-        # ParameterSource comes from click or typer's vendored copy: compare by name
-        if source is None or getattr(source, "name", "") in ("DEFAULT", "DEFAULT_MAP"):
+        if _from_file(ctx, key):
             params[key] = getattr(validated, key)
     return params
 
@@ -467,7 +568,30 @@ def check_tighten(tighten: Any) -> None:
         raise ParameterError(msg)
 
 
-def check_line_options(p: dict[str, Any], command: str) -> None:
+class LineOptions(typing.Protocol):
+    """The drive-line options of ``--uncertainty`` (``seek``, ``seek-table``)."""
+
+    @property
+    def plant(self) -> str | None: ...
+    @property
+    def drawn_drives(self) -> int: ...
+    @property
+    def seed(self) -> int: ...
+    @property
+    def required_yield(self) -> float: ...
+    @property
+    def scenarios(self) -> int: ...
+    @property
+    def rounds(self) -> int: ...
+    @property
+    def tighten(self) -> float: ...
+    @property
+    def workers(self) -> int: ...
+    @property
+    def scheduler(self) -> str | None: ...
+
+
+def check_line_options(a: LineOptions, command: str) -> None:
     """Validate the drive-line options of ``--uncertainty`` (``seek``, ``seek-table``).
 
     Raises
@@ -475,31 +599,31 @@ def check_line_options(p: dict[str, Any], command: str) -> None:
     ParameterError
         Naming the option, the rule and the value received.
     """
-    if p["plant"] is None:
+    if a.plant is None:
         msg = (
             f"{command}: --uncertainty needs --plant FILE (a plant file with an [uncertainty] set)"
         )
         raise ParameterError(msg)
     rules = (
-        ("--drawn-drives", p["drawn_drives"],
-         isinstance(p["drawn_drives"], int) and 1 <= p["drawn_drives"] <= 100_000,
+        ("--drawn-drives", a.drawn_drives,
+         isinstance(a.drawn_drives, int) and 1 <= a.drawn_drives <= 100_000,
          "an integer in 1..100000"),
-        ("--seed", p["seed"], isinstance(p["seed"], int) and 0 <= p["seed"] < 2**32,
+        ("--seed", a.seed, isinstance(a.seed, int) and 0 <= a.seed < 2**32,
          "an integer in 0..2^32-1"),
-        ("--yield", p["required_yield"], 0.0 < p["required_yield"] <= 1.0, "a fraction in (0, 1]"),
-        ("--scenarios", p["scenarios"],
-         isinstance(p["scenarios"], int) and 0 <= p["scenarios"] <= 10_000,
+        ("--yield", a.required_yield, 0.0 < a.required_yield <= 1.0, "a fraction in (0, 1]"),
+        ("--scenarios", a.scenarios,
+         isinstance(a.scenarios, int) and 0 <= a.scenarios <= 10_000,
          "an integer in 0..10000"),
-        ("--rounds", p["rounds"], isinstance(p["rounds"], int) and 1 <= p["rounds"] <= 20,
+        ("--rounds", a.rounds, isinstance(a.rounds, int) and 1 <= a.rounds <= 20,
          "an integer in 1..20"),
-        ("--workers", p.get("workers", 1),
-         isinstance(p.get("workers", 1), int) and 1 <= p.get("workers", 1) <= 256,
+        ("--workers", a.workers,
+         isinstance(a.workers, int) and 1 <= a.workers <= 256,
          "an integer in 1..256 (dask worker processes; 1: in this process)"),
-        ("--scheduler", p.get("scheduler"),
-         p.get("scheduler") is None or bool(str(p.get("scheduler")).strip()),
+        ("--scheduler", a.scheduler,
+         a.scheduler is None or bool(str(a.scheduler).strip()),
          "a dask scheduler address such as tcp://host:8786"),
     )  # fmt: skip
-    check_tighten(p["tighten"])
+    check_tighten(a.tighten)
     for name, val, ok, rule in rules:
         if not ok:
             msg = f"{name} must be {rule}; got {val!r}"

@@ -14,6 +14,7 @@ from ..errors import ConfigError, ParameterError
 from ..metrics import settle_json
 from ..seek.solvers import SolverName
 from ._common import (
+    CommandArgs,
     ConfigOpt,
     DrawSeedOpt,
     JsonOpt,
@@ -88,6 +89,38 @@ def _write_out(out: Path, data: dict[str, Any], res: SeekResult) -> None:
             uv = u[k] if k < u.size else float("nan")
             fh.write(",".join([str(k), *(f"{v:.17g}" for v in r[k]), f"{yv:.12g}", f"{uv:.12g}"]))
             fh.write("\n")
+
+
+class SeekArgs(CommandArgs):
+    """The options of ``servoshape seek`` (flags and ``--config`` keys)."""
+
+    target: float
+    settle_band: float | None
+    plant: str | None
+    model: Path | None
+    u_max: float | None
+    du_max: float | None
+    r_max: float | None
+    dr_max: float | None
+    min_time: bool
+    k_star: int | None
+    horizon: int | None
+    control_horizon: int | None
+    weights: list[float] | None
+    solver: SolverName
+    smoothing: float
+    variant: int
+    robust: bool
+    uncertainty: bool
+    scenarios: int
+    rounds: int
+    tighten: float
+    drawn_drives: int
+    seed: int
+    workers: int
+    scheduler: str | None
+    required_yield: float
+    out: Path | None
 
 
 def seek_command(
@@ -166,89 +199,90 @@ def seek_command(
     """Design a minimum-time / minimum-energy closed-loop seek reference."""
     from ..seek import plant_seek_setup, seek
 
-    p = resolve_config(ctx, config, seek_command)
-    if (p["plant"] is None) == (p["model"] is None):
+    a = resolve_config(ctx, config, SeekArgs)
+    if (a.plant is None) == (a.model is None):
         msg = "seek: give exactly one of --plant NAME or --model MODEL.json"
         raise ParameterError(msg)
-    if p["min_time"] and p["k_star"] is not None:
+    if a.min_time and a.k_star is not None:
         msg = "seek: --min-time and --k-star exclude each other; pass one"
         raise ParameterError(msg)
-    if not p["min_time"] and p["k_star"] is None:
+    if not a.min_time and a.k_star is None:
         msg = "seek: pass --min-time (minimum settle time) or --k-star K (fixed settle sample)"
         raise ParameterError(msg)
-    if p["uncertainty"]:
-        check_line_options(p, "seek")
-    if p["robust"]:
-        check_tighten(p["tighten"])
-    w = p["weights"] or None
+    if a.uncertainty:
+        check_line_options(a, "seek")
+    if a.robust:
+        check_tighten(a.tighten)
+    w = a.weights or None
     run_kw: dict[str, Any] = {
-        "k_star": p["k_star"],
+        "k_star": a.k_star,
         "weights": w,
-        "solver": p["solver"],
-        "smoothing": p["smoothing"],
-        "progress": False if p["json_out"] else None,
+        "solver": a.solver,
+        "smoothing": a.smoothing,
+        "progress": False if json_out else None,
     }
     setup: dict[str, Any] | None = None
     drawn: Any = None
     rob: Any = None  # --robust: the design and its verification on every variant
     sc: Any = None
-    if p["plant"] is not None:
+    if a.plant is not None:
         ps = plant_seek_setup(
-            p["plant"],
-            variant=int(p["variant"]),
-            robust=bool(p["robust"]),
-            u_max=p["u_max"],
-            du_max=p["du_max"],
-            r_max=p["r_max"],
-            dr_max=p["dr_max"],
-            settle_band=p["settle_band"],
-            horizon=p["horizon"],
-            control_horizon=p["control_horizon"],
+            a.plant,
+            variant=int(a.variant),
+            robust=bool(a.robust),
+            u_max=a.u_max,
+            du_max=a.du_max,
+            r_max=a.r_max,
+            dr_max=a.dr_max,
+            settle_band=a.settle_band,
+            horizon=a.horizon,
+            control_horizon=a.control_horizon,
         )
-        if p["uncertainty"]:
+        if a.uncertainty:
             from ..drive_yield import line_seek
 
             eps0 = ps.settle_band if ps.settle_band is not None else float("nan")
             sc = line_seek(
-                p["plant"], p["target"], float(eps0), scenarios=p["scenarios"],
-                tighten=p["tighten"], n_verify=p["drawn_drives"], seed=p["seed"],
-                required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps,
-                workers=p["workers"], scheduler=p["scheduler"],
+                a.plant, a.target, float(eps0), scenarios=a.scenarios,
+                tighten=a.tighten, n_verify=a.drawn_drives, seed=a.seed,
+                required_yield=a.required_yield, max_rounds=a.rounds, setup=ps,
+                workers=a.workers, scheduler=a.scheduler,
                 **run_kw,
             )  # fmt: skip
             res, drawn = sc.result, sc.verified
-        elif p["robust"] and len(ps.loops) > 1:
+        elif a.robust and len(ps.loops) > 1:
             # every variant at once, in the tightened band: the margin for the drive that
             # is not exactly any variant; then played on each variant in the full band
             from ..drive_yield import seek_with_margin
 
-            rob = seek_with_margin(ps, p["target"], tighten=p["tighten"], **run_kw)
+            rob = seek_with_margin(ps, a.target, tighten=a.tighten, **run_kw)
             res = rob.result
         else:
-            res = ps.run(p["target"], **run_kw)
+            res = ps.run(a.target, **run_kw)
         setup = ps.to_dict()
         eps = ps.settle_band
         n_loops = len(ps.loops)
         units = ps.units.get("output", "")
     else:
-        if p["robust"]:
+        if a.robust:
             msg = "seek: --robust needs --plant (it uses every variant of the plant)"
             raise ParameterError(msg)
-        if p["settle_band"] is None:
+        if a.settle_band is None:
             msg = "seek: --settle-band is required with --model (output units, > 0)"
             raise ParameterError(msg)
-        loop = _loop_from_model(p["model"])
-        eps = float(p["settle_band"])
+        assert a.model is not None  # exactly one of --plant / --model (checked above)
+        loop = _loop_from_model(a.model)
+        eps = float(a.settle_band)
         res = seek(
             loop,
-            p["target"],
+            a.target,
             eps,
-            u_max=p["u_max"],
-            du_max=p["du_max"],
-            r_max=p["r_max"],
-            dr_max=p["dr_max"],
-            horizon=p["horizon"],
-            control_horizon=p["control_horizon"],
+            u_max=a.u_max,
+            du_max=a.du_max,
+            r_max=a.r_max,
+            dr_max=a.dr_max,
+            horizon=a.horizon,
+            control_horizon=a.control_horizon,
             **run_kw,
         )
         n_loops = 1
@@ -260,13 +294,13 @@ def seek_command(
     if drawn is not None and res.k_star is not None:
         # the claim answers the user's question: does the design hold on the drive line?
         data["drawn_drives"] = drawn.to_dict()
-        data["drawn_drives"]["required_yield"] = p["required_yield"]
+        data["drawn_drives"]["required_yield"] = a.required_yield
         data["scenario_design"] = sc.to_dict()
-        if drawn.by_k_star_plus_1 < p["required_yield"]:
+        if drawn.by_k_star_plus_1 < a.required_yield:
             failure = (
                 f"seek --uncertainty: the design settles by k*+1 = {res.k_star + 1} on "
                 f"{100 * drawn.by_k_star_plus_1:.1f} % of {drawn.n_drives} fresh drawn drives "
-                f"after {sc.rounds} scenario round(s), below --yield {p['required_yield']:g}; "
+                f"after {sc.rounds} scenario round(s), below --yield {a.required_yield:g}; "
                 "pass more --scenarios, a larger --tighten, a wider --settle-band, or fit a "
                 "plant file whose uncertainty set is narrower"
             )
@@ -282,8 +316,8 @@ def seek_command(
             )
             data["status"] = "verification_failed"
     ok = bool(res.feasible) and data["status"] != "verification_failed"
-    if p["out"] is not None and ok:  # no files for a failed seek
-        _write_out(p["out"], data, res)
+    if a.out is not None and ok:  # no files for a failed seek
+        _write_out(a.out, data, res)
 
     def human() -> None:
         from rich.console import Console
@@ -292,7 +326,7 @@ def seek_command(
         if res.feasible:
             unit = f" {units}" if units else ""
             con.print(
-                f"[bold]seek[/bold] target {p['target']:g}{unit}, band ±{eps:g}{unit}: "
+                f"[bold]seek[/bold] target {a.target:g}{unit}, band ±{eps:g}{unit}: "
                 f"k* = {res.k_star} samples (settles at {res.settle_samples}), energy "
                 f"{res.energy:.6g}, {res.solver}, {res.solve_ms:.1f} ms"
             )
@@ -308,7 +342,7 @@ def seek_command(
 
     emit(
         data,
-        bool(p["json_out"]),
+        json_out,
         human,
         ok=ok,
         failure=failure,

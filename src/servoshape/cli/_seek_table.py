@@ -13,8 +13,10 @@ import typer
 from ..errors import InfeasibleError, ParameterError
 from ..export import c_identifier
 from ..firmware import SeekTableCheck, export_seek_table, firmware_seek_table, verify_seek_table
+from ..firmware.seek_table import ScalingChoice
 from ..metrics import NEVER, settle_json
 from ._common import (
+    CommandArgs,
     ConfigOpt,
     DrawSeedOpt,
     JsonOpt,
@@ -34,6 +36,7 @@ __all__ = ["parse_lengths", "register"]
 
 _MAX_LENGTHS = 100_000
 _OUT_FORMATS = (".csv", ".h", ".json", ".npz")
+_SCALINGS: dict[str, ScalingChoice] = {"auto": "auto", "array": "array", "row": "row"}
 # rich renders help as markup: ":b:" would become an emoji and "[y, u]" a style tag
 _LENGTHS_HELP = "Seek lengths: A:B[:S] (A to B inclusive, step S, default 1) or a list 1,2,5,10."
 _FIX = "pass A:B (A..B inclusive, e.g. 1:100), A:B:S (step S > 0, e.g. 10:1000:10) or 1,2,5,10"
@@ -132,6 +135,37 @@ def _rows(n: int, count: int = 9) -> list[int]:
     if n <= count:
         return list(range(n))
     return sorted(set(np.rint(np.linspace(0, n - 1, count)).astype(int).tolist()))
+
+
+class SeekTableArgs(CommandArgs):
+    """The options of ``servoshape seek-table`` (flags and ``--config`` keys)."""
+
+    lengths: str
+    settle_band: float | None
+    plant: str | None
+    model: Path | None
+    u_max: float | None
+    du_max: float | None
+    r_max: float | None
+    dr_max: float | None
+    horizon: int | None
+    control_horizon: int | None
+    energy: bool | None
+    variant: int
+    robust: bool
+    tighten: float
+    uncertainty: bool
+    scenarios: int
+    rounds: int
+    drawn_drives: int
+    seed: int
+    workers: int
+    scheduler: str | None
+    required_yield: float
+    prefix: str | None
+    scaling: str
+    units: str | None
+    out: Path | None
 
 
 def seek_table_command(
@@ -235,34 +269,34 @@ def seek_table_command(
     """Tabulate the minimum settle time of many seek lengths (certified) for firmware."""
     from ..seek import plant_seek_setup, seek_table
 
-    p = resolve_config(ctx, config, seek_table_command)
-    if (p["plant"] is None) == (p["model"] is None):
+    a = resolve_config(ctx, config, SeekTableArgs)
+    if (a.plant is None) == (a.model is None):
         msg = "seek-table: give exactly one of --plant NAME or --model MODEL.json"
         raise ParameterError(msg)
-    L = parse_lengths(p["lengths"])
-    _check_out(p["out"])
-    line = bool(p["uncertainty"])
+    L = parse_lengths(a.lengths)
+    _check_out(a.out)
+    line = bool(a.uncertainty)
     if line:
-        check_line_options(p, "seek-table")
-    robust = bool(p["robust"]) or line
-    if robust and p["plant"] is None:
+        check_line_options(a, "seek-table")
+    robust = bool(a.robust) or line
+    if robust and a.plant is None:
         msg = "seek-table: --robust needs --plant (it designs for every variant of the plant)"
         raise ParameterError(msg)
-    check_tighten(p["tighten"])
+    check_tighten(a.tighten)
     limits: dict[str, Any] = {}
     others: list[Any] = []
-    unit_name = p["units"]
-    if p["plant"] is not None:
+    unit_name = a.units
+    if a.plant is not None:
         # the plant's seek horizons are not used: the table's horizon policy sets M
         ps = plant_seek_setup(
-            p["plant"],
-            variant=int(p["variant"]),
-            u_max=p["u_max"],
-            du_max=p["du_max"],
-            r_max=p["r_max"],
-            dr_max=p["dr_max"],
-            settle_band=p["settle_band"],
-            robust=robust or p["out"] is not None,
+            a.plant,
+            variant=int(a.variant),
+            u_max=a.u_max,
+            du_max=a.du_max,
+            r_max=a.r_max,
+            dr_max=a.dr_max,
+            settle_band=a.settle_band,
+            robust=robust or a.out is not None,
         )
         loop = ps.loops[0]
         others = list(ps.loops[1:])  # verify the exported table on every variant
@@ -271,57 +305,59 @@ def seek_table_command(
         if unit_name is None:
             unit_name = ps.units.get("output") or None
     else:
-        loop = _loop_from_model(p["model"])
-        name = Path(p["model"]).stem
-    eps = p["settle_band"] if p["settle_band"] is not None else limits.get("settle_band")
+        assert a.model is not None  # exactly one of --plant / --model (checked above)
+        loop = _loop_from_model(a.model)
+        name = Path(a.model).stem
+    eps = a.settle_band if a.settle_band is not None else limits.get("settle_band")
     if eps is None:
         msg = (
             "seek-table: --settle-band is required (output units, > 0); the plant has no "
             "default settle band"
         )
         raise ParameterError(msg)
-    prefix = p["prefix"] if p["prefix"] is not None else _default_prefix(name)
-    if p["out"] is not None:
+    prefix = a.prefix if a.prefix is not None else _default_prefix(name)
+    if a.out is not None:
         c_identifier("r", prefix)  # a bad --prefix fails before any solve
-    if p["scaling"] not in ("auto", "array", "row"):
-        msg = f"--scaling must be auto, array or row; got {p['scaling']!r}"
+    int16_scaling = _SCALINGS.get(a.scaling)
+    if int16_scaling is None:
+        msg = f"--scaling must be auto, array or row; got {a.scaling!r}"
         raise ParameterError(msg)
-    u_max_v = p["u_max"] if p["u_max"] is not None else limits.get("u_max")
+    u_max_v = a.u_max if a.u_max is not None else limits.get("u_max")
     opts: dict[str, Any] = {
-        "horizon": p["horizon"],
-        "control_horizon": p["control_horizon"],
-        "energy": bool(p["energy"]) if p["energy"] is not None else _is_header(p["out"]),
+        "horizon": a.horizon,
+        "control_horizon": a.control_horizon,
+        "energy": bool(a.energy) if a.energy is not None else _is_header(a.out),
         "u_max": u_max_v,
-        "du_max": limits.get("du_max", p["du_max"]),
-        "r_max": limits.get("r_max", p["r_max"]),
-        "dr_max": limits.get("dr_max", p["dr_max"]),
+        "du_max": limits.get("du_max", a.du_max),
+        "r_max": limits.get("r_max", a.r_max),
+        "dr_max": limits.get("dr_max", a.dr_max),
     }
     # --robust: one reference per row for every variant, designed in the tightened band
     # and verified in the full one (on every variant, below)
-    eps_design = float(eps) * (1.0 - float(p["tighten"])) if robust else float(eps)
+    eps_design = float(eps) * (1.0 - float(a.tighten)) if robust else float(eps)
     lt: Any = None
     if line:  # the scenario design: rows for the variants and drawn drives at once
         from ..drive_yield import line_table
         from ..plants import resolve_plant
 
         lt = line_table(
-            resolve_plant(p["plant"]), L, float(eps), scenarios=p["scenarios"],
-            tighten=float(p["tighten"]), n_verify=p["drawn_drives"], seed=p["seed"],
-            required_yield=p["required_yield"], max_rounds=p["rounds"], setup=ps,
-            workers=p["workers"], scheduler=p["scheduler"], **opts,
+            resolve_plant(a.plant), L, float(eps), scenarios=a.scenarios,
+            tighten=float(a.tighten), n_verify=a.drawn_drives, seed=a.seed,
+            required_yield=a.required_yield, max_rounds=a.rounds, setup=ps,
+            workers=a.workers, scheduler=a.scheduler, **opts,
         )  # fmt: skip
         others_design = list(lt.models)
     else:
         others_design = others
     if robust and others_design:
         opts["models"] = others_design
-    header = p["out"] is not None and Path(p["out"]).suffix.lower() == ".h"
+    header = a.out is not None and Path(a.out).suffix.lower() == ".h"
     check: SeekTableCheck | None = None
     failure = ""
     if header:
         try:
             ideal, check, tab = firmware_seek_table(
-                loop, L, eps, loops=others, scaling=p["scaling"], design_band=eps_design, **opts
+                loop, L, eps, loops=others, scaling=int16_scaling, design_band=eps_design, **opts
             )
         except InfeasibleError as exc:  # an infeasible row or int16 too coarse
             tab = lt.table if lt is not None else seek_table(loop, L, eps_design, **opts)
@@ -329,7 +365,7 @@ def seek_table_command(
     else:
         tab = lt.table if lt is not None else seek_table(loop, L, eps_design, **opts)
         ideal = tab
-        if (p["out"] is not None or robust) and tab.feasible_count == tab.lengths.size:
+        if (a.out is not None or robust) and tab.feasible_count == tab.lengths.size:
             check = verify_seek_table(tab, [loop, *others], eps, u_max=u_max_v)
     dt = float(loop.model.dt)
     feasible = ideal.feasible_count
@@ -344,7 +380,7 @@ def seek_table_command(
             "the limits or pass a longer --control-horizon/--horizon"
         )
     if check is not None and header and not check.ok:
-        failure = f"seek-table --out {p['out']}: {check.message}"
+        failure = f"seek-table --out {a.out}: {check.message}"
     late = np.zeros(0, dtype=int)
     warnings: list[str] = []
     if check is not None and not failure:
@@ -378,15 +414,15 @@ def seek_table_command(
             from ..drive_yield import drawn_loops, table_yield
             from ..plants import resolve_plant
 
-            fresh = drawn_loops(resolve_plant(p["plant"]), p["drawn_drives"], drawn.seed)
+            fresh = drawn_loops(resolve_plant(a.plant), a.drawn_drives, drawn.seed)
             drawn = table_yield(
-                fresh, tab, float(eps), u_max=u_max_v, seed=drawn.seed, workers=p["workers"],
-                scheduler=p["scheduler"],
+                fresh, tab, float(eps), u_max=u_max_v, seed=drawn.seed, workers=a.workers,
+                scheduler=a.scheduler,
             )  # fmt: skip
-        if drawn.by_k_star_plus_1 < p["required_yield"]:
+        if drawn.by_k_star_plus_1 < a.required_yield:
             failure = (
                 f"seek-table --uncertainty: {drawn.claim}, below --yield "
-                f"{p['required_yield']:g} after {lt.rounds} scenario round(s); pass more "
+                f"{a.required_yield:g} after {lt.rounds} scenario round(s); pass more "
                 "--scenarios or --rounds, a larger --tighten, a wider --settle-band, or fit a "
                 "plant file whose uncertainty set is narrower"
             )
@@ -417,7 +453,7 @@ def seek_table_command(
             "models": 1 + len(others_design),
             "settle_band": float(eps),
             "design_band": eps_design,
-            "tighten": float(p["tighten"]),
+            "tighten": float(a.tighten),
             "claim": (
                 f"every row designed for {1 + len(others_design)} model(s) at once in "
                 f"±{eps_design:g}; verified by simulation on each in ±{float(eps):g}: "
@@ -429,7 +465,7 @@ def seek_table_command(
         }
     if drawn is not None:
         data["drawn_drives"] = drawn.to_dict()
-        data["drawn_drives"]["required_yield"] = p["required_yield"]
+        data["drawn_drives"]["required_yield"] = a.required_yield
         data["scenario_design"] = lt.to_dict()
     if check is not None:
         data["verification"] = check.to_dict()
@@ -439,16 +475,16 @@ def seek_table_command(
     data["warnings"] = warnings
     if failure:
         data["error"] = failure
-    if p["out"] is not None and not failure and check is not None:
+    if a.out is not None and not failure and check is not None:
         meta: dict[str, Any] = {
             "control_horizon": int(prod.control_horizon),
             "horizon": int(prod.horizon),
         }
         for key, value in (
             ("u_max", u_max_v),
-            ("du_max", p["du_max"]),
-            ("r_max", p["r_max"]),
-            ("dr_max", p["dr_max"]),
+            ("du_max", a.du_max),
+            ("r_max", a.r_max),
+            ("dr_max", a.dr_max),
         ):
             if value is not None:
                 meta[key] = float(value)
@@ -456,14 +492,14 @@ def seek_table_command(
             meta["designed_for_models"] = 1 + len(others_design)
             meta["design_band"] = eps_design
         export_seek_table(
-            p["out"],
+            a.out,
             check,
             prefix=prefix,
             units=unit_name or "output units",
             metadata=meta,
             minimal=minimal.astype(int),
         )
-        data["out"] = str(p["out"])
+        data["out"] = str(a.out)
 
     def human() -> None:
         from rich.console import Console
@@ -503,7 +539,7 @@ def seek_table_command(
 
     for w in warnings:
         echo_err(f"warning: {w}")
-    emit(data, bool(p["json_out"]), human)
+    emit(data, json_out, human)
     if failure:  # exit 2 with --json too; nothing was written
         raise InfeasibleError(failure, suggestion="widen --settle-band or lengthen the horizon")
 
