@@ -18,12 +18,13 @@ import typer
 
 from ..errors import ParameterError, check_positive
 from ..export import export_arrays
-from ..profiles import Profile, ShapedProfile, shape_profile, time_optimal_profile
+from ..profiles import Method, Profile, ShapedProfile, shape_profile, time_optimal_profile
 from ..shapers import ShapeFilter, parse_shaper_spec
-from ._common import ConfigOpt, JsonOpt, emit, plant_option, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, emit, plant_option, resolve_config
 
 __all__ = ["register"]
 
+_METHODS: dict[str, Method] = {"optimal": "optimal", "zhou2005": "zhou2005"}
 _SPEC_HELP = (
     "Shape filter, FREQ in Hz: zv|zvd|zvdd|mzv|oatf|neg:FREQ:ZETA, ei|ei2|ei3:FREQ:ZETA:VTOL, "
     "si:FREQ:ZETA:VTOL:WIDTH, rect:FREQ:ZETA[:ORDER]; join with + to convolve."
@@ -40,6 +41,21 @@ def _print_table(title: str, rows: list[tuple[str, Any]]) -> None:
     for k, v in rows:
         t.add_row(k, "-" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v)))
     Console().print(t)
+
+
+class ProfileArgs(CommandArgs):
+    """The options of ``servoshape profile`` (flags and ``--config`` keys)."""
+
+    distance: float | None
+    a_max: float | None
+    v_max: float | None
+    gain: float | None
+    decel_max: float | None
+    method: str
+    dt: float | None
+    shaper: list[str] | None
+    out: Path | None
+    plant: str | None
 
 
 def profile_cmd(
@@ -82,45 +98,41 @@ def profile_cmd(
     json_out: JsonOpt = False,
 ) -> None:
     """Time-optimal seek command under current and velocity limits, optionally shaped."""
-    p = resolve_config(ctx, config, profile_cmd)
+    a = resolve_config(ctx, config, ProfileArgs)
     drive = None
-    if p["plant"] is not None:
+    distance, a_max, v_max, gain, dt = a.distance, a.a_max, a.v_max, a.gain, a.dt
+    if a.plant is not None:
         from ..plants import resolve_plant
 
-        drive = resolve_plant(str(p["plant"]))
+        drive = resolve_plant(str(a.plant))
         sd = drive.seek_defaults
-        defaults = {
-            "a_max": sd.u_max,
-            "v_max": sd.v_max,
-            "gain": drive.accel_gain(),
-            "dt": drive.input_dt,
-        }
-        for key, val in defaults.items():
-            if p[key] is None:
-                p[key] = val
-        if p["gain"] is None:
+        a_max = sd.u_max if a_max is None else a_max
+        v_max = sd.v_max if v_max is None else v_max
+        gain = drive.accel_gain() if gain is None else gain
+        dt = drive.input_dt if dt is None else dt
+        if gain is None:
             msg = (
                 f"--plant {drive.name!r}: no rigid-body mode, so no acceleration gain; "
                 "pass --gain (output units / sample^2 per input unit)"
             )
             raise ParameterError(msg)
-        if p["v_max"] is None and p["distance"] is not None and p["a_max"] is not None:
+        if v_max is None and distance is not None and a_max is not None:
             # no velocity limit in the set-up: one the bang-bang seek never reaches
-            reach = math.sqrt(abs(float(p["gain"]) * float(p["a_max"]) * float(p["distance"])))
-            p["v_max"] = 10.0 * reach + 1.0
-    missing = [
-        f"--{k.replace('_', '-')}" for k in ("distance", "a_max", "v_max", "gain") if p[k] is None
-    ]
-    if missing:
+            reach = math.sqrt(abs(float(gain) * float(a_max) * float(distance)))
+            v_max = 10.0 * reach + 1.0
+    if distance is None or a_max is None or v_max is None or gain is None:
+        given = {"distance": distance, "a_max": a_max, "v_max": v_max, "gain": gain}
+        missing = [f"--{k.replace('_', '-')}" for k, v in given.items() if v is None]
         msg = f"profile needs {', '.join(missing)} (on the command line or in --config)"
         raise ParameterError(msg)
-    if p["method"] not in ("optimal", "zhou2005"):
-        msg = f"--method must be 'optimal' or 'zhou2005'; got {p['method']!r}"
+    profile_method = _METHODS.get(a.method)
+    if profile_method is None:
+        msg = f"--method must be 'optimal' or 'zhou2005'; got {a.method!r}"
         raise ParameterError(msg)
-    specs = list(p["shaper"] or [])
-    k = check_positive("--gain", p["gain"])
-    step = 1.0 if p["dt"] is None else check_positive("--dt", p["dt"], unit="s")
-    if specs and p["dt"] is None:
+    specs = list(a.shaper or [])
+    k = check_positive("--gain", gain)
+    step = 1.0 if dt is None else check_positive("--dt", dt, unit="s")
+    if specs and dt is None:
         msg = (
             f"--shaper {specs[0]!r}: FREQ is in Hz, so the sample period is needed; "
             "pass --dt DT in s (e.g. --dt 2e-5)"
@@ -138,31 +150,31 @@ def profile_cmd(
         )
         raise ParameterError(msg)
     base = time_optimal_profile(
-        p["distance"],
-        p["a_max"],
-        p["v_max"],
+        distance,
+        a_max,
+        v_max,
         gain=kb,
         dt=step,
         velocity_gain=k,
-        decel_max=p["decel_max"],
-        method=p["method"],
+        decel_max=a.decel_max,
+        method=profile_method,
     )
     filters: list[ShapeFilter] = [parse_shaper_spec(s, step) for s in specs]
     res: Profile | ShapedProfile = shape_profile(base, *filters) if filters else base
     data = res.to_dict()
-    data["dt"] = p["dt"]
+    data["dt"] = dt
     data["method"] = base.method
     data["shapers"] = [f.name for f in filters]
     if isinstance(res, ShapedProfile):
         data["base_samples"] = base.samples
         data["limits_ok"] = res.limits_ok
     if drive is not None:
-        data["plant"] = _simulate_on(drive, res.u, float(p["distance"]))
-    if p["out"] is not None:
+        data["plant"] = _simulate_on(drive, res.u, float(distance))
+    if a.out is not None:
         meta: dict[str, Any] = {"samples": res.samples, "method": base.method, "dt": step}
-        if drive is not None and Path(p["out"]).suffix.lower() == ".h":
+        if drive is not None and Path(a.out).suffix.lower() == ".h":
             # the int16 command is what firmware plays: simulate it before writing
-            check = _verify_int16(drive, res.u, float(p["distance"]))
+            check = _verify_int16(drive, res.u, float(distance))
             q_u = check.pop("q")
             data["int16"] = check
             meta["int16_settle_samples"] = [r["settle_int16"] for r in check["variants"]]
@@ -171,20 +183,20 @@ def profile_cmd(
             check, quantised = None, None
         if check is None or check["ok"]:
             export_arrays(
-                p["out"],
+                a.out,
                 {"u": res.u, "position": res.position, "velocity": res.velocity},
                 metadata=meta,
                 quantised=quantised,
             )
-            data["out"] = str(p["out"])
+            data["out"] = str(a.out)
     unit = drive.units.get("output", "track") if drive is not None else "tracks"
 
     def human() -> None:
         _print_table(
-            f"{base.method} profile, {p['distance']:g} {unit}",
+            f"{base.method} profile, {distance:g} {unit}",
             [
                 ("samples", res.samples),
-                ("duration (ms)", res.samples * step * 1e3 if p["dt"] else None),
+                ("duration (ms)", res.samples * step * 1e3 if dt else None),
                 ("m1", base.m1),
                 ("n1", base.n1),
                 ("alpha", base.alpha),
@@ -206,7 +218,7 @@ def profile_cmd(
     int16 = data.get("int16") or {}
     emit(
         data,
-        p["json_out"],
+        json_out,
         human,
         ok=bool(data.get("limits_ok", True)) and bool(int16.get("ok", True)),
         failure=int16.get("message")
@@ -288,6 +300,16 @@ def _simulate_on(drive: Any, u: Any, distance: float) -> dict[str, Any]:
     }
 
 
+class ShaperArgs(CommandArgs):
+    """The options of ``servoshape shaper`` (flags and ``--config`` keys)."""
+
+    spec: str
+    dt: float | None
+    plot: Path | None
+    out: Path | None
+    plant: str | None
+
+
 def shaper_cmd(
     ctx: typer.Context,
     spec: Annotated[str, typer.Argument(help=_SPEC_HELP)],
@@ -306,23 +328,24 @@ def shaper_cmd(
     json_out: JsonOpt = False,
 ) -> None:
     """One shape filter realised exactly at the sample rate: taps, residual, insensitivity."""
-    p = resolve_config(ctx, config, shaper_cmd)
-    if p["plant"] is not None and p["dt"] is None:
+    a = resolve_config(ctx, config, ShaperArgs)
+    dt = a.dt
+    if a.plant is not None and dt is None:
         from ..plants import resolve_plant
 
-        p["dt"] = resolve_plant(str(p["plant"])).input_dt
-    fl = parse_shaper_spec(p["spec"], p["dt"])
+        dt = resolve_plant(str(a.plant)).input_dt
+    fl = parse_shaper_spec(a.spec, dt)
     data = fl.to_dict()
     data["dt"] = fl.dt
-    if p["plot"] is not None:
-        if Path(p["plot"]).suffix.lower() != ".png":
-            msg = f"--plot must name a .png file; got {str(p['plot'])!r}"
+    if a.plot is not None:
+        if Path(a.plot).suffix.lower() != ".png":
+            msg = f"--plot must name a .png file; got {str(a.plot)!r}"
             raise ParameterError(msg)
-        fl.plot(p["plot"])
-        data["plot"] = str(p["plot"])
-    if p["out"] is not None:
-        export_arrays(p["out"], {"taps": fl.taps}, metadata={"name": fl.name, "dt": fl.dt})
-        data["out"] = str(p["out"])
+        fl.plot(a.plot)
+        data["plot"] = str(a.plot)
+    if a.out is not None:
+        export_arrays(a.out, {"taps": fl.taps}, metadata={"name": fl.name, "dt": fl.dt})
+        data["out"] = str(a.out)
 
     def human() -> None:
         band = data["insensitivity_5pct"]
@@ -339,7 +362,7 @@ def shaper_cmd(
             ],
         )
 
-    emit(data, p["json_out"], human)
+    emit(data, json_out, human)
 
 
 def register(app: typer.Typer) -> None:
