@@ -154,7 +154,15 @@ def echo_err(message: str) -> None:
 SEED_MAX = 2**32 - 1  # numpy's legacy seeds and SeedSequence words are 32-bit
 
 
-def check_seed(option: str, value: Any, *, offsets: int = 0) -> int | None:
+@typing.overload
+def check_seed(option: str, value: int, *, offsets: int = 0) -> int: ...
+
+
+@typing.overload
+def check_seed(option: str, value: object, *, offsets: int = 0) -> int | None: ...
+
+
+def check_seed(option: str, value: object, *, offsets: int = 0) -> int | None:
     """An integer seed in ``0 .. 2**32 - 1 - offsets`` (``None`` passes: a fresh seed).
 
     ``offsets`` reserves room for the derived seeds ``seed + 1 .. seed + offsets``.

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, emit, plant_option, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, emit, plant_option, resolve_config
 
 __all__ = ["register"]
 
@@ -20,6 +20,17 @@ def _cell(v: Any, digits: int = 4) -> str:
     if isinstance(v, float):
         return "never" if math.isinf(v) else f"{v:.{digits}g}"
     return str(v)
+
+
+class CompareArgs(CommandArgs):
+    """The options of ``servoshape compare`` (flags and ``--config`` keys)."""
+
+    plant: str | None
+    distance: float | None
+    settle_band: float | None
+    no_variants: bool
+    quick: bool
+    out: Path | None
 
 
 def compare_cmd(
@@ -56,21 +67,22 @@ def compare_cmd(
     """Run the same seek with every method and compare settle times with the LP bound."""
     from ..studies.compare import compare
 
-    p = resolve_config(ctx, config, compare_cmd)
-    missing = [f"--{k}" for k in ("plant", "distance") if p[k] is None]
-    if missing:
+    a = resolve_config(ctx, config, CompareArgs)
+    if a.plant is None or a.distance is None:
+        given = {"plant": a.plant, "distance": a.distance}
+        missing = [f"--{k}" for k, v in given.items() if v is None]
         msg = f"compare needs {' and '.join(missing)}; e.g. --plant zhou2005 --distance 2e4"
         raise ParameterError(msg)
     res = compare(
-        str(p["plant"]),
-        float(p["distance"]),
-        settle_band=p["settle_band"],
-        variants=not p["no_variants"],
-        quick=bool(p["quick"]),
+        str(a.plant),
+        float(a.distance),
+        settle_band=a.settle_band,
+        variants=not a.no_variants,
+        quick=bool(a.quick),
     )
     files: list[str] = []
-    if p["out"] is not None:
-        outdir = Path(p["out"])
+    if a.out is not None:
+        outdir = Path(a.out)
         if outdir.exists() and not outdir.is_dir():
             msg = f"--out must be a directory; got the file {str(outdir)!r}; pass a directory"
             raise ParameterError(msg)
@@ -86,7 +98,7 @@ def compare_cmd(
 
         from ..plants import resolve_plant
 
-        unit = resolve_plant(p["plant"]).units.get("output", "")
+        unit = resolve_plant(a.plant).units.get("output", "")
         t = Table(
             title=f"{res.plant}: {res.distance:g} {unit} seek, ±{res.settle_band:g} {unit}; "
             f"LP bound {res.bound_settle_ms:.4g} ms ({res.bound_settle_samples} samples)"
@@ -124,7 +136,7 @@ def compare_cmd(
         **res.to_dict(),
         "files": files,
     }
-    emit(data, bool(p["json_out"]), human)
+    emit(data, json_out, human)
 
 
 def register(app: typer.Typer) -> None:

@@ -8,6 +8,7 @@ import typer
 
 from ..errors import ParameterError
 from ._common import (
+    CommandArgs,
     ConfigOpt,
     JsonOpt,
     SchedulerOpt,
@@ -19,6 +20,26 @@ from ._common import (
 )
 
 __all__ = ["register"]
+
+
+class PopulationArgs(CommandArgs):
+    """The options of ``servoshape population`` (flags and ``--config`` keys)."""
+
+    plant: str | None
+    distance: float
+    settle_band: float | None
+    freq_scatter: float
+    damping_scatter: float
+    gain_scatter: float
+    design: int
+    verify: int
+    margin: float
+    free_command: bool
+    corners: str
+    bound_tuples: int
+    seed: int
+    workers: int
+    scheduler: str | None
 
 
 def population_cmd(
@@ -93,15 +114,15 @@ def population_cmd(
     from ..plants import resolve_plant
     from ..population import PlantFamily, population_bound, scenario_seek
 
-    p = resolve_config(ctx, config, population_cmd)
-    p["seed"] = check_seed("--seed", p["seed"], offsets=2)  # fresh drives seed + 1, bound + 2
-    if p["plant"] is None:
+    a = resolve_config(ctx, config, PopulationArgs)
+    draw_seed = check_seed("--seed", a.seed, offsets=2)  # fresh drives seed + 1, bound + 2
+    if a.plant is None:
         msg = "population needs PLANT (a plant name or file); e.g. servoshape population zhou2005"
         raise ParameterError(msg)
-    if int(p["bound_tuples"]) < 0:
-        msg = f"--bound-tuples must be >= 0 (0: no bound); got {p['bound_tuples']!r}"
+    if int(a.bound_tuples) < 0:
+        msg = f"--bound-tuples must be >= 0 (0: no bound); got {a.bound_tuples!r}"
         raise ParameterError(msg)
-    spec = str(p["corners"]).strip()
+    spec = str(a.corners).strip()
     corner_arg: str | list[int]
     if spec in ("auto", "none", ""):
         corner_arg = "auto" if spec == "auto" else []
@@ -114,28 +135,28 @@ def population_cmd(
             )
             raise ParameterError(msg) from None
     fam = PlantFamily(
-        resolve_plant(str(p["plant"])),
-        freq_spread=float(p["freq_scatter"]),
-        zeta_spread=float(p["damping_scatter"]),
-        gain_spread=float(p["gain_scatter"]),
+        resolve_plant(str(a.plant)),
+        freq_spread=float(a.freq_scatter),
+        zeta_spread=float(a.damping_scatter),
+        gain_spread=float(a.gain_scatter),
     )
-    band = p["settle_band"]
+    band = a.settle_band
     check_band_below_distance(
         fam.plant.seek_defaults.settle_band if band is None else band,
-        p["distance"],
+        a.distance,
         source="--settle-band" if band is not None else f"the settle band of {fam.plant.name!r}",
     )
     res = scenario_seek(
         fam,
-        float(p["distance"]),
-        p["settle_band"],
-        n_design=int(p["design"]),
-        n_verify=int(p["verify"]),
-        margin=float(p["margin"]),
-        seed=int(p["seed"]),
-        workers=int(p["workers"]),
-        scheduler=p["scheduler"],
-        hold=not p["free_command"],
+        float(a.distance),
+        a.settle_band,
+        n_design=int(a.design),
+        n_verify=int(a.verify),
+        margin=float(a.margin),
+        seed=int(draw_seed),
+        workers=int(a.workers),
+        scheduler=a.scheduler,
+        hold=not a.free_command,
         corners=corner_arg,
     )
     data = res.to_dict()
@@ -145,14 +166,14 @@ def population_cmd(
     data["command"] = [float(v) for v in res.r]
     data["command_dt"] = float(fam.plant.input_dt)
     data["command_units"] = fam.plant.units.get("input", "")
-    if int(p["bound_tuples"]) > 0:
+    if int(a.bound_tuples) > 0:
         b = population_bound(
             fam,
-            float(p["distance"]),
-            p["settle_band"],
-            n_tuples=int(p["bound_tuples"]),
-            hold=not p["free_command"],
-            seed=int(p["seed"]) + 2,
+            float(a.distance),
+            a.settle_band,
+            n_tuples=int(a.bound_tuples),
+            hold=not a.free_command,
+            seed=int(draw_seed) + 2,
         )
         data["bound"] = b.to_dict()
 
@@ -160,7 +181,7 @@ def population_cmd(
         from rich.console import Console
         from rich.table import Table
 
-        t = Table(title=f"{fam.plant.name}: {float(p['distance']):g} seek over a drive population")
+        t = Table(title=f"{fam.plant.name}: {float(a.distance):g} seek over a drive population")
         t.add_column("quantity")
         t.add_column("value", justify="right")
         rows = [
@@ -177,7 +198,7 @@ def population_cmd(
             t.add_row(*r)
         Console().print(t)
 
-    emit(data, bool(p["json_out"]), human)
+    emit(data, json_out, human)
 
 
 def register(app: typer.Typer) -> None:

@@ -10,6 +10,7 @@ import typer
 from .._io import unstaged, write_json
 from ..errors import ParameterError
 from ._common import (
+    CommandArgs,
     ConfigOpt,
     DrawSeedOpt,
     JsonOpt,
@@ -21,6 +22,24 @@ from ._common import (
     emit,
     resolve_config,
 )
+
+
+class ReportArgs(CommandArgs):
+    """The options of ``servoshape report`` (flags and ``--config`` keys)."""
+
+    plant: str | None
+    out: Path | None
+    distance: float | None
+    settle_band: float | None
+    frf: list[Path] | None
+    band: list[float] | None
+    table_lengths: int | None
+    robust: bool
+    uncertainty: bool
+    tighten: float
+    drawn_drives: int | None
+    seed: int
+    quick: bool
 
 
 def report_cmd(
@@ -88,23 +107,24 @@ def report_cmd(
     from ..report import build_report
     from ..studies.drive import run_drive
 
-    p = resolve_config(ctx, config, report_cmd)
-    missing = [f"--{k}" for k in ("plant", "out") if p[k] is None]
-    if missing:
+    a = resolve_config(ctx, config, ReportArgs)
+    if a.plant is None or a.out is None:
+        given = {"plant": a.plant, "out": a.out}
+        missing = [f"--{k}" for k, v in given.items() if v is None]
         msg = f"report needs {' and '.join(missing)}; e.g. --plant drive.toml --out report"
         raise ParameterError(msg)
-    root = Path(p["out"])
+    root = Path(a.out)
     if root.exists() and not root.is_dir():
         msg = f"--out must be a directory; got the file {str(root)!r}; pass a directory"
         raise ParameterError(msg)
-    check_tighten(p["tighten"])
-    n_drawn = p["drawn_drives"]
+    check_tighten(a.tighten)
+    n_drawn = a.drawn_drives
     if n_drawn is not None and not (isinstance(n_drawn, int) and 0 <= n_drawn <= 100_000):
         msg = f"--drawn-drives must be an integer in 0..100000; got {n_drawn!r}"
         raise ParameterError(msg)
-    p["seed"] = check_seed("--seed", p["seed"])
-    design = "uncertainty" if p["uncertainty"] else ("robust" if p["robust"] else "nominal")
-    drive = resolve_plant(str(p["plant"]))
+    draw_seed = check_seed("--seed", a.seed)
+    design = "uncertainty" if a.uncertainty else ("robust" if a.robust else "nominal")
+    drive = resolve_plant(str(a.plant))
     if design == "uncertainty" and drive.uncertainty is None:
         msg = (
             f"report --uncertainty: plant {drive.name!r} declares no [uncertainty] set; fit "
@@ -114,31 +134,31 @@ def report_cmd(
     if design == "uncertainty" and n_drawn == 0:
         msg = "report --uncertainty verifies on fresh drives: --drawn-drives must be >= 1; got 0"
         raise ParameterError(msg)
-    if p["distance"] is not None:
-        band = p["settle_band"]
+    if a.distance is not None:
+        eps = a.settle_band
         check_band_below_distance(
-            drive.seek_defaults.settle_band if band is None else band,
-            p["distance"],
-            source="--settle-band" if band is not None else f"the settle band of {drive.name!r}",
+            drive.seek_defaults.settle_band if eps is None else eps,
+            a.distance,
+            source="--settle-band" if eps is not None else f"the settle band of {drive.name!r}",
         )
     with unstaged():  # the page is built from the summaries written before it
         summary = run_drive(
             drive,
             root / drive.name,
-            distance=p["distance"],
-            settle_band=p["settle_band"],
-            frf=list(p["frf"] or ()),
-            bands=list(p["band"] or ()) or None,
-            table_lengths=p["table_lengths"],
+            distance=a.distance,
+            settle_band=a.settle_band,
+            frf=list(a.frf or ()),
+            bands=list(a.band or ()) or None,
+            table_lengths=a.table_lengths,
             drawn_drives=n_drawn,
             table_design=design,
-            tighten=float(p["tighten"]),
-            seed=int(p["seed"]),
-            quick=bool(p["quick"]),
+            tighten=float(a.tighten),
+            seed=int(draw_seed),
+            quick=bool(a.quick),
         )
         page = build_report(
             root,
-            command=f"servoshape report --plant {p['plant']} --out {root}",
+            command=f"servoshape report --plant {a.plant} --out {root}",
             title=f"servoshape report: {drive.name}",
         )
     top: dict[str, Any] = {
@@ -182,7 +202,7 @@ def report_cmd(
             line = f"  [{mark}] {c['claim']}: {c['ours']} (scope: {c.get('scope', '-')})"
             con.print(escape(line))
 
-    emit(top, bool(p["json_out"]), human)
+    emit(top, json_out, human)
 
 
 def register(app: typer.Typer) -> None:

@@ -10,7 +10,7 @@ import typer
 
 from .._io import unstaged
 from ..studies.runner import run_studies
-from ._common import ConfigOpt, JsonOpt, echo_err, emit, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, echo_err, emit, resolve_config
 
 __all__ = ["register", "run_studies"]
 
@@ -20,6 +20,14 @@ def _command_line(names: list[str], out: Path, quick: bool) -> str:
     if quick:
         args.append("--quick")
     return shlex.join(args)
+
+
+class ReproduceArgs(CommandArgs):
+    """The options of ``servoshape reproduce`` (flags and ``--config`` keys)."""
+
+    study: list[str]
+    out: Path
+    quick: bool
 
 
 def register(app: typer.Typer) -> None:
@@ -55,10 +63,10 @@ def register(app: typer.Typer) -> None:
         included.  A failing study is recorded as failed, the others still
         run, and the command exits with status 1.
         """
-        p = resolve_config(ctx, config, reproduce)
-        names = list(p["study"])
-        out_dir = Path(p["out"])
-        is_quick = bool(p["quick"])
+        a = resolve_config(ctx, config, ReproduceArgs)
+        names = list(a.study)
+        out_dir = Path(a.out)
+        is_quick = bool(a.quick)
         with unstaged():  # each study's files persist; the report reads them back
             result = run_studies(
                 names, out_dir, quick=is_quick, command=_command_line(names, out_dir, is_quick)
