@@ -13,7 +13,7 @@ import typer
 
 from .._io import output_set, read_text
 from ..errors import ConfigError, ParameterError
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, emit, resolve_config
 
 __all__ = ["StepTable", "parse_dc_gains", "read_step_csv", "read_step_table", "register"]
 
@@ -295,6 +295,23 @@ def parse_dc_gains(items: list[str] | None) -> dict[str, float] | None:
     return out
 
 
+class IdentifyArgs(CommandArgs):
+    """The options of ``servoshape identify`` (flags and ``--config`` keys)."""
+
+    step_file: Path
+    dt: float
+    out: Path | None
+    order: int | None
+    max_order: int | None
+    step: float
+    pre: int
+    method: str
+    input_name: str
+    dc_gain: list[str] | None
+    order_rule: str
+    plot: Path | None
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``identify`` command to ``app``."""
 
@@ -341,16 +358,16 @@ def register(app: typer.Typer) -> None:
         """Identify a discrete model from step data (r -> outputs, e.g. y,u) and save it."""
         from ..ident import identify_step
 
-        opts: dict[str, Any] = resolve_config(ctx, config, identify)
-        dt_opt = opts["dt"]
-        if dt_opt is not None and (not math.isfinite(float(dt_opt)) or float(dt_opt) < 0):
+        a = resolve_config(ctx, config, IdentifyArgs)
+        dt_opt = a.dt
+        if not math.isfinite(dt_opt) or dt_opt < 0:
             msg = f"--dt must be the sample period in s (> 0); got {dt_opt}; pass --dt 4.63e-5"
             raise ParameterError(msg)
-        if opts["out"] is None:
+        if a.out is None:
             msg = "--out is required: the model JSON file to write (e.g. --out model.json)"
             raise ParameterError(msg)
-        dc = parse_dc_gains(opts["dc_gain"])
-        tab = read_step_table(opts["step_file"])
+        dc = parse_dc_gains(a.dc_gain)
+        tab = read_step_table(a.step_file)
         names = tab.names
         dt = float(dt_opt or 0.0)
         if tab.dt is not None:
@@ -372,23 +389,23 @@ def register(app: typer.Typer) -> None:
         res = identify_step(
             tab.data,
             dt,
-            step=float(opts["step"]),
-            order=opts["order"],
-            max_order=opts["max_order"],
-            order_rule=str(opts["order_rule"]),
-            method=str(opts["method"]),
-            pre=int(opts["pre"]),
-            inputs=(str(opts["input_name"]),),
+            step=float(a.step),
+            order=a.order,
+            max_order=a.max_order,
+            order_rule=str(a.order_rule),
+            method=str(a.method),
+            pre=int(a.pre),
+            inputs=(str(a.input_name),),
             outputs=tuple(names),
             dc_gain=dc,
         )
         model_dict = res.model.to_dict()
-        fig = _figure(res) if opts["plot"] is not None else None
+        fig = _figure(res) if a.plot is not None else None
         # all outputs or none: the model appears only if the plot could be written too
         with output_set() as outputs:
-            outputs.write_json(opts["out"], model_dict)
-            if fig is not None:
-                outputs.save_figure(opts["plot"], fig)
+            outputs.write_json(a.out, model_dict)
+            if fig is not None and a.plot is not None:
+                outputs.save_figure(a.plot, fig)
         payload = {
             "order": res.order,
             "fit_pct": {n: float(v) for n, v in zip(names, res.fit_pct)},
@@ -400,8 +417,8 @@ def register(app: typer.Typer) -> None:
             "time_column": tab.time_name,
             "dc_gain": {n: float(v) for n, v in zip(names, res.dc_gain)},
             "dc_constrained": list(res.dc_constrained),
-            "out": str(opts["out"]),
-            "plot": None if opts["plot"] is None else str(opts["plot"]),
+            "out": str(a.out),
+            "plot": None if a.plot is None else str(a.plot),
             "model": model_dict,
         }
 
@@ -422,7 +439,7 @@ def register(app: typer.Typer) -> None:
                 for n, v in zip(names, res.dc_gain)
             )
             con.print(f"DC gain: {dcs}")
-            con.print(f"model written to {opts['out']}", markup=False, highlight=False)
+            con.print(f"model written to {a.out}", markup=False, highlight=False)
 
         emit(payload, json_out, human)
 

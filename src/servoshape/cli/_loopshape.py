@@ -12,7 +12,15 @@ import typer
 from ..errors import ParameterError, ServoshapeError, check_positive
 from ..export import export_arrays
 from ..loopshape import LoopshapeAnalysis, QDesign, analyse_baseline, design_q
-from ._common import ConfigOpt, JsonOpt, echo_err, emit, plant_option, resolve_config
+from ._common import (
+    CommandArgs,
+    ConfigOpt,
+    JsonOpt,
+    echo_err,
+    emit,
+    plant_option,
+    resolve_config,
+)
 
 __all__ = ["margin_warnings", "register"]
 
@@ -109,6 +117,24 @@ def margin_warnings(
     return lines
 
 
+class LoopshapeArgs(CommandArgs):
+    """The options of ``servoshape loopshape`` (flags and ``--config`` keys)."""
+
+    band: list[float] | None
+    alpha: float
+    delay: int
+    fs: float | None
+    b0: str
+    bandpass: float | None
+    gain: float
+    plant: str | None
+    plot: Path | None
+    out: Path | None
+    min_gain_margin: float
+    min_phase_margin: float
+    max_sensitivity_peak: float
+
+
 def loopshape(
     ctx: typer.Context,
     band: Annotated[
@@ -175,30 +201,30 @@ def loopshape(
     --max-sensitivity-peak are warned about (one line each on stderr and in
     the JSON "warnings").
     """
-    opts = resolve_config(ctx, config, loopshape)
-    bands = opts["band"]
+    a = resolve_config(ctx, config, LoopshapeArgs)
+    bands = a.band
     if not bands:
         msg = "--band: give at least one band centre in Hz, e.g. --band 880 --band 1600"
         raise ParameterError(msg)
     thresholds = {}
-    for opt, key, unit in (
-        ("--min-gain-margin", "min_gain_margin", "dB"),
-        ("--min-phase-margin", "min_phase_margin", "deg"),
-        ("--max-sensitivity-peak", "max_sensitivity_peak", "dB"),
+    for opt, key, unit, given in (
+        ("--min-gain-margin", "min_gain_margin", "dB", a.min_gain_margin),
+        ("--min-phase-margin", "min_phase_margin", "deg", a.min_phase_margin),
+        ("--max-sensitivity-peak", "max_sensitivity_peak", "dB", a.max_sensitivity_peak),
     ):
-        value = float(opts[key])
+        value = float(given)
         if not math.isfinite(value):
             msg = f"{opt} must be a finite number ({unit}); got {value!r}; e.g. {opt} 6"
             raise ParameterError(msg)
         thresholds[key] = value
     base = None
-    fs = opts["fs"]
+    fs = a.fs
     if fs is not None:
         fs = check_positive("--fs", fs, unit="Hz")
-    if opts["plant"] is not None:
+    if a.plant is not None:
         from ..loops.nss import baseline_loop
 
-        base = baseline_loop(opts["plant"])
+        base = baseline_loop(a.plant)
         if fs is None:
             fs = base.fs
         elif abs(fs - base.fs) > 1e-6 * base.fs:
@@ -213,19 +239,19 @@ def loopshape(
     try:
         q = design_q(
             list(bands),
-            opts["alpha"],
-            opts["delay"],
+            a.alpha,
+            a.delay,
             fs,
-            b0=opts["b0"],
-            bandpass=opts["bandpass"],
-            gain=opts["gain"],
+            b0=a.b0,
+            bandpass=a.bandpass,
+            gain=a.gain,
         )
     except ServoshapeError as exc:
         text = " ".join(str(exc).split())
         if "--" in text:  # already names the option
             raise
         msg = (
-            f"--band {list(bands)} Hz, --alpha {opts['alpha']!r}, --delay {opts['delay']}, "
+            f"--band {list(bands)} Hz, --alpha {a.alpha!r}, --delay {a.delay}, "
             f"--fs {fs:g} Hz: {text}"
         )
         if not isinstance(exc, ParameterError):  # the design failed its verification
@@ -263,17 +289,17 @@ def loopshape(
     }
     if analysis is not None:
         data["analysis"] = analysis.to_dict()
-    if opts["plot"] is not None and not unstable:
-        data["plots"] = _plots(Path(opts["plot"]), q, analysis)
-    if opts["out"] is not None and not unstable:  # no firmware for a failed design
+    if a.plot is not None and not unstable:
+        data["plots"] = _plots(Path(a.plot), q, analysis)
+    if a.out is not None and not unstable:  # no firmware for a failed design
         # firmware form: coefficients in ascending powers of z^-1, int16 scaling in the header
         meta = {
             "bands_hz": list(q.bands_hz),
             "alpha": q.alpha,
             "delay": q.delay,
             "fs": q.fs,
-            "b0": opts["b0"],
-            "gain": opts["gain"],
+            "b0": a.b0,
+            "gain": a.gain,
             "sections": "rows [b0, b1, 1, a1, a2] summed (parallel form), times gain and B0",
         }
         arrays: dict[str, Any] = {
@@ -295,7 +321,7 @@ def loopshape(
             )
             arrays.update({"inv_sos": fw.inv_sos, "q_sos": fw.q_sos})
             meta.update({"inv_lag": fw.inv_lag, "q_lag": fw.q_lag, **fw.error})
-        res = export_arrays(Path(opts["out"]), arrays, metadata=meta)
+        res = export_arrays(Path(a.out), arrays, metadata=meta)
         data["out"] = str(res.path)
         if fw is not None and res.path.suffix.lower() == ".h":
             step = write_addon(res.path.with_name(res.path.stem + "_addon.h"), fw)
@@ -319,7 +345,7 @@ def loopshape(
         con.print(t)
         if analysis is None:
             return
-        m = Table(title=f"Loop with Q on {opts['plant']}: margins before -> after Q")
+        m = Table(title=f"Loop with Q on {a.plant}: margins before -> after Q")
         for col in (
             "case",
             "GM dB",
@@ -330,15 +356,15 @@ def loopshape(
             "stable",
         ):
             m.add_column(col)
-        for lab, b, a in zip(analysis.labels, analysis.before, analysis.after, strict=True):
+        for lab, bef, aft in zip(analysis.labels, analysis.before, analysis.after, strict=True):
             m.add_row(
                 lab,
-                f"{_db(b.gain_margin_db)} -> {_db(a.gain_margin_db)}",
-                f"{_db(b.phase_margin_deg)} -> {_db(a.phase_margin_deg)}",
-                f"{_db(b.delay_margin_samples)} -> {_db(a.delay_margin_samples)}",
-                f"{_db(b.peak_s_db)} -> {_db(a.peak_s_db)}",
-                f"{_db(b.peak_t_db)} -> {_db(a.peak_t_db)}",
-                f"{b.stable} -> {a.stable}",
+                f"{_db(bef.gain_margin_db)} -> {_db(aft.gain_margin_db)}",
+                f"{_db(bef.phase_margin_deg)} -> {_db(aft.phase_margin_deg)}",
+                f"{_db(bef.delay_margin_samples)} -> {_db(aft.delay_margin_samples)}",
+                f"{_db(bef.peak_s_db)} -> {_db(aft.peak_s_db)}",
+                f"{_db(bef.peak_t_db)} -> {_db(aft.peak_t_db)}",
+                f"{bef.stable} -> {aft.stable}",
             )
         con.print(m)
         for which in ("before", "after"):
@@ -361,11 +387,11 @@ def loopshape(
         )
     emit(
         data,
-        opts["json_out"],
+        json_out,
         human,
         ok=not unstable,
         failure=(
-            f"the nominal loop of {opts['plant']!r} with this Q is unstable (nothing written); "
+            f"the nominal loop of {a.plant!r} with this Q is unstable (nothing written); "
             "lower --gain, move the band or change --alpha / --delay"
         ),
     )

@@ -9,7 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, check_seed, emit, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, check_seed, emit, resolve_config
 
 # float64 records held per closed-loop case and sample while simulating (PES, command,
 # feedback and the disturbance inputs), with margin for the filter states
@@ -44,6 +44,14 @@ def _check_size(plant: Any, revs: int, sectors: int) -> None:
     )
 
 
+class SimulateArgs(CommandArgs):
+    """The options of ``servoshape simulate`` (flags and ``--config`` keys)."""
+
+    plant: str
+    revolutions: int
+    seed: int | None
+
+
 def simulate_cmd(
     ctx: typer.Context,
     plant: Annotated[
@@ -69,9 +77,9 @@ def simulate_cmd(
     from ..loops.track_following import evaluate_track_following
     from ..plants import resolve_plant
 
-    params = resolve_config(ctx, config, simulate_cmd)
-    params["seed"] = check_seed("--seed", params["seed"])
-    p = resolve_plant(str(params["plant"]))
+    a = resolve_config(ctx, config, SimulateArgs)
+    draw_seed = check_seed("--seed", a.seed)
+    p = resolve_plant(str(a.plant))
     if p.controller is None:
         msg = (
             f"plant {p.name!r} has no baseline controller to close the loop; "
@@ -79,9 +87,9 @@ def simulate_cmd(
         )
         raise ParameterError(msg)
     if "pzt_controller" in p.extras:  # dual-stage (atsumi2022): both paths closed
-        _simulate_dual(p, bool(params["json_out"]) if "json_out" in params else json_out)
+        _simulate_dual(p, json_out)
         return
-    revs = int(params["revolutions"])
+    revs = int(a.revolutions)
     sectors = int(p.extras.get("sectors", 220))
     least = min_revolutions(p)
     if revs < least:
@@ -93,14 +101,14 @@ def simulate_cmd(
         )
         raise ParameterError(msg)
     _check_size(p, revs, sectors)
-    res = evaluate_track_following(p, revolutions=revs, seed=params["seed"])
+    res = evaluate_track_following(p, revolutions=revs, seed=draw_seed)
     data: dict[str, Any] = {"plant": p.name, **res.summary()}
 
     def human() -> None:
         from rich.console import Console
         from rich.table import Table
 
-        t = Table(title=f"{p.name}: {revs} revolutions, seed {params['seed']} (%TP)")
+        t = Table(title=f"{p.name}: {revs} revolutions, seed {draw_seed} (%TP)")
         for col in ("variant", "loop gain", "NRPE 3σ", "RPE p-p", "PES 3σ", "stable"):
             t.add_column(col, justify="right")
         for row in data["cases"]:
@@ -125,7 +133,7 @@ def simulate_cmd(
     ]
     emit(
         data,
-        bool(params["json_out"]) if "json_out" in params else json_out,
+        json_out,
         human,
         ok=not bad,
         failure=f"plant {p.name!r}: the closed loop is unstable for {', '.join(bad)}",

@@ -10,7 +10,7 @@ from typing import Annotated, Any
 import typer
 
 from ..errors import ParameterError
-from ._common import ConfigOpt, JsonOpt, echo_err, emit, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, echo_err, emit, resolve_config
 
 __all__ = ["register"]
 
@@ -27,6 +27,20 @@ def _table(title: str, data: dict[str, Any]) -> None:
             v = ", ".join(str(x) for x in v) or "-"
         t.add_row(k, f"{v:.3f}" if isinstance(v, float) else str(v))
     Console().print(t)
+
+
+class SweepArgs(CommandArgs):
+    """The options of ``servoshape sweep`` (flags and ``--config`` keys)."""
+
+    spec: Path
+    scheduler: str | None
+    workers: int
+    resume: bool
+    force_new: bool
+    out: Path | None
+    progress: bool | None
+    scheduler_timeout: float
+    fsync: bool
 
 
 def sweep(
@@ -99,28 +113,28 @@ def sweep(
     """
     from ..sweep import SweepInterrupted, load_config, run_sweep
 
-    p = resolve_config(ctx, config, sweep)
-    if p["workers"] < 0:
-        msg = f"--workers must be >= 0 (0 = serial in this process); got {p['workers']}"
+    a = resolve_config(ctx, config, SweepArgs)
+    if a.workers < 0:
+        msg = f"--workers must be >= 0 (0 = serial in this process); got {a.workers}"
         raise ParameterError(msg)
-    if p["resume"] and p["force_new"]:
+    if a.resume and a.force_new:
         msg = "--resume and --force-new exclude each other: continue the store or replace it"
         raise ParameterError(msg)
-    cfg = load_config(p["spec"])
-    again = f"servoshape sweep {shlex.quote(str(p['spec']))}"
-    if p["out"] is not None:
-        again += f" --out {shlex.quote(str(p['out']))}"
+    cfg = load_config(a.spec)
+    again = f"servoshape sweep {shlex.quote(str(a.spec))}"
+    if a.out is not None:
+        again += f" --out {shlex.quote(str(a.out))}"
     try:
         res = run_sweep(
             cfg,
-            store=p["out"],
-            resume=p["resume"],
-            force_new=p["force_new"],
-            scheduler=p["scheduler"],
-            n_workers=p["workers"],
-            progress=p["progress"] is not False and not p["json_out"],
-            durable=p["fsync"],
-            timeout=p["scheduler_timeout"],
+            store=a.out,
+            resume=a.resume,
+            force_new=a.force_new,
+            scheduler=a.scheduler,
+            n_workers=a.workers,
+            progress=a.progress is not False and not json_out,
+            durable=a.fsync,
+            timeout=a.scheduler_timeout,
         )
     except SweepInterrupted as exc:
         name = signal.Signals(exc.signum).name
@@ -136,7 +150,7 @@ def sweep(
             )
         raise typer.Exit(exc.exit_code) from None
     data = res.to_dict()
-    emit(data, p["json_out"], lambda: _table(f"sweep {res.name}", data))
+    emit(data, json_out, lambda: _table(f"sweep {res.name}", data))
     if res.quarantined:
         echo_err(
             f"warning: {len(res.quarantined)} damaged parts moved to {res.store / 'quarantine'} "
@@ -153,6 +167,12 @@ def sweep(
     return 0
 
 
+class SweepStatusArgs(CommandArgs):
+    """The options of ``servoshape sweep-status`` (flags and ``--config`` keys)."""
+
+    store: Path
+
+
 def sweep_status(
     ctx: typer.Context,
     store: Annotated[Path, typer.Argument(help="Result store directory.")],
@@ -162,10 +182,19 @@ def sweep_status(
     """Show how many tasks of a sweep store are done, failed, missing or damaged."""
     from ..sweep import store_status
 
-    p = resolve_config(ctx, config, sweep_status)
-    data = store_status(p["store"])
-    emit(data, p["json_out"], lambda: _table(f"store {data['store']}", data))
+    a = resolve_config(ctx, config, SweepStatusArgs)
+    data = store_status(a.store)
+    emit(data, json_out, lambda: _table(f"store {data['store']}", data))
     return 0
+
+
+class SweepExportArgs(CommandArgs):
+    """The options of ``servoshape sweep-export`` (flags and ``--config`` keys)."""
+
+    store: Path
+    out: Path
+    variant: int | None
+    partial: bool
 
 
 def sweep_export(
@@ -196,10 +225,8 @@ def sweep_export(
     """
     from ..sweep.export import write_seek_table
 
-    p = resolve_config(ctx, config, sweep_export)
-    path, n_rows, st = write_seek_table(
-        p["store"], p["out"], variant=p["variant"], partial=p["partial"]
-    )
+    a = resolve_config(ctx, config, SweepExportArgs)
+    path, n_rows, st = write_seek_table(a.store, a.out, variant=a.variant, partial=a.partial)
     data = {
         "out": str(path),
         "rows": n_rows,
@@ -209,7 +236,7 @@ def sweep_export(
         "n_damaged": st["n_damaged"],
         "fingerprint": st["digest"],
     }
-    emit(data, p["json_out"], lambda: _table("seek table", data))
+    emit(data, json_out, lambda: _table("seek table", data))
     return 0
 
 
