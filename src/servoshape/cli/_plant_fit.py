@@ -23,7 +23,7 @@ import typer
 
 from ..errors import ConfigError, ParameterError, check_positive
 from ..frf import FRF, MAX_ORDER, fit_frf, read_frf
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, emit, resolve_config
 
 __all__ = ["fit"]
 
@@ -84,6 +84,23 @@ def _read_drives(paths: list[Path]) -> list[FRF]:
     return drives
 
 
+class PlantFitArgs(CommandArgs):
+    """The options of ``servoshape plant fit`` (flags and ``--config`` keys)."""
+
+    frf: list[Path]
+    dt: float | None
+    out: Path | None
+    order: str
+    delay: str
+    rigid_body: str
+    residue_s: str
+    max_order: int
+    name: str | None
+    units_in: str | None
+    units_out: str | None
+    accept_poor_fit: bool
+
+
 def fit(
     ctx: typer.Context,
     frf: Annotated[
@@ -138,34 +155,34 @@ def fit(
     config: ConfigOpt = None,
 ) -> None:
     """Fit a modal plant (rigid body, resonances, delay) to a measured FRF; write a plant file."""
-    params = resolve_config(ctx, config, fit)
-    if params["dt"] is None:
+    a = resolve_config(ctx, config, PlantFitArgs)
+    if a.dt is None:
         msg = "--dt: required (the drive's controller sample period in s), e.g. --dt 5e-5"
         raise ParameterError(msg)
-    period = check_positive("--dt", params["dt"], unit="s")
-    if params["out"] is None:
+    period = check_positive("--dt", a.dt, unit="s")
+    if a.out is None:
         msg = "--out: required (the plant file to write, .toml), e.g. --out drive.toml"
         raise ParameterError(msg)
-    target = Path(params["out"])
+    target = Path(a.out)
     if target.suffix.lower() != ".toml":
         msg = f"--out: the plant file must end in .toml, got {str(target)!r}"
         raise ParameterError(msg)
     units: dict[str, str] = {}
-    if params["units_in"]:
-        units["input"] = str(params["units_in"])
-    if params["units_out"]:
-        units["output"] = str(params["units_out"])
+    if a.units_in:
+        units["input"] = str(a.units_in)
+    if a.units_out:
+        units["output"] = str(a.units_out)
     result = fit_frf(
-        _read_drives([Path(p) for p in params["frf"]]),
+        _read_drives([Path(p) for p in a.frf]),
         dt=period,
-        order=_order(params["order"]),  # type: ignore[arg-type]
-        delay=_delay(params["delay"]),  # type: ignore[arg-type]
-        rigid_body=_rigid(params["rigid_body"]),  # type: ignore[arg-type]
-        residue_s=_rigid(params["residue_s"], "--residue-s"),  # type: ignore[arg-type]
-        max_order=int(params["max_order"]),
-        accept_poor_fit=bool(params["accept_poor_fit"]),
+        order=_order(a.order),  # type: ignore[arg-type]
+        delay=_delay(a.delay),  # type: ignore[arg-type]
+        rigid_body=_rigid(a.rigid_body),  # type: ignore[arg-type]
+        residue_s=_rigid(a.residue_s, "--residue-s"),  # type: ignore[arg-type]
+        max_order=int(a.max_order),
+        accept_poor_fit=bool(a.accept_poor_fit),
     )
-    text = result.to_toml(name=params["name"], units=units or None)
+    text = result.to_toml(name=a.name, units=units or None)
     # the file is loaded (as the target, so errors name it) before it replaces anything
     from ..plants.files import write_modal_plant_file
 

@@ -19,7 +19,7 @@ import typer
 from ..errors import ParameterError, ServoshapeError, check_positive
 from ..lti import ContinuousModel
 from ..plants import Plant, get_plant, list_plants
-from ._common import ConfigOpt, JsonOpt, emit, resolve_config
+from ._common import CommandArgs, ConfigOpt, JsonOpt, emit, resolve_config
 
 __all__ = ["register"]
 
@@ -104,9 +104,13 @@ def _bode_png(p: Plant, out: Path, highlight: int) -> Path:
     return target
 
 
+class PlantsArgs(CommandArgs):
+    """The options of ``servoshape plants`` (none: a ``--config`` file may hold no key)."""
+
+
 def _plants(ctx: typer.Context, json_out: JsonOpt = False, config: ConfigOpt = None) -> None:
     """List the built-in benchmark plants."""
-    resolve_config(ctx, config, _plants)
+    resolve_config(ctx, config, PlantsArgs)
     data = [_summary(get_plant(n)) for n in list_plants()]
 
     def human() -> None:
@@ -131,6 +135,14 @@ def _plants(ctx: typer.Context, json_out: JsonOpt = False, config: ConfigOpt = N
     emit(data, json_out, human)
 
 
+class PlantShowArgs(CommandArgs):
+    """The options of ``servoshape plant show`` (flags and ``--config`` keys)."""
+
+    name: str
+    variant: int
+    out: Path
+
+
 def _show(
     ctx: typer.Context,
     name: NameArg,
@@ -142,11 +154,11 @@ def _show(
     config: ConfigOpt = None,
 ) -> None:
     """Show a plant's mode table and write a Bode plot of all variants to DIR/NAME_bode.png."""
-    params = resolve_config(ctx, config, _show)
-    p = _resolve_plant(params["name"])
-    index = int(params["variant"])
+    a = resolve_config(ctx, config, PlantShowArgs)
+    p = _resolve_plant(a.name)
+    index = int(a.variant)
     model = p.variant(index)
-    png = _bode_png(p, Path(params["out"]), index)
+    png = _bode_png(p, Path(a.out), index)
     modes = [
         {"freq": m.freq, "zeta": m.zeta, "residue": m.residue, "residue_s": m.residue_s}
         for m in model.modes
@@ -229,6 +241,14 @@ def _discrete(p: Plant, index: int, period: float, *, given: bool) -> Any:
     return G
 
 
+class PlantExportArgs(CommandArgs):
+    """The options of ``servoshape plant export`` (flags and ``--config`` keys)."""
+
+    name: str
+    variant: int
+    dt: float | None
+
+
 def _export(
     ctx: typer.Context,
     name: NameArg,
@@ -241,12 +261,12 @@ def _export(
     config: ConfigOpt = None,
 ) -> None:
     """Print the exact ZOH discrete model (input delay included) from plant input to position."""
-    params = resolve_config(ctx, config, _export)
-    p = _resolve_plant(params["name"])
-    index = int(params["variant"])
+    a = resolve_config(ctx, config, PlantExportArgs)
+    p = _resolve_plant(a.name)
+    index = int(a.variant)
     p.variant(index)  # clear error for a bad index before anything else
-    period = p.input_dt if params["dt"] is None else check_positive("--dt", params["dt"], unit="s")
-    G = _discrete(p, index, period, given=params["dt"] is not None)
+    period = p.input_dt if a.dt is None else check_positive("--dt", a.dt, unit="s")
+    G = _discrete(p, index, period, given=a.dt is not None)
     data = {"A": G.A, "B": G.B, "C": G.C, "D": G.D, "dt": G.dt}
 
     def human() -> None:
