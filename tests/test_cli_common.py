@@ -9,8 +9,15 @@ import pytest
 import typer
 
 import servoshape.cli as cli
-from servoshape.cli._common import ConfigOpt, JsonOpt, emit, resolve_config
+from servoshape.cli._common import CommandArgs, ConfigOpt, JsonOpt, emit, resolve_config
 from servoshape.errors import ParameterError
+
+
+class DemoArgs(CommandArgs):
+    """The options of the demo command."""
+
+    distance: float
+    name: str
 
 
 @pytest.fixture
@@ -25,11 +32,11 @@ def demo_app(monkeypatch):
         config: ConfigOpt = None,
         json_out: JsonOpt = False,
     ) -> None:
-        p = resolve_config(ctx, config, demo)
-        if p["distance"] < 0:
-            msg = f"distance must be >= 0; got {p['distance']}"
+        a = resolve_config(ctx, config, DemoArgs)
+        if a.distance < 0:
+            msg = f"distance must be >= 0; got {a.distance}"
             raise ParameterError(msg)
-        emit({"distance": p["distance"], "name": p["name"]}, json_out)
+        emit({"distance": a.distance, "name": a.name}, json_out)
 
     @app.command("other")
     def other() -> None:
@@ -197,3 +204,107 @@ def test_ascii_streams_get_ascii_spellings():
     finally:
         sys.stdout = saved
     assert buf.getvalue() == b"band +-0.1 um, 3sigma -> ok\n"
+
+
+# ---- every command's argument model is its parameters (flags and --config keys)
+
+from servoshape.cli import (  # noqa: E402
+    _compare,
+    _identify,
+    _loopshape,
+    _plant_fit,
+    _plants,
+    _population,
+    _profile,
+    _report,
+    _reproduce,
+    _seek,
+    _seek_table,
+    _simulate,
+    _sweep,
+)
+from servoshape.cli._common import GENERIC_PARAMS  # noqa: E402
+
+ARGS: dict[tuple[str, ...], type[CommandArgs]] = {
+    ("compare",): _compare.CompareArgs,
+    ("identify",): _identify.IdentifyArgs,
+    ("loopshape",): _loopshape.LoopshapeArgs,
+    ("plant", "export"): _plants.PlantExportArgs,
+    ("plant", "fit"): _plant_fit.PlantFitArgs,
+    ("plant", "show"): _plants.PlantShowArgs,
+    ("plants",): _plants.PlantsArgs,
+    ("population",): _population.PopulationArgs,
+    ("profile",): _profile.ProfileArgs,
+    ("report",): _report.ReportArgs,
+    ("reproduce",): _reproduce.ReproduceArgs,
+    ("seek",): _seek.SeekArgs,
+    ("seek-table",): _seek_table.SeekTableArgs,
+    ("shaper",): _profile.ShaperArgs,
+    ("simulate",): _simulate.SimulateArgs,
+    ("sweep",): _sweep.SweepArgs,
+    ("sweep-export",): _sweep.SweepExportArgs,
+    ("sweep-status",): _sweep.SweepStatusArgs,
+}
+
+
+def _callbacks(app, prefix=()):
+    """(command path, the function typer registered) of every command of ``app``."""
+    for info in app.registered_commands:
+        yield (*prefix, info.name or info.callback.__name__), info.callback
+    for group in app.registered_groups:
+        yield from _callbacks(group.typer_instance, (*prefix, group.name))
+
+
+def _parameters(func):
+    """The command's parameters (but the generic ones) -> type, ``Annotated`` stripped."""
+    import typing
+
+    hints = typing.get_type_hints(func, include_extras=True)
+    hints.pop("return", None)
+    return {
+        name: typing.get_args(tp)[0] if typing.get_origin(tp) is Annotated else tp
+        for name, tp in hints.items()
+        if name not in GENERIC_PARAMS
+    }
+
+
+def test_every_command_has_an_args_model():
+    assert sorted(path for path, _ in _callbacks(cli.app)) == sorted(ARGS)
+
+
+@pytest.mark.parametrize("path", sorted(ARGS), ids=" ".join)
+def test_args_model_fields_are_the_command_parameters(path):
+    func = dict(_callbacks(cli.app))[path]
+    params = _parameters(func)
+    fields = ARGS[path].model_fields
+    assert list(fields) == list(params), path  # the same names, in the same order
+    for name, tp in params.items():
+        assert fields[name].annotation == tp, (path, name)
+    cfg = ARGS[path].model_config
+    assert cfg.get("frozen") is True
+    assert cfg.get("extra") == "forbid"
+
+
+def _required_args(cmd, params) -> list[str]:
+    """Placeholder values for the required parameters of a click command."""
+    args: list[str] = []
+    for param in cmd.params:
+        if param.required:
+            value = "1" if params[param.name] in (float, int) else "x"
+            args += [value] if param.param_type_name == "argument" else [param.opts[0], value]
+    return args
+
+
+@pytest.mark.parametrize("path", sorted(ARGS), ids=" ".join)
+def test_each_command_resolves_its_config_with_its_model(path, tmp_path, capsys):
+    cmd = typer.main.get_command(cli.app)
+    for name in path:
+        cmd = cmd.commands[name]
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("not_an_option = 1\n")
+    required = _required_args(cmd, _parameters(dict(_callbacks(cli.app))[path]))
+    rc, out, err = _run([*path, *required, "--config", str(cfg)], capsys)
+    assert rc == 2, err
+    assert out == ""
+    assert "key 'not_an_option': Extra inputs are not permitted" in err
+    assert err.endswith(f"valid keys: {sorted(ARGS[path].model_fields)}\n")

@@ -389,12 +389,6 @@ def ensure_encodable_streams() -> None:
                     pass
 
 
-def _strip(tp: Any) -> Any:
-    if typing.get_origin(tp) is Annotated:
-        return typing.get_args(tp)[0]
-    return tp
-
-
 class CommandArgs(pydantic.BaseModel):
     """Base of every command's argument model (frozen; unknown fields are errors)."""
 
@@ -408,14 +402,14 @@ GENERIC_PARAMS = ("config", "json_out", "ctx")
 
 
 @functools.cache
-def _file_model(args: type[pydantic.BaseModel]) -> type[pydantic.BaseModel]:
-    """The model a ``--config`` file is validated with: every field of ``args``, optional."""
+def _file_model(model: type[pydantic.BaseModel]) -> type[pydantic.BaseModel]:
+    """The model a ``--config`` file is validated with: every field of ``model``, optional."""
     fields: dict[str, Any] = {}
-    for name, info in args.model_fields.items():
+    for name, info in model.model_fields.items():
         ann: Any = info.annotation
         fields[name] = (ann | None, None)
     return pydantic.create_model(
-        f"{args.__name__}File", __config__=pydantic.ConfigDict(extra="forbid"), **fields
+        f"{model.__name__}File", __config__=pydantic.ConfigDict(extra="forbid"), **fields
     )
 
 
@@ -455,38 +449,18 @@ def _from_file(ctx: typer.Context, key: str) -> bool:
     return source is None or getattr(source, "name", "") in ("DEFAULT", "DEFAULT_MAP")
 
 
-@typing.overload
 def resolve_config(
     ctx: typer.Context,
     config: Path | None,
-    func: type[ArgsT],
+    model: type[ArgsT],
     *,
     skip: tuple[str, ...] = GENERIC_PARAMS,
-) -> ArgsT: ...
-
-
-@typing.overload
-def resolve_config(
-    ctx: typer.Context,
-    config: Path | None,
-    func: Callable[..., None] | Callable[..., int],
-    *,
-    skip: tuple[str, ...] = GENERIC_PARAMS,
-) -> dict[str, Any]: ...
-
-
-def resolve_config(
-    ctx: typer.Context,
-    config: Path | None,
-    func: Any,
-    *,
-    skip: tuple[str, ...] = GENERIC_PARAMS,
-) -> Any:
-    """Merge a TOML config file into the command's parameters: the command's argument model.
+) -> ArgsT:
+    """The command's arguments: its flags, with a TOML config file merged under them.
 
     Keys are option names (``a-max`` or ``a_max``), optionally in a table
     named after the command (``[profile]``).  The file is validated against
-    the fields of ``func`` (unknown keys and wrong types are errors naming
+    the fields of ``model`` (unknown keys and wrong types are errors naming
     the key, the file and the valid keys).  Options given on the command
     line win over the file.
 
@@ -496,67 +470,34 @@ def resolve_config(
         The command's context (its parameters and where each came from).
     config : Path or None
         The ``--config`` file.
-    func : type of pydantic.BaseModel
+    model : type of pydantic.BaseModel
         The command's argument model (``SeekArgs``): one field per parameter
-        of the command but ``ctx``, ``config`` and ``json_out``.
+        of the command but ``skip``.
     skip : tuple of str, optional
-        The command's parameters that are not fields of the model.
+        The command's parameters that are not fields of ``model``.
 
     Returns
     -------
     pydantic.BaseModel
-        An instance of ``func``: the flags, the file's values where no flag was given.
+        An instance of ``model``: the flags, the file's values where no flag was given.
+
+    Raises
+    ------
+    ConfigError
+        A missing file, invalid TOML, an unknown key or a value of the wrong type.
     """
-    if not (isinstance(func, type) and issubclass(func, pydantic.BaseModel)):
-        return _resolve_dict(ctx, config, func, skip=skip)
     params = {k: v for k, v in ctx.params.items() if k not in skip}
     if config is not None:
         path = Path(config)
         data = _read_config(ctx, path)
         try:
-            validated = _file_model(func)(**data)
+            validated = _file_model(model)(**data)
         except pydantic.ValidationError as exc:
-            raise _config_error(path, exc, sorted(func.model_fields)) from exc
+            raise _config_error(path, exc, sorted(model.model_fields)) from exc
         for key in data:
             if _from_file(ctx, key):
                 params[key] = getattr(validated, key)
-    return func.model_validate(params)
-
-
-def _resolve_dict(
-    ctx: typer.Context,
-    config: Path | None,
-    func: Callable[..., Any],
-    *,
-    skip: tuple[str, ...] = GENERIC_PARAMS,
-) -> dict[str, Any]:
-    """The parameters as a dict, the file validated against ``func``'s annotations (old form)."""
-    params = dict(ctx.params)
-    if config is None:
-        return params
-    path = Path(config)
-    data = _read_config(ctx, path)
-    name = ctx.info_name or ""
-    hints = typing.get_type_hints(func, include_extras=True)
-    fields: dict[str, Any] = {}
-    for pname, tp in hints.items():
-        if pname in skip or pname == "return" or pname not in params:
-            continue
-        base = _strip(tp)
-        if base is typer.Context:
-            continue
-        fields[pname] = (base | None, None)
-    model = pydantic.create_model(
-        f"{name or 'command'}_config", __config__=pydantic.ConfigDict(extra="forbid"), **fields
-    )
-    try:
-        validated = model(**data)
-    except pydantic.ValidationError as exc:
-        raise _config_error(path, exc, sorted(fields)) from exc
-    for key in data:
-        if _from_file(ctx, key):
-            params[key] = getattr(validated, key)
-    return params
+    return model.model_validate(params)
 
 
 def check_tighten(tighten: Any) -> None:
