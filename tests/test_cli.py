@@ -54,6 +54,23 @@ def test_help_for_every_command(capsys):
     assert "Usage" in out
 
 
+def test_help_keeps_every_bracketed_word(capsys, monkeypatch):
+    """Help texts name plant-file tables ("[seek]", "[uncertainty]"): rendered, not eaten
+    as markup."""
+    import re
+
+    monkeypatch.setenv("COLUMNS", "400")  # one line per option: no wrapping inside a name
+    for path, cmd in _all():
+        texts = [getattr(p, "help", None) or "" for p in cmd.params] + [cmd.help or ""]
+        words = {w for t in texts for w in re.findall(r"\[[a-z_.]+\]", t)}
+        if not words:
+            continue
+        assert main([*path, "--help"]) == 0, path
+        out = capsys.readouterr().out
+        missing = sorted(w for w in words if w not in out)
+        assert not missing, (path, missing)
+
+
 def test_seek_cli_uses_the_plants_recommended_horizons(capsys):
     import json
 

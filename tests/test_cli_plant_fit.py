@@ -398,3 +398,21 @@ def test_several_files_are_several_drives_of_one_line(
     )
     err = _run_err(capsys, ["plant", "fit", files[0], files[0], "--dt", str(DT), "--out", str(out)])
     assert "drive 'nominal' is also in" in err
+
+
+def test_the_plant_file_keeps_the_drives_labels(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The first drive is the nominal variant under its own name, in the fit and the file."""
+    from servoshape.plants.files import load_plant_file
+
+    both = _write_csv(tmp_path / "both.csv", variants=True).read_text().splitlines()
+    for label, stem in (("nominal", "drive_a"), ("hot", "drive_b")):
+        rows = [",".join(r.split(",")[:3]) for r in both[2:] if r.endswith("," + label)]
+        (tmp_path / f"{stem}.csv").write_text("freq_hz,mag_db,phase_deg\n" + "\n".join(rows))
+    out = tmp_path / "line.toml"
+    files = [str(tmp_path / "drive_a.csv"), str(tmp_path / "drive_b.csv")]
+    data = _run_json(capsys, ["plant", "fit", *files, "--dt", str(DT), "--out", str(out), "--json"])
+    labels = tuple(v["label"] for v in data["variants"])
+    assert labels == ("drive_a", "drive_b")
+    assert load_plant_file(out).variant_labels == labels

@@ -1326,6 +1326,7 @@ class FRFFit:
             ),
             uncertainty=uset,
             comments=tuple(comments),
+            nominal_label=nom.label,
         )
 
     def write_plant_file(

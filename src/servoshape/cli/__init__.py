@@ -83,6 +83,8 @@ app = typer.Typer(
     no_args_is_help=True,
     pretty_exceptions_enable=False,
     add_completion=False,
+    # help texts are plain: "[seek]", "[uncertainty]" name plant-file tables, not markup
+    rich_markup_mode=None,
 )
 
 for _mod in (

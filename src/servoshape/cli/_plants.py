@@ -284,7 +284,9 @@ def _export(
 def register(app: typer.Typer) -> None:
     """Add ``plants`` and the ``plant`` group (``show``, ``export``) to ``app``."""
     app.command("plants")(_plants)
-    plant = typer.Typer(help="Inspect and export one plant.", no_args_is_help=True)
+    plant = typer.Typer(
+        help="Inspect and export one plant.", no_args_is_help=True, rich_markup_mode=None
+    )
     plant.command("show")(_show)
     plant.command("export")(_export)
     from ._plant_fit import fit

@@ -286,6 +286,7 @@ def seek_table_command(
     limits: dict[str, Any] = {}
     others: list[Any] = []
     unit_name = a.units
+    input_unit: str | None = None
     if a.plant is not None:
         # the plant's seek horizons are not used: the table's horizon policy sets M
         ps = plant_seek_setup(
@@ -304,6 +305,7 @@ def seek_table_command(
         name = ps.plant
         if unit_name is None:
             unit_name = ps.units.get("output") or None
+        input_unit = ps.units.get("input") or None
     else:
         assert a.model is not None  # exactly one of --plant / --model (checked above)
         loop = _loop_from_model(a.model)
@@ -496,6 +498,7 @@ def seek_table_command(
             check,
             prefix=prefix,
             units=unit_name or "output units",
+            u_units=input_unit or "plant-input units",
             metadata=meta,
             minimal=minimal.astype(int),
         )

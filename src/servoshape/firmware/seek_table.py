@@ -593,11 +593,10 @@ def export_seek_table(
         f"{settle_json(check.settle_float[0, i])}/{settle_json(check.settle_int16[0, i])}"
         for i in range(min(L, 50))
     )
-    sc = (
-        "one Q shift per row: NAME_q[i][j] = round(NAME[i][j] * 2^NAME_q_shift[i])"
-        if check.scaling == "row"
-        else "one Q shift per array: NAME_q = round(NAME * 2^NAME_Q_SHIFT)"
-    )
+    # the int16 arrays always carry one shift per row (NAME_q_shift[L]); "array" scaling
+    # gives every row the same shift
+    sc = "one Q shift per row" if check.scaling == "row" else "one Q shift, the same in every row"
+    sc += ": NAME_q[i][j] = NAME[i][j] * 2^NAME_q_shift[i] within 1 LSB"
     doc = [
         f"Seek table: {L} lengths x {M} reference samples, dt = {check.dt:.9g} s "
         f"({1.0 / check.dt:.6g} Hz).",

@@ -273,6 +273,7 @@ class _UncertaintySpec(_Spec):
 
 class _CommonSpec(_Spec):
     name: str | None = None
+    nominal_label: Annotated[str, Field(min_length=1)] = "nominal"
     description: str = ""
     source: str = ""
     dt: _Pos
@@ -444,7 +445,7 @@ def _modal_plant(label: str, name: str, spec: _ModalSpec, path: Path) -> Plant:
     _check_delay(label, "delay", spec.delay, dt)
     base = _modes(label, "modes", spec.modes)
     models = [modal_sum(spec.gain, base, delay=spec.delay)]
-    labels = ["nominal"]
+    labels = [spec.nominal_label]
     for j, v in enumerate(spec.variants):
         where = f"variants[{j}]"
         modes = base if v.modes is None else _modes(label, f"{where}.modes", v.modes)
@@ -638,7 +639,7 @@ def _state_space_plant(label: str, name: str, spec: _StateSpaceSpec, path: Path)
         dt=dt,
         input_dt=input_dt,
         variants=(model,),
-        variant_labels=("nominal",),
+        variant_labels=(spec.nominal_label,),
         loop_gains=tuple(spec.loop_gains),
         units=dict(spec.units),
         limits=dict(spec.limits),
@@ -966,6 +967,7 @@ def modal_plant_toml(
     variants: tuple[tuple[str, float, float, tuple[Mode, ...]], ...] = (),
     uncertainty: UncertaintySet | None = None,
     comments: tuple[str, ...] = (),
+    nominal_label: str = "nominal",
 ) -> str:
     """A modal plant file (the format of this module) as TOML text.
 
@@ -989,6 +991,8 @@ def modal_plant_toml(
         Written as the ``[uncertainty]`` section.
     comments : tuple of str
         ``#`` lines at the top.
+    nominal_label : str
+        Label of variant 0 (``plant fit``: the first drive's).
 
     Examples
     --------
@@ -998,6 +1002,8 @@ def modal_plant_toml(
     """
     lines = [f"# {c}" for c in comments]
     lines += [f"name = {_toml_str(name)}"]
+    if nominal_label != "nominal":
+        lines.append(f"nominal_label = {_toml_str(nominal_label)}")
     if description:
         lines.append(f"description = {_toml_str(description)}")
     if source:
