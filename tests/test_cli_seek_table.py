@@ -376,6 +376,9 @@ def test_uncertainty_table_is_verified_on_fresh_drawn_drives(
     assert dd["rows_verified"] == [0, 1]
     assert (dd["by_k_star_plus_1"] >= dd["required_yield"]) == (rc == 0)
     assert data["scenario_design"]["claim"].startswith(dd["claim"])
+    # no header: the exported rows are the scenario design, and both blocks say so
+    assert dd["table"] == "the exported rows (the scenario design)"
+    assert data["scenario_design"]["table"] == "the exported rows"
     assert dest.exists() == (rc == 0)
     if rc == 0:
         assert data["robust"]["models"] == 3 + data["scenario_design"]["scenarios"]
@@ -432,3 +435,18 @@ def test_a_nominal_table_says_where_it_does_not_hold(
     assert captured.err.startswith("warning: ")
     robust = _json([*args, "--robust"], capsys)
     assert robust["warnings"] == []
+
+
+@pytest.mark.parametrize("suffix", [".npz", ".json", ".csv"])
+def test_a_float_file_reports_the_check_of_its_float_rows(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], suffix: str
+) -> None:
+    """A float table file is verified as float rows: no int16 verdict (that is the header's)."""
+    out = _json([*PLANT, "--out", str(tmp_path / f"t{suffix}")], capsys)
+    ver = out["verification"]
+    assert isinstance(ver, dict)
+    assert ver["scope"].startswith("float rows on ")
+    assert "settle_int16" not in str(ver)
+    assert "scaling" not in ver
+    assert ver["ok"] is (not ver["late_rows"])
+    assert out["settle_int16"] is None

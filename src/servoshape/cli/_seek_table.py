@@ -466,11 +466,34 @@ def seek_table_command(
             ),
         }
     if drawn is not None:
+        # two tables when a header's int16 guard redesigned the rows: say which is which
+        redesigned = drawn is not lt.verified
         data["drawn_drives"] = drawn.to_dict()
         data["drawn_drives"]["required_yield"] = a.required_yield
+        data["drawn_drives"]["table"] = (
+            "the exported rows (the int16-guarded redesign of the scenario design)"
+            if redesigned
+            else "the exported rows (the scenario design)"
+        )
         data["scenario_design"] = lt.to_dict()
+        data["scenario_design"]["table"] = (
+            "the float scenario design, before the int16-guarded redesign that was exported "
+            "(its yield is in drawn_drives)"
+            if redesigned
+            else "the exported rows"
+        )
     if check is not None:
-        data["verification"] = check.to_dict()
+        if header:
+            data["verification"] = check.to_dict()
+        else:  # the file holds float rows: its check is theirs (no int16 verdict)
+            data["verification"] = {
+                "scope": f"float rows on {check.settle_float.shape[0]} loop(s)",
+                "ok": not late.size,
+                "late_rows": late.tolist(),
+                "rows": [
+                    {k: r[k] for k in ("length", "k_star", "settle_float")} for r in check.rows()
+                ],
+            }
         data["settle_float"] = settle_json(check.settle_float[0])
         data["settle_int16"] = settle_json(check.settle_int16[0]) if header else None
         data["prefix"] = prefix
