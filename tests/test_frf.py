@@ -103,7 +103,7 @@ def test_plant_file_round_trip_with_variants_and_units(tmp_path: Path) -> None:
     assert p.n_variants == 2
     assert p.dt == DT
     assert p.units == {"input": "A", "output": "um"}
-    assert p.variant_labels == ("nominal", "seed 42")
+    assert p.variant_labels == ("seed 41", "seed 42")  # the drives keep their labels
     for i, frf in enumerate((a, b)):
         got = p.variant(i).freqresp(frf.freq)[:, 0, 0]
         assert_allclose(got, fit.variants[i].response(frf.freq), rtol=1e-9)
