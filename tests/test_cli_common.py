@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from typing import Annotated
 
+import pydantic
 import pytest
 import typer
 
@@ -308,3 +309,36 @@ def test_each_command_resolves_its_config_with_its_model(path, tmp_path, capsys)
     assert out == ""
     assert "key 'not_an_option': Extra inputs are not permitted" in err
     assert err.endswith(f"valid keys: {sorted(ARGS[path].model_fields)}\n")
+
+
+def test_a_flag_the_model_does_not_take_is_a_one_line_error(monkeypatch, capsys):
+    """A typer parameter wider than its model field (a drift the signature test guards
+    against) still ends in one line naming the option, exit 2, not a traceback."""
+
+    class NarrowArgs(CommandArgs):
+        """``count`` must be a positive int here, typer lets any int through."""
+
+        count: Annotated[int, pydantic.Field(gt=0)]
+
+    app = typer.Typer()
+
+    @app.command("narrow")
+    def narrow(
+        ctx: typer.Context,
+        count: Annotated[int, typer.Option()] = 1,
+        config: ConfigOpt = None,
+        json_out: JsonOpt = False,
+    ) -> None:
+        a = resolve_config(ctx, config, NarrowArgs)
+        emit({"count": a.count}, json_out)
+
+    @app.command("noop")  # two commands: a group, "narrow" is a subcommand
+    def noop() -> None:
+        """Nothing."""
+
+    monkeypatch.setattr(cli, "app", app)
+    rc, _, err = _run(["narrow", "--count", "-3"], capsys)
+    assert rc == 2
+    assert err.count("\n") == 1
+    assert "--count: Input should be greater than 0 (got -3)" in err
+    assert "Traceback" not in err

@@ -497,7 +497,16 @@ def resolve_config(
         for key in data:
             if _from_file(ctx, key):
                 params[key] = getattr(validated, key)
-    return model.model_validate(params)
+    try:
+        return model.model_validate(params)
+    except pydantic.ValidationError as exc:  # a flag's value the model does not take
+        err = exc.errors()[0]
+        key = str(err["loc"][0]) if err["loc"] else "?"
+        msg = (
+            f"--{key.replace('_', '-')}: {err['msg']} (got {err.get('input')!r}); "
+            "see the command's --help for the values it takes"
+        )
+        raise ParameterError(msg) from exc
 
 
 def check_tighten(tighten: Any) -> None:
