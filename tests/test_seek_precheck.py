@@ -12,9 +12,11 @@ from servoshape.lti import DiscreteModel
 from servoshape.seek import ClosedLoop, plant_seek_setup, seek_table
 from servoshape.seek.precheck import (
     check_reach,
+    check_seek_budget,
     check_settle_band,
     horizon_cap,
     reach_bound,
+    settle_lower_bound,
 )
 from servoshape.seek.sparse import sparse_lengths, sparse_seek
 
@@ -111,3 +113,48 @@ def test_plant_seek_checks_over_the_sparse_fallbacks_horizons() -> None:
     setup._precheck(3.0, 0.1, kw, setup._may_go_sparse({"u_max": u}))  # passes
     with pytest.raises(ParameterError, match="in the 4000 samples"):
         setup._precheck(3.0, 0.1, kw, False)
+
+
+@pytest.mark.parametrize(
+    ("target", "band", "u_max"), [(8.1, 0.1, 1.0), (1e6, 0.1, 1.0), (0.05, 0.1, 1.0), (50, 1, 3.0)]
+)
+def test_settle_lower_bound_is_the_first_sample_the_reach_bound_allows(
+    target: float, band: float, u_max: float
+) -> None:
+    """A brute-force scan of R(k) gives the same first k (a double integrator, R(k) = u k^2/2)."""
+    G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    k = settle_lower_bound(G, target, band, u_max)
+    need = abs(target) - band
+    brute = next(n for n in range(0, 10**4) if need <= 0 or 0.5 * u_max * n * n >= need)
+    assert k == brute
+
+
+def test_a_seek_past_the_budget_is_refused_in_a_second_naming_the_budget() -> None:
+    """boettcher2012: 1e5 tracks (k* = 1126, ~10 s) pass, 1e6 (k* >= 2189, > 25 min) are
+    refused before any solve by the seek table, the sparse seek and the CLI; the
+    budget is raised per block (or by SERVOSHAPE_SEEK)."""
+    from servoshape.budget import budget
+    from servoshape.cli import main
+    from servoshape.errors import BudgetError
+
+    loop = plant_seek_setup("boettcher2012").loops[0]
+    check_seek_budget(loop, [1.0, 1e5], 0.1, 3000.0)  # no error
+    match = r"length 1e\+06 needs k\* >= 2189 samples .* seek budget of 1500 samples"
+    with pytest.raises(BudgetError, match=match):
+        check_seek_budget(loop, [1e5, 1e6], 0.1, 3000.0)
+    with pytest.raises(BudgetError, match="seek table: length 2e\\+06 needs"):
+        sparse_lengths(loop, [1e6, 2e6], 0.1, u_max=3000.0)
+    with pytest.raises(BudgetError, match="seek: length 1e\\+06"):
+        sparse_seek(loop, 1e6, 0.1, u_max=3000.0)
+    with budget(seek=5000):
+        check_seek_budget(loop, [1e6], 0.1, 3000.0)  # raised: passes
+    assert main(["seek-table", "--plant", "boettcher2012", "--lengths", "1e6,2e6"]) == 2
+
+
+def test_the_seek_budget_comes_from_the_environment(monkeypatch: pytest.MonkeyPatch) -> None:
+    from servoshape.budget import current
+
+    monkeypatch.setenv("SERVOSHAPE_SEEK", "4k")
+    assert current().seek == 4000
+    monkeypatch.delenv("SERVOSHAPE_SEEK")
+    assert current().seek == 1500

@@ -16,7 +16,14 @@ variable                  meaning                            default
 ``SERVOSHAPE_MEMORY``     bytes one object may take          4 GiB
 ``SERVOSHAPE_SAMPLES``    samples of one time series         2**27
 ``SERVOSHAPE_TASKS``      tasks of one sweep                 200 000
+``SERVOSHAPE_SEEK``       samples a seek may need to settle  1500
 ========================  =================================  ==========
+
+The seek budget bounds the work of a search over horizons: a length whose
+settle time must exceed it (by the reach bound of ``u_max``,
+:func:`servoshape.seek.precheck.check_seek_budget`) is refused before any
+solve.  1500 covers boettcher2012's 1e5-track seek (``k* = 1126``, about
+10 s); its 1e6-track seek (``k* >= 2189``) ran for more than 25 minutes.
 
 Values accept suffixes ``k M G`` (powers of 1000) and ``KiB MiB GiB``.
 
@@ -70,14 +77,17 @@ class Budgets:
         Samples one time series (profile, simulation, reference) may hold.
     tasks : int
         Tasks one sweep may hold.
+    seek : int
+        Samples a seek with automatic horizons may need to settle.
     """
 
     memory: int = 4 * _GIB
     samples: int = 2**27
     tasks: int = 200_000
+    seek: int = 1500
 
     def to_dict(self) -> dict[str, int]:
-        """JSON-ready record ``{"memory", "samples", "tasks"}`` (``budget`` sits below ``_io``)."""
+        """JSON-ready record, one key per budget (``budget`` sits below ``_io``)."""
         return asdict(self)
 
 
@@ -120,6 +130,7 @@ def current() -> Budgets:
         "memory": "SERVOSHAPE_MEMORY",
         "samples": "SERVOSHAPE_SAMPLES",
         "tasks": "SERVOSHAPE_TASKS",
+        "seek": "SERVOSHAPE_SEEK",
     }
     values = {k: _parse(v, os.environ[v]) for k, v in env.items() if os.environ.get(v)}
     return replace(base, **values) if values else base
@@ -127,7 +138,11 @@ def current() -> Budgets:
 
 @contextmanager
 def budget(
-    *, memory: int | None = None, samples: int | None = None, tasks: int | None = None
+    *,
+    memory: int | None = None,
+    samples: int | None = None,
+    tasks: int | None = None,
+    seek: int | None = None,
 ) -> Iterator[Budgets]:
     """Run a block under other budgets (``None`` keeps the one in force).
 
@@ -143,6 +158,7 @@ def budget(
         memory=cur.memory if memory is None else int(memory),
         samples=cur.samples if samples is None else int(samples),
         tasks=cur.tasks if tasks is None else int(tasks),
+        seek=cur.seek if seek is None else int(seek),
     )
     _OVERRIDE.append(new)
     try:

@@ -21,7 +21,14 @@ The Markov parameters are summed by chunks (``h(j + qL) = (C A^(qL)) (A^j B)``),
 
 from __future__ import annotations
 
-__all__ = ["check_reach", "check_settle_band", "horizon_cap", "reach_bound"]
+__all__ = [
+    "check_reach",
+    "check_seek_budget",
+    "check_settle_band",
+    "horizon_cap",
+    "reach_bound",
+    "settle_lower_bound",
+]
 
 import math
 from typing import Any
@@ -211,3 +218,80 @@ def check_reach(
         f"{parameter} >= {fix * (1.0 + 2 * _SAFETY):.3g} or shorter lengths"
     )
     raise ParameterError(msg)
+
+
+def settle_lower_bound(G: DiscreteModel, target: float, settle_band: float, u_max: Any) -> int:
+    """Fewest samples any input within ``u_max`` needs to bring ``G``'s output into the band.
+
+    The smallest ``k`` with ``R(k) >= |target| - settle_band`` (the reach bound
+    of the module docstring): a lower bound on every seek's ``k*``.  ``0`` when
+    the band already holds the target; :data:`math.inf` is never returned (the
+    search stops at ``2**40`` samples).
+
+    Examples
+    --------
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> settle_lower_bound(G, 8.1, 0.1, 1.0)  # a double integrator: R(4) = 8
+    4
+    """
+    need = abs(float(target)) - float(settle_band)
+    if need <= 0:
+        return 0
+    lo, hi = 0, 1
+    while reach_bound(G, hi, u_max) < need and hi < 2**40:
+        lo, hi = hi, 2 * hi
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if reach_bound(G, mid, u_max) < need:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def check_seek_budget(
+    loop: ClosedLoop, lengths: Any, settle_band: float, u_max: Any, *, what: str = "seek"
+) -> None:
+    """Refuse lengths whose settle time must exceed the seek budget, before any solve.
+
+    A search with automatic horizons grows its LP with the settle time; past
+    the budget (:class:`~servoshape.budget.Budgets` ``seek``, environment
+    ``SERVOSHAPE_SEEK``) one seek takes tens of minutes.  Loops without a
+    plant, several outputs or no ``u_max`` pass unchecked.
+
+    Raises
+    ------
+    BudgetError
+        Naming the length, its lower bound on ``k*``, the budget and the fix.
+
+    Examples
+    --------
+    >>> from servoshape.budget import budget
+    >>> G = DiscreteModel([[1.0, 1.0], [0.0, 1.0]], [[0.5], [1.0]], [[1.0, 0.0]], [[0.0]], 1.0)
+    >>> with budget(seek=100):
+    ...     check_seek_budget(ClosedLoop.from_plant(G), [1e6], 0.1, 1.0)
+    Traceback (most recent call last):
+    ...
+    servoshape.errors.BudgetError: seek: length 1e+06 needs k* >= 1415 samples ...
+    """
+    from ..errors import BudgetError
+
+    G = loop._cache.get("plant")
+    if u_max is None or not isinstance(G, DiscreteModel) or loop.n_y != 1:
+        return
+    L = np.abs(np.asarray(lengths, dtype=float).reshape(-1))
+    if not L.size:
+        return
+    t = float(np.max(L))
+    limit = int(current().seek)
+    # the reach bound grows with k: one bound at the budget decides every length
+    if reach_bound(G, limit, u_max) * (1.0 + _SAFETY) >= t - float(settle_band):
+        return
+    k_lb = settle_lower_bound(G, t, settle_band, u_max)
+    msg = (
+        f"{what}: length {t:g} needs k* >= {k_lb} samples (the reach bound of u_max), beyond "
+        f"the seek budget of {limit} samples (SERVOSHAPE_SEEK; a search that long takes "
+        "tens of minutes); pass shorter lengths, or raise the budget "
+        f"(SERVOSHAPE_SEEK={2 * k_lb}) for a long run"
+    )
+    raise BudgetError(msg)

@@ -751,12 +751,14 @@ def sparse_seek(
             DeprecationWarning,
             stacklevel=2,
         )
-    from .precheck import check_reach, check_settle_band
+    from .precheck import check_reach, check_seek_budget, check_settle_band
 
     check_settle_band(settle_band)
     top = int(control_horizon) if control_horizon is not None else int(max_control_horizon)
     cap = max(5 * top, int(horizon or 0))  # N <= sparse_N(M) <= 5 M, or the horizon given
     check_reach(loop, [target], settle_band, u_max, cap)
+    if control_horizon is None:  # automatic horizons: the work grows with the settle time
+        check_seek_budget(loop, [target], settle_band, u_max)
     T = abs(float(target)) if target != 0 else 1.0
     tau = float(target) / T
     M = int(control_horizon) if control_horizon is not None else int(first_control_horizon)
@@ -858,7 +860,7 @@ def sparse_lengths(
     >>> [(r.k_star, r.evidence) for r in rows]
     [(4, 'proof'), (6, 'proof'), (6, 'proof')]
     """
-    from .precheck import check_reach, check_settle_band, horizon_cap
+    from .precheck import check_reach, check_seek_budget, check_settle_band, horizon_cap
 
     L = np.asarray(lengths, dtype=float).reshape(-1)
     check_settle_band(settle_band)
@@ -868,6 +870,8 @@ def sparse_lengths(
         else int(control_horizon) + (int(tail) if tail is not None else 4 * int(control_horizon))
     )
     check_reach(loop, L, settle_band, u_max, cap)
+    if control_horizon is None:  # automatic horizons: the work grows with the settle time
+        check_seek_budget(loop, L, settle_band, u_max, what="seek table")
     info = {"lps": 0, "certificates": 0, "builds": 0}
     out: list[SparseRow | None] = [None] * L.size
     order = np.argsort(np.abs(L), kind="stable")
