@@ -381,6 +381,8 @@ def single_main(length: float, timeout: float) -> int:
     from _results import update_section
 
     load0 = os.getloadavg()[0]
+    # past the seek budget the search is refused; this run is meant to be waited for
+    os.environ.setdefault("SERVOSHAPE_SEEK", str(10**6))
     one = _child(["sparse", str(float(length)), "0", "0"], timeout)
     load1 = os.getloadavg()[0]
     row = [
