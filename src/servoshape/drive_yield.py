@@ -54,6 +54,7 @@ from .errors import ParameterError
 from .metrics import settle_indices, settle_json
 from .plants import Plant, resolve_plant
 from .seek import ClosedLoop
+from .seek.precheck import check_settle_band
 from .sim import simulate_many
 
 Array = np.ndarray
@@ -180,7 +181,7 @@ def seek_yield(
     if not getattr(result, "feasible", False) or result.k_star is None:
         msg = "result: the seek design is not feasible (no k*); verify a feasible design"
         raise ParameterError(msg)
-    _check_band(settle_band)
+    check_settle_band(settle_band)
     loops = drawn_loops(p, n, seed, references=references)
     limit = p.seek_defaults.u_max if u_max is None else u_max
     return seek_yield_on(
@@ -320,7 +321,7 @@ def line_seek(
     from .seek import plant_seek_setup
 
     p = resolve_plant(plant)
-    _check_band(settle_band)
+    check_settle_band(settle_band)
     _check_line(scenarios, tighten, n_verify, required_yield, max_rounds)
     if setup is None:
         setup = plant_seek_setup(p, robust=robust)
@@ -476,12 +477,6 @@ def _check_line(
             raise ParameterError(msg)
 
 
-def _check_band(settle_band: float) -> None:
-    if not (np.isfinite(settle_band) and settle_band > 0):
-        msg = f"settle_band: must be finite and > 0 (output units), got {settle_band!r}"
-        raise ParameterError(msg)
-
-
 def drawn_loops(
     plant: Plant, n: int, seed: int | None, *, references: str | None = None
 ) -> list[ClosedLoop]:
@@ -548,7 +543,7 @@ def play_on_loops(
     over : ndarray of bool, shape (n_loops,)
         The plant input left ``+-u_max`` (or was not finite).
     """
-    _check_band(settle_band)
+    check_settle_band(settle_band)
     _check_workers(workers, scheduler)
     if workers > 1 or scheduler is not None:
         from ._dask import dask_map
@@ -731,7 +726,7 @@ def table_yield(
     """
     from .metrics import NEVER
 
-    _check_band(settle_band)
+    check_settle_band(settle_band)
     if not (isinstance(max_rows, int) and max_rows >= 2):
         msg = f"max_rows must be an integer >= 2; got {max_rows!r}"
         raise ParameterError(msg)
@@ -886,7 +881,7 @@ def line_table(
     from .seek import plant_seek_setup, seek_table
 
     p = resolve_plant(plant)
-    _check_band(settle_band)
+    check_settle_band(settle_band)
     _check_line(scenarios, tighten, n_verify, required_yield, max_rounds)
     if setup is None:
         setup = plant_seek_setup(p, robust=True)
@@ -944,18 +939,6 @@ def _check_tighten(tighten: Any) -> None:
             "e.g. 0.2 (the design keeps 20 % of the band as margin)"
         )
         raise ParameterError(msg)
-
-
-def _band_of(setup: Any, settle_band: float | None) -> float:
-    eps = setup.settle_band if settle_band is None else settle_band
-    if eps is None:
-        msg = (
-            f"settle_band: plant {setup.plant!r} has no default settle band; pass "
-            "settle_band (output units, > 0)"
-        )
-        raise ParameterError(msg)
-    _check_band(float(eps))
-    return float(eps)
 
 
 @dataclass(frozen=True)
@@ -1053,7 +1036,7 @@ def seek_with_margin(
     (True, 3, True)
     """
     _check_tighten(tighten)
-    eps = _band_of(setup, settle_band)
+    eps = setup.band(settle_band)
     band = eps * (1.0 - float(tighten))
     res = setup.run(target, band, **run_options)
     if not (res.feasible and res.k_star is not None):

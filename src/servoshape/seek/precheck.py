@@ -166,6 +166,20 @@ def horizon_cap(loop: ClosedLoop, *, sparse: bool, horizon: int | None = None) -
     return cap
 
 
+def _plant_and_longest(
+    loop: ClosedLoop, lengths: Any, u_max: Any
+) -> tuple[DiscreteModel, float] | None:
+    """The loop's plant and its longest length, or ``None``: nothing to check (no plant
+    kept, several outputs, no ``u_max`` or no lengths)."""
+    G = loop._cache.get("plant")
+    if u_max is None or not isinstance(G, DiscreteModel) or loop.n_y != 1:
+        return None
+    L = np.abs(np.asarray(lengths, dtype=float).reshape(-1))
+    if not L.size:
+        return None
+    return G, float(np.max(L))
+
+
 def check_reach(
     loop: ClosedLoop,
     lengths: Any,
@@ -194,13 +208,10 @@ def check_reach(
     ...
     servoshape.errors.ParameterError: u_max=1e-09 cannot move the output 3 ...
     """
-    G = loop._cache.get("plant")
-    if u_max is None or not isinstance(G, DiscreteModel) or loop.n_y != 1:
+    got = _plant_and_longest(loop, lengths, u_max)
+    if got is None:
         return
-    L = np.abs(np.asarray(lengths, dtype=float).reshape(-1))
-    if not L.size:
-        return
-    t = float(np.max(L))
+    G, t = got
     need = t - float(settle_band)
     if need <= 0:
         return
@@ -276,13 +287,10 @@ def check_seek_budget(
     """
     from ..errors import BudgetError
 
-    G = loop._cache.get("plant")
-    if u_max is None or not isinstance(G, DiscreteModel) or loop.n_y != 1:
+    got = _plant_and_longest(loop, lengths, u_max)
+    if got is None:
         return
-    L = np.abs(np.asarray(lengths, dtype=float).reshape(-1))
-    if not L.size:
-        return
-    t = float(np.max(L))
+    G, t = got
     limit = int(current().seek)
     # the reach bound grows with k: one bound at the budget decides every length
     if reach_bound(G, limit, u_max) * (1.0 + _SAFETY) >= t - float(settle_band):

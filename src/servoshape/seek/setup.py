@@ -109,6 +109,25 @@ class PlantSeek:
         v = self.options.get("settle_band")
         return None if v is None else float(v)
 
+    def band(self, settle_band: Any = None) -> float:
+        """The settle band a design uses: ``settle_band``, else the set-up's (output units).
+
+        Raises
+        ------
+        ParameterError
+            Neither is given, or the band is not finite and > 0.
+        """
+        from .precheck import check_settle_band
+
+        eps = self.settle_band if settle_band is None else settle_band
+        if eps is None:
+            msg = (
+                f"settle_band: plant {self.plant!r} has no default settle band; pass "
+                "settle_band (output units, > 0)"
+            )
+            raise ParameterError(msg)
+        return check_settle_band(eps)
+
     def seek_kwargs(self) -> dict[str, Any]:
         """Keyword arguments for :func:`servoshape.seek.seek` (limits, horizons, models)."""
         kw: dict[str, Any] = {
@@ -132,13 +151,7 @@ class PlantSeek:
         """
         from .problem import seek
 
-        eps = self.settle_band if settle_band is None else settle_band
-        if eps is None:
-            msg = (
-                f"settle_band: plant {self.plant!r} has no default settle band; pass "
-                "settle_band (output units, > 0)"
-            )
-            raise ParameterError(msg)
+        eps = self.band(settle_band)
         kw = self.seek_kwargs()
         kw.update(kwargs)
         self._precheck(target, eps, kw, self._may_go_sparse(kwargs))
